@@ -65,12 +65,13 @@ void BM_StoreAddKeyframes(benchmark::State& state) {
   const auto chunk_size = static_cast<size_t>(state.range(0));
   int seq = 0;
   for (auto _ : state) {
-    std::vector<core::KeyframeData> chunk(chunk_size, kf);
-    for (auto& k : chunk) {
+    core::SessionChunk chunk{.chunk_id = "c" + std::to_string(seq),
+                             .keyframes = std::vector<core::KeyframeData>(chunk_size, kf)};
+    for (auto& k : chunk.keyframes) {
       k.seq = seq++;
       k.color.bytes += std::to_string(k.seq);  // Distinct content: no blob sharing.
     }
-    if (!(*store)->AddKeyframes(*session, chunk).ok()) return state.SkipWithError("write failed");
+    if (!(*store)->AppendChunk(*session, chunk).ok()) return state.SkipWithError("write failed");
   }
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations() * chunk_size));
   store->reset();

@@ -5,6 +5,7 @@ exo_library(exo_core
     internal/equidistant_camera.cc
     internal/pinhole_radtan_camera.cc
     json_forms.cc
+    map_sink.cc
     se3.cc
     status.cc
     trajectory.cc

@@ -127,16 +127,18 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
     (void)sink->AbortSession(result.session_id);  // Best effort; the original error matters.
     return status;
   };
-  std::vector<core::KeyframeData> chunk;
+  core::SessionChunk chunk;
   for (size_t k = 0; k < result.keyframe_frames.size(); ++k) {
     const size_t frame_index = result.keyframe_frames[k];
     StatusOr<core::KeyframeData> kf = MakeKeyframe(*stream, frame_index, static_cast<int32_t>(k),
                                                    keyframe_poses[k], options.images);
     if (!kf.ok()) return fail(kf.status().WithContext("frame " + std::to_string(frame_index)));
-    chunk.push_back(std::move(kf).value());
-    if (chunk.size() == options.keyframes_per_chunk || k + 1 == result.keyframe_frames.size()) {
-      if (Status s = sink->AddKeyframes(result.session_id, chunk); !s.ok()) return fail(s);
-      chunk.clear();
+    if (chunk.keyframes.empty()) chunk.chunk_id = "keyframes-" + std::to_string(k);
+    chunk.keyframes.push_back(std::move(kf).value());
+    if (chunk.keyframes.size() == options.keyframes_per_chunk ||
+        k + 1 == result.keyframe_frames.size()) {
+      if (Status s = sink->AppendChunk(result.session_id, chunk); !s.ok()) return fail(s);
+      chunk.keyframes.clear();
     }
     if (options.progress) options.progress(frame_index + 1, result.frames);
   }

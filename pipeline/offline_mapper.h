@@ -28,7 +28,7 @@ struct OfflineMapperOptions {
   ImageEncoderOptions images;
   std::string rgbd_sensor;  // Stream to map. Default: empty = the first RGB-D stream.
   std::string device = "dataset";
-  size_t keyframes_per_chunk = 16;  // Keyframes per atomic AddKeyframes call. Default: 16.
+  size_t keyframes_per_chunk = 16;  // Keyframes per atomic chunk. Default: 16.
   // Called after each frame with (frames done, total frames); may be empty.
   std::function<void(size_t, size_t)> progress;
 

@@ -29,7 +29,7 @@ class MapServerTest : public ::testing::Test {
     kf.intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 500, 500, 320, 240);
     kf.color = {"jpeg", "not-really-a-jpeg", 640, 480};
     kf.T_world_body = core::SE3(Eigen::Quaterniond::Identity(), Eigen::Vector3d(1, 2, 3));
-    ASSERT_TRUE(store_->AddKeyframes(*session, std::vector{kf}).ok());
+    ASSERT_TRUE(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}).ok());
     ASSERT_TRUE(store_->CommitSession(*session, {}).ok());
     ASSERT_TRUE(store_->BeginSession("empty", {}).ok());
 

@@ -1,11 +1,15 @@
 exo_library(exo_storage
   SOURCES
     internal/blob_hash.cc
+    internal/payload_codec.cc
     internal/schema.cc
     internal/sqlite_db.cc
+    internal/store_ops.cc
+    internal/store_read.cc
+    internal/store_write.cc
     sqlite_map_store.cc
   PUBLIC_DEPS exo_core
-  PRIVATE_DEPS SQLite::SQLite3 OpenSSL::Crypto nlohmann_json::nlohmann_json)
+  PRIVATE_DEPS SQLite::SQLite3 OpenSSL::Crypto ZLIB::ZLIB nlohmann_json::nlohmann_json)
 
 exo_test(storage_test
   SOURCES

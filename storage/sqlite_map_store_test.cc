@@ -14,6 +14,13 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// Appends keyframes as one chunk with a fresh chunk id.
+Status Add(MapStore* store, int64_t session, std::vector<core::KeyframeData> keyframes) {
+  static int next_chunk = 0;
+  return store->AppendChunk(
+      session, {.chunk_id = "chunk-" + std::to_string(next_chunk++), .keyframes = keyframes});
+}
+
 class SqliteMapStoreTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -64,7 +71,7 @@ TEST_F(SqliteMapStoreTest, SessionCommitCreatesVersionWithKeyframes) {
   auto session = store->BeginSession("home", {"dev", "src", "{}", "groundtruth", 0.0});
   ASSERT_TRUE(session.ok()) << session.status().ToString();
   std::vector<core::KeyframeData> kfs = {Keyframe(0, 0.0), Keyframe(1, 0.5)};
-  ASSERT_TRUE(store->AddKeyframes(*session, kfs).ok());
+  ASSERT_TRUE(Add(store.get(), *session, kfs).ok());
   auto version = store->CommitSession(*session, {"first", "{\"a\":1}"});
   ASSERT_TRUE(version.ok()) << version.status().ToString();
 
@@ -94,10 +101,10 @@ TEST_F(SqliteMapStoreTest, SessionCommitCreatesVersionWithKeyframes) {
 TEST_F(SqliteMapStoreTest, SecondSessionStacksOnLatestVersionAndSharesBlobs) {
   auto store = Open();
   auto s1 = store->BeginSession("home", {});
-  ASSERT_TRUE(store->AddKeyframes(*s1, std::vector{Keyframe(0, 0.0, "same")}).ok());
+  ASSERT_TRUE(Add(store.get(), *s1, std::vector{Keyframe(0, 0.0, "same")}).ok());
   auto v1 = store->CommitSession(*s1, {});
   auto s2 = store->BeginSession("home", {});
-  ASSERT_TRUE(store->AddKeyframes(*s2, std::vector{Keyframe(0, 1.0, "same")}).ok());
+  ASSERT_TRUE(Add(store.get(), *s2, std::vector{Keyframe(0, 1.0, "same")}).ok());
   auto v2 = store->CommitSession(*s2, {});
   ASSERT_TRUE(v1.ok() && v2.ok());
 
@@ -120,16 +127,16 @@ TEST_F(SqliteMapStoreTest, SecondSessionStacksOnLatestVersionAndSharesBlobs) {
 TEST_F(SqliteMapStoreTest, FailedChunkChangesNothing) {
   auto store = Open();
   auto session = store->BeginSession("home", {});
-  ASSERT_TRUE(store->AddKeyframes(*session, std::vector{Keyframe(0, 0.0)}).ok());
+  ASSERT_TRUE(Add(store.get(), *session, std::vector{Keyframe(0, 0.0)}).ok());
   // Second chunk: a valid keyframe then a duplicate seq: the whole chunk is rejected.
   const Status duplicate =
-      store->AddKeyframes(*session, std::vector{Keyframe(1, 1.0), Keyframe(0, 2.0)});
+      Add(store.get(), *session, std::vector{Keyframe(1, 1.0), Keyframe(0, 2.0)});
   EXPECT_EQ(duplicate.code(), StatusCode::kAlreadyExists);
   EXPECT_NE(duplicate.message().find("seq 0"), std::string::npos) << duplicate.message();
   EXPECT_EQ(CountRows("keyframes"), 1);
   // A keyframe with a NaN pose is rejected before anything is written.
   core::KeyframeData bad = Keyframe(5, std::nan(""));
-  EXPECT_EQ(store->AddKeyframes(*session, std::vector{bad}).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(Add(store.get(), *session, std::vector{bad}).code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(CountRows("keyframes"), 1);
 }
 
@@ -138,10 +145,10 @@ TEST_F(SqliteMapStoreTest, SessionStateIsEnforced) {
   auto empty = store->BeginSession("home", {});
   EXPECT_EQ(store->CommitSession(*empty, {}).status().code(), StatusCode::kFailedPrecondition);
   ASSERT_TRUE(store->AbortSession(*empty).ok());
-  EXPECT_EQ(store->AddKeyframes(*empty, std::vector{Keyframe(0, 0)}).code(),
+  EXPECT_EQ(Add(store.get(), *empty, std::vector{Keyframe(0, 0)}).code(),
             StatusCode::kFailedPrecondition);
   EXPECT_EQ(store->AbortSession(*empty).code(), StatusCode::kFailedPrecondition);
-  EXPECT_EQ(store->AddKeyframes(999, std::vector{Keyframe(0, 0)}).code(), StatusCode::kNotFound);
+  EXPECT_EQ(Add(store.get(), 999, std::vector{Keyframe(0, 0)}).code(), StatusCode::kNotFound);
   EXPECT_EQ(store->BeginSession("", {}).status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(store->CommitSession(*empty, {"", "not json"}).status().code(),
             StatusCode::kInvalidArgument);
@@ -157,7 +164,7 @@ TEST_F(SqliteMapStoreTest, ReadsNameMissingThings) {
   EXPECT_EQ(store->GetMap(42).status().code(), StatusCode::kNotFound);
   EXPECT_NE(store->GetMap(42).status().message().find("42"), std::string::npos);
   auto session = store->BeginSession("home", {});
-  ASSERT_TRUE(store->AddKeyframes(*session, std::vector{Keyframe(0, 0)}).ok());
+  ASSERT_TRUE(Add(store.get(), *session, std::vector{Keyframe(0, 0)}).ok());
   ASSERT_TRUE(store->CommitSession(*session, {}).ok());
   auto other = store->BeginSession("other", {});
   ASSERT_TRUE(other.ok());
@@ -174,7 +181,7 @@ TEST_F(SqliteMapStoreTest, PersistsAcrossReopenAndReadOnly) {
   {
     auto store = Open();
     auto session = store->BeginSession("home", {});
-    ASSERT_TRUE(store->AddKeyframes(*session, std::vector{Keyframe(0, 0.25)}).ok());
+    ASSERT_TRUE(Add(store.get(), *session, std::vector{Keyframe(0, 0.25)}).ok());
     ASSERT_TRUE(store->CommitSession(*session, {}).ok());
   }
   SqliteMapStoreOptions options;
@@ -192,7 +199,7 @@ TEST_F(SqliteMapStoreTest, CorruptBlobIsDetected) {
   {
     auto store = Open();
     auto session = store->BeginSession("home", {});
-    ASSERT_TRUE(store->AddKeyframes(*session, std::vector{Keyframe(0, 0)}).ok());
+    ASSERT_TRUE(Add(store.get(), *session, std::vector{Keyframe(0, 0)}).ok());
     ASSERT_TRUE(store->CommitSession(*session, {}).ok());
   }
   sqlite3* db = nullptr;
@@ -252,8 +259,8 @@ TEST_F(SqliteMapStoreTest, ReadersSeeWholeVersionsWhileWriterCommits) {
   });
   for (int s = 0; s < 10; ++s) {
     auto session = store->BeginSession("home", {});
-    ASSERT_TRUE(store->AddKeyframes(*session, std::vector{Keyframe(0, s), Keyframe(1, s)}).ok());
-    ASSERT_TRUE(store->AddKeyframes(*session, std::vector{Keyframe(2, s)}).ok());
+    ASSERT_TRUE(Add(store.get(), *session, std::vector{Keyframe(0, s), Keyframe(1, s)}).ok());
+    ASSERT_TRUE(Add(store.get(), *session, std::vector{Keyframe(2, s)}).ok());
     ASSERT_TRUE(store->CommitSession(*session, {}).ok());
   }
   done = true;

@@ -15,16 +15,16 @@ namespace fs = std::filesystem;
 
 const std::string kRedKitchen = std::string(EXO_SHARED_DATA_DIR) + "/7scenes-redkitchen";
 
-// Forwards to a real sink; AddKeyframes fails from its `fail_at`-th call (1-based) on.
+// Forwards to a real sink; AppendChunk fails from its `fail_at`-th call (1-based) on.
 class FailingSink : public core::MapSink {
  public:
   FailingSink(core::MapSink* target, int fail_at) : target_(target), fail_at_(fail_at) {}
   StatusOr<int64_t> BeginSession(const std::string& map, const core::SessionInfo& info) override {
     return target_->BeginSession(map, info);
   }
-  Status AddKeyframes(int64_t session, std::span<const core::KeyframeData> kfs) override {
+  Status AppendChunk(int64_t session, const core::SessionChunk& chunk) override {
     if (++calls_ >= fail_at_) return UnavailableError("injected write failure");
-    return target_->AddKeyframes(session, kfs);
+    return target_->AppendChunk(session, chunk);
   }
   StatusOr<int64_t> CommitSession(int64_t session, const core::VersionRequest& r) override {
     return target_->CommitSession(session, r);

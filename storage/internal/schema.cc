@@ -76,6 +76,108 @@ CREATE TABLE version_keyframes (
   PRIMARY KEY (version_id, keyframe_id)
 ) WITHOUT ROWID;
 )sql"},
+      {2,
+       "keyframe features, BoW and room labels; idempotent session chunks; submaps; session IMU; "
+       "version graph edges and rooms; jobs; audit log",
+       R"sql(
+ALTER TABLE keyframes ADD COLUMN features_blob TEXT REFERENCES blobs(hash);
+ALTER TABLE keyframes ADD COLUMN bow_blob TEXT REFERENCES blobs(hash);
+ALTER TABLE keyframes ADD COLUMN room_embedding BLOB;  -- float32 little-endian, may be NULL.
+ALTER TABLE keyframes ADD COLUMN room_labels TEXT;     -- JSON [[label, score], ...], may be NULL.
+-- Garbage collection looks blobs up by the columns that reference them.
+CREATE INDEX keyframes_by_color_blob ON keyframes(color_blob);
+CREATE INDEX keyframes_by_depth_blob ON keyframes(depth_blob);
+CREATE INDEX keyframes_by_features_blob ON keyframes(features_blob);
+CREATE INDEX keyframes_by_bow_blob ON keyframes(bow_blob);
+CREATE INDEX version_keyframes_by_keyframe ON version_keyframes(keyframe_id);
+
+-- Chunks already stored, so a resent chunk is recognised (idempotent uploads).
+CREATE TABLE session_chunks (
+  session_id INTEGER NOT NULL REFERENCES sessions(id),
+  chunk_id TEXT NOT NULL CHECK (length(chunk_id) BETWEEN 1 AND 128),
+  digest TEXT NOT NULL,               -- SHA-256 over the chunk's canonical content.
+  keyframe_count INTEGER NOT NULL,
+  submap_count INTEGER NOT NULL,
+  imu_count INTEGER NOT NULL,
+  created_at REAL NOT NULL,
+  PRIMARY KEY (session_id, chunk_id)
+) WITHOUT ROWID;
+
+-- A keyframe's local terrain map (core::GridMap encoded as one blob), in its body frame.
+CREATE TABLE submaps (
+  keyframe_id INTEGER PRIMARY KEY REFERENCES keyframes(id),
+  grid_blob TEXT NOT NULL REFERENCES blobs(hash)
+);
+CREATE INDEX submaps_by_blob ON submaps(grid_blob);
+
+CREATE TABLE session_imu (
+  session_id INTEGER NOT NULL REFERENCES sessions(id),
+  first_time_s REAL NOT NULL,
+  last_time_s REAL NOT NULL,
+  sample_count INTEGER NOT NULL,
+  imu_blob TEXT NOT NULL REFERENCES blobs(hash),
+  PRIMARY KEY (session_id, first_time_s)
+) WITHOUT ROWID;
+CREATE INDEX session_imu_by_blob ON session_imu(imu_blob);
+
+CREATE TABLE version_edges (
+  version_id INTEGER NOT NULL REFERENCES versions(id),
+  ordinal INTEGER NOT NULL,
+  kind TEXT NOT NULL CHECK (kind IN ('odometry', 'loop', 'inter_session')),
+  from_keyframe INTEGER NOT NULL REFERENCES keyframes(id),
+  to_keyframe INTEGER NOT NULL REFERENCES keyframes(id),
+  tx REAL NOT NULL, ty REAL NOT NULL, tz REAL NOT NULL,               -- T_from_to
+  qx REAL NOT NULL, qy REAL NOT NULL, qz REAL NOT NULL, qw REAL NOT NULL,
+  information BLOB NOT NULL,          -- 36 float64 little-endian, row-major.
+  PRIMARY KEY (version_id, ordinal)
+) WITHOUT ROWID;
+
+CREATE TABLE version_rooms (
+  version_id INTEGER NOT NULL REFERENCES versions(id),
+  room_id INTEGER NOT NULL,
+  label TEXT NOT NULL,
+  floor INTEGER NOT NULL,
+  terrain_blob TEXT REFERENCES blobs(hash),   -- Fused terrain in the map frame, may be NULL.
+  terrain_info TEXT,                          -- JSON: resolution, size, origin, layers.
+  PRIMARY KEY (version_id, room_id)
+) WITHOUT ROWID;
+CREATE INDEX version_rooms_by_blob ON version_rooms(terrain_blob);
+
+CREATE TABLE version_room_keyframes (
+  version_id INTEGER NOT NULL,
+  room_id INTEGER NOT NULL,
+  keyframe_id INTEGER NOT NULL REFERENCES keyframes(id),
+  PRIMARY KEY (version_id, room_id, keyframe_id),
+  FOREIGN KEY (version_id, room_id) REFERENCES version_rooms(version_id, room_id)
+) WITHOUT ROWID;
+
+CREATE TABLE jobs (
+  id INTEGER PRIMARY KEY,
+  map_id INTEGER NOT NULL REFERENCES maps(id),
+  kind TEXT NOT NULL,
+  state TEXT NOT NULL CHECK (state IN ('queued', 'running', 'succeeded', 'failed', 'cancelled')),
+  parameters TEXT NOT NULL,           -- JSON.
+  progress REAL NOT NULL DEFAULT 0,   -- 0..1.
+  result TEXT,                        -- JSON, when finished.
+  error TEXT,                         -- Why it failed.
+  result_version_id INTEGER REFERENCES versions(id),
+  created_at REAL NOT NULL,
+  updated_at REAL NOT NULL
+);
+CREATE INDEX jobs_by_map ON jobs(map_id);
+
+-- Who changed what. Rows are only ever appended; map_id is not a foreign key so that the log
+-- outlives what it describes.
+CREATE TABLE audit (
+  id INTEGER PRIMARY KEY,
+  at REAL NOT NULL,
+  actor TEXT NOT NULL,
+  action TEXT NOT NULL,
+  map_id INTEGER,
+  details TEXT NOT NULL               -- JSON.
+);
+CREATE INDEX audit_by_map ON audit(map_id, id);
+)sql"},
   };
   return migrations;
 }

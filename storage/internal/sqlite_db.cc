@@ -35,14 +35,15 @@ Status SqliteError(sqlite3* db, int rc, std::string_view what) {
 }  // namespace
 
 StatusOr<Connection> Connection::Open(const std::string& path, const ConnectionOptions& options) {
-  int flags = SQLITE_OPEN_NOMUTEX;
+  int flags = SQLITE_OPEN_NOMUTEX | (options.uri ? SQLITE_OPEN_URI : 0);
   if (options.read_only) {
     flags |= SQLITE_OPEN_READONLY;
   } else {
     flags |= SQLITE_OPEN_READWRITE | (options.create ? SQLITE_OPEN_CREATE : 0);
   }
   sqlite3* db = nullptr;
-  const int rc = sqlite3_open_v2(path.c_str(), &db, flags, nullptr);
+  const int rc = sqlite3_open_v2(path.c_str(), &db, flags,
+                                 options.vfs.empty() ? nullptr : options.vfs.c_str());
   if (rc != SQLITE_OK) {
     Status status = SqliteError(db, rc, "cannot open map store '" + path + "'");
     sqlite3_close_v2(db);
@@ -56,6 +57,8 @@ StatusOr<Connection> Connection::Open(const std::string& path, const ConnectionO
   sqlite3_db_config(db, SQLITE_DBCONFIG_TRUSTED_SCHEMA, 0, nullptr);
   // No extension loading, no ATTACH of other files through SQL.
   sqlite3_limit(db, SQLITE_LIMIT_ATTACHED, 0);
+  sqlite3_limit(db, SQLITE_LIMIT_LENGTH, options.max_length_bytes);
+  sqlite3_limit(db, SQLITE_LIMIT_SQL_LENGTH, 1 << 20);
   EXO_RETURN_IF_ERROR(connection.Exec("PRAGMA foreign_keys = ON"));
   if (options.read_only) EXO_RETURN_IF_ERROR(connection.Exec("PRAGMA query_only = ON"));
   return connection;
@@ -156,6 +159,9 @@ Statement& Statement::BindNull(int index) {
 }
 Statement& Statement::Bind(int index, std::optional<int64_t> value) {
   return value ? Bind(index, *value) : BindNull(index);
+}
+Statement& Statement::Bind(int index, const std::optional<std::string>& value) {
+  return value ? Bind(index, std::string_view(*value)) : BindNull(index);
 }
 
 StatusOr<bool> Statement::Step() {

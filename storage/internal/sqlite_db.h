@@ -21,6 +21,11 @@ struct ConnectionOptions {
   bool read_only = false;      // Opens with SQLITE_OPEN_READONLY and PRAGMA query_only.
   bool create = true;          // Create the file when missing (ignored when read_only).
   int busy_timeout_ms = 5000;  // Default: 5 s.
+  std::string vfs;             // SQLite VFS name; empty = the default. Tests inject faults here.
+  bool uri = false;            // `path` is an SQLite URI ("file:...?vfs=memdb").
+  // Largest string or blob a statement may store or bind [bytes]. Default: 64 MiB (a 4K depth
+  // image is ~20 MB); SQLite's own default is 1 GB.
+  int max_length_bytes = 64 << 20;
 };
 
 // One connection. Not thread-safe: use one per thread (the store keeps a pool).
@@ -65,9 +70,14 @@ class Statement {
   Statement& Bind(int index, int value) { return Bind(index, static_cast<int64_t>(value)); }
   Statement& Bind(int index, double value);
   Statement& Bind(int index, std::string_view text);
+  Statement& Bind(int index, const std::string& text) {
+    return Bind(index, std::string_view(text));
+  }
+  Statement& Bind(int index, const char* text) { return Bind(index, std::string_view(text)); }
   Statement& BindBlob(int index, std::string_view bytes);
   Statement& BindNull(int index);
-  Statement& Bind(int index, std::optional<int64_t> value);
+  Statement& Bind(int index, std::optional<int64_t> value);  // NULL when absent.
+  Statement& Bind(int index, const std::optional<std::string>& value);
 
   // Advances: true when a row is available, false when done; errors (including a bind error
   // recorded earlier) as Status.

@@ -1,0 +1,216 @@
+#include "storage/internal/payload_codec.h"
+
+#include <zlib.h>
+
+#include <bit>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+
+namespace exo::storage::internal {
+namespace {
+
+static_assert(std::endian::native == std::endian::little,
+              "payload codecs write host floats as little-endian");
+
+constexpr char kGridMagic[4] = {'E', 'X', 'G', '1'};
+constexpr size_t kMaxLayers = 64;
+constexpr size_t kMaxLayerName = 64;
+
+template <typename T>
+void Put(std::string* out, const T& value) {
+  out->append(reinterpret_cast<const char*>(&value), sizeof(T));
+}
+
+// Sequential reader over untrusted bytes.
+class Reader {
+ public:
+  explicit Reader(std::string_view bytes) : bytes_(bytes) {}
+  template <typename T>
+  bool Get(T* value) {
+    if (bytes_.size() - offset_ < sizeof(T)) return false;
+    std::memcpy(value, bytes_.data() + offset_, sizeof(T));
+    offset_ += sizeof(T);
+    return true;
+  }
+  bool GetBytes(size_t n, std::string_view* out) {
+    if (bytes_.size() - offset_ < n) return false;
+    *out = bytes_.substr(offset_, n);
+    offset_ += n;
+    return true;
+  }
+  bool AtEnd() const { return offset_ == bytes_.size(); }
+
+ private:
+  std::string_view bytes_;
+  size_t offset_ = 0;
+};
+
+Status Corrupt(std::string_view what, std::string_view detail) {
+  return DataLossError(std::string(what) + " payload is corrupt: " + std::string(detail));
+}
+
+bool IsPrintableName(const std::string& name) {
+  if (name.empty() || name.size() > kMaxLayerName) return false;
+  for (unsigned char c : name) {
+    if (c < 0x21 || c > 0x7e) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+Status ValidateGrid(const core::GridMap& grid) {
+  if (!(grid.resolution_m() > 0.0) || !std::isfinite(grid.resolution_m())) {
+    return InvalidArgumentError("grid resolution must be positive and finite");
+  }
+  if (grid.size_x() < 1 || grid.size_y() < 1 || grid.size_x() > kMaxGridCells ||
+      grid.size_y() > kMaxGridCells) {
+    return InvalidArgumentError("grid must have 1 to " + std::to_string(kMaxGridCells) +
+                                " cells per side, got " + std::to_string(grid.size_x()) + " x " +
+                                std::to_string(grid.size_y()));
+  }
+  if (!grid.origin_m().allFinite()) return InvalidArgumentError("grid origin is not finite");
+  const std::vector<std::string> names = grid.LayerNames();
+  if (names.empty() || names.size() > kMaxLayers) {
+    return InvalidArgumentError("grid must have 1 to " + std::to_string(kMaxLayers) + " layers");
+  }
+  for (const std::string& name : names) {
+    if (!IsPrintableName(name)) {
+      return InvalidArgumentError("grid layer name '" + name +
+                                  "' must be 1-64 printable characters without spaces");
+    }
+  }
+  return Status::Ok();
+}
+
+core::Blob EncodeGrid(const core::GridMap& grid) {
+  core::Blob blob;
+  blob.codec = kGridCodec;
+  std::string& out = blob.bytes;
+  out.append(kGridMagic, sizeof(kGridMagic));
+  Put(&out, grid.resolution_m());
+  Put(&out, static_cast<int32_t>(grid.size_x()));
+  Put(&out, static_cast<int32_t>(grid.size_y()));
+  Put(&out, grid.origin_m().x());
+  Put(&out, grid.origin_m().y());
+  const std::vector<std::string> names = grid.LayerNames();
+  Put(&out, static_cast<uint32_t>(names.size()));
+  for (const std::string& name : names) {
+    Put(&out, static_cast<uint16_t>(name.size()));
+    out += name;
+    const core::GridMap::Layer& layer = grid.layer(name);
+    const uLong raw_size = static_cast<uLong>(layer.size() * sizeof(float));
+    std::string packed(compressBound(raw_size), '\0');
+    uLongf packed_size = packed.size();
+    // Level 6 (zlib's default): NaN runs of unknown cells compress well at any level.
+    compress2(reinterpret_cast<Bytef*>(packed.data()), &packed_size,
+              reinterpret_cast<const Bytef*>(layer.data()), raw_size, 6);
+    packed.resize(packed_size);
+    Put(&out, static_cast<uint32_t>(packed.size()));
+    out += packed;
+  }
+  return blob;
+}
+
+StatusOr<core::GridMap> DecodeGrid(std::string_view bytes) {
+  Reader in(bytes);
+  std::string_view magic;
+  if (!in.GetBytes(sizeof(kGridMagic), &magic) ||
+      magic != std::string_view(kGridMagic, sizeof(kGridMagic))) {
+    return Corrupt("grid", "bad magic");
+  }
+  double resolution = 0.0, origin_x = 0.0, origin_y = 0.0;
+  int32_t size_x = 0, size_y = 0;
+  uint32_t layer_count = 0;
+  if (!in.Get(&resolution) || !in.Get(&size_x) || !in.Get(&size_y) || !in.Get(&origin_x) ||
+      !in.Get(&origin_y) || !in.Get(&layer_count)) {
+    return Corrupt("grid", "truncated header");
+  }
+  if (size_x < 1 || size_y < 1 || size_x > kMaxGridCells || size_y > kMaxGridCells ||
+      layer_count > kMaxLayers || !std::isfinite(origin_x) || !std::isfinite(origin_y)) {
+    return Corrupt("grid", "header out of range");
+  }
+  StatusOr<core::GridMap> grid =
+      core::GridMap::Create(resolution, size_x, size_y, Eigen::Vector2d(origin_x, origin_y));
+  if (!grid.ok()) return Corrupt("grid", grid.status().message());
+  const uLong raw_size = static_cast<uLong>(size_x) * static_cast<uLong>(size_y) * sizeof(float);
+  for (uint32_t i = 0; i < layer_count; ++i) {
+    uint16_t name_size = 0;
+    std::string_view name;
+    uint32_t packed_size = 0;
+    std::string_view packed;
+    if (!in.Get(&name_size) || name_size > kMaxLayerName || !in.GetBytes(name_size, &name) ||
+        !in.Get(&packed_size) || !in.GetBytes(packed_size, &packed)) {
+      return Corrupt("grid", "truncated layer " + std::to_string(i));
+    }
+    core::GridMap::Layer layer(size_x, size_y);
+    uLongf unpacked_size = raw_size;
+    const int rc = uncompress(reinterpret_cast<Bytef*>(layer.data()), &unpacked_size,
+                              reinterpret_cast<const Bytef*>(packed.data()), packed.size());
+    if (rc != Z_OK || unpacked_size != raw_size) {
+      return Corrupt("grid", "layer '" + std::string(name) + "' does not decompress");
+    }
+    EXO_RETURN_IF_ERROR(grid->SetLayer(std::string(name), std::move(layer)));
+  }
+  if (!in.AtEnd()) return Corrupt("grid", "trailing bytes");
+  return grid;
+}
+
+core::Blob EncodeImu(std::span<const core::ImuSample> samples) {
+  core::Blob blob;
+  blob.codec = kImuCodec;
+  Put(&blob.bytes, static_cast<uint32_t>(samples.size()));
+  for (const core::ImuSample& s : samples) {
+    Put(&blob.bytes, s.timestamp_s);
+    for (int k = 0; k < 3; ++k) Put(&blob.bytes, s.gyro_rad_s[k]);
+    for (int k = 0; k < 3; ++k) Put(&blob.bytes, s.accel_m_s2[k]);
+  }
+  return blob;
+}
+
+StatusOr<std::vector<core::ImuSample>> DecodeImu(std::string_view bytes) {
+  Reader in(bytes);
+  uint32_t count = 0;
+  if (!in.Get(&count) || bytes.size() != sizeof(uint32_t) + size_t{count} * 7 * sizeof(double)) {
+    return Corrupt("IMU", "size does not match the sample count");
+  }
+  std::vector<core::ImuSample> samples(count);
+  for (core::ImuSample& s : samples) {
+    in.Get(&s.timestamp_s);
+    for (int k = 0; k < 3; ++k) in.Get(&s.gyro_rad_s[k]);
+    for (int k = 0; k < 3; ++k) in.Get(&s.accel_m_s2[k]);
+  }
+  return samples;
+}
+
+std::string EncodeFloats(std::span<const float> values) {
+  return std::string(reinterpret_cast<const char*>(values.data()), values.size_bytes());
+}
+
+StatusOr<std::vector<float>> DecodeFloats(std::string_view bytes) {
+  if (bytes.size() % sizeof(float) != 0) return Corrupt("float vector", "odd size");
+  std::vector<float> values(bytes.size() / sizeof(float));
+  std::memcpy(values.data(), bytes.data(), bytes.size());
+  return values;
+}
+
+std::string EncodeInformation(const Eigen::Matrix<double, 6, 6>& information) {
+  std::string out;
+  for (int r = 0; r < 6; ++r) {
+    for (int c = 0; c < 6; ++c) Put(&out, information(r, c));
+  }
+  return out;
+}
+
+StatusOr<Eigen::Matrix<double, 6, 6>> DecodeInformation(std::string_view bytes) {
+  if (bytes.size() != 36 * sizeof(double)) return Corrupt("information matrix", "wrong size");
+  Reader in(bytes);
+  Eigen::Matrix<double, 6, 6> information;
+  for (int r = 0; r < 6; ++r) {
+    for (int c = 0; c < 6; ++c) in.Get(&information(r, c));
+  }
+  return information;
+}
+
+}  // namespace exo::storage::internal

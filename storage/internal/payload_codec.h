@@ -1,0 +1,44 @@
+// Binary forms of the store's structured payloads: terrain grids, IMU runs, float vectors and
+// information matrices. Little-endian, versioned by codec name; every decoder checks sizes and
+// fails with DataLoss instead of reading out of bounds, since the bytes come from disk.
+#ifndef EXO_STORAGE_INTERNAL_PAYLOAD_CODEC_H_
+#define EXO_STORAGE_INTERNAL_PAYLOAD_CODEC_H_
+
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/grid_map.h"
+#include "core/imu_sample.h"
+#include "core/map_sink.h"
+#include "core/status.h"
+
+namespace exo::storage::internal {
+
+inline constexpr char kGridCodec[] = "grid-f32-zlib-v1";
+inline constexpr char kImuCodec[] = "imu-f64-v1";
+// Largest grid side the store accepts [cells]: 4096 cells = 82 m at 2 cm.
+inline constexpr int kMaxGridCells = 4096;
+
+// All layers of `grid` (float32, zlib-compressed) with its geometry.
+core::Blob EncodeGrid(const core::GridMap& grid);
+StatusOr<core::GridMap> DecodeGrid(std::string_view bytes);
+// Checks what EncodeGrid needs: positive finite resolution, sides 1..kMaxGridCells, finite
+// origin, 1-64 layers with names of 1-64 printable characters.
+Status ValidateGrid(const core::GridMap& grid);
+
+core::Blob EncodeImu(std::span<const core::ImuSample> samples);
+StatusOr<std::vector<core::ImuSample>> DecodeImu(std::string_view bytes);
+
+std::string EncodeFloats(std::span<const float> values);
+StatusOr<std::vector<float>> DecodeFloats(std::string_view bytes);
+
+std::string EncodeInformation(const Eigen::Matrix<double, 6, 6>& information);
+StatusOr<Eigen::Matrix<double, 6, 6>> DecodeInformation(std::string_view bytes);
+
+}  // namespace exo::storage::internal
+
+#endif  // EXO_STORAGE_INTERNAL_PAYLOAD_CODEC_H_

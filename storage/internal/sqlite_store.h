@@ -1,0 +1,155 @@
+// The SQLite MapStore's class, shared by the files that implement it: sqlite_map_store.cc (open,
+// connections), store_write.cc, store_read.cc and store_ops.cc. Internal to storage/.
+#ifndef EXO_STORAGE_INTERNAL_SQLITE_STORE_H_
+#define EXO_STORAGE_INTERNAL_SQLITE_STORE_H_
+
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "storage/internal/sqlite_db.h"
+#include "storage/map_store.h"
+
+namespace exo::storage::internal {
+
+// PRAGMA application_id of an Exosense map store: "EXOS" (set by schema migration 1).
+inline constexpr int64_t kApplicationId = 0x45584F53;
+
+double NowUnixSeconds();
+void BindPose(Statement& stmt, int first, const core::SE3& T);  // tx ty tz qx qy qz qw
+core::SE3 ColumnPose(const Statement& stmt, int first);
+bool IsFinitePose(const core::SE3& T);
+
+// A read snapshot: all statements between construction and destruction see one committed state.
+class ReadSnapshot {
+ public:
+  explicit ReadSnapshot(Connection* connection);
+  ~ReadSnapshot();
+  ReadSnapshot(const ReadSnapshot&) = delete;
+  ReadSnapshot& operator=(const ReadSnapshot&) = delete;
+
+ private:
+  Connection* connection_;
+  bool began_ = false;
+};
+
+class SqliteMapStore final : public MapStore {
+ public:
+  // `connection_options` opens reader connections; `writer` is absent when read-only.
+  SqliteMapStore(std::string path, SqliteMapStoreOptions options,
+                 ConnectionOptions connection_options, std::optional<Connection> writer);
+
+  // MapSink.
+  StatusOr<int64_t> BeginSession(const std::string& map_name,
+                                 const core::SessionInfo& info) override;
+  Status AppendChunk(int64_t session_id, const core::SessionChunk& chunk) override;
+  StatusOr<int64_t> CommitSession(int64_t session_id, const core::VersionRequest& request) override;
+  Status AbortSession(int64_t session_id) override;
+
+  // Maps, sessions, versions.
+  StatusOr<std::vector<MapSummary>> ListMaps() override;
+  StatusOr<MapSummary> GetMap(int64_t map_id) override;
+  StatusOr<MapSummary> FindMap(const std::string& name) override;
+  StatusOr<std::vector<SessionRecord>> ListSessions(int64_t map_id) override;
+  StatusOr<SessionRecord> GetSession(int64_t session_id) override;
+  StatusOr<std::vector<std::string>> ListChunkIds(int64_t session_id) override;
+  StatusOr<std::vector<core::ImuSample>> GetSessionImu(int64_t session_id) override;
+  StatusOr<int64_t> WriteVersion(int64_t map_id, const VersionWrite& write) override;
+  StatusOr<std::vector<VersionRecord>> ListVersions(int64_t map_id) override;
+  StatusOr<VersionRecord> GetVersion(int64_t map_id, std::optional<int64_t> version_id) override;
+
+  // Version content.
+  StatusOr<std::vector<KeyframeRecord>> ListKeyframes(int64_t map_id,
+                                                      std::optional<int64_t> version_id) override;
+  StatusOr<std::vector<EdgeRecord>> ListEdges(int64_t map_id,
+                                              std::optional<int64_t> version_id) override;
+  StatusOr<std::vector<RoomRecord>> ListRooms(int64_t map_id,
+                                              std::optional<int64_t> version_id) override;
+  StatusOr<core::GridMap> GetRoomTerrain(int64_t map_id, std::optional<int64_t> version_id,
+                                         int32_t room_id) override;
+
+  // Keyframe payloads.
+  StatusOr<core::EncodedImage> GetKeyframeImage(int64_t map_id, int64_t keyframe_id,
+                                                ImageKind kind) override;
+  StatusOr<core::Blob> GetKeyframeFeatures(int64_t map_id, int64_t keyframe_id) override;
+  StatusOr<core::Blob> GetKeyframeBow(int64_t map_id, int64_t keyframe_id) override;
+  StatusOr<core::GridMap> GetSubmap(int64_t map_id, int64_t keyframe_id) override;
+
+  // Jobs and audit.
+  StatusOr<int64_t> CreateJob(int64_t map_id, const std::string& kind,
+                              const std::string& parameters_json) override;
+  Status UpdateJob(int64_t job_id, const JobUpdate& update) override;
+  StatusOr<JobRecord> GetJob(int64_t job_id) override;
+  StatusOr<std::vector<JobRecord>> ListJobs(int64_t map_id) override;
+  Status AppendAudit(const AuditEntry& entry) override;
+  StatusOr<std::vector<AuditEntry>> ListAudit(std::optional<int64_t> map_id, int limit) override;
+
+  // Operations.
+  StatusOr<CheckReport> Check(CheckLevel level) override;
+  StatusOr<GcReport> CollectGarbage() override;
+  Status Backup(const std::string& destination) override;
+  StatusOr<StoreStats> Stats() override;
+
+ private:
+  // A reader connection borrowed from the pool for one call.
+  class Reader {
+   public:
+    Reader(SqliteMapStore* store, Connection connection)
+        : store_(store), connection_(std::move(connection)) {}
+    ~Reader() { store_->ReturnReader(std::move(connection_)); }
+    Reader(const Reader&) = delete;
+    Reader& operator=(const Reader&) = delete;
+    Connection* get() { return &connection_; }
+
+   private:
+    SqliteMapStore* store_;
+    Connection connection_;
+  };
+
+  StatusOr<std::unique_ptr<Reader>> AcquireReader();
+  void ReturnReader(Connection connection);
+  StatusOr<Connection*> Writer();
+
+  // --- store_write.cc ---
+  // The map id and state of an existing session, or NotFound.
+  StatusOr<std::pair<int64_t, std::string>> SessionMapAndState(Connection* db, int64_t session_id);
+  // Writes a version row, its parents and `content` inside the caller's transaction.
+  StatusOr<int64_t> InsertVersion(Connection* db, int64_t map_id, std::optional<int64_t> session_id,
+                                  const std::string& kind, const std::vector<int64_t>& parent_ids,
+                                  const std::string& description,
+                                  const std::string& parameters_json,
+                                  const core::VersionContent& content);
+  Status InsertAudit(Connection* db, const AuditEntry& entry);
+
+  // --- store_read.cc ---
+  StatusOr<std::vector<MapSummary>> QueryMapSummaries(Connection* db, std::string_view where_sql,
+                                                      const std::function<void(Statement&)>& bind);
+  StatusOr<std::vector<SessionRecord>> QuerySessions(Connection* db, std::string_view where_sql,
+                                                     int64_t id);
+  StatusOr<std::vector<JobRecord>> QueryJobs(Connection* db, std::string_view where_sql,
+                                             int64_t id);
+  StatusOr<int64_t> ResolveVersion(Connection* db, int64_t map_id,
+                                   std::optional<int64_t> version_id);
+  // The blob a keyframe column (of a keyframe of `map_id`) names, checked against its hash.
+  StatusOr<core::Blob> KeyframeBlob(Connection* db, int64_t map_id, int64_t keyframe_id,
+                                    std::string_view column, std::string_view what);
+
+  const std::string path_;
+  const SqliteMapStoreOptions options_;
+  const ConnectionOptions reader_options_;
+  std::mutex writer_mutex_;
+  std::optional<Connection> writer_;  // Absent when read-only.
+  std::mutex readers_mutex_;
+  std::vector<Connection> idle_readers_;
+};
+
+// Reads one blob row by hash and checks it: NotFound / DataLoss naming `what`.
+StatusOr<core::Blob> ReadBlob(Connection* db, const std::string& hash, std::string_view what);
+
+}  // namespace exo::storage::internal
+
+#endif  // EXO_STORAGE_INTERNAL_SQLITE_STORE_H_
