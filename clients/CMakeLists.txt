@@ -1,6 +1,7 @@
 exo_library(exo_clients
   SOURCES
     cli/commands.cc
+    cli/db_command.cc
     cli/flags.cc
     cli/map_command.cc
     cli/serve_command.cc

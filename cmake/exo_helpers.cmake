@@ -2,6 +2,8 @@
 function(exo_warnings target)
   target_compile_options(${target} PRIVATE
     -Wall -Wextra -Wpedantic -Wshadow=local -Wnon-virtual-dtor -Wcast-align
+    # Designated initializers leave the other members at their defaults on purpose; GCC 12 warns.
+    -Wno-missing-field-initializers
     -Werror=return-type -Werror=uninitialized -Werror=maybe-uninitialized
     -Werror=delete-non-virtual-dtor -Werror=format-security -Werror=array-bounds
     -Werror=dangling-pointer -Werror=suggest-override)

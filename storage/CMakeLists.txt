@@ -13,6 +13,10 @@ exo_library(exo_storage
 
 exo_test(storage_test
   SOURCES
+    internal/fault_vfs.cc
+    internal/fault_vfs_test.cc
+    internal/payload_codec_test.cc
     internal/schema_test.cc
+    map_store_model_test.cc
     sqlite_map_store_test.cc
   DEPS exo_storage SQLite::SQLite3)

@@ -22,6 +22,7 @@ const std::vector<Command>& Commands() {
   static const std::vector<Command> commands = {
       {"map", "map a recorded dataset into a map store", &RunMapCommand},
       {"serve", "serve a map store over HTTP", &RunServeCommand},
+      {"db", "check, back up, garbage-collect or measure a map store", &RunDbCommand},
       {"sim", "simulate a session in a synthetic home, with ground truth", &RunSimCommand},
   };
   return commands;

@@ -20,6 +20,9 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
 // `exosense serve`: serve a map store over HTTP until SIGINT/SIGTERM.
 int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 
+// `exosense db`: check, back up, garbage-collect and measure a map store.
+int RunDbCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
+
 // `exosense sim`: simulate a session in a synthetic home with exact ground truth.
 int RunSimCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 

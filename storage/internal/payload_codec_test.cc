@@ -1,0 +1,95 @@
+#include "storage/internal/payload_codec.h"
+
+#include <random>
+
+#include <gtest/gtest.h>
+
+namespace exo::storage::internal {
+namespace {
+
+core::GridMap SampleGrid() {
+  core::GridMap grid(0.02, 30, 20, Eigen::Vector2d(1.0, -2.0));
+  grid.AddLayer("elevation");
+  grid.AddLayer("variance", 0.01f);
+  for (int i = 0; i < 30; ++i) {
+    for (int j = 0; j < 10; ++j) grid.layer("elevation")(i, j) = 0.01f * i - 0.02f * j;
+  }
+  return grid;
+}
+
+TEST(PayloadCodecTest, GridRoundTripsExactlyIncludingUnknownCells) {
+  const core::GridMap grid = SampleGrid();
+  ASSERT_TRUE(ValidateGrid(grid).ok());
+  const core::Blob blob = EncodeGrid(grid);
+  EXPECT_EQ(blob.codec, kGridCodec);
+  // Mostly-unknown layers compress: 2 x 600 floats = 4800 bytes raw.
+  EXPECT_LT(blob.bytes.size(), 4800u);
+  auto decoded = DecodeGrid(blob.bytes);
+  ASSERT_TRUE(decoded.ok()) << decoded.status().ToString();
+  EXPECT_EQ(decoded->LayerNames(), grid.LayerNames());
+  EXPECT_EQ(decoded->origin_m(), grid.origin_m());
+  EXPECT_DOUBLE_EQ(decoded->resolution_m(), 0.02);
+  for (const std::string& name : grid.LayerNames()) {
+    const auto& a = grid.layer(name);
+    const auto& b = decoded->layer(name);
+    for (int k = 0; k < a.size(); ++k) {
+      if (std::isnan(a.data()[k])) {
+        EXPECT_TRUE(std::isnan(b.data()[k]));
+      } else {
+        EXPECT_EQ(a.data()[k], b.data()[k]);
+      }
+    }
+  }
+}
+
+// Bytes from disk may be anything: every truncation and random damage decodes or fails cleanly.
+TEST(PayloadCodecTest, DamagedGridsFailWithDataLossNeverCrash) {
+  const std::string bytes = EncodeGrid(SampleGrid()).bytes;
+  for (size_t n = 0; n < bytes.size(); ++n) {
+    EXPECT_EQ(DecodeGrid(std::string_view(bytes).substr(0, n)).status().code(),
+              StatusCode::kDataLoss)
+        << n;
+  }
+  std::mt19937 rng(7);
+  for (int trial = 0; trial < 300; ++trial) {
+    std::string damaged = bytes;
+    damaged[rng() % damaged.size()] ^= static_cast<char>(1 + rng() % 255);
+    StatusOr<core::GridMap> decoded = DecodeGrid(damaged);
+    if (!decoded.ok()) {
+      EXPECT_EQ(decoded.status().code(), StatusCode::kDataLoss);
+    }
+  }
+  EXPECT_EQ(DecodeGrid(bytes + "x").status().code(), StatusCode::kDataLoss);
+}
+
+TEST(PayloadCodecTest, ValidateGridNamesTheProblem) {
+  core::GridMap no_layers(0.02, 4, 4, Eigen::Vector2d::Zero());
+  EXPECT_NE(ValidateGrid(no_layers).message().find("layers"), std::string::npos);
+  core::GridMap bad_name = no_layers;
+  bad_name.AddLayer("with space");
+  EXPECT_NE(ValidateGrid(bad_name).message().find("with space"), std::string::npos);
+}
+
+TEST(PayloadCodecTest, ImuFloatsAndInformationRoundTripAndCheckSizes) {
+  std::vector<core::ImuSample> samples = {{1.0, {0.1, 0.2, 0.3}, {1, 2, 9.81}},
+                                          {1.005, {0, 0, 0}, {0, 0, 0}}};
+  auto imu = DecodeImu(EncodeImu(samples).bytes);
+  ASSERT_TRUE(imu.ok());
+  ASSERT_EQ(imu->size(), 2u);
+  EXPECT_EQ((*imu)[0].gyro_rad_s, samples[0].gyro_rad_s);
+  EXPECT_EQ((*imu)[1].timestamp_s, 1.005);
+  const std::string imu_bytes = EncodeImu(samples).bytes;
+  EXPECT_EQ(DecodeImu(imu_bytes.substr(0, imu_bytes.size() - 1)).status().code(),
+            StatusCode::kDataLoss);
+
+  const std::vector<float> floats = {1.5f, -2.0f};
+  EXPECT_EQ(*DecodeFloats(EncodeFloats(floats)), floats);
+  EXPECT_EQ(DecodeFloats("abc").status().code(), StatusCode::kDataLoss);
+
+  Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Random();
+  EXPECT_EQ(*DecodeInformation(EncodeInformation(information)), information);
+  EXPECT_EQ(DecodeInformation("short").status().code(), StatusCode::kDataLoss);
+}
+
+}  // namespace
+}  // namespace exo::storage::internal
