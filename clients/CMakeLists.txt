@@ -14,5 +14,7 @@ target_link_libraries(exosense PRIVATE exo_clients)
 exo_warnings(exosense)
 
 exo_test(clients_test
-  SOURCES cli/flags_test.cc
-  DEPS exo_clients)
+  SOURCES
+    cli/db_command_test.cc
+    cli/flags_test.cc
+  DEPS exo_clients exo_storage nlohmann_json::nlohmann_json)

@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include "storage/internal/writer_lock.h"
 #include "storage/map_store.h"
 
 namespace exo::storage {
@@ -557,6 +558,24 @@ TEST_F(MapStoreFileTest, CheckFindsBrokenInvariantsAndHashes) {
   auto full = (*store)->Check(CheckLevel::kFull);
   ASSERT_EQ(full->problems.size(), 2u);
   EXPECT_NE(full->problems[1].find("does not match its hash"), std::string::npos);
+}
+
+// Another process holding the writer lock (here: another open file description) makes writes
+// wait and then fail with Unavailable, without touching the store; reads go on.
+TEST_F(MapStoreFileTest, WritesWaitForAnotherProcesssWriterLock) {
+  SqliteMapStoreOptions options;
+  options.busy_timeout_ms = 50;
+  auto store = OpenSqliteMapStore(path_, options);
+  ASSERT_TRUE(store.ok());
+  auto other = internal::WriterLock::Open(path_);
+  ASSERT_TRUE(other.ok());
+  ASSERT_TRUE(other->Lock(0).ok());
+  auto blocked = (*store)->BeginSession("home", {});
+  EXPECT_EQ(blocked.status().code(), StatusCode::kUnavailable);
+  EXPECT_NE(blocked.status().message().find("another process"), std::string::npos);
+  EXPECT_TRUE((*store)->ListMaps()->empty());
+  other->Unlock();
+  EXPECT_TRUE((*store)->BeginSession("home", {}).ok());
 }
 
 }  // namespace

@@ -48,11 +48,22 @@ ReadSnapshot::~ReadSnapshot() {
 
 SqliteMapStore::SqliteMapStore(std::string path, SqliteMapStoreOptions options,
                                ConnectionOptions connection_options,
-                               std::optional<Connection> writer)
+                               std::optional<Connection> writer,
+                               std::optional<WriterLock> writer_lock)
     : path_(std::move(path)),
       options_(std::move(options)),
       reader_options_(std::move(connection_options)),
-      writer_(std::move(writer)) {}
+      writer_(std::move(writer)),
+      writer_lock_(std::move(writer_lock)) {}
+
+SqliteMapStore::~SqliteMapStore() {
+  // Closing the last connection checkpoints the WAL: that is a write too.
+  std::lock_guard<std::mutex> lock(writer_mutex_);
+  idle_readers_.clear();
+  const bool locked = writer_lock_ && writer_lock_->Lock(options_.busy_timeout_ms).ok();
+  writer_.reset();
+  if (locked) writer_lock_->Unlock();
+}
 
 StatusOr<std::unique_ptr<SqliteMapStore::Reader>> SqliteMapStore::AcquireReader() {
   {
@@ -74,9 +85,11 @@ void SqliteMapStore::ReturnReader(Connection connection) {
   }
 }
 
-StatusOr<Connection*> SqliteMapStore::Writer() {
+StatusOr<SqliteMapStore::WriteAccess> SqliteMapStore::AcquireWriter() {
   if (!writer_) return PermissionDeniedError("map store '" + path_ + "' is open read-only");
-  return &*writer_;
+  std::unique_lock<std::mutex> lock(writer_mutex_);
+  if (writer_lock_) EXO_RETURN_IF_ERROR(writer_lock_->Lock(options_.busy_timeout_ms));
+  return WriteAccess(std::move(lock), writer_lock_ ? &*writer_lock_ : nullptr, &*writer_);
 }
 
 }  // namespace internal
@@ -200,15 +213,20 @@ StatusOr<std::unique_ptr<MapStore>> OpenSqliteMapStore(const std::string& path,
                                      std::to_string(internal::LatestSchemaVersion()) +
                                      "; open it read-write once to migrate");
     }
-    return std::unique_ptr<MapStore>(
-        new internal::SqliteMapStore(path, options, std::move(reader_options), std::nullopt));
+    return std::unique_ptr<MapStore>(new internal::SqliteMapStore(
+        path, options, std::move(reader_options), std::nullopt, std::nullopt));
   }
   EXO_ASSIGN_OR_RETURN(Connection writer, Connection::Open(path, connection_options));
-  EXO_RETURN_IF_ERROR(AsCorrupt(path, Inspect(&writer, options.check_on_open)));
-  EXO_RETURN_IF_ERROR(AsCorrupt(path, ConfigureWriter(&writer)));
-  EXO_RETURN_IF_ERROR(AsCorrupt(path, internal::Migrate(&writer)));
-  return std::unique_ptr<MapStore>(
-      new internal::SqliteMapStore(path, options, std::move(reader_options), std::move(writer)));
+  EXO_ASSIGN_OR_RETURN(internal::WriterLock writer_lock, internal::WriterLock::Open(path));
+  // Switching to WAL and migrating write: under the cross-process lock like every write.
+  EXO_RETURN_IF_ERROR(writer_lock.Lock(options.busy_timeout_ms));
+  Status prepared = AsCorrupt(path, Inspect(&writer, options.check_on_open));
+  if (prepared.ok()) prepared = AsCorrupt(path, ConfigureWriter(&writer));
+  if (prepared.ok()) prepared = AsCorrupt(path, internal::Migrate(&writer));
+  writer_lock.Unlock();
+  EXO_RETURN_IF_ERROR(prepared);
+  return std::unique_ptr<MapStore>(new internal::SqliteMapStore(
+      path, options, std::move(reader_options), std::move(writer), std::move(writer_lock)));
 }
 
 StatusOr<std::unique_ptr<MapStore>> OpenInMemoryMapStore() {
@@ -225,8 +243,8 @@ StatusOr<std::unique_ptr<MapStore>> OpenInMemoryMapStore() {
   EXO_RETURN_IF_ERROR(internal::Migrate(&writer));
   SqliteMapStoreOptions options;
   options.check_on_open = false;
-  return std::unique_ptr<MapStore>(
-      new internal::SqliteMapStore(uri, options, std::move(reader_options), std::move(writer)));
+  return std::unique_ptr<MapStore>(new internal::SqliteMapStore(
+      uri, options, std::move(reader_options), std::move(writer), std::nullopt));
 }
 
 }  // namespace exo::storage

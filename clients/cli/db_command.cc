@@ -39,6 +39,7 @@ int RunCheck(storage::MapStore* store, bool full, bool json, const std::string& 
   if (json) {
     out << nlohmann::json{{"db", db},
                           {"ok", report->ok()},
+                          {"status", report->ok() ? "ok" : "corrupt"},
                           {"level", full ? "full" : "quick"},
                           {"blobs_checked", report->blobs_checked},
                           {"problems", report->problems}}

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "storage/internal/sqlite_db.h"
+#include "storage/internal/writer_lock.h"
 #include "storage/map_store.h"
 
 namespace exo::storage::internal {
@@ -39,9 +40,12 @@ class ReadSnapshot {
 
 class SqliteMapStore final : public MapStore {
  public:
-  // `connection_options` opens reader connections; `writer` is absent when read-only.
+  // `connection_options` opens reader connections; `writer` is absent when read-only;
+  // `writer_lock` is absent for the in-memory store (no other process can see it).
   SqliteMapStore(std::string path, SqliteMapStoreOptions options,
-                 ConnectionOptions connection_options, std::optional<Connection> writer);
+                 ConnectionOptions connection_options, std::optional<Connection> writer,
+                 std::optional<WriterLock> writer_lock);
+  ~SqliteMapStore() override;
 
   // MapSink.
   StatusOr<int64_t> BeginSession(const std::string& map_name,
@@ -110,9 +114,31 @@ class SqliteMapStore final : public MapStore {
     Connection connection_;
   };
 
+  // The right to write, held for one write call: the writer mutex and the cross-process lock.
+  class WriteAccess {
+   public:
+    WriteAccess(std::unique_lock<std::mutex> lock, WriterLock* file_lock, Connection* db)
+        : lock_(std::move(lock)), file_lock_(file_lock), db_(db) {}
+    WriteAccess(WriteAccess&& other) noexcept
+        : lock_(std::move(other.lock_)),
+          file_lock_(std::exchange(other.file_lock_, nullptr)),
+          db_(other.db_) {}
+    WriteAccess& operator=(WriteAccess&&) = delete;
+    ~WriteAccess() {
+      if (file_lock_ != nullptr) file_lock_->Unlock();
+    }
+    Connection* db() const { return db_; }
+
+   private:
+    std::unique_lock<std::mutex> lock_;
+    WriterLock* file_lock_;
+    Connection* db_;
+  };
+
   StatusOr<std::unique_ptr<Reader>> AcquireReader();
   void ReturnReader(Connection connection);
-  StatusOr<Connection*> Writer();
+  // PermissionDenied when read-only; Unavailable when another process writes for too long.
+  StatusOr<WriteAccess> AcquireWriter();
 
   // --- store_write.cc ---
   // The map id and state of an existing session, or NotFound.
@@ -143,6 +169,7 @@ class SqliteMapStore final : public MapStore {
   const ConnectionOptions reader_options_;
   std::mutex writer_mutex_;
   std::optional<Connection> writer_;  // Absent when read-only.
+  std::optional<WriterLock> writer_lock_;
   std::mutex readers_mutex_;
   std::vector<Connection> idle_readers_;
 };

@@ -135,8 +135,8 @@ StatusOr<CheckReport> SqliteMapStore::Check(CheckLevel level) {
 }
 
 StatusOr<GcReport> SqliteMapStore::CollectGarbage() {
-  std::lock_guard<std::mutex> lock(writer_mutex_);
-  EXO_ASSIGN_OR_RETURN(Connection * db, Writer());
+  EXO_ASSIGN_OR_RETURN(WriteAccess access, AcquireWriter());
+  Connection* db = access.db();
   EXO_ASSIGN_OR_RETURN(Transaction transaction, Transaction::Begin(db));
   GcReport report;
   // Aborted sessions never become part of a version: their raw data goes. The session row and

@@ -342,8 +342,8 @@ StatusOr<int64_t> SqliteMapStore::BeginSession(const std::string& map_name,
   }
   const std::string sensor_config = info.sensor_config.empty() ? "{}" : info.sensor_config;
   EXO_RETURN_IF_ERROR(ValidateJson(sensor_config, "session sensor_config"));
-  std::lock_guard<std::mutex> lock(writer_mutex_);
-  EXO_ASSIGN_OR_RETURN(Connection * db, Writer());
+  EXO_ASSIGN_OR_RETURN(WriteAccess access, AcquireWriter());
+  Connection* db = access.db();
   EXO_ASSIGN_OR_RETURN(Transaction transaction, Transaction::Begin(db));
   const double now = NowUnixSeconds();
   EXO_RETURN_IF_ERROR(
@@ -373,8 +373,8 @@ Status SqliteMapStore::AppendChunk(int64_t session_id, const core::SessionChunk&
   const std::string where =
       "chunk '" + chunk.chunk_id + "' of session " + std::to_string(session_id);
 
-  std::lock_guard<std::mutex> lock(writer_mutex_);
-  EXO_ASSIGN_OR_RETURN(Connection * db, Writer());
+  EXO_ASSIGN_OR_RETURN(WriteAccess access, AcquireWriter());
+  Connection* db = access.db();
   EXO_ASSIGN_OR_RETURN(Transaction transaction, Transaction::Begin(db));
   EXO_ASSIGN_OR_RETURN(auto map_and_state, SessionMapAndState(db, session_id));
   // A resent chunk: the same content is acknowledged again (even after the session ended),
@@ -571,8 +571,8 @@ StatusOr<int64_t> SqliteMapStore::CommitSession(int64_t session_id,
                                                 const core::VersionRequest& request) {
   EXO_RETURN_IF_ERROR(ValidateJson(request.parameters_json, "version parameters"));
   if (request.content) EXO_RETURN_IF_ERROR(ValidateContent(*request.content));
-  std::lock_guard<std::mutex> lock(writer_mutex_);
-  EXO_ASSIGN_OR_RETURN(Connection * db, Writer());
+  EXO_ASSIGN_OR_RETURN(WriteAccess access, AcquireWriter());
+  Connection* db = access.db();
   EXO_ASSIGN_OR_RETURN(Transaction transaction, Transaction::Begin(db));
   EXO_ASSIGN_OR_RETURN(auto map_and_state, SessionMapAndState(db, session_id));
   const auto& [map_id, state] = map_and_state;
@@ -644,8 +644,8 @@ StatusOr<int64_t> SqliteMapStore::CommitSession(int64_t session_id,
 }
 
 Status SqliteMapStore::AbortSession(int64_t session_id) {
-  std::lock_guard<std::mutex> lock(writer_mutex_);
-  EXO_ASSIGN_OR_RETURN(Connection * db, Writer());
+  EXO_ASSIGN_OR_RETURN(WriteAccess access, AcquireWriter());
+  Connection* db = access.db();
   EXO_ASSIGN_OR_RETURN(Transaction transaction, Transaction::Begin(db));
   EXO_ASSIGN_OR_RETURN(auto map_and_state, SessionMapAndState(db, session_id));
   if (map_and_state.second != "open") {
@@ -674,8 +674,8 @@ StatusOr<int64_t> SqliteMapStore::WriteVersion(int64_t map_id, const VersionWrit
   }
   EXO_RETURN_IF_ERROR(ValidateJson(write.parameters_json, "version parameters"));
   EXO_RETURN_IF_ERROR(ValidateContent(write.content));
-  std::lock_guard<std::mutex> lock(writer_mutex_);
-  EXO_ASSIGN_OR_RETURN(Connection * db, Writer());
+  EXO_ASSIGN_OR_RETURN(WriteAccess access, AcquireWriter());
+  Connection* db = access.db();
   EXO_ASSIGN_OR_RETURN(Transaction transaction, Transaction::Begin(db));
   EXO_ASSIGN_OR_RETURN(Statement parent,
                        db->Prepare("SELECT 1 FROM versions WHERE id = ? AND map_id = ?"));
@@ -702,8 +702,8 @@ StatusOr<int64_t> SqliteMapStore::CreateJob(int64_t map_id, const std::string& k
     return InvalidArgumentError("job kind must be 1-64 characters");
   }
   EXO_RETURN_IF_ERROR(ValidateJson(parameters_json, "job parameters"));
-  std::lock_guard<std::mutex> lock(writer_mutex_);
-  EXO_ASSIGN_OR_RETURN(Connection * db, Writer());
+  EXO_ASSIGN_OR_RETURN(WriteAccess access, AcquireWriter());
+  Connection* db = access.db();
   EXO_ASSIGN_OR_RETURN(Transaction transaction, Transaction::Begin(db));
   EXO_ASSIGN_OR_RETURN(Statement map, db->Prepare("SELECT 1 FROM maps WHERE id = ?"));
   map.Bind(1, map_id);
@@ -730,8 +730,8 @@ Status SqliteMapStore::UpdateJob(int64_t job_id, const JobUpdate& update) {
   if (!update.result_json.empty()) {
     EXO_RETURN_IF_ERROR(ValidateJson(update.result_json, "job result"));
   }
-  std::lock_guard<std::mutex> lock(writer_mutex_);
-  EXO_ASSIGN_OR_RETURN(Connection * db, Writer());
+  EXO_ASSIGN_OR_RETURN(WriteAccess access, AcquireWriter());
+  Connection* db = access.db();
   EXO_ASSIGN_OR_RETURN(Transaction transaction, Transaction::Begin(db));
   EXO_ASSIGN_OR_RETURN(Statement current,
                        db->Prepare("SELECT state, map_id FROM jobs WHERE id = ?"));
@@ -782,8 +782,8 @@ Status SqliteMapStore::AppendAudit(const AuditEntry& entry) {
   }
   EXO_RETURN_IF_ERROR(
       ValidateJson(entry.details_json.empty() ? "{}" : entry.details_json, "audit details"));
-  std::lock_guard<std::mutex> lock(writer_mutex_);
-  EXO_ASSIGN_OR_RETURN(Connection * db, Writer());
+  EXO_ASSIGN_OR_RETURN(WriteAccess access, AcquireWriter());
+  Connection* db = access.db();
   return InsertAudit(db, entry);
 }
 
