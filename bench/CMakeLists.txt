@@ -1,4 +1,4 @@
-add_executable(exo_bench store_bench.cc)
+add_executable(exo_bench store_bench.cc store_payloads.cc)
 set_target_properties(exo_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 target_link_libraries(exo_bench PRIVATE exo_pipeline exo_storage benchmark::benchmark opencv_imgcodecs)
 target_compile_definitions(exo_bench PRIVATE EXO_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")

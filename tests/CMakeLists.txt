@@ -12,3 +12,20 @@ exo_test(sim_integration_test
   SOURCES sim_map_test.cc
   DEPS exo_pipeline nlohmann_json::nlohmann_json)
 add_dependencies(sim_integration_test exosense)
+
+# Map store reliability (issue 4): crash loop, fault injection, byte flips, concurrent readers.
+# store_ingest_child is the "device" the crash loop kills with SIGKILL. fault_vfs.cc is test-only
+# infrastructure, so it is compiled into this test rather than into exo_storage.
+add_executable(store_ingest_child store_ingest_child.cc)
+set_target_properties(store_ingest_child PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+target_link_libraries(store_ingest_child PRIVATE exo_storage)
+exo_warnings(store_ingest_child)
+
+exo_test(store_reliability_test
+  SOURCES
+    store_reliability_test.cc
+    ${PROJECT_SOURCE_DIR}/storage/internal/fault_vfs.cc
+  DEPS exo_storage SQLite::SQLite3 Threads::Threads)
+target_compile_definitions(store_reliability_test PRIVATE
+  EXO_INGEST_CHILD="$<TARGET_FILE:store_ingest_child>")
+add_dependencies(store_reliability_test store_ingest_child)
