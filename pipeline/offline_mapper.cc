@@ -55,12 +55,6 @@ StatusOr<core::KeyframeData> MakeKeyframe(const SensorStream& stream, size_t ind
 
 }  // namespace
 
-StatusOr<PoseSource> ParsePoseSource(std::string_view name) {
-  if (name == "groundtruth") return PoseSource::kGroundtruth;
-  return InvalidArgumentError("unknown pose source '" + std::string(name) +
-                              "' (supported: groundtruth)");
-}
-
 Status OfflineMapperOptions::Validate() const {
   EXO_RETURN_IF_ERROR(keyframes.Validate());
   EXO_RETURN_IF_ERROR(images.Validate());
@@ -80,7 +74,8 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
         " to map (mapping needs colour + depth)");
   }
   if (stream->frames.empty()) return FailedPreconditionError(sequence.root + ": no RGB-D frames");
-  if (options.poses == PoseSource::kGroundtruth && sequence.groundtruth.empty()) {
+  const core::Trajectory& poses = options.poses.empty() ? sequence.groundtruth : options.poses;
+  if (poses.empty()) {
     return FailedPreconditionError(sequence.root +
                                    ": --poses groundtruth needs the dataset's groundtruth.txt, "
                                    "which is missing or empty");
@@ -94,8 +89,7 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
   KeyframeSelector selector(options.keyframes);
   std::vector<core::SE3> keyframe_poses;
   for (size_t i = 0; i < stream->frames.size(); ++i) {
-    StatusOr<core::SE3> T_world_body =
-        core::InterpolatePose(sequence.groundtruth, stream->frames[i].timestamp_s);
+    StatusOr<core::SE3> T_world_body = core::InterpolatePose(poses, stream->frames[i].timestamp_s);
     if (!T_world_body.ok()) {
       ++result.frames_without_pose;
       continue;
@@ -107,9 +101,9 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
   }
   if (result.frames_without_pose > 0) {
     result.warnings.push_back(std::to_string(result.frames_without_pose) + " of " +
-                              std::to_string(result.frames) +
-                              " frames have no groundtruth pose (outside its time span or in a "
-                              "gap) and were not mapped");
+                              std::to_string(result.frames) + " frames have no " +
+                              options.pose_source +
+                              " pose (outside its time span or in a gap) and were not mapped");
   }
   if (result.keyframe_frames.empty()) {
     return FailedPreconditionError(sequence.root + ": no frame has a pose; nothing to map");
@@ -119,7 +113,7 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
   info.device = options.device;
   info.source = sequence.root;
   info.sensor_config = SensorConfigJson(sequence);
-  info.pose_source = "groundtruth";
+  info.pose_source = options.pose_source;
   info.start_time_s = stream->frames.front().timestamp_s;
   EXO_ASSIGN_OR_RETURN(result.session_id, sink->BeginSession(map_name, info));
 
@@ -147,7 +141,7 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
   core::VersionRequest request;
   request.description = "session " + std::to_string(result.session_id) + " from " + sequence.root;
   request.parameters_json =
-      nlohmann::json{{"pose_source", "groundtruth"},
+      nlohmann::json{{"pose_source", options.pose_source},
                      {"keyframe_min_distance_m", options.keyframes.min_distance_m},
                      {"keyframe_min_angle_rad", options.keyframes.min_angle_rad},
                      {"jpeg_quality", options.images.jpeg_quality}}

@@ -11,19 +11,18 @@
 
 #include "core/map_sink.h"
 #include "core/status.h"
+#include "core/trajectory.h"
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/keyframe_encoder.h"
 #include "pipeline/keyframe_selector.h"
 
 namespace exo::pipeline {
 
-enum class PoseSource {
-  kGroundtruth,  // The dataset's groundtruth.txt, interpolated to frame times.
-};
-StatusOr<PoseSource> ParsePoseSource(std::string_view name);  // "groundtruth".
-
 struct OfflineMapperOptions {
-  PoseSource poses = PoseSource::kGroundtruth;
+  // Body poses, interpolated to the frame times. Empty = the dataset's groundtruth.txt. Else the
+  // estimated trajectory (odometry) or an external one (e.g. OpenVINS output in TUM format).
+  core::Trajectory poses;
+  std::string pose_source = "groundtruth";  // Recorded with the session: "odometry", "external:F".
   KeyframeSelectorOptions keyframes;
   ImageEncoderOptions images;
   std::string rgbd_sensor;  // Stream to map. Default: empty = the first RGB-D stream.

@@ -107,6 +107,30 @@ TEST_F(OfflineMapperTest, KeyframeSpacingFollowsOptions) {
   }
 }
 
+// An external trajectory (as OpenVINS writes) replaces the groundtruth: the stored poses are it,
+// interpolated to the frames, and the session records where they came from.
+TEST_F(OfflineMapperTest, ExternalTrajectoryReplacesTheGroundtruth) {
+  pipeline::OfflineMapperOptions options;
+  const core::SE3 offset(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ())),
+                         Eigen::Vector3d(1.0, -2.0, 0.5));
+  for (const core::StampedPose& p : sequence_.groundtruth) {
+    options.poses.push_back({p.timestamp_s, offset * p.T_world_body});
+  }
+  options.pose_source = "external:openvins.txt";
+  auto result = pipeline::MapSequence(sequence_, "external", options, store_.get());
+  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  const int64_t map_id = store_->FindMap("external")->id;
+  auto keyframes = store_->ListKeyframes(map_id, std::nullopt);
+  ASSERT_TRUE(keyframes.ok());
+  ASSERT_FALSE(keyframes->empty());
+  for (const auto& k : *keyframes) {
+    auto truth = core::InterpolatePose(sequence_.groundtruth, k.timestamp_s);
+    ASSERT_TRUE(truth.ok());
+    EXPECT_TRUE(k.T_world_body.IsApprox(offset * *truth, 1e-6));
+  }
+  EXPECT_EQ(store_->ListSessions(map_id)->front().info.pose_source, "external:openvins.txt");
+}
+
 TEST_F(OfflineMapperTest, DatasetWithoutPosesIsRefusedBeforeWriting) {
   sequence_.groundtruth.clear();
   auto result = pipeline::MapSequence(sequence_, "home", {}, store_.get());

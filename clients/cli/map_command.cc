@@ -6,6 +6,7 @@
 
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
+#include "core/trajectory.h"
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/offline_mapper.h"
 #include "storage/map_store.h"
@@ -28,7 +29,9 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
   flags.AddString("dataset", &dataset, "dataset folder", true);
   flags.AddString("db", &db, "map store file (SQLite; created when missing)", true);
   flags.AddString("map", &map_name, "map (home) name; created when missing", true);
-  flags.AddString("poses", &poses, "pose source: groundtruth");
+  flags.AddString("poses", &poses,
+                  "pose source: groundtruth, or a TUM trajectory file of body poses (e.g. "
+                  "OpenVINS output), interpolated to the frames");
   flags.AddString("rgbd-sensor", &rgbd_sensor, "RGB-D stream to map (default: the first)");
   flags.AddDouble("depth-factor", &depth_factor,
                   "TUM layout: depth units per metre (5000 TUM, 1000 7-Scenes)");
@@ -53,12 +56,19 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
   }
 
   pipeline::OfflineMapperOptions options;
-  StatusOr<pipeline::PoseSource> pose_source = pipeline::ParsePoseSource(poses);
-  if (!pose_source.ok()) {
-    err << "exosense map: --poses: " << pose_source.status().message() << "\n";
-    return 2;
+  if (poses != "groundtruth") {
+    StatusOr<core::Trajectory> external = core::ReadTumTrajectory(poses);
+    if (!external.ok()) {
+      err << "exosense map: --poses: " << external.status().message() << "\n";
+      return 2;
+    }
+    if (external->empty()) {
+      err << "exosense map: --poses: " << poses << " holds no poses\n";
+      return 2;
+    }
+    options.poses = *std::move(external);
+    options.pose_source = "external:" + poses;
   }
-  options.poses = *pose_source;
   options.rgbd_sensor = rgbd_sensor;
   options.keyframes.min_distance_m = keyframe_distance_m;
   options.keyframes.min_angle_rad = keyframe_angle_deg * M_PI / 180.0;
