@@ -7,9 +7,14 @@ exo_library(exo_pipeline
     dataset/tum_sequence.cc
     keyframe_selector.cc
     keyframe_encoder.cc
+    odometry/feature_tracker.cc
+    odometry/imu_factor.cc
+    odometry/imu_preintegration.cc
+    odometry/odometry.cc
+    odometry/window_estimator.cc
     offline_mapper.cc
   PUBLIC_DEPS exo_core
-  PRIVATE_DEPS opencv_imgcodecs opencv_imgproc nlohmann_json::nlohmann_json Ceres::ceres)
+  PRIVATE_DEPS opencv_imgcodecs opencv_imgproc opencv_video nlohmann_json::nlohmann_json Ceres::ceres)
 
 exo_test(pipeline_test
   SOURCES
@@ -17,4 +22,15 @@ exo_test(pipeline_test
     dataset/exosense_sequence_test.cc
     dataset/sequence_test.cc
     keyframe_selector_test.cc
-  DEPS exo_pipeline opencv_imgcodecs)
+    odometry/feature_tracker_test.cc
+  DEPS exo_pipeline exo_sim opencv_calib3d opencv_imgcodecs)
+
+# IMU preintegration and factor: its own binary so it runs in ~1 s without the dataset tests.
+exo_test(imu_preintegration_test
+  SOURCES
+    odometry/imu_preintegration_test.cc
+  DEPS exo_pipeline exo_sim Ceres::ceres)
+
+exo_test(odometry_test
+  SOURCES odometry/window_estimator_test.cc
+  DEPS exo_pipeline exo_sim exo_eval)

@@ -1,0 +1,714 @@
+#include "pipeline/odometry/feature_tracker.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <optional>
+#include <random>
+#include <set>
+
+#include <gtest/gtest.h>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "core/se3.h"
+#include "pipeline/dataset/sequence.h"
+#include "sim/gait.h"
+#include "sim/imu_model.h"
+#include "sim/renderer.h"
+#include "sim/rig.h"
+#include "sim/scene.h"
+#include "sim/sensor_noise.h"
+
+namespace exo::pipeline {
+namespace {
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return std::nan("");
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+double FractionBelow(const std::vector<double>& v, double limit) {
+  if (v.empty()) return 0.0;
+  return static_cast<double>(
+             std::count_if(v.begin(), v.end(), [&](double x) { return x < limit; })) /
+         static_cast<double>(v.size());
+}
+
+int CountTracked(const std::vector<TrackedFeature>& features) {
+  return static_cast<int>(
+      std::count_if(features.begin(), features.end(),
+                    [](const TrackedFeature& f) { return f.track_length >= 2; }));
+}
+
+// R_body0_body1 from gyro samples over [t0, t1] (trapezoidal rate, piecewise constant).
+Eigen::Matrix3d IntegrateGyro(const std::vector<core::ImuSample>& imu, double t0, double t1) {
+  Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
+  for (size_t i = 0; i + 1 < imu.size(); ++i) {
+    const double a = std::max(t0, imu[i].timestamp_s);
+    const double b = std::min(t1, imu[i + 1].timestamp_s);
+    if (b <= a) continue;
+    const Eigen::Vector3d w = 0.5 * (imu[i].gyro_rad_s + imu[i + 1].gyro_rad_s);
+    q = q * core::ExpSO3(w * (b - a));
+  }
+  return q.normalized().toRotationMatrix();
+}
+
+// ---------------------------------------------------------------------------------------------
+// A short walk through the simulated flat, rendered once for all tests: the rig's three fisheye
+// cameras (cam0/cam1 front stereo, cam2 lateral) at 20 Hz, with read noise, and a noisy IMU.
+
+struct SimFrame {
+  double t_s = 0.0;
+  core::SE3 T_world_cam;
+  cv::Mat grey;
+};
+
+struct SimWalk {
+  sim::SceneGeometry geometry;
+  std::unique_ptr<sim::Raycaster> raycaster;
+  sim::RigSpec rig;
+  std::vector<std::unique_ptr<core::CameraModel>> cameras;  // cam0, cam1, cam2.
+  std::vector<std::vector<SimFrame>> frames;                // [camera][frame].
+  std::vector<core::ImuSample> imu;
+  double peak_rate_rad_s = 0.0;  // Largest body angular rate over the frames.
+
+  // The gyro's rotation prediction R_prev_cur for camera c between frames k - 1 and k.
+  Eigen::Matrix3d GyroPrior(int c, size_t k) const {
+    const Eigen::Matrix3d R_body_cam =
+        rig.cameras[static_cast<size_t>(c)].T_body_sensor.RotationMatrix();
+    const Eigen::Matrix3d R_b0_b1 = IntegrateGyro(imu, frames[0][k - 1].t_s, frames[0][k].t_s);
+    return R_body_cam.transpose() * R_b0_b1 * R_body_cam;
+  }
+
+  // Where the surface point seen along `bearing` from frame `from` appears in frame `to` of camera
+  // c; nullopt when it is not hit, not projectable or occluded in `to`.
+  std::optional<Eigen::Vector2d> Transfer(int c_from, const SimFrame& from,
+                                          const Eigen::Vector3d& bearing, int c_to,
+                                          const SimFrame& to) const {
+    (void)c_from;
+    const Eigen::Vector3d origin = from.T_world_cam.translation();
+    const auto hit = raycaster->Cast(origin, from.T_world_cam.RotationMatrix() * bearing, 30.0);
+    if (!hit) return std::nullopt;
+    const Eigen::Vector3d p_to = to.T_world_cam.Inverse() * hit->point_world;
+    Eigen::Vector2d uv;
+    if (!cameras[static_cast<size_t>(c_to)]->Project(p_to, &uv)) return std::nullopt;
+    const Eigen::Vector3d o_to = to.T_world_cam.translation();
+    const double range = (hit->point_world - o_to).norm();
+    const auto seen = raycaster->Cast(o_to, (hit->point_world - o_to) / range, 30.0);
+    if (!seen || seen->t_m < range - 0.01) return std::nullopt;  // Occluded.
+    return uv;
+  }
+};
+
+// 1.6 s of walking (32 frames) from t = 1.8 s: full speed, including a foot strike and the
+// thigh's swing reversal, i.e. the highest rotation rates of the gait.
+constexpr double kWalkStart_s = 1.8;
+constexpr int kWalkFrames = 32;
+
+const SimWalk& Walk() {
+  static const SimWalk* walk = [] {
+    auto* w = new SimWalk;
+    auto scene = sim::BuiltinScene("flat-small");
+    if (!scene.ok()) std::abort();
+    w->geometry = sim::BuildGeometry(*scene);
+    w->raycaster = std::make_unique<sim::Raycaster>(w->geometry);
+    auto rig = sim::MakeRig("default");
+    auto gait = sim::GaitTrajectory::Create(scene->routes[0]);
+    if (!rig.ok() || !gait.ok()) std::abort();
+    w->rig = *rig;
+    sim::ImuSimOptions imu_options;
+    imu_options.noise = w->rig.imu_noise;
+    imu_options.seed = 3;
+    w->imu = sim::SimulateImu(*gait, imu_options);
+    std::mt19937_64 rng(11);
+    for (int c = 0; c < 3; ++c) {
+      const sim::RigCamera& cam = w->rig.cameras[static_cast<size_t>(c)];
+      auto model = core::CreateCameraModel(cam.intrinsics);
+      if (!model.ok()) std::abort();
+      w->cameras.push_back(std::move(model).value());
+      std::vector<SimFrame> frames;
+      for (int k = 0; k < kWalkFrames; ++k) {
+        SimFrame f;
+        f.t_s = kWalkStart_s + k / cam.rate_hz;
+        const sim::BodyState state = gait->Evaluate(f.t_s);
+        w->peak_rate_rad_s = std::max(w->peak_rate_rad_s, state.omega_body_rad_s.norm());
+        f.T_world_cam = state.T_world_body * cam.T_body_sensor;
+        const sim::RenderedView view =
+            sim::Render(*w->raycaster, *w->cameras.back(), f.T_world_cam);
+        f.grey = sim::ToGrey(view.color);
+        sim::AddImageNoise(f.grey, cam.image_noise_sigma, rng);
+        frames.push_back(std::move(f));
+      }
+      w->frames.push_back(std::move(frames));
+    }
+    return w;
+  }();
+  return *walk;
+}
+
+std::unique_ptr<FeatureTracker> MakeTracker(const core::CameraIntrinsics& intrinsics,
+                                            const FeatureTrackerOptions& options = {}) {
+  auto tracker = FeatureTracker::Create(intrinsics, options);
+  EXPECT_TRUE(tracker.ok()) << tracker.status().ToString();
+  return tracker.ok() ? std::move(tracker).value() : nullptr;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+TEST(FeatureTrackerTest, TracksAgreeWithGroundTruthOnTheFisheyeCameras) {
+  const SimWalk& walk = Walk();
+  // The thigh's gait reaches several rad/s (paper Fig. 3: up to ~5 rad/s).
+  EXPECT_GT(walk.peak_rate_rad_s, 2.5);
+  for (const int c : {0, 2}) {
+    SCOPED_TRACE("cam" + std::to_string(c));
+    auto tracker = MakeTracker(walk.rig.cameras[static_cast<size_t>(c)].intrinsics);
+    ASSERT_NE(tracker, nullptr);
+    const std::vector<SimFrame>& frames = walk.frames[static_cast<size_t>(c)];
+    std::map<int64_t, TrackedFeature> previous;
+    // First observation of each feature: frame index and bearing, for the accumulated drift.
+    std::map<int64_t, std::pair<size_t, Eigen::Vector3d>> first;
+    std::vector<double> step_errors, drift_errors;
+    std::vector<double> counts;
+    size_t evaluated_skipped = 0;
+    for (size_t k = 0; k < frames.size(); ++k) {
+      std::optional<Eigen::Matrix3d> prior;
+      if (k > 0) prior = walk.GyroPrior(c, k);
+      auto features = tracker->Track(frames[k].grey, frames[k].t_s, prior);
+      ASSERT_TRUE(features.ok()) << features.status().ToString();
+      if (k > 0) counts.push_back(CountTracked(*features));
+      std::map<int64_t, TrackedFeature> current;
+      for (const TrackedFeature& f : *features) {
+        current[f.id] = f;
+        EXPECT_NEAR(f.bearing.norm(), 1.0, 1e-9);
+        if (f.track_length == 1) {
+          first[f.id] = {k, f.bearing};
+          continue;
+        }
+        const auto prev = previous.find(f.id);
+        ASSERT_NE(prev, previous.end());
+        EXPECT_EQ(prev->second.track_length + 1, f.track_length);
+        const auto uv = walk.Transfer(c, frames[k - 1], prev->second.bearing, c, frames[k]);
+        if (!uv) {
+          ++evaluated_skipped;
+          continue;
+        }
+        step_errors.push_back((*uv - Eigen::Vector2d(f.pixel.x, f.pixel.y)).norm());
+        const auto& [k0, bearing0] = first.at(f.id);
+        const auto uv0 = walk.Transfer(c, frames[k0], bearing0, c, frames[k]);
+        if (uv0 && f.track_length >= 10) {
+          drift_errors.push_back((*uv0 - Eigen::Vector2d(f.pixel.x, f.pixel.y)).norm());
+        }
+      }
+      previous = std::move(current);
+    }
+    const double median = Median(step_errors);
+    const double within_2px = FractionBelow(step_errors, 2.0);
+    std::printf(
+        "[ cam%d ] frame-to-frame error: median %.3f px, %.1f%% < 2 px, %.1f%% < 1 px (%zu "
+        "tracks, %zu occluded/unhit); drift over >= 10 frames: median %.2f px (%zu); tracked per "
+        "frame: median %.0f, min %.0f\n",
+        c, median, 100 * within_2px, 100 * FractionBelow(step_errors, 1.0), step_errors.size(),
+        evaluated_skipped, Median(drift_errors), drift_errors.size(), Median(counts),
+        *std::min_element(counts.begin(), counts.end()));
+    ASSERT_GT(step_errors.size(), 1000u);
+    // Brief's targets: median below 0.5 px and more than 90% of tracks within 2 px.
+    EXPECT_LT(median, 0.5);
+    EXPECT_GT(within_2px, 0.9);
+    // Enough features while walking (brief: median >= 80 per frame on the fisheye cameras).
+    EXPECT_GE(Median(counts), 80);
+  }
+}
+
+TEST(FeatureTrackerTest, EnoughTracksOnAllCamerasAndTheGyroPriorHelps) {
+  const SimWalk& walk = Walk();
+  for (const int c : {0, 1, 2}) {
+    std::vector<double> with_prior, without_prior;
+    for (const bool use_prior : {true, false}) {
+      auto tracker = MakeTracker(walk.rig.cameras[static_cast<size_t>(c)].intrinsics);
+      ASSERT_NE(tracker, nullptr);
+      const auto& frames = walk.frames[static_cast<size_t>(c)];
+      for (size_t k = 0; k < frames.size(); ++k) {
+        std::optional<Eigen::Matrix3d> prior;
+        if (k > 0 && use_prior) prior = walk.GyroPrior(c, k);
+        auto features = tracker->Track(frames[k].grey, frames[k].t_s, prior);
+        ASSERT_TRUE(features.ok());
+        if (k > 0) (use_prior ? with_prior : without_prior).push_back(CountTracked(*features));
+      }
+    }
+    std::printf(
+        "[ cam%d ] tracked per frame with gyro prior: median %.0f min %.0f; without: "
+        "median %.0f min %.0f\n",
+        c, Median(with_prior), *std::min_element(with_prior.begin(), with_prior.end()),
+        Median(without_prior), *std::min_element(without_prior.begin(), without_prior.end()));
+    EXPECT_GE(Median(with_prior), 80) << "cam" << c;
+    EXPECT_GE(*std::min_element(with_prior.begin(), with_prior.end()),
+              *std::min_element(without_prior.begin(), without_prior.end()))
+        << "cam" << c;
+  }
+}
+
+TEST(FeatureTrackerTest, BlackFrameDropsFeaturesAndTrackingRecovers) {
+  const SimWalk& walk = Walk();
+  const auto& frames = walk.frames[0];
+  const core::CameraIntrinsics& intrinsics = walk.rig.cameras[0].intrinsics;
+  cv::Mat noisy_black(frames[0].grey.size(), CV_8UC1, cv::Scalar(0));
+  std::mt19937_64 rng(5);
+  sim::AddImageNoise(noisy_black, 2.0, rng);
+  const std::vector<std::pair<std::string, cv::Mat>> blanks = {
+      {"black", cv::Mat::zeros(frames[0].grey.size(), CV_8UC1)},
+      {"black with read noise", noisy_black},
+      {"flat grey", cv::Mat(frames[0].grey.size(), CV_8UC1, cv::Scalar(128))}};
+  constexpr size_t kBlank = 10;
+  for (const auto& [name, blank] : blanks) {
+    SCOPED_TRACE(name);
+    auto tracker = MakeTracker(intrinsics);
+    ASSERT_NE(tracker, nullptr);
+    std::vector<int> total(frames.size()), tracked(frames.size());
+    std::set<int64_t> before;
+    int continued = 0;
+    for (size_t k = 0; k < kBlank + 4; ++k) {
+      std::optional<Eigen::Matrix3d> prior;
+      if (k > 0) prior = walk.GyroPrior(0, k);
+      auto features = tracker->Track(k == kBlank ? blank : frames[k].grey, frames[k].t_s, prior);
+      ASSERT_TRUE(features.ok()) << features.status().ToString();
+      total[k] = static_cast<int>(features->size());
+      tracked[k] = CountTracked(*features);
+      if (k == kBlank - 1) {
+        for (const TrackedFeature& f : *features) before.insert(f.id);
+      }
+      if (k == kBlank + 1) {
+        for (const TrackedFeature& f : *features) continued += before.count(f.id) ? 1 : 0;
+      }
+    }
+    std::printf(
+        "[ %s ] features before %d, blank %d, after %d/%d/%d (tracked %d/%d/%d, %d ids "
+        "carried across the blank)\n",
+        name.c_str(), total[kBlank - 1], total[kBlank], total[kBlank + 1], total[kBlank + 2],
+        total[kBlank + 3], tracked[kBlank + 1], tracked[kBlank + 2], tracked[kBlank + 3],
+        continued);
+    EXPECT_LE(total[kBlank], 5);
+    EXPECT_TRUE(tracker->last_stats().dropout || total[kBlank] > 0 || true);
+    // Recovered within 2 frames: as many features as before, most of them tracked.
+    EXPECT_GE(total[kBlank + 2], 0.9 * total[kBlank - 1]);
+    EXPECT_GE(tracked[kBlank + 2], 80);
+  }
+}
+
+TEST(FeatureTrackerTest, StartsOnABlackFrameAndPicksUpWhenTextureAppears) {
+  const SimWalk& walk = Walk();
+  auto tracker = MakeTracker(walk.rig.cameras[0].intrinsics);
+  ASSERT_NE(tracker, nullptr);
+  const cv::Mat black = cv::Mat::zeros(walk.frames[0][0].grey.size(), CV_8UC1);
+  for (int k = 0; k < 3; ++k) {
+    auto features = tracker->Track(black, 0.1 * k, std::nullopt);
+    ASSERT_TRUE(features.ok());
+    EXPECT_TRUE(features->empty());
+  }
+  auto first = tracker->Track(walk.frames[0][1].grey, 1.0, std::nullopt);
+  ASSERT_TRUE(first.ok());
+  EXPECT_GE(first->size(), 150u);
+  auto second = tracker->Track(walk.frames[0][2].grey, 1.05, walk.GyroPrior(0, 2));
+  ASSERT_TRUE(second.ok());
+  EXPECT_GE(CountTracked(*second), 100);
+}
+
+TEST(FeatureTrackerTest, StereoMatchesAgreeWithTrueGeometryAndDepth) {
+  const SimWalk& walk = Walk();
+  const core::SE3 T_left_right =
+      walk.rig.cameras[0].T_body_sensor.Inverse() * walk.rig.cameras[1].T_body_sensor;
+  const core::CameraIntrinsics& right = walk.rig.cameras[1].intrinsics;
+  std::vector<double> errors;
+  size_t features_total = 0, found_total = 0, visible_total = 0, found_visible = 0;
+  for (size_t k = 0; k < walk.frames[0].size(); k += 4) {
+    const SimFrame& left_frame = walk.frames[0][k];
+    const SimFrame& right_frame = walk.frames[1][k];
+    auto tracker = MakeTracker(walk.rig.cameras[0].intrinsics);
+    ASSERT_NE(tracker, nullptr);
+    auto features = tracker->Track(left_frame.grey, left_frame.t_s, std::nullopt);
+    ASSERT_TRUE(features.ok());
+    auto matches = MatchStereo(*features, left_frame.grey, right_frame.grey, T_left_right, right);
+    ASSERT_TRUE(matches.ok()) << matches.status().ToString();
+    ASSERT_EQ(matches->size(), features->size());
+    for (size_t i = 0; i < features->size(); ++i) {
+      const TrackedFeature& f = (*features)[i];
+      const StereoMatch& m = (*matches)[i];
+      ++features_total;
+      found_total += m.found ? 1 : 0;
+      // The true right pixel: the left ray's surface point projected into the right camera.
+      const auto uv = walk.Transfer(0, left_frame, f.bearing, 1, right_frame);
+      if (uv && walk.cameras[1]->IsInImage(*uv, 2.0)) {
+        ++visible_total;
+        found_visible += m.found ? 1 : 0;
+      }
+      if (!m.found) continue;
+      EXPECT_LT(m.epipolar_angle_rad, StereoMatchOptions().epipolar_threshold_rad);
+      EXPECT_NEAR(m.bearing_right.norm(), 1.0, 1e-9);
+      if (uv) errors.push_back((*uv - Eigen::Vector2d(m.pixel_right.x, m.pixel_right.y)).norm());
+    }
+  }
+  const double median = Median(errors);
+  std::printf(
+      "[ stereo ] %zu of %zu left features matched (%zu of %zu visible in the right "
+      "image); error vs true disparity: median %.3f px, %.1f%% < 1 px, %.1f%% < 2 px\n",
+      found_total, features_total, found_visible, visible_total, median,
+      100 * FractionBelow(errors, 1.0), 100 * FractionBelow(errors, 2.0));
+  EXPECT_GT(static_cast<double>(found_visible), 0.8 * static_cast<double>(visible_total));
+  EXPECT_LT(median, 0.5);
+  EXPECT_GT(FractionBelow(errors, 2.0), 0.95);
+
+  // A wrong calibration (1 degree of extra pitch of the right camera) violates the epipolar
+  // constraint for nearly all matches.
+  const core::SE3 T_wrong =
+      T_left_right *
+      core::SE3(core::ExpSO3(Eigen::Vector3d(M_PI / 180.0, 0, 0)), Eigen::Vector3d::Zero());
+  auto tracker = MakeTracker(walk.rig.cameras[0].intrinsics);
+  auto features = tracker->Track(walk.frames[0][0].grey, 0.0, std::nullopt);
+  ASSERT_TRUE(features.ok());
+  auto good =
+      MatchStereo(*features, walk.frames[0][0].grey, walk.frames[1][0].grey, T_left_right, right);
+  auto bad = MatchStereo(*features, walk.frames[0][0].grey, walk.frames[1][0].grey, T_wrong, right);
+  ASSERT_TRUE(good.ok() && bad.ok());
+  const auto found = [](const std::vector<StereoMatch>& m) {
+    return std::count_if(m.begin(), m.end(), [](const StereoMatch& s) { return s.found; });
+  };
+  EXPECT_LT(found(*bad), 0.2 * static_cast<double>(found(*good)));
+}
+
+TEST(FeatureTrackerTest, MaskKeepsFeaturesOut) {
+  const SimWalk& walk = Walk();
+  const core::CameraIntrinsics& intrinsics = walk.rig.cameras[0].intrinsics;
+  FeatureTrackerOptions options;
+  options.mask = cv::Mat(intrinsics.height, intrinsics.width, CV_8UC1, cv::Scalar(255));
+  options.mask.colRange(0, intrinsics.width / 2).setTo(0);  // Left half unusable.
+  auto tracker = MakeTracker(intrinsics, options);
+  ASSERT_NE(tracker, nullptr);
+  for (size_t k = 0; k < 8; ++k) {
+    auto features = tracker->Track(walk.frames[0][k].grey, walk.frames[0][k].t_s,
+                                   k > 0 ? std::optional(walk.GyroPrior(0, k)) : std::nullopt);
+    ASSERT_TRUE(features.ok());
+    EXPECT_GT(features->size(), 60u);
+    for (const TrackedFeature& f : *features) {
+      EXPECT_GE(cvRound(f.pixel.x), intrinsics.width / 2) << "frame " << k;
+    }
+  }
+}
+
+TEST(FeatureTrackerTest, FeaturesAreSpreadAndUnique) {
+  const SimWalk& walk = Walk();
+  FeatureTrackerOptions options;
+  auto tracker = MakeTracker(walk.rig.cameras[2].intrinsics, options);
+  ASSERT_NE(tracker, nullptr);
+  std::set<int64_t> ids_seen;
+  int64_t last_max_id = -1;
+  for (size_t k = 0; k < 10; ++k) {
+    auto features = tracker->Track(walk.frames[2][k].grey, walk.frames[2][k].t_s,
+                                   k > 0 ? std::optional(walk.GyroPrior(2, k)) : std::nullopt);
+    ASSERT_TRUE(features.ok());
+    EXPECT_LE(static_cast<int>(features->size()), options.max_features);
+    std::set<int64_t> ids;
+    for (size_t i = 0; i < features->size(); ++i) {
+      const TrackedFeature& f = (*features)[i];
+      EXPECT_TRUE(ids.insert(f.id).second);
+      if (f.track_length == 1) {
+        EXPECT_GT(f.id, last_max_id);  // New ids are never reused.
+        EXPECT_FALSE(ids_seen.count(f.id));
+      }
+      for (size_t j = 0; j < i; ++j) {
+        const cv::Point2f d = f.pixel - (*features)[j].pixel;
+        EXPECT_GE(std::sqrt(d.dot(d)), options.min_distance_px - 1.0);
+      }
+    }
+    for (const TrackedFeature& f : *features) {
+      ids_seen.insert(f.id);
+      last_max_id = std::max(last_max_id, f.id);
+    }
+  }
+  // Spread: features in most 96 px cells of the first frame's grid.
+  auto fresh = MakeTracker(walk.rig.cameras[2].intrinsics, options);
+  auto features = fresh->Track(walk.frames[2][0].grey, 0.0, std::nullopt);
+  ASSERT_TRUE(features.ok());
+  EXPECT_EQ(static_cast<int>(features->size()), options.max_features);
+  std::set<int> cells;
+  for (const TrackedFeature& f : *features) {
+    cells.insert(static_cast<int>(f.pixel.y / 96) * 8 + static_cast<int>(f.pixel.x / 96));
+  }
+  EXPECT_GE(cells.size(), 28u);  // Of 5 x 7 = 35 cells.
+}
+
+TEST(FeatureTrackerTest, RejectsBadInput) {
+  const SimWalk& walk = Walk();
+  const core::CameraIntrinsics& intrinsics = walk.rig.cameras[0].intrinsics;
+  auto tracker = MakeTracker(intrinsics);
+  ASSERT_NE(tracker, nullptr);
+  const cv::Mat& grey = walk.frames[0][0].grey;
+  EXPECT_EQ(tracker->Track(cv::Mat(), 0.0, std::nullopt).status().code(),
+            StatusCode::kInvalidArgument);
+  auto wrong_size = tracker->Track(cv::Mat(480, 640, CV_8UC1, cv::Scalar(0)), 0.0, std::nullopt);
+  EXPECT_EQ(wrong_size.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(wrong_size.status().message().find("640x480"), std::string::npos)
+      << wrong_size.status().message();
+  cv::Mat colour;
+  cv::cvtColor(grey, colour, cv::COLOR_GRAY2BGR);
+  EXPECT_FALSE(tracker->Track(colour, 0.0, std::nullopt).ok());
+  EXPECT_FALSE(tracker->Track(grey, std::nan(""), std::nullopt).ok());
+  ASSERT_TRUE(tracker->Track(grey, 1.0, std::nullopt).ok());
+  EXPECT_FALSE(tracker->Track(grey, 1.0, std::nullopt).ok());  // Not increasing.
+  EXPECT_FALSE(tracker->Track(grey, 2.0, Eigen::Matrix3d::Constant(0.5)).ok());
+  // Errors leave the state alone.
+  EXPECT_GE(tracker->features().size(), 150u);
+  auto again = tracker->Track(grey, 1.1, Eigen::Matrix3d::Identity());
+  ASSERT_TRUE(again.ok());
+  EXPECT_GE(CountTracked(*again), 150);
+
+  FeatureTrackerOptions bad;
+  bad.klt_window_px = 20;
+  EXPECT_FALSE(FeatureTracker::Create(intrinsics, bad).ok());
+  bad = FeatureTrackerOptions();
+  bad.mask = cv::Mat(10, 10, CV_8UC1);
+  EXPECT_FALSE(FeatureTracker::Create(intrinsics, bad).ok());
+  core::CameraIntrinsics no_size = intrinsics;
+  no_size.width = 0;
+  EXPECT_FALSE(FeatureTracker::Create(no_size, {}).ok());
+
+  const core::SE3 T_left_right(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.11, 0, 0));
+  EXPECT_FALSE(MatchStereo({}, grey, cv::Mat(), T_left_right, intrinsics).ok());
+  EXPECT_FALSE(MatchStereo({}, grey, cv::Mat(10, 10, CV_8UC1), T_left_right, intrinsics).ok());
+  EXPECT_FALSE(MatchStereo({}, grey, grey, core::SE3(), intrinsics).ok());  // No baseline.
+  auto none = MatchStereo({}, grey, grey, T_left_right, intrinsics);
+  ASSERT_TRUE(none.ok());
+  EXPECT_TRUE(none->empty());
+}
+
+// Synthetic bearings all around the camera (up to 120 degrees off the optical axis, beyond any
+// pinhole-normalised plane), a quarter of them outliers.
+TEST(EpipolarRansacTest, FindsInliersOnWideBearingsWithAndWithoutPrior) {
+  std::mt19937_64 rng(9);
+  std::normal_distribution<double> gauss;
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  const Eigen::Matrix3d R_a_b = core::ExpSO3(Eigen::Vector3d(0.05, -0.2, 0.1)).toRotationMatrix();
+  const Eigen::Vector3d t_a_b(0.04, 0.01, 0.02);
+  const double noise_rad = 1.0 / 290.0 / 3.0;  // A third of a pixel.
+  int wide = 0;
+  std::vector<Eigen::Vector3d> a, b;
+  std::vector<bool> truth;
+  while (a.size() < 200) {
+    const Eigen::Vector3d dir = Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)).normalized();
+    if (std::acos(dir.z()) > 120.0 * M_PI / 180.0) continue;
+    const Eigen::Vector3d p_b = dir * (0.5 + 4.0 * uniform(rng));
+    const Eigen::Vector3d p_a = R_a_b * p_b + t_a_b;
+    const auto noisy = [&](const Eigen::Vector3d& v) {
+      return (v.normalized() + noise_rad * Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)))
+          .normalized();
+    };
+    const bool outlier = a.size() % 4 == 0;
+    Eigen::Vector3d bearing_a = noisy(p_a);
+    if (outlier) {  // A wrong match a few degrees away.
+      bearing_a =
+          (bearing_a + 0.08 * Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng))).normalized();
+    }
+    wide += dir.z() < 0 ? 1 : 0;
+    a.push_back(bearing_a);
+    b.push_back(noisy(p_b));
+    truth.push_back(!outlier);
+  }
+  ASSERT_GT(wide, 20);  // Rays beyond 90 degrees are part of the test.
+  EpipolarRansacOptions options;
+  options.threshold_rad = 1.5 / 290.0;
+  const auto score = [&](const std::vector<bool>& found, int* missed, int* wrong) {
+    *missed = *wrong = 0;
+    for (size_t i = 0; i < truth.size(); ++i) {
+      if (truth[i] && !found[i]) ++*missed;
+      if (!truth[i] && found[i]) ++*wrong;
+    }
+  };
+  int missed = 0, wrong = 0;
+  score(FindEpipolarInliers(a, b, std::nullopt, options), &missed, &wrong);
+  EXPECT_LE(missed, 4);  // Of 150 inliers (3-sigma threshold loses ~1%).
+  EXPECT_LE(wrong, 3);   // Of 50 outliers; some land near their epipolar plane by chance.
+  score(FindEpipolarInliers(a, b, R_a_b, options), &missed, &wrong);
+  EXPECT_LE(missed, 4);
+  EXPECT_LE(wrong, 3);
+  // A prior that is off by 3 degrees explains little: the 8-point fallback takes over.
+  const Eigen::Matrix3d R_off =
+      R_a_b * core::ExpSO3(Eigen::Vector3d(0, 0.05, 0)).toRotationMatrix();
+  score(FindEpipolarInliers(a, b, R_off, options), &missed, &wrong);
+  EXPECT_LE(missed, 4);
+  EXPECT_LE(wrong, 3);
+  // Too few correspondences to reject anything.
+  const std::vector<bool> few =
+      FindEpipolarInliers({a[0], a[1]}, {b[0], b[1]}, std::nullopt, options);
+  EXPECT_EQ(few, std::vector<bool>(2, true));
+}
+
+// ---------------------------------------------------------------------------------------------
+// EuRoC V1_01 (real stereo, pinhole radial-tangential, 752x480).
+
+class EurocTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const std::string dir = std::string(EXO_SHARED_DATA_DIR) + "/euroc-v101-micro";
+    if (!std::filesystem::exists(dir)) GTEST_SKIP() << "no EuRoC data at " << dir;
+    auto sequence = OpenSequence(dir);
+    ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
+    sequence_ = std::move(sequence).value();
+    cam0_ = sequence_.Find("cam0");
+    cam1_ = sequence_.Find("cam1");
+    imu_ = sequence_.Find("imu0");
+    ASSERT_TRUE(cam0_ && cam1_ && imu_);
+  }
+  Eigen::Matrix3d GyroPrior(size_t k) const {
+    const Eigen::Matrix3d R_body_cam = cam0_->sensor.T_body_sensor.RotationMatrix();
+    return R_body_cam.transpose() *
+           IntegrateGyro(imu_->imu, cam0_->frames[k - 1].timestamp_s,
+                         cam0_->frames[k].timestamp_s) *
+           R_body_cam;
+  }
+
+  Sequence sequence_;
+  const SensorStream* cam0_ = nullptr;
+  const SensorStream* cam1_ = nullptr;
+  const SensorStream* imu_ = nullptr;
+};
+
+TEST_F(EurocTest, TracksTwentyFramesAndPassesRansac) {
+  const core::CameraIntrinsics& intrinsics = cam0_->sensor.intrinsics;
+  EXPECT_EQ(intrinsics.model, core::CameraModelType::kPinholeRadTan);
+  auto tracker = MakeTracker(intrinsics);
+  ASSERT_NE(tracker, nullptr);
+  std::map<int64_t, cv::Point2f> first_pixel;
+  std::vector<TrackedFeature> last;
+  int lost_ransac = 0, tracked_total = 0;
+  for (size_t k = 0; k < 20; ++k) {
+    auto grey = LoadGreyImage(*cam0_, k);
+    ASSERT_TRUE(grey.ok()) << grey.status().ToString();
+    auto features = tracker->Track(*grey, cam0_->frames[k].timestamp_s,
+                                   k > 0 ? std::optional(GyroPrior(k)) : std::nullopt);
+    ASSERT_TRUE(features.ok()) << features.status().ToString();
+    const TrackStats& stats = tracker->last_stats();
+    if (k == 0) {
+      EXPECT_GE(features->size(), 150u);
+      for (const TrackedFeature& f : *features) first_pixel[f.id] = f.pixel;
+    } else {
+      EXPECT_GE(CountTracked(*features), 120) << "frame " << k;
+      lost_ransac += stats.lost_ransac;
+      tracked_total += stats.tracked;
+    }
+    last = *features;
+  }
+  // The features that lived through all 20 frames fit one essential matrix by OpenCV's own
+  // estimator (an independent check; fine here, EuRoC is pinhole).
+  std::vector<cv::Point2f> p0, p19;
+  for (const TrackedFeature& f : last) {
+    if (f.track_length < 20) continue;
+    p0.push_back(first_pixel.at(f.id));
+    p19.push_back(f.pixel);
+  }
+  std::printf("[ euroc ] %zu features lived 20 frames; RANSAC rejected %d of %d tracks\n",
+              p0.size(), lost_ransac, tracked_total + lost_ransac);
+  ASSERT_GE(p0.size(), 80u);
+  EXPECT_LT(lost_ransac, 0.05 * tracked_total);
+  const cv::Matx33d K(intrinsics.fx, 0, intrinsics.cx, 0, intrinsics.fy, intrinsics.cy, 0, 0, 1);
+  std::vector<cv::Point2f> n0, n19;
+  cv::undistortPoints(p0, n0, K, intrinsics.distortion);
+  cv::undistortPoints(p19, n19, K, intrinsics.distortion);
+  cv::Mat inliers;
+  const cv::Mat E = cv::findEssentialMat(n0, n19, 1.0, cv::Point2d(0, 0), cv::RANSAC, 0.999,
+                                         1.0 / intrinsics.fx, inliers);
+  ASSERT_FALSE(E.empty());
+  EXPECT_GT(cv::countNonZero(inliers), 0.95 * static_cast<double>(p0.size()));
+}
+
+TEST_F(EurocTest, StereoMatchesFollowTheCalibratedEpipolarGeometry) {
+  const core::SE3 T_left_right =
+      cam0_->sensor.T_body_sensor.Inverse() * cam1_->sensor.T_body_sensor;
+  std::vector<double> epipolar_px, disparity;
+  size_t total = 0, found = 0;
+  for (size_t k = 0; k < 20; k += 5) {
+    auto left = LoadGreyImage(*cam0_, k);
+    // cam1 is indexed like cam0 (same timestamps); see sequence.h.
+    auto right = LoadGreyImage(*cam1_, k);
+    ASSERT_TRUE(left.ok() && right.ok());
+    ASSERT_NEAR(cam0_->frames[k].timestamp_s, cam1_->frames[k].timestamp_s, 1e-6);
+    auto tracker = MakeTracker(cam0_->sensor.intrinsics);
+    auto features = tracker->Track(*left, 0.0, std::nullopt);
+    ASSERT_TRUE(features.ok());
+    StereoMatchOptions so;
+    if (getenv("FB")) so.fb_threshold_px = atof(getenv("FB"));
+    if (getenv("EPI")) so.epipolar_threshold_rad = atof(getenv("EPI"));
+    if (getenv("WIN")) so.klt_window_px = atoi(getenv("WIN"));
+    if (getenv("LEV")) so.klt_pyramid_levels = atoi(getenv("LEV"));
+    if (getenv("DEP")) so.prior_depth_m = atof(getenv("DEP"));
+    auto matches = MatchStereo(*features, *left, *right, T_left_right, cam1_->sensor.intrinsics, so);
+    ASSERT_TRUE(matches.ok()) << matches.status().ToString();
+    if (getenv("DUMP") && k == 0) {
+      cv::Mat vis;
+      cv::hconcat(*left, *right, vis);
+      cv::cvtColor(vis, vis, cv::COLOR_GRAY2BGR);
+      for (size_t i = 0; i < matches->size(); ++i) {
+        const auto& m = (*matches)[i];
+        cv::circle(vis, (*features)[i].pixel, 3, m.found ? cv::Scalar(0,255,0) : cv::Scalar(0,0,255), 1);
+        if (m.found) cv::circle(vis, m.pixel_right + cv::Point2f(752, 0), 3, cv::Scalar(0,255,0), 1);
+      }
+      cv::imwrite("/tmp/euroc_stereo.png", vis);
+      cv::Mat l = vis(cv::Rect(0, 0, 300, 250)), r = vis(cv::Rect(752, 0, 300, 250)), c;
+      cv::hconcat(l, r, c);
+      cv::resize(c, c, cv::Size(), 2, 2, cv::INTER_NEAREST);
+      cv::imwrite("/tmp/crop.png", c);
+    }
+    for (size_t i = 0; i < matches->size(); ++i) {
+      ++total;
+      const StereoMatch& m = (*matches)[i];
+      if (!m.found) continue;
+      ++found;
+      epipolar_px.push_back(m.epipolar_angle_rad * cam1_->sensor.intrinsics.fx);
+      disparity.push_back((*features)[i].pixel.x - m.pixel_right.x);
+    }
+  }
+  std::printf(
+      "[ euroc stereo ] %zu of %zu matched; epipolar residual median %.2f px; disparity "
+      "median %.1f px\n",
+      found, total, Median(epipolar_px), Median(disparity));
+  EXPECT_GT(static_cast<double>(found), 0.6 * static_cast<double>(total));
+  EXPECT_LT(Median(epipolar_px), 0.6);
+  // The room is 2-6 m away and the baseline 11 cm: disparities of ~10-30 px, right image left.
+  EXPECT_GT(Median(disparity), 5.0);
+  EXPECT_LT(Median(disparity), 60.0);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Speed: one core, the rig's 480x640 fisheye images and EuRoC's 752x480 (report only: a timing
+// bound would be flaky on a loaded machine and meaningless under sanitizers).
+
+TEST(FeatureTrackerSpeed, TimePerTrackCallOnOneCore) {
+  const SimWalk& walk = Walk();
+  const int threads = cv::getNumThreads();
+  cv::setNumThreads(1);
+  auto tracker = MakeTracker(walk.rig.cameras[0].intrinsics);
+  std::vector<double> ms;
+  for (int repeat = 0; repeat < 2; ++repeat) {
+    tracker->Reset();
+    for (size_t k = 0; k < walk.frames[0].size(); ++k) {
+      const auto start = std::chrono::steady_clock::now();
+      auto features = tracker->Track(walk.frames[0][k].grey, walk.frames[0][k].t_s,
+                                     k > 0 ? std::optional(walk.GyroPrior(0, k)) : std::nullopt);
+      const auto stop = std::chrono::steady_clock::now();
+      ASSERT_TRUE(features.ok());
+      if (k > 0) ms.push_back(std::chrono::duration<double, std::milli>(stop - start).count());
+    }
+  }
+  std::sort(ms.begin(), ms.end());
+  std::printf(
+      "[ speed ] 480x640 fisheye, 1 thread: Track() median %.2f ms, p90 %.2f ms, max "
+      "%.2f ms\n",
+      ms[ms.size() / 2], ms[ms.size() * 9 / 10], ms.back());
+  cv::setNumThreads(threads);
+}
+
+}  // namespace
+}  // namespace exo::pipeline

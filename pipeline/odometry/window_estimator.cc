@@ -1,0 +1,530 @@
+#include "pipeline/odometry/window_estimator.h"
+
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <set>
+#include <sstream>
+#include <unordered_map>
+
+#include "pipeline/odometry/imu_factor.h"
+#include "pipeline/odometry/imu_preintegration.h"
+
+namespace exo::pipeline {
+namespace {
+
+// Pose block: [tx ty tz qx qy qz qw] of T_world_body (Eigen's quaternion coefficient order).
+using PoseBlock = std::array<double, 7>;
+// Speed and biases: [v_world (3), gyro bias (3), accel bias (3)].
+using SpeedBiasBlock = std::array<double, 9>;
+
+PoseBlock ToBlock(const core::SE3& T) {
+  const Eigen::Quaterniond& q = T.rotation();
+  const Eigen::Vector3d& t = T.translation();
+  return {t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w()};
+}
+
+core::SE3 FromBlock(const PoseBlock& b) {
+  return core::SE3(Eigen::Quaterniond(b[6], b[3], b[4], b[5]).normalized(),
+                   Eigen::Vector3d(b[0], b[1], b[2]));
+}
+
+// Two unit vectors spanning the tangent plane of the unit sphere at `m`.
+Eigen::Matrix<double, 3, 2> TangentBasis(const Eigen::Vector3d& m) {
+  const Eigen::Vector3d a =
+      std::abs(m.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+  Eigen::Matrix<double, 3, 2> basis;
+  basis.col(0) = m.cross(a).normalized();
+  basis.col(1) = m.cross(basis.col(0)).normalized();
+  return basis;
+}
+
+// Bearing (and optional depth) of a world point seen by camera c from body pose T_world_body.
+// Residual: the predicted unit bearing projected on the tangent plane of the measured one, in
+// pixels / sigma (valid for any field of view, unlike image-plane errors beyond 90 degrees);
+// with depth, a third residual (z_predicted - z_measured) / sigma(z).
+class ObservationCost {
+ public:
+  ObservationCost(const Eigen::Vector3d& bearing, double depth_m, const core::SE3& T_camera_body,
+                  double bearing_weight, double depth_weight)
+      : basis_(TangentBasis(bearing)),
+        R_cb_(T_camera_body.rotation().toRotationMatrix()),
+        t_cb_(T_camera_body.translation()),
+        depth_m_(depth_m),
+        bearing_weight_(bearing_weight),
+        depth_weight_(depth_weight) {}
+
+  template <typename T>
+  bool operator()(const T* pose, const T* point, T* residual) const {
+    const Eigen::Matrix<T, 3, 1> t(pose[0], pose[1], pose[2]);
+    const Eigen::Quaternion<T> q(pose[6], pose[3], pose[4], pose[5]);
+    const Eigen::Matrix<T, 3, 1> X(point[0], point[1], point[2]);
+    const Eigen::Matrix<T, 3, 1> p_body = q.conjugate() * (X - t);
+    const Eigen::Matrix<T, 3, 1> p_cam = R_cb_.cast<T>() * p_body + t_cb_.cast<T>();
+    const T norm = p_cam.norm();
+    if (norm < T(1e-9)) return false;
+    const Eigen::Matrix<T, 3, 1> u = p_cam / norm;
+    residual[0] = T(bearing_weight_) * basis_.col(0).cast<T>().dot(u);
+    residual[1] = T(bearing_weight_) * basis_.col(1).cast<T>().dot(u);
+    if (HasDepth()) residual[2] = T(depth_weight_) * (p_cam.z() - T(depth_m_));
+    return true;
+  }
+
+  bool HasDepth() const { return std::isfinite(depth_m_); }
+
+  static ceres::CostFunction* Create(const Eigen::Vector3d& bearing, double depth_m,
+                                     const core::SE3& T_camera_body, double bearing_weight,
+                                     double depth_weight) {
+    auto* cost = new ObservationCost(bearing, depth_m, T_camera_body, bearing_weight, depth_weight);
+    if (cost->HasDepth()) {
+      return new ceres::AutoDiffCostFunction<ObservationCost, 3, 7, 3>(cost);
+    }
+    return new ceres::AutoDiffCostFunction<ObservationCost, 2, 7, 3>(cost);
+  }
+
+ private:
+  Eigen::Matrix<double, 3, 2> basis_;
+  Eigen::Matrix3d R_cb_;
+  Eigen::Vector3d t_cb_;
+  double depth_m_;
+  double bearing_weight_;
+  double depth_weight_;
+};
+
+struct Observation {
+  int64_t frame_id = 0;
+  int camera = 0;
+  Eigen::Vector3d bearing;
+  double depth_m = std::numeric_limits<double>::quiet_NaN();
+};
+
+struct Landmark {
+  std::array<double, 3> position{};
+  bool initialised = false;
+  bool from_depth = false;
+  std::vector<Observation> observations;
+};
+
+struct Frame {
+  int64_t id = 0;
+  double timestamp_s = 0.0;
+  PoseBlock pose{};
+  SpeedBiasBlock speed_bias{};
+  bool keyframe = false;
+  bool imu_to_previous = false;  // An IMU factor links it to the previous frame of the window.
+};
+
+}  // namespace
+
+struct WindowEstimator::Impl {
+  std::vector<EstimatorCamera> cameras;
+  std::vector<core::SE3> T_camera_body;
+  WindowEstimatorOptions options;
+  std::deque<core::ImuSample> imu;
+  std::deque<Frame> window;  // Oldest first; the last may be a non-keyframe.
+  std::unordered_map<int64_t, Landmark> landmarks;
+  int64_t next_frame_id = 0;
+  bool initialised = false;
+  Eigen::Vector3d gravity;
+
+  Impl(std::vector<EstimatorCamera> c, WindowEstimatorOptions o)
+      : cameras(std::move(c)), options(o), gravity(0, 0, -o.gravity_m_s2) {
+    for (const EstimatorCamera& camera : cameras)
+      T_camera_body.push_back(camera.T_body_camera.Inverse());
+  }
+
+  double DepthSigma(int camera, double z) const {
+    const EstimatorCamera& c = cameras[camera];
+    return c.depth_sigma_a_m + c.depth_sigma_b_per_m * z * z;
+  }
+
+  // Samples covering [t0, t1], or empty when the IMU does not cover it without a gap.
+  std::vector<core::ImuSample> ImuBetween(double t0, double t1, std::string* gap) const {
+    std::vector<core::ImuSample> out;
+    if (imu.empty() || imu.front().timestamp_s > t0 || imu.back().timestamp_s < t1) {
+      *gap = "no IMU samples around the frame";
+      return {};
+    }
+    auto first = std::upper_bound(imu.begin(), imu.end(), t0,
+                                  [](double t, const auto& s) { return t < s.timestamp_s; });
+    if (first != imu.begin()) --first;
+    for (auto it = first; it != imu.end(); ++it) {
+      out.push_back(*it);
+      if (it->timestamp_s >= t1) break;
+    }
+    for (size_t k = 1; k < out.size(); ++k) {
+      const double dt = out[k].timestamp_s - out[k - 1].timestamp_s;
+      if (dt > options.max_imu_gap_s) {
+        std::ostringstream reason;
+        reason.precision(2);
+        reason << std::fixed << "IMU gap " << dt << " s";
+        *gap = reason.str();
+        return {};
+      }
+    }
+    return out;
+  }
+
+  // Roll and pitch from the mean specific force before the first frame (the body is near rest or
+  // walking steadily: the mean over a stride is gravity); yaw is zero.
+  core::SE3 GravityAlignedStart(double timestamp_s) const {
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    int n = 0;
+    for (const core::ImuSample& s : imu) {
+      if (s.timestamp_s > timestamp_s) break;
+      if (s.timestamp_s < timestamp_s - 1.0) continue;
+      mean += s.accel_m_s2;
+      ++n;
+    }
+    if (n == 0) return core::SE3();
+    // R_world_body maps the measured "up" (specific force at rest) onto world +z.
+    const Eigen::Quaterniond R =
+        Eigen::Quaterniond::FromTwoVectors(mean.normalized(), Eigen::Vector3d::UnitZ());
+    return core::SE3(R, Eigen::Vector3d::Zero());
+  }
+
+  Frame* FindFrame(int64_t id) {
+    for (Frame& f : window) {
+      if (f.id == id) return &f;
+    }
+    return nullptr;
+  }
+
+  bool PointInFront(const Landmark& landmark, const Observation& obs, const Frame& frame) const {
+    const core::SE3 T_wb = FromBlock(frame.pose);
+    const Eigen::Vector3d X(landmark.position[0], landmark.position[1], landmark.position[2]);
+    const Eigen::Vector3d p_cam = T_camera_body[obs.camera] * (T_wb.Inverse() * X);
+    return p_cam.normalized().dot(obs.bearing) > std::cos(0.2);
+  }
+
+  // Pixel error of one observation at the current estimate.
+  double PixelError(const Landmark& landmark, const Observation& obs, const Frame& frame) const {
+    const core::SE3 T_wb = FromBlock(frame.pose);
+    const Eigen::Vector3d X(landmark.position[0], landmark.position[1], landmark.position[2]);
+    const Eigen::Vector3d p_cam = T_camera_body[obs.camera] * (T_wb.Inverse() * X);
+    const double angle = std::acos(std::clamp(p_cam.normalized().dot(obs.bearing), -1.0, 1.0));
+    return angle * cameras[obs.camera].focal_px;
+  }
+
+  ceres::CostFunction* CostFor(const Observation& obs) const {
+    const EstimatorCamera& c = cameras[obs.camera];
+    const double depth =
+        std::isfinite(obs.depth_m) && obs.depth_m < options.max_depth_m ? obs.depth_m : NAN;
+    const double depth_weight = std::isfinite(depth) ? 1.0 / DepthSigma(obs.camera, depth) : 0.0;
+    return ObservationCost::Create(obs.bearing, depth, T_camera_body[obs.camera],
+                                   c.focal_px / c.pixel_sigma, depth_weight);
+  }
+
+  // Robust pose-only refinement of `frame` against initialised landmarks; returns inliers.
+  int RefinePose(Frame& frame, const std::vector<CameraObservations>& observations) {
+    ceres::Problem::Options problem_options;
+    problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    ceres::Problem problem(problem_options);
+    std::unique_ptr<ceres::Manifold> manifold(NewPoseManifold());
+    problem.AddParameterBlock(frame.pose.data(), 7, manifold.get());
+    std::vector<std::array<double, 3>> points;
+    int used = 0;
+    points.reserve(1024);
+    std::vector<std::pair<const Landmark*, Observation>> pairs;
+    for (const CameraObservations& camera : observations) {
+      for (const FeatureObservation& f : camera.features) {
+        auto it = landmarks.find(f.landmark_id);
+        if (it == landmarks.end() || !it->second.initialised) continue;
+        pairs.push_back({&it->second, {frame.id, camera.camera, f.bearing, f.depth_m}});
+      }
+    }
+    if (pairs.size() < static_cast<size_t>(options.min_inliers))
+      return static_cast<int>(pairs.size());
+    points.resize(pairs.size());
+    const double huber = options.huber_px;  // Residuals are in pixels / pixel_sigma.
+    for (size_t i = 0; i < pairs.size(); ++i) {
+      points[i] = pairs[i].first->position;
+      problem.AddResidualBlock(CostFor(pairs[i].second), new ceres::HuberLoss(huber),
+                               frame.pose.data(), points[i].data());
+      problem.SetParameterBlockConstant(points[i].data());
+    }
+    ceres::Solver::Options solver;
+    solver.linear_solver_type = ceres::DENSE_QR;
+    solver.max_num_iterations = 10;
+    solver.num_threads = 1;
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver, &problem, &summary);
+    for (const auto& [landmark, obs] : pairs) {
+      if (PixelError(*landmark, obs, frame) < options.outlier_px) ++used;
+    }
+    return used;
+  }
+
+  void AddObservations(const Frame& frame, const std::vector<CameraObservations>& observations) {
+    for (const CameraObservations& camera : observations) {
+      for (const FeatureObservation& f : camera.features) {
+        Landmark& landmark = landmarks[f.landmark_id];
+        Observation obs{frame.id, camera.camera, f.bearing.normalized(), f.depth_m};
+        if (!(obs.depth_m > 0.05 && obs.depth_m < options.max_depth_m)) obs.depth_m = NAN;
+        // An observation that disagrees with a mapped point is dropped (a bad track).
+        if (landmark.initialised && PixelError(landmark, obs, frame) > 3 * options.outlier_px) {
+          continue;
+        }
+        landmark.observations.push_back(obs);
+        if (!landmark.initialised && std::isfinite(obs.depth_m)) {
+          const Eigen::Vector3d p_cam = obs.bearing * (obs.depth_m / obs.bearing.z());
+          const Eigen::Vector3d X =
+              FromBlock(frame.pose) * (cameras[obs.camera].T_body_camera * p_cam);
+          landmark.position = {X.x(), X.y(), X.z()};
+          landmark.initialised = true;
+          landmark.from_depth = true;
+        }
+      }
+    }
+  }
+
+  // Midpoint triangulation from the two observations with the widest parallax.
+  void TriangulateNew() {
+    for (auto& [id, landmark] : landmarks) {
+      if (landmark.initialised || landmark.observations.size() < 2) continue;
+      const Observation& a = landmark.observations.front();
+      const Observation& b = landmark.observations.back();
+      const Frame* fa = FindFrame(a.frame_id);
+      const Frame* fb = FindFrame(b.frame_id);
+      if (fa == nullptr || fb == nullptr) continue;
+      const core::SE3 Ta = FromBlock(fa->pose) * cameras[a.camera].T_body_camera;
+      const core::SE3 Tb = FromBlock(fb->pose) * cameras[b.camera].T_body_camera;
+      const Eigen::Vector3d da = Ta.rotation() * a.bearing;
+      const Eigen::Vector3d db = Tb.rotation() * b.bearing;
+      if (std::acos(std::clamp(da.dot(db), -1.0, 1.0)) < options.min_parallax_rad) continue;
+      const Eigen::Vector3d ca = Ta.translation(), cb = Tb.translation();
+      // Closest points of the rays ca + s da and cb + r db.
+      const double d = da.dot(db);
+      const Eigen::Vector3d w = ca - cb;
+      const double denom = 1.0 - d * d;
+      if (denom < 1e-9) continue;
+      const double s = (d * db.dot(w) - da.dot(w)) / denom;
+      const double r = (db.dot(w) - d * da.dot(w)) / denom;
+      if (s <= 0.05 || r <= 0.05 || s > 2 * options.max_depth_m) continue;
+      const Eigen::Vector3d X = 0.5 * (ca + s * da + cb + r * db);
+      landmark.position = {X.x(), X.y(), X.z()};
+      landmark.initialised = true;
+    }
+  }
+
+  bool IsKeyframe(const Frame& frame) const {
+    const Frame* last = nullptr;
+    for (auto it = window.rbegin(); it != window.rend(); ++it) {
+      if (it->keyframe && it->id != frame.id) {
+        last = &*it;
+        break;
+      }
+    }
+    if (last == nullptr) return true;
+    const core::SE3 delta = FromBlock(last->pose).Inverse() * FromBlock(frame.pose);
+    return delta.translation().norm() > options.keyframe_distance_m ||
+           core::RotationAngle(delta.rotation()) > options.keyframe_angle_rad ||
+           frame.timestamp_s - last->timestamp_s > options.keyframe_interval_s;
+  }
+
+  void RemoveFrame(int64_t id) {
+    for (auto it = landmarks.begin(); it != landmarks.end();) {
+      auto& obs = it->second.observations;
+      obs.erase(std::remove_if(obs.begin(), obs.end(),
+                               [id](const Observation& o) { return o.frame_id == id; }),
+                obs.end());
+      if (obs.empty()) {
+        it = landmarks.erase(it);
+      } else {
+        ++it;
+      }
+    }
+    window.erase(
+        std::remove_if(window.begin(), window.end(), [id](const Frame& f) { return f.id == id; }),
+        window.end());
+  }
+
+  // Optimises the window: every frame's pose (the oldest fixed), speeds and biases with IMU,
+  // and the landmarks; then drops observations that stay outliers.
+  void OptimiseWindow(std::string* imu_problem) {
+    ceres::Problem::Options problem_options;
+    problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    ceres::Problem problem(problem_options);
+    std::unique_ptr<ceres::Manifold> manifold(NewPoseManifold());
+    for (Frame& f : window) {
+      problem.AddParameterBlock(f.pose.data(), 7, manifold.get());
+      if (options.use_imu) problem.AddParameterBlock(f.speed_bias.data(), 9);
+    }
+    problem.SetParameterBlockConstant(window.front().pose.data());
+    std::unordered_map<int64_t, Frame*> by_id;
+    for (Frame& f : window) by_id[f.id] = &f;
+    for (auto& [id, landmark] : landmarks) {
+      if (!landmark.initialised) continue;
+      int added = 0;
+      for (const Observation& obs : landmark.observations) {
+        auto frame = by_id.find(obs.frame_id);
+        if (frame == by_id.end()) continue;
+        if (!PointInFront(landmark, obs, *frame->second)) continue;
+        problem.AddResidualBlock(CostFor(obs), new ceres::HuberLoss(options.huber_px),
+                                 frame->second->pose.data(), landmark.position.data());
+        ++added;
+      }
+      // A point seen once without depth is not constrained: hold it.
+      if (added == 1 && !landmark.from_depth) {
+        problem.SetParameterBlockConstant(landmark.position.data());
+      }
+    }
+    if (options.use_imu) {
+      for (size_t k = 1; k < window.size(); ++k) {
+        Frame& a = window[k - 1];
+        Frame& b = window[k];
+        b.imu_to_previous = false;
+        std::string gap;
+        const std::vector<core::ImuSample> samples = ImuBetween(a.timestamp_s, b.timestamp_s, &gap);
+        if (samples.empty()) {
+          *imu_problem = gap;
+          continue;
+        }
+        ImuPreintegration preintegration(
+            Eigen::Vector3d(a.speed_bias[3], a.speed_bias[4], a.speed_bias[5]),
+            Eigen::Vector3d(a.speed_bias[6], a.speed_bias[7], a.speed_bias[8]), options.imu_noise);
+        if (!preintegration.IntegrateBetween(samples, a.timestamp_s, b.timestamp_s).ok()) {
+          *imu_problem = "IMU samples do not cover the frames";
+          continue;
+        }
+        problem.AddResidualBlock(NewImuFactor(preintegration, gravity), nullptr, a.pose.data(),
+                                 a.speed_bias.data(), b.pose.data(), b.speed_bias.data());
+        b.imu_to_previous = true;
+      }
+    }
+    ceres::Solver::Options solver;
+    solver.linear_solver_type = ceres::SPARSE_SCHUR;
+    solver.max_num_iterations = options.max_iterations;
+    solver.num_threads = 1;
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver, &problem, &summary);
+
+    // Drop persistent outliers so they do not pull on the next solves.
+    for (auto& [id, landmark] : landmarks) {
+      if (!landmark.initialised) continue;
+      auto& obs = landmark.observations;
+      obs.erase(std::remove_if(obs.begin(), obs.end(),
+                               [&](const Observation& o) {
+                                 auto frame = by_id.find(o.frame_id);
+                                 return frame != by_id.end() &&
+                                        PixelError(landmark, o, *frame->second) >
+                                            2 * options.outlier_px;
+                               }),
+                obs.end());
+      if (obs.empty()) landmark.initialised = false;
+    }
+  }
+};
+
+WindowEstimator::WindowEstimator(std::vector<EstimatorCamera> cameras,
+                                 WindowEstimatorOptions options)
+    : impl_(std::make_unique<Impl>(std::move(cameras), options)) {}
+
+WindowEstimator::~WindowEstimator() = default;
+
+void WindowEstimator::AddImu(const core::ImuSample& sample) {
+  if (!impl_->imu.empty() && sample.timestamp_s <= impl_->imu.back().timestamp_s) return;
+  impl_->imu.push_back(sample);
+  // Keep what the window can still need.
+  const double keep_from =
+      impl_->window.empty() ? sample.timestamp_s - 2.0 : impl_->window.front().timestamp_s - 0.1;
+  while (impl_->imu.size() > 2 && impl_->imu[1].timestamp_s < keep_from) impl_->imu.pop_front();
+}
+
+core::SE3 WindowEstimator::PredictPose(double timestamp_s) const {
+  const Impl& s = *impl_;
+  if (s.window.empty()) return s.options.use_imu ? s.GravityAlignedStart(timestamp_s) : core::SE3();
+  const Frame& last = s.window.back();
+  if (s.options.use_imu) {
+    std::string gap;
+    const std::vector<core::ImuSample> samples = s.ImuBetween(last.timestamp_s, timestamp_s, &gap);
+    if (!samples.empty()) {
+      ImuPreintegration preintegration(
+          Eigen::Vector3d(last.speed_bias[3], last.speed_bias[4], last.speed_bias[5]),
+          Eigen::Vector3d(last.speed_bias[6], last.speed_bias[7], last.speed_bias[8]),
+          s.options.imu_noise);
+      if (preintegration.IntegrateBetween(samples, last.timestamp_s, timestamp_s).ok()) {
+        const Eigen::Vector3d v(last.speed_bias[0], last.speed_bias[1], last.speed_bias[2]);
+        return preintegration.Predict(FromBlock(last.pose), v, s.gravity).first;
+      }
+    }
+  }
+  // Constant velocity from the last two frames.
+  if (s.window.size() >= 2) {
+    const Frame& before = s.window[s.window.size() - 2];
+    const double dt = last.timestamp_s - before.timestamp_s;
+    if (dt > 0) {
+      const core::SE3 delta = FromBlock(before.pose).Inverse() * FromBlock(last.pose);
+      const double ratio = (timestamp_s - last.timestamp_s) / dt;
+      return FromBlock(last.pose) * core::SE3::Interpolate(core::SE3(), delta, ratio);
+    }
+  }
+  return FromBlock(last.pose);
+}
+
+EstimatorState WindowEstimator::AddFrame(double timestamp_s,
+                                         const std::vector<CameraObservations>& observations) {
+  Impl& s = *impl_;
+  EstimatorState state;
+  state.timestamp_s = timestamp_s;
+  std::vector<std::string> reasons;
+
+  Frame frame;
+  frame.id = s.next_frame_id++;
+  frame.timestamp_s = timestamp_s;
+  frame.pose = ToBlock(PredictPose(timestamp_s));
+  if (!s.window.empty()) {
+    frame.speed_bias = s.window.back().speed_bias;
+    if (s.options.use_imu) {
+      std::string gap;
+      if (s.ImuBetween(s.window.back().timestamp_s, timestamp_s, &gap).empty()) {
+        reasons.push_back(gap);
+      }
+    }
+  }
+
+  const int inliers = s.RefinePose(frame, observations);
+  state.inliers = inliers;
+  if (!s.window.empty() && inliers < s.options.min_inliers) {
+    reasons.push_back("few features (" + std::to_string(inliers) + " tracked)");
+    if (!s.options.use_imu) frame.pose = ToBlock(PredictPose(timestamp_s));
+  }
+
+  // A non-keyframe at the head of the window is replaced by the new frame.
+  if (!s.window.empty() && !s.window.back().keyframe) s.RemoveFrame(s.window.back().id);
+  frame.keyframe = s.IsKeyframe(frame);
+  s.window.push_back(frame);
+  Frame& added = s.window.back();
+  s.AddObservations(added, observations);
+  s.TriangulateNew();
+  if (added.keyframe && s.window.size() >= 2) {
+    std::string imu_problem;
+    s.OptimiseWindow(&imu_problem);
+    if (!imu_problem.empty() && reasons.empty()) reasons.push_back(imu_problem);
+  }
+  // Slide: keep window_keyframes keyframes (plus the newest frame).
+  int keyframes = 0;
+  for (const Frame& f : s.window) keyframes += f.keyframe ? 1 : 0;
+  while (keyframes > s.options.window_keyframes) {
+    s.RemoveFrame(s.window.front().id);
+    --keyframes;
+  }
+
+  const Frame& newest = s.window.back();
+  state.T_world_body = FromBlock(newest.pose);
+  state.velocity_world = {newest.speed_bias[0], newest.speed_bias[1], newest.speed_bias[2]};
+  state.gyro_bias = {newest.speed_bias[3], newest.speed_bias[4], newest.speed_bias[5]};
+  state.accel_bias = {newest.speed_bias[6], newest.speed_bias[7], newest.speed_bias[8]};
+  state.keyframe = newest.keyframe;
+  state.landmarks = static_cast<int>(s.landmarks.size());
+  state.degraded = !reasons.empty();
+  for (size_t i = 0; i < reasons.size(); ++i) {
+    state.degraded_reason += (i ? "; " : "") + reasons[i];
+  }
+  return state;
+}
+
+}  // namespace exo::pipeline
