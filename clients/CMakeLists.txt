@@ -2,12 +2,14 @@ exo_library(exo_clients
   SOURCES
     cli/commands.cc
     cli/db_command.cc
+    cli/eval_command.cc
     cli/flags.cc
     cli/map_command.cc
+    cli/odometry_command.cc
     cli/serve_command.cc
     cli/sim_command.cc
   PUBLIC_DEPS exo_core
-  PRIVATE_DEPS exo_pipeline exo_storage exo_server exo_sim nlohmann_json::nlohmann_json Threads::Threads)
+  PRIVATE_DEPS exo_pipeline exo_storage exo_server exo_sim exo_eval nlohmann_json::nlohmann_json Threads::Threads)
 
 add_executable(exosense cli/main.cc)
 target_link_libraries(exosense PRIVATE exo_clients)
@@ -16,5 +18,6 @@ exo_warnings(exosense)
 exo_test(clients_test
   SOURCES
     cli/db_command_test.cc
+    cli/eval_command_test.cc
     cli/flags_test.cc
   DEPS exo_clients exo_storage nlohmann_json::nlohmann_json)

@@ -1,7 +1,19 @@
+# DESIGN.md lists eval as depending on core only. The trajectory plot (trajectory_plot.cc) also
+# needs OpenCV imgproc (drawing) and imgcodecs (PNG encoding); core already pulls in opencv_core,
+# so these two are linked PRIVATE as an implementation detail and no OpenCV type appears in eval's
+# headers.
 exo_library(exo_eval
-  SOURCES ate.cc
-  PUBLIC_DEPS exo_core)
+  SOURCES
+    association.cc
+    ate.cc
+    rpe.cc
+    trajectory_plot.cc
+  PUBLIC_DEPS exo_core
+  PRIVATE_DEPS opencv_imgproc opencv_imgcodecs)
 
 exo_test(eval_test
-  SOURCES ate_test.cc
-  DEPS exo_eval)
+  SOURCES
+    ate_test.cc
+    rpe_test.cc
+    trajectory_plot_test.cc
+  DEPS exo_eval opencv_imgcodecs)

@@ -21,6 +21,7 @@ struct AteResult {
   size_t matched = 0;  // Associated pose pairs.
   double rmse_m = 0.0;
   double mean_m = 0.0;
+  double median_m = 0.0;  // Mean of the two middle errors for an even count.
   double max_m = 0.0;
   core::SE3 T_gt_est;  // Alignment applied to the estimate.
   double scale = 1.0;  // 1 unless estimate_scale.

@@ -21,9 +21,12 @@ void PrintUsage(std::ostream& out) {
 const std::vector<Command>& Commands() {
   static const std::vector<Command> commands = {
       {"map", "map a recorded dataset into a map store", &RunMapCommand},
+      {"odometry", "estimate a sequence's trajectory with the visual-inertial odometry",
+       &RunOdometryCommand},
       {"serve", "serve a map store over HTTP", &RunServeCommand},
       {"db", "check, back up, garbage-collect or measure a map store", &RunDbCommand},
       {"sim", "simulate a session in a synthetic home, with ground truth", &RunSimCommand},
+      {"eval", "ATE and RPE of an estimated trajectory against ground truth", &RunEvalCommand},
   };
   return commands;
 }

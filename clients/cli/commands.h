@@ -23,8 +23,15 @@ int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std
 // `exosense db`: check, back up, garbage-collect and measure a map store.
 int RunDbCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 
+// `exosense odometry`: estimate a recorded sequence's trajectory with the VIO.
+int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out,
+                       std::ostream& err);
+
 // `exosense sim`: simulate a session in a synthetic home with exact ground truth.
 int RunSimCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
+
+// `exosense eval`: accuracy against ground truth (ATE and RPE of an odometry estimate, plot).
+int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 
 // All subcommands, in the order `exosense --help` lists them.
 const std::vector<Command>& Commands();

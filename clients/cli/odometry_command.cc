@@ -1,0 +1,157 @@
+// `exosense odometry`: runs the visual-inertial odometry over a recorded sequence and writes the
+// estimated trajectory (TUM format), with timing and, when the dataset has ground truth, its ATE
+// and RPE.
+#include <unistd.h>
+
+#include <iomanip>
+#include <nlohmann/json.hpp>
+#include <ostream>
+#include <sstream>
+
+#include "clients/cli/commands.h"
+#include "clients/cli/flags.h"
+#include "core/trajectory.h"
+#include "eval/ate.h"
+#include "eval/rpe.h"
+#include "pipeline/dataset/sequence.h"
+#include "pipeline/odometry/odometry.h"
+
+namespace exo::cli {
+namespace {
+
+std::vector<std::string> SplitComma(const std::string& text) {
+  std::vector<std::string> parts;
+  std::stringstream in(text);
+  std::string part;
+  while (std::getline(in, part, ',')) {
+    if (!part.empty()) parts.push_back(part);
+  }
+  return parts;
+}
+
+}  // namespace
+
+int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
+  std::string dataset, output, cameras, frame;
+  double depth_factor = 5000.0;
+  int max_features = 150;
+  bool no_imu = false, no_depth = false, json = false, quiet = false;
+  FlagSet flags(
+      "odometry",
+      "Estimates the trajectory of a recorded sequence (TUM RGB-D, EuRoC or the exosense\n"
+      "layout) with the visual-inertial odometry and writes it in TUM format.");
+  flags.AddString("dataset", &dataset, "dataset folder", true);
+  flags.AddString("out", &output, "trajectory file to write (TUM: t tx ty tz qx qy qz qw)", true);
+  flags.AddString("cameras", &cameras, "comma-separated camera streams to use (default: all)");
+  flags.AddString("frame", &frame, "write this sensor's poses instead of the body's");
+  flags.AddDouble("depth-factor", &depth_factor,
+                  "TUM layout: depth units per metre (5000 TUM, 1000 7-Scenes)");
+  flags.AddInt("max-features", &max_features, "features tracked per camera");
+  flags.AddBool("no-imu", &no_imu, "ignore the IMU");
+  flags.AddBool("no-depth", &no_depth, "ignore the depth of RGB-D streams");
+  flags.AddBool("json", &json, "print the result as JSON");
+  flags.AddBool("quiet", &quiet, "no progress on stderr");
+  if (Status s = flags.Parse(args); !s.ok()) {
+    err << "exosense odometry: " << s.message() << "\n";
+    return 2;
+  }
+  if (flags.help_requested()) {
+    out << flags.Usage();
+    return 0;
+  }
+  if (!(depth_factor > 0.0) || max_features < 8) {
+    err << "exosense odometry: --depth-factor must be > 0 and --max-features >= 8\n";
+    return 2;
+  }
+  pipeline::SequenceOptions sequence_options;
+  sequence_options.tum_depth_scale_m = 1.0 / depth_factor;
+  StatusOr<pipeline::Sequence> sequence = pipeline::OpenSequence(dataset, sequence_options);
+  if (!sequence.ok()) {
+    err << "exosense odometry: " << sequence.status().message() << "\n";
+    return 1;
+  }
+  for (const std::string& warning : sequence->warnings) err << "warning: " << warning << "\n";
+  core::SE3 T_body_frame;
+  if (!frame.empty()) {
+    const pipeline::SensorStream* stream = sequence->Find(frame);
+    if (stream == nullptr) {
+      err << "exosense odometry: --frame: no sensor named '" << frame << "'\n";
+      return 2;
+    }
+    T_body_frame = stream->sensor.T_body_sensor;
+  }
+
+  pipeline::OdometryOptions options;
+  options.cameras = SplitComma(cameras);
+  options.use_imu = !no_imu;
+  options.use_depth = !no_depth;
+  options.max_features_per_camera = max_features;
+  if (!quiet) {
+    const bool tty = ::isatty(STDERR_FILENO) != 0;
+    options.progress = [&err, tty, last = size_t{0}](size_t done, size_t total) mutable {
+      const size_t percent = total == 0 ? 100 : done * 100 / total;
+      if (percent / 10 != last / 10 || done == total) {
+        err << (tty ? "\r" : "") << "odometry: " << done << "/" << total << " frames (" << percent
+            << "%)" << (done == total || !tty ? "\n" : "") << std::flush;
+        last = percent;
+      }
+    };
+  }
+  StatusOr<pipeline::OdometryResult> result = pipeline::RunOdometry(*sequence, options);
+  if (!result.ok()) {
+    err << "exosense odometry: " << result.status().message() << "\n";
+    return 1;
+  }
+  core::Trajectory written = result->trajectory;
+  for (core::StampedPose& pose : written) pose.T_world_body = pose.T_world_body * T_body_frame;
+  if (Status s = core::WriteTumTrajectory(output, written); !s.ok()) {
+    err << "exosense odometry: " << s.message() << "\n";
+    return 1;
+  }
+
+  const pipeline::OdometryStats& stats = result->stats;
+  nlohmann::json report{
+      {"dataset", dataset},
+      {"out", output},
+      {"frames", stats.frames},
+      {"degraded_frames", stats.degraded_frames},
+      {"cameras", stats.cameras},
+      {"imu", stats.used_imu},
+      {"sequence_s", stats.sequence_s},
+      {"wall_s", stats.wall_s},
+      {"cpu_s", stats.cpu_s},
+      {"realtime_factor", stats.wall_s > 0 ? stats.sequence_s / stats.wall_s : 0.0},
+      {"cpu_percent_mean", stats.sequence_s > 0 ? 100.0 * stats.cpu_s / stats.sequence_s : 0.0}};
+  if (!sequence->groundtruth.empty()) {
+    if (auto ate = eval::ComputeAte(sequence->groundtruth, result->trajectory); ate.ok()) {
+      report["ate_rmse_m"] = ate->rmse_m;
+    }
+    for (double d : {1.0, 5.0}) {
+      auto rpe = eval::ComputeRpeAtDistance(sequence->groundtruth, result->trajectory, d);
+      if (!rpe.ok()) continue;
+      const std::string key = "rpe_" + std::to_string(static_cast<int>(d)) + "m";
+      report[key] = {{"translation_rmse_m", rpe->translation_m.rmse},
+                     {"rotation_rmse_deg", rpe->rotation_deg.rmse},
+                     {"pairs", rpe->pair_count()}};
+    }
+  }
+  if (json) {
+    out << report.dump(2) << "\n";
+  } else {
+    out << std::fixed << std::setprecision(3) << "wrote " << output << ": " << stats.frames
+        << " poses, " << stats.degraded_frames << " degraded, " << stats.sequence_s
+        << " s of data in " << stats.wall_s << " s (" << report["realtime_factor"].get<double>()
+        << "x real time)\n";
+    if (report.contains("ate_rmse_m")) {
+      out << "ATE RMSE " << report["ate_rmse_m"].get<double>() << " m\n";
+    }
+    for (const char* key : {"rpe_1m", "rpe_5m"}) {
+      if (!report.contains(key)) continue;
+      out << key << ": translation " << report[key]["translation_rmse_m"].get<double>()
+          << " m, rotation " << report[key]["rotation_rmse_deg"].get<double>() << " deg\n";
+    }
+  }
+  return 0;
+}
+
+}  // namespace exo::cli
