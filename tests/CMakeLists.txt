@@ -23,7 +23,11 @@ exo_warnings(store_ingest_child)
 
 exo_test(store_reliability_test
   SOURCES
-    store_reliability_test.cc
+    store_byte_flip_test.cc
+    store_concurrency_test.cc
+    store_crash_loop_test.cc
+    store_fault_injection_test.cc
+    store_reliability.cc
     ${PROJECT_SOURCE_DIR}/storage/internal/fault_vfs.cc
   DEPS exo_storage SQLite::SQLite3 Threads::Threads)
 target_compile_definitions(store_reliability_test PRIVATE

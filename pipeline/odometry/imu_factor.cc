@@ -80,8 +80,7 @@ void Residual(const Increments& m, const Eigen::Vector3d& gravity_world, const T
   // First-order correction to bias_i (paper eq. 44).
   const Vector3<T> dbg = bg_i - m.gyro_bias.cast<T>();
   const Vector3<T> dba = ba_i - m.accel_bias.cast<T>();
-  const Eigen::Quaternion<T> delta_R =
-      m.delta_R.cast<T>() * Exp<T>(m.d_R_d_bg.cast<T>() * dbg);
+  const Eigen::Quaternion<T> delta_R = m.delta_R.cast<T>() * Exp<T>(m.d_R_d_bg.cast<T>() * dbg);
   const Vector3<T> delta_v =
       m.delta_v.cast<T>() + m.d_v_d_bg.cast<T>() * dbg + m.d_v_d_ba.cast<T>() * dba;
   const Vector3<T> delta_p =
@@ -163,9 +162,9 @@ Vector15d ImuFactorResidual(const ImuPreintegration& preintegration,
 
 ceres::CostFunction* NewImuFactor(const ImuPreintegration& preintegration,
                                   const Eigen::Vector3d& gravity_world) {
-  const bool valid = preintegration.dt_s() > 0.0 &&
-                     Eigen::LLT<Matrix15d>(ImuFactorCovariance(preintegration)).info() ==
-                         Eigen::Success;
+  const bool valid =
+      preintegration.dt_s() > 0.0 &&
+      Eigen::LLT<Matrix15d>(ImuFactorCovariance(preintegration)).info() == Eigen::Success;
   assert(valid && "NewImuFactor: empty preintegration or non-positive noise densities");
   if (!valid) return nullptr;
   return new ceres::AutoDiffCostFunction<ImuCost, kImuResidualSize, kPoseBlockSize,

@@ -50,7 +50,8 @@ ceres::CostFunction* NewImuFactor(const ImuPreintegration& preintegration,
                                   const Eigen::Vector3d& gravity_world);
 
 // The factor's 15x15 covariance and its square-root information (lower triangular S with
-// S^T S = covariance^-1); the whitened residual is S r.
+// S^T S = covariance^-1); the whitened residual is S r. S is all NaN when the covariance is not
+// positive definite (dt = 0 or a zero noise density).
 Matrix15d ImuFactorCovariance(const ImuPreintegration& preintegration);
 Matrix15d ImuFactorSqrtInformation(const ImuPreintegration& preintegration);
 

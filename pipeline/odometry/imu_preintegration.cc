@@ -136,8 +136,8 @@ void ImuPreintegration::Integrate(const core::ImuSample& before, const core::Imu
   Propagate(segment);
 }
 
-Status ImuPreintegration::IntegrateBetween(const std::vector<core::ImuSample>& samples,
-                                           double t0_s, double t1_s) {
+Status ImuPreintegration::IntegrateBetween(const std::vector<core::ImuSample>& samples, double t0_s,
+                                           double t1_s) {
   if (!std::isfinite(t0_s) || !std::isfinite(t1_s) || !(t0_s < t1_s)) {
     return InvalidArgumentError("IntegrateBetween: need finite t0 < t1, got [" +
                                 std::to_string(t0_s) + ", " + std::to_string(t1_s) + "]");
@@ -145,19 +145,20 @@ Status ImuPreintegration::IntegrateBetween(const std::vector<core::ImuSample>& s
   for (size_t k = 0; k < samples.size(); ++k) {
     const double t = samples[k].timestamp_s;
     if (!std::isfinite(t) || (k > 0 && !(t > samples[k - 1].timestamp_s))) {
-      return InvalidArgumentError("IntegrateBetween: sample timestamps must be finite and "
-                                  "strictly increasing (index " +
-                                  std::to_string(k) + ")");
+      return InvalidArgumentError(
+          "IntegrateBetween: sample timestamps must be finite and "
+          "strictly increasing (index " +
+          std::to_string(k) + ")");
     }
   }
   if (samples.size() < 2 || samples.front().timestamp_s > t0_s ||
       samples.back().timestamp_s < t1_s) {
-    return OutOfRangeError(
-        "IntegrateBetween: samples do not cover [" + std::to_string(t0_s) + ", " +
-        std::to_string(t1_s) + "]" +
-        (samples.empty() ? std::string(" (no samples)")
-                         : " (they span [" + std::to_string(samples.front().timestamp_s) + ", " +
-                               std::to_string(samples.back().timestamp_s) + "])"));
+    return OutOfRangeError("IntegrateBetween: samples do not cover [" + std::to_string(t0_s) +
+                           ", " + std::to_string(t1_s) + "]" +
+                           (samples.empty()
+                                ? std::string(" (no samples)")
+                                : " (they span [" + std::to_string(samples.front().timestamp_s) +
+                                      ", " + std::to_string(samples.back().timestamp_s) + "])"));
   }
   // The interval holding t0: the last sample at or before it starts it.
   const auto after_t0 =

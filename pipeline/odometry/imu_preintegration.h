@@ -16,14 +16,18 @@
 // side (a cubic: 4th-order accurate; quadratic or linear when neighbours are missing), and the
 // increments plus their bias Jacobians are integrated over it with one classical RK4 step (the
 // variational equations ride along, so the Jacobians are those of the integrated increments, not
-// a first-order approximation of them). Why: at 200 Hz on the thigh gait of sim/gait.h, a linear
-// signal model (midpoint / trapezoidal, as in VINS-Mono) errs by up to 4.7 mm and 0.031 deg over a
-// 1 s window, with or without the coning term; the cubic model errs by 0.24 mm and 0.0015 deg
-// (measured; see imu_preintegration_test.cc). The signal model, not the integrator, is the
-// limit: more RK4 sub-steps change nothing. The cost is one sample of latency (the sample after
-// the interval). The covariance uses the first-order discrete propagation of the paper (Sec. V-B)
-// with the interval's mid-point values, which is accurate to O(omega dt) and is all a noise model
-// needs.
+// a first-order approximation of them). Why: at 200 Hz on the thigh gait of sim/gait.h, over 1 s
+// windows, a linear signal model (the midpoint / trapezoidal scheme of VINS-Mono, with or without
+// the coning term) errs by up to 4.8 mm, 0.033 deg and 6.8 mm/s, i.e. ~3 sigma of the gyro noise
+// at the EuRoC densities; the cubic by 0.24 mm, 0.0015 deg and 0.34 mm/s (0.15-0.2 sigma). The
+// worst windows are those that begin or end inside a foot-strike pulse (the cubic's errors are
+// ~1e-6 m elsewhere).
+// The signal model, not the integrator, is the limit: more RK4 sub-steps change nothing, and a
+// 6-sample quintic would gain another ~15x at three samples of latency for errors already far
+// below the noise. The cubic's cost is one sample of latency (the sample after the interval) and
+// ~5 us per sample. The covariance uses the first-order discrete propagation of the paper
+// (Sec. V-B) with the interval's mid-point rotation and specific force; a Monte-Carlo check
+// agrees within ~2% (see the test).
 //
 // Not thread-safe for concurrent mutation; const methods may run concurrently.
 #ifndef EXO_PIPELINE_ODOMETRY_IMU_PREINTEGRATION_H_

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <array>
-#include <cstdio>
 #include <cmath>
 #include <memory>
 #include <numbers>
@@ -28,7 +27,7 @@ using Eigen::Vector3d;
 
 constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 
-// The route of sim/imu_model_test.cc: a corner and a stair flight; the walk lasts 12 s.
+// The route of sim/imu_model_test.cc: a corner and a stair flight; the walk lasts ~11.7 s.
 const std::vector<Vector3d> kRoute = {{0, 0, 0}, {2, 0, 0}, {2, 2, 0}, {2, 3.2, 0.6}};
 const Vector3d kGravityWorld(0.0, 0.0, -sim::kGravity_m_s2);
 
@@ -81,8 +80,7 @@ ImuPreintegration Integrated(double t0, double t1, const Vector3d& bg = Vector3d
                              const Vector3d& ba = Vector3d::Zero(),
                              const std::vector<core::ImuSample>* samples = nullptr) {
   ImuPreintegration preintegration(bg, ba, core::ImuNoise());
-  const Status status =
-      preintegration.IntegrateBetween(samples ? *samples : TheWalk().imu, t0, t1);
+  const Status status = preintegration.IntegrateBetween(samples ? *samples : TheWalk().imu, t0, t1);
   EXPECT_TRUE(status.ok()) << status.ToString();
   return preintegration;
 }
@@ -116,8 +114,8 @@ TEST(ImuPreintegrationTest, PredictReproducesGroundTruthOverOneSecondWindows) {
 }
 
 // The two-sample form (signal linear between samples: the midpoint scheme's model) is the
-// second-order baseline: measured 4.7 mm / 0.031 deg / 6.5 mm/s on the same windows, against
-// 0.24 mm / 0.0015 deg / 0.34 mm/s for the four-sample cubic.
+// second-order baseline. On 1 s windows every 0.1 s of the walk, measured worst case: linear
+// 4.8 mm / 0.033 deg / 6.8 mm/s, four-sample cubic 0.21 mm / 0.0014 deg / 0.29 mm/s.
 TEST(ImuPreintegrationTest, CubicSignalModelBeatsTheLinearOne) {
   const std::vector<core::ImuSample>& imu = TheWalk().imu;
   Errors linear;
@@ -136,8 +134,8 @@ TEST(ImuPreintegrationTest, CubicSignalModelBeatsTheLinearOne) {
   }
   RecordProperty("linear_max_position_error_m", std::to_string(linear.position_m));
   RecordProperty("linear_max_rotation_error_deg", std::to_string(linear.rotation_deg));
-  EXPECT_LT(linear.position_m, 1e-2);
-  EXPECT_LT(linear.rotation_deg, 0.06);
+  EXPECT_LT(linear.position_m, 1e-2);  // Twice the measured baseline.
+  EXPECT_LT(linear.rotation_deg, 0.07);
   EXPECT_LT(cubic.position_m * 10.0, linear.position_m);
   EXPECT_LT(cubic.rotation_deg * 10.0, linear.rotation_deg);
   EXPECT_LT(cubic.velocity_m_s * 10.0, linear.velocity_m_s);
@@ -171,7 +169,6 @@ TEST(ImuPreintegrationTest, SplittingAWindowOffTheGridChangesNothing) {
   EXPECT_LT((whole.delta_v() - split.delta_v()).norm(), 1e-6);
   EXPECT_LT((whole.delta_p() - split.delta_p()).norm(), 1e-6);
   EXPECT_LT((whole.d_p_d_bg() - split.d_p_d_bg()).norm(), 1e-6);
-  std::printf("cov rel %.2e\n", (whole.covariance() - split.covariance()).norm() / whole.covariance().norm());
   EXPECT_TRUE(whole.covariance().isApprox(split.covariance(), 1e-4));
 }
 
@@ -193,7 +190,8 @@ TEST(ImuPreintegrationTest, IntegrateBetweenRejectsBadInput) {
 
 // (b) The bias Jacobians integrated along with the increments equal central differences of
 // re-integrations at perturbed biases (window with a foot strike, non-zero linearisation point).
-// Measured agreement: ~1e-8 relative (the differences' own truncation error); bound 1e-6.
+// Measured agreement: 2e-8 to 5e-8 relative for the gyro-bias Jacobians, 5e-12 for the accel
+// ones (the differences' own truncation error); bound 1e-6.
 TEST(ImuPreintegrationTest, BiasJacobiansMatchNumericalDifferentiation) {
   const Vector3d bg0(0.004, -0.003, 0.002);
   const Vector3d ba0(0.05, -0.04, 0.03);
@@ -219,10 +217,6 @@ TEST(ImuPreintegrationTest, BiasJacobiansMatchNumericalDifferentiation) {
   auto relative = [](const Matrix3d& numeric, const Matrix3d& analytic) {
     return (numeric - analytic).norm() / analytic.norm();
   };
-  std::printf("jac rel err R_g %.1e v_g %.1e v_a %.1e p_g %.1e p_a %.1e\n",
-              relative(R_g, base.d_R_d_bg()), relative(v_g, base.d_v_d_bg()),
-              relative(v_a, base.d_v_d_ba()), relative(p_g, base.d_p_d_bg()),
-              relative(p_a, base.d_p_d_ba()));
   EXPECT_LT(relative(R_g, base.d_R_d_bg()), 1e-6);
   EXPECT_LT(relative(v_g, base.d_v_d_bg()), 1e-6);
   EXPECT_LT(relative(v_a, base.d_v_d_ba()), 1e-6);
@@ -266,8 +260,6 @@ TEST(ImuPreintegrationTest, BiasCorrectionMatchesReintegration) {
     SCOPED_TRACE("window start " + std::to_string(t0));
     const ImuPreintegration base = Integrated(t0, t0 + 1.0);
     const DeltaErrors at_threshold = CorrectionError(base, bg_change, ba_change, true);
-    std::printf("corr %.3f %.3f %.3f\n", at_threshold.rotation, at_threshold.velocity,
-                at_threshold.position);
     EXPECT_LT(at_threshold.rotation, 0.1);
     EXPECT_LT(at_threshold.velocity, 0.1);
     EXPECT_LT(at_threshold.position, 0.1);
@@ -362,25 +354,24 @@ TEST(ImuPreintegrationTest, CovarianceMatchesMonteCarlo) {
   for (int run = 0; run < kRuns; ++run) {
     std::vector<core::ImuSample> noisy = window;
     for (core::ImuSample& s : noisy) {
-      for (int i = 0; i < 3; ++i) s.gyro_rad_s[i] += noise.gyro_noise_density * rate_sqrt * normal(rng);
+      for (int i = 0; i < 3; ++i)
+        s.gyro_rad_s[i] += noise.gyro_noise_density * rate_sqrt * normal(rng);
       for (int i = 0; i < 3; ++i) {
         s.accel_m_s2[i] += noise.accel_noise_density * rate_sqrt * normal(rng);
       }
     }
     const ImuPreintegration p = Integrated(t0, t1, Vector3d::Zero(), Vector3d::Zero(), &noisy);
     Eigen::Matrix<double, 9, 1> e;
-    e << core::LogSO3(nominal.delta_R().conjugate() * p.delta_R()),
-        p.delta_v() - nominal.delta_v(), p.delta_p() - nominal.delta_p();
+    e << core::LogSO3(nominal.delta_R().conjugate() * p.delta_R()), p.delta_v() - nominal.delta_v(),
+        p.delta_p() - nominal.delta_p();
     sample_covariance += e * e.transpose() / kRuns;
     nees += e.dot(llt.solve(e)) / kRuns;
   }
   for (int block = 0; block < 3; ++block) {
     const double ratio = sample_covariance.block<3, 3>(3 * block, 3 * block).trace() /
                          C.block<3, 3>(3 * block, 3 * block).trace();
-    std::printf("block %d ratio %.3f\n", block, ratio);
     EXPECT_NEAR(ratio, 1.0, 0.2) << "block " << block;
   }
-  std::printf("nees %.3f\n", nees);
   EXPECT_NEAR(nees, 9.0, 1.2);
 }
 
@@ -411,25 +402,29 @@ TEST(ImuFactorTest, PoseManifoldIsTranslationTimesEigenQuaternion) {
   EXPECT_NEAR(moved[0], 1.1, 1e-15);
   EXPECT_NEAR(moved[2], 3.3, 1e-15);
   // The quaternion moves about z only, by an angle of 2 * 0.05 (Ceres' quaternion tangent).
-  const Quaterniond change = FromPoseBlock(moved).rotation() * FromPoseBlock(x).rotation().inverse();
+  const Quaterniond change =
+      FromPoseBlock(moved).rotation() * FromPoseBlock(x).rotation().inverse();
   EXPECT_NEAR(core::RotationAngle(change), 0.1, 1e-12);
   EXPECT_NEAR(std::abs(core::LogSO3(change).normalized().z()), 1.0, 1e-12);
 }
 
 // (d) At the true states (zero bias, exact IMU) the residual is the integration error only:
-// measured at most 2.7e-5 rad, 3.4e-4 m/s, 2.4e-4 m; whitened norm at most ~0.3.
+// over the windows of the PredictReproduces... test, measured at most 2.7e-5 rad, 3.4e-4 m/s,
+// 2.4e-4 m (windows ending inside a foot strike), whitened norm at most 0.26.
 TEST(ImuFactorTest, ResidualVanishesAtTheTrueStates) {
   const sim::GaitTrajectory& gait = *TheWalk().gait;
   double worst_whitened = 0.0;
-  for (double t0 = 0.5; t0 + 1.0 < gait.duration_s(); t0 += 0.5) {
+  for (double t0 : WindowStarts()) {
     SCOPED_TRACE("window start " + std::to_string(t0));
     const ImuPreintegration p = Integrated(t0, t0 + 1.0);
     const sim::BodyState si = gait.Evaluate(t0);
     const sim::BodyState sj = gait.Evaluate(t0 + 1.0);
     const std::array<double, 7> pose_i = PoseBlock(si.T_world_body);
     const std::array<double, 7> pose_j = PoseBlock(sj.T_world_body);
-    const std::array<double, 9> sb_i = SpeedBiasBlock(si.v_world_m_s, Vector3d::Zero(), Vector3d::Zero());
-    const std::array<double, 9> sb_j = SpeedBiasBlock(sj.v_world_m_s, Vector3d::Zero(), Vector3d::Zero());
+    const std::array<double, 9> sb_i =
+        SpeedBiasBlock(si.v_world_m_s, Vector3d::Zero(), Vector3d::Zero());
+    const std::array<double, 9> sb_j =
+        SpeedBiasBlock(sj.v_world_m_s, Vector3d::Zero(), Vector3d::Zero());
     const Vector15d r =
         ImuFactorResidual(p, kGravityWorld, pose_i.data(), sb_i.data(), pose_j.data(), sb_j.data());
     EXPECT_LT(r.segment<3>(0).norm(), 5e-5);
@@ -447,8 +442,7 @@ TEST(ImuFactorTest, ResidualVanishesAtTheTrueStates) {
     EXPECT_TRUE(whitened.isApprox(ImuFactorSqrtInformation(p) * r, 1e-9));
     worst_whitened = std::max(worst_whitened, whitened.norm());
   }
-  std::printf("worst whitened %.3f\n", worst_whitened);
-  EXPECT_LT(worst_whitened, 0.6);
+  EXPECT_LT(worst_whitened, 0.5);
 }
 
 ceres::Solver::Options TightSolverOptions() {
@@ -477,8 +471,9 @@ TEST(ImuFactorTest, SolveRecoversThePerturbedEndState) {
   const core::SE3 perturbed(sj.T_world_body.rotation() * core::ExpSO3(Vector3d(0.05, -0.08, 0.06)),
                             sj.T_world_body.translation() + Vector3d(0.1, -0.05, 0.08));
   std::array<double, 7> pose_j = PoseBlock(perturbed);
-  std::array<double, 9> sb_j = SpeedBiasBlock(sj.v_world_m_s + Vector3d(0.2, -0.1, 0.15),
-                                              Vector3d(0.01, -0.01, 0.02), Vector3d(0.1, 0.2, -0.1));
+  std::array<double, 9> sb_j =
+      SpeedBiasBlock(sj.v_world_m_s + Vector3d(0.2, -0.1, 0.15), Vector3d(0.01, -0.01, 0.02),
+                     Vector3d(0.1, 0.2, -0.1));
   ceres::Problem problem;
   problem.AddResidualBlock(NewImuFactor(p, kGravityWorld), nullptr, pose_i.data(), sb_i.data(),
                            pose_j.data(), sb_j.data());
@@ -499,9 +494,9 @@ TEST(ImuFactorTest, SolveRecoversThePerturbedEndState) {
   EXPECT_LT((Vector3d(sb_j[0], sb_j[1], sb_j[2]) - v_pred).norm(), 1e-9);
   for (int i = 3; i < 9; ++i) EXPECT_NEAR(sb_j[i], 0.0, 1e-9);
   EXPECT_LT((T_j.translation() - sj.T_world_body.translation()).norm(), 5e-4);
-  EXPECT_LT(core::RotationAngle(sj.T_world_body.rotation().conjugate() * T_j.rotation()) *
-                kRadToDeg,
-            3e-3);
+  EXPECT_LT(
+      core::RotationAngle(sj.T_world_body.rotation().conjugate() * T_j.rotation()) * kRadToDeg,
+      3e-3);
   EXPECT_LT((Vector3d(sb_j[0], sb_j[1], sb_j[2]) - sj.v_world_m_s).norm(), 7e-4);
 }
 
@@ -509,7 +504,7 @@ TEST(ImuFactorTest, SolveRecoversThePerturbedEndState) {
 // preintegrated at zero bias; states fixed at the truth (velocities held by a SubsetManifold), the
 // biases free. Solve, re-integrate at the estimate while it is far from the linearisation point
 // (the estimator's loop), solve again: the bias is recovered up to what the integration error
-// allows (measured: 2e-6 rad/s, 4e-4 m/s^2).
+// allows (measured: 3e-8 rad/s, 1.4e-6 m/s^2 after one re-integration).
 TEST(ImuFactorTest, SolveRecoversAConstantBiasWithReintegration) {
   const double t0 = 2.0;
   const double t1 = 3.0;
@@ -549,10 +544,9 @@ TEST(ImuFactorTest, SolveRecoversAConstantBiasWithReintegration) {
   }
   const Vector3d bg(sb_i[3], sb_i[4], sb_i[5]);
   const Vector3d ba(sb_i[6], sb_i[7], sb_i[8]);
-  std::printf("reint %d bg err %.2e ba err %.2e\n", reintegrations, (bg - true_bg).norm(), (ba - true_ba).norm());
   EXPECT_GE(reintegrations, 1);
-  EXPECT_LT((bg - true_bg).norm(), 2e-5);
-  EXPECT_LT((ba - true_ba).norm(), 1e-3);
+  EXPECT_LT((bg - true_bg).norm(), 1e-6);
+  EXPECT_LT((ba - true_ba).norm(), 1e-4);
   EXPECT_LT((Vector3d(sb_j[3], sb_j[4], sb_j[5]) - bg).norm(), 1e-9);
 }
 

@@ -151,9 +151,14 @@ struct WindowEstimator::Impl {
     auto first = std::upper_bound(imu.begin(), imu.end(), t0,
                                   [](double t, const auto& s) { return t < s.timestamp_s; });
     if (first != imu.begin()) --first;
+    // One more sample on each side: the preintegration's cubic uses the neighbours.
+    if (first != imu.begin()) --first;
     for (auto it = first; it != imu.end(); ++it) {
       out.push_back(*it);
-      if (it->timestamp_s >= t1) break;
+      if (it->timestamp_s >= t1) {
+        if (std::next(it) != imu.end()) out.push_back(*std::next(it));
+        break;
+      }
     }
     for (size_t k = 1; k < out.size(); ++k) {
       const double dt = out[k].timestamp_s - out[k - 1].timestamp_s;
