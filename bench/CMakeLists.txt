@@ -3,3 +3,9 @@ set_target_properties(exo_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINA
 target_link_libraries(exo_bench PRIVATE exo_pipeline exo_storage benchmark::benchmark opencv_imgcodecs)
 target_compile_definitions(exo_bench PRIVATE EXO_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 exo_warnings(exo_bench)
+
+# What-if sizes of the map store under other keyframe rules and encodings (bench/store_size.sh).
+add_executable(exo_store_whatif store_size_whatif.cc)
+set_target_properties(exo_store_whatif PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+target_link_libraries(exo_store_whatif PRIVATE exo_pipeline exo_storage nlohmann_json::nlohmann_json opencv_imgproc)
+exo_warnings(exo_store_whatif)

@@ -8,6 +8,8 @@
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <chrono>
+#include <limits>
 #include <random>
 
 #include "bench/store_payloads.h"
@@ -16,6 +18,26 @@
 
 namespace exo::bench {
 namespace {
+
+// The fastest iteration's wall time. On a shared machine (other builds running on the 2 cores) the
+// mean includes time the thread waited for a core; the minimum is the uncontended cost.
+class FastestIteration {
+ public:
+  void Start() { start_ = std::chrono::steady_clock::now(); }
+  void Stop() {
+    const std::chrono::duration<double> elapsed = std::chrono::steady_clock::now() - start_;
+    best_s_ = std::min(best_s_, elapsed.count());
+  }
+  double seconds() const { return best_s_; }
+  // As counter "min_ms", or "min_us" for sub-millisecond operations.
+  void Report(benchmark::State& state, bool microseconds = false) const {
+    state.counters[microseconds ? "min_us" : "min_ms"] = best_s_ * (microseconds ? 1e6 : 1e3);
+  }
+
+ private:
+  std::chrono::steady_clock::time_point start_;
+  double best_s_ = std::numeric_limits<double>::infinity();
+};
 
 void BM_EncodeColorJpeg(benchmark::State& state) {
   const core::RgbdFrame& frame = RedKitchenFrame();
@@ -60,7 +82,9 @@ void BM_StoreIngest(benchmark::State& state) {
   chunk.keyframes.assign(chunk_size, factory->Prototype());
   if (payload.full) chunk.submaps.assign(chunk_size, factory->SubmapPrototype());
   int32_t seq = 0;
+  FastestIteration fastest;
   for (auto _ : state) {
+    fastest.Start();
     chunk.chunk_id = "c" + std::to_string(seq);
     chunk.imu.clear();
     for (size_t i = 0; i < chunk_size; ++i, ++seq) {
@@ -70,7 +94,10 @@ void BM_StoreIngest(benchmark::State& state) {
     if (Status s = temp->store()->AppendChunk(*session, chunk); !s.ok()) {
       return state.SkipWithError(s.message().c_str());
     }
+    fastest.Stop();
   }
+  fastest.Report(state);
+  state.counters["kf_per_s_best"] = static_cast<double>(chunk_size) / fastest.seconds();
   const auto keyframes = static_cast<int64_t>(state.iterations() * chunk_size);
   state.SetItemsProcessed(keyframes);
   state.SetBytesProcessed(keyframes * static_cast<int64_t>(factory->BytesPerKeyframe()));
@@ -132,10 +159,10 @@ ReadStore BuildReadStore() {
   std::normal_distribution<double> jitter(0.0, 0.01);
   for (int seq = 0; seq < kReadKeyframes; ++seq) {
     const core::SE3 T = WalkPose(seq);
-    content.poses.push_back({{*session, seq},
-                             core::SE3(T.rotation(), T.translation() + Eigen::Vector3d(
-                                                                           jitter(rng), jitter(rng),
-                                                                           0.0))});
+    content.poses.push_back(
+        {{*session, seq},
+         core::SE3(T.rotation(),
+                   T.translation() + Eigen::Vector3d(jitter(rng), jitter(rng), 0.0))});
   }
   Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Identity();
   information.topLeftCorner<3, 3>() *= 1e4;
@@ -182,7 +209,8 @@ ReadStore BuildReadStore() {
   if (!keyframes.ok()) return {.error = keyframes.status().message()};
   for (const auto& k : *keyframes) r.keyframe_ids.push_back(k.id);
   auto stats = store->Stats();
-  if (stats.ok()) r.stored_bytes_per_keyframe = static_cast<double>(stats->blob_bytes) / kReadKeyframes;
+  if (stats.ok())
+    r.stored_bytes_per_keyframe = static_cast<double>(stats->blob_bytes) / kReadKeyframes;
   return r;
 }
 
@@ -198,7 +226,9 @@ void BM_StoreReadMapDetail(benchmark::State& state) {
   if (!r.error.empty()) return state.SkipWithError(r.error.c_str());
   storage::MapStore* store = r.temp->store();
   size_t items = 0;
+  FastestIteration fastest;
   for (auto _ : state) {
+    fastest.Start();
     auto summary = store->GetMap(r.map_id);
     auto versions = store->ListVersions(r.map_id);
     auto version = store->GetVersion(r.map_id, std::nullopt);
@@ -211,7 +241,9 @@ void BM_StoreReadMapDetail(benchmark::State& state) {
     }
     items = keyframes->size() + edges->size() + rooms->size();
     benchmark::DoNotOptimize(items);
+    fastest.Stop();
   }
+  fastest.Report(state);
   state.counters["records"] = static_cast<double>(items);
   state.counters["stored_kB_per_kf"] = r.stored_bytes_per_keyframe / 1e3;
 }
@@ -225,7 +257,9 @@ void BM_StoreReadList(benchmark::State& state) {
   storage::MapStore* store = r.temp->store();
   const int64_t what = state.range(0);
   state.SetLabel(what == 0 ? "ListKeyframes" : what == 1 ? "ListEdges" : "ListRooms");
+  FastestIteration fastest;
   for (auto _ : state) {
+    fastest.Start();
     bool ok = false;
     if (what == 0) {
       ok = store->ListKeyframes(r.map_id, r.version_id).ok();
@@ -235,7 +269,9 @@ void BM_StoreReadList(benchmark::State& state) {
       ok = store->ListRooms(r.map_id, r.version_id).ok();
     }
     if (!ok) return state.SkipWithError("read failed");
+    fastest.Stop();
   }
+  fastest.Report(state, /*microseconds=*/what == 2);
 }
 BENCHMARK(BM_StoreReadList)->DenseRange(0, 2)->Unit(benchmark::kMillisecond);
 
@@ -252,12 +288,16 @@ void BM_StoreReadKeyframeImage(benchmark::State& state) {
   std::shuffle(order.begin(), order.end(), std::mt19937(3));
   size_t next = 0;
   int64_t bytes = 0;
+  FastestIteration fastest;
   for (auto _ : state) {
+    fastest.Start();
     auto image = store->GetKeyframeImage(r.map_id, order[next], kind);
     if (!image.ok()) return state.SkipWithError(image.status().message().c_str());
     bytes += static_cast<int64_t>(image->bytes.size());
     next = (next + 1) % order.size();
+    fastest.Stop();
   }
+  fastest.Report(state, /*microseconds=*/true);
   state.SetBytesProcessed(bytes);
 }
 BENCHMARK(BM_StoreReadKeyframeImage)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);

@@ -101,6 +101,10 @@ using internal::ConnectionOptions;
 using internal::Statement;
 
 Status ConfigureWriter(Connection* db) {
+  // A new store gets 32 KB pages (before the first table and WAL mode fix the page size): a
+  // keyframe's ~200 KB of images are then 7 pages instead of 55, 8x fewer writes per payload.
+  EXO_ASSIGN_OR_RETURN(int64_t pages, db->PragmaInt("page_count"));
+  if (pages == 0) EXO_RETURN_IF_ERROR(db->Exec("PRAGMA page_size = 32768"));
   // journal_mode returns a row; it must say "wal".
   EXO_ASSIGN_OR_RETURN(Statement wal, db->Prepare("PRAGMA journal_mode = WAL"));
   EXO_ASSIGN_OR_RETURN(bool row, wal.Step());
@@ -143,10 +147,15 @@ Status Inspect(Connection* db, bool quick_check) {
   return Status::Ok();
 }
 
+// Opening reads the header, the schema and (with check_on_open) every page: a DataLoss or an
+// internal SQLite failure there (e.g. "unsupported file format" from a damaged header, a
+// migration failing on tables that already exist) means the file is damaged.
 Status AsCorrupt(const std::string& path, const Status& status) {
-  if (status.code() != StatusCode::kDataLoss) return status;
-  return DataLossError("map store '" + path + "' is corrupt (" + status.message() +
-                       "); restore a backup or run 'exosense db check' for details");
+  if (status.code() != StatusCode::kDataLoss && status.code() != StatusCode::kInternal) {
+    return status;
+  }
+  return DataLossError("map store '" + path + "' is corrupt or unreadable (" + status.message() +
+                       "); restore a backup ('exosense db check' lists the damage)");
 }
 
 }  // namespace

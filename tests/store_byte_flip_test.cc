@@ -242,11 +242,11 @@ TEST_F(ByteFlipTest, DamagedMagicIsRefusedAsCorrupt) {
   }
 }
 
-// Header flips the store currently reports without the file's name, as an internal error: the
-// schema format number (byte 47: SQLite says "unsupported file format") and impossible schema
-// versions in user_version (bytes 60-63: negative, 0 or 1 while the tables are at the current
-// version). Tested by DISABLED_SchemaHeaderDamageIsRefusedNamingTheFile until the store names the
-// file there (see the reliability report); left out of the sweep so that it guards the rest.
+// Header flips that SQLite reports as internal errors rather than corruption: the schema format
+// number (byte 47: "unsupported file format") and impossible schema versions in user_version
+// (bytes 60-63: negative, 0 or 1 while the tables are at the current version). The store turns
+// them into a "corrupt" error naming the file; SchemaHeaderDamageIsRefusedNamingTheFile checks
+// that, so the sweep below leaves them out.
 struct HeaderFlip {
   size_t offset;
   uint8_t mask;
@@ -273,14 +273,13 @@ TEST_F(ByteFlipTest, HeaderFieldFlipsAreRefusedReportedOrHarmless) {
   std::printf("[header flips]%s\n", summary.c_str());
 }
 
-TEST_F(ByteFlipTest, DISABLED_SchemaHeaderDamageIsRefusedNamingTheFile) {
+TEST_F(ByteFlipTest, SchemaHeaderDamageIsRefusedNamingTheFile) {
   for (const HeaderFlip& flip : kKnownBadHeaderFlips) {
     SCOPED_TRACE("header offset " + std::to_string(flip.offset) + " mask " +
                  std::to_string(flip.mask));
     std::string detail;
     const FlipOutcome outcome = Classify(FlippedCopy("header.db", flip.offset, flip.mask), &detail);
-    EXPECT_TRUE(outcome == FlipOutcome::kRefusedCorrupt || outcome == FlipOutcome::kRefusedOther)
-        << FlipOutcomeName(outcome) << ": " << detail;
+    EXPECT_EQ(outcome, FlipOutcome::kRefusedCorrupt) << FlipOutcomeName(outcome) << ": " << detail;
     std::printf("[schema header flip %zu^0x%02x] %s: %s\n", flip.offset, flip.mask,
                 FlipOutcomeName(outcome), detail.c_str());
   }

@@ -24,8 +24,7 @@ int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std
 int RunDbCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 
 // `exosense odometry`: estimate a recorded sequence's trajectory with the VIO.
-int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out,
-                       std::ostream& err);
+int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 
 // `exosense sim`: simulate a session in a synthetic home with exact ground truth.
 int RunSimCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);

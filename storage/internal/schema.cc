@@ -189,6 +189,10 @@ Status Migrate(Connection* connection) { return Migrate(connection, SchemaMigrat
 Status Migrate(Connection* connection, const std::vector<Migration>& migrations) {
   const int latest = migrations.empty() ? 0 : migrations.back().to_version;
   EXO_ASSIGN_OR_RETURN(int64_t current, connection->PragmaInt("user_version"));
+  if (current < 0) {
+    return DataLossError("map store '" + connection->path() + "' has schema version " +
+                         std::to_string(current) + ": the header is corrupt");
+  }
   if (current > latest) {
     return FailedPreconditionError("map store '" + connection->path() + "' has schema version " +
                                    std::to_string(current) + ", newer than this build supports (" +

@@ -60,7 +60,12 @@ StatusOr<Connection> Connection::Open(const std::string& path, const ConnectionO
   sqlite3_limit(db, SQLITE_LIMIT_LENGTH, options.max_length_bytes);
   sqlite3_limit(db, SQLITE_LIMIT_SQL_LENGTH, 1 << 20);
   EXO_RETURN_IF_ERROR(connection.Exec("PRAGMA foreign_keys = ON"));
-  if (options.read_only) EXO_RETURN_IF_ERROR(connection.Exec("PRAGMA query_only = ON"));
+  if (options.read_only) {
+    EXO_RETURN_IF_ERROR(connection.Exec("PRAGMA query_only = ON"));
+    // One version's keyframe rows are ~4 MB for 1000 keyframes: twice SQLite's default 2 MB
+    // cache. 32 MB per reader (at most max_reader_connections of them).
+    EXO_RETURN_IF_ERROR(connection.Exec("PRAGMA cache_size = -32768"));
+  }
   return connection;
 }
 
@@ -220,6 +225,13 @@ Transaction::~Transaction() {
 
 Status Transaction::Commit() {
   if (connection_ == nullptr) return FailedPreconditionError("transaction already finished");
+  // A statement that stepped to a row and was not reset keeps a read transaction open past
+  // COMMIT, and the automatic checkpoint after it then fails silently: the WAL would grow without
+  // bound. Statements still alive in the caller's scope are reset here.
+  for (sqlite3_stmt* stmt = sqlite3_next_stmt(connection_->raw(), nullptr); stmt != nullptr;
+       stmt = sqlite3_next_stmt(connection_->raw(), stmt)) {
+    if (sqlite3_stmt_busy(stmt)) sqlite3_reset(stmt);
+  }
   Status status = connection_->Exec("COMMIT");
   if (status.ok()) connection_ = nullptr;
   return status;
