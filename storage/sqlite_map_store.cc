@@ -158,6 +158,11 @@ Status AsCorrupt(const std::string& path, const Status& status) {
                        "); restore a backup ('exosense db check' lists the damage)");
 }
 
+StatusOr<Connection> AsCorrupt(const std::string& path, StatusOr<Connection> connection) {
+  if (!connection.ok()) return AsCorrupt(path, connection.status());
+  return connection;
+}
+
 }  // namespace
 
 const char* SessionStateName(SessionState state) {
@@ -213,7 +218,8 @@ StatusOr<std::unique_ptr<MapStore>> OpenSqliteMapStore(const std::string& path,
     if (!std::filesystem::exists(path, error)) {
       return NotFoundError("map store '" + path + "' does not exist");
     }
-    EXO_ASSIGN_OR_RETURN(Connection reader, Connection::Open(path, reader_options));
+    EXO_ASSIGN_OR_RETURN(Connection reader,
+                         AsCorrupt(path, Connection::Open(path, reader_options)));
     EXO_RETURN_IF_ERROR(AsCorrupt(path, Inspect(&reader, options.check_on_open)));
     EXO_ASSIGN_OR_RETURN(int64_t version, reader.PragmaInt("user_version"));
     if (version != internal::LatestSchemaVersion()) {
@@ -225,7 +231,8 @@ StatusOr<std::unique_ptr<MapStore>> OpenSqliteMapStore(const std::string& path,
     return std::unique_ptr<MapStore>(new internal::SqliteMapStore(
         path, options, std::move(reader_options), std::nullopt, std::nullopt));
   }
-  EXO_ASSIGN_OR_RETURN(Connection writer, Connection::Open(path, connection_options));
+  EXO_ASSIGN_OR_RETURN(Connection writer,
+                       AsCorrupt(path, Connection::Open(path, connection_options)));
   EXO_ASSIGN_OR_RETURN(internal::WriterLock writer_lock, internal::WriterLock::Open(path));
   // Switching to WAL and migrating write: under the cross-process lock like every write.
   EXO_RETURN_IF_ERROR(writer_lock.Lock(options.busy_timeout_ms));

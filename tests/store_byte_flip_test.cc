@@ -132,7 +132,12 @@ class ByteFlipTest : public StoreReliabilityTest {
     }
     ASSERT_TRUE(!fs::exists(wal) || fs::file_size(wal) == 0) << "the WAL was not folded in";
     pristine_bytes_ = ReadFile(pristine_);
-    ASSERT_EQ(pristine_bytes_.size() % 4096, 0u);
+    // Page size: header bytes 16-17, big-endian (1 means 65536).
+    ASSERT_GE(pristine_bytes_.size(), 100u);
+    page_size_ = (static_cast<uint8_t>(pristine_bytes_[16]) << 8) |
+                 static_cast<uint8_t>(pristine_bytes_[17]);
+    if (page_size_ == 1) page_size_ = 65536;
+    ASSERT_EQ(pristine_bytes_.size() % page_size_, 0u);
   }
 
   // A copy of the pristine file with byte `offset` XORed with `mask`.
@@ -203,6 +208,7 @@ class ByteFlipTest : public StoreReliabilityTest {
 
   std::string pristine_;
   std::string pristine_bytes_;
+  size_t page_size_ = 4096;
   StoreContent content_;
   std::vector<int64_t> small_sessions_;
   int64_t big_session_ = 0;
@@ -297,7 +303,7 @@ TEST_F(ByteFlipTest, TablePageHeaderFlipsAreDetected) {
     for (size_t header_offset : {0, 3, 4, 5}) {
       SCOPED_TRACE(std::string(table) + " page " + std::to_string(page) + " header byte " +
                    std::to_string(header_offset));
-      const size_t offset = static_cast<size_t>(page - 1) * 4096 + header_offset;
+      const size_t offset = static_cast<size_t>(page - 1) * page_size_ + header_offset;
       std::string detail;
       const FlipOutcome outcome = Classify(FlippedCopy("page.db", offset), &detail);
       EXPECT_TRUE(outcome == FlipOutcome::kRefusedCorrupt || outcome == FlipOutcome::kCheckReports)
@@ -323,12 +329,12 @@ TEST_F(ByteFlipTest, RandomFlipsInTablePagesNeverCrash) {
   ASSERT_GE(pages.size(), 8u);
   std::mt19937 rng(7);
   std::uniform_int_distribution<size_t> pick_page(0, pages.size() - 1);
-  std::uniform_int_distribution<size_t> pick_byte(0, 4095);
+  std::uniform_int_distribution<size_t> pick_byte(0, 65535);
   std::uniform_int_distribution<int> pick_bit(0, 7);
   std::map<std::string, int> outcomes;
   for (int i = 0; i < 40; ++i) {
     const int64_t page = pages[pick_page(rng)];
-    const size_t offset = static_cast<size_t>(page - 1) * 4096 + pick_byte(rng);
+    const size_t offset = static_cast<size_t>(page - 1) * page_size_ + pick_byte(rng) % page_size_;
     SCOPED_TRACE("offset " + std::to_string(offset) + " (page " + std::to_string(page) + ")");
     std::string detail;
     const FlipOutcome outcome = Classify(
@@ -364,8 +370,8 @@ TEST_F(ByteFlipTest, FlippedBlobPayloadIsDataLossOnRead) {
                                  .substr(c.into_payload);
     const size_t offset = pristine_bytes_.find(tail);
     ASSERT_NE(offset, std::string::npos) << "payload byte not found in the file";
-    if (c.into_payload > 4096) {
-      EXPECT_NE(offset / 4096, at / 4096) << "expected the byte on an overflow page";
+    if (c.into_payload > page_size_) {
+      EXPECT_NE(offset / page_size_, at / page_size_) << "expected the byte on an overflow page";
     }
     const std::string path = FlippedCopy("blob.db", offset, 0x10);
 
