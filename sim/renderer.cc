@@ -1,6 +1,7 @@
 #include "sim/renderer.h"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <cstdint>
@@ -306,39 +307,79 @@ RenderedView Render(const Raycaster& raycaster, const core::CameraModel& camera,
   const internal::SrgbTable& srgb = internal::Srgb();
   constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 
-  const auto render_tile = [&](int tile, std::vector<std::vector<int>>& candidates,
-                               std::vector<int>& hints) {
+  // One tile, caster by caster: first every pixel's ray is cast (with that caster's candidates
+  // and hint at hand), then the patterns of the hits are looked up a run of pixels on one face at
+  // a time, then the tile is encoded. Short passes over independent pixels overlap in the CPU far
+  // better than one long chain per pixel. Radiance sums the colour casters in caster order.
+  constexpr int kTilePixels = internal::kTileSize * internal::kTileSize;
+  struct TileScratch {
+    std::vector<internal::ViewCaster::Candidate> candidates;
+    // Per pixel of the tile, row by row: the face hit (FaceIndex, -1 for none), where its pattern
+    // is looked up and the light factor, the pattern's colour there, the summed radiance.
+    std::array<int, kTilePixels> face;
+    std::array<SurfaceSample, kTilePixels> samples;
+    std::array<float, kTilePixels> light;
+    std::array<Eigen::Vector3f, kTilePixels> colors;
+    std::array<Eigen::Vector3f, kTilePixels> radiance;
+  };
+  const auto render_tile = [&](int tile, TileScratch& scratch) {
     const int tx = tile % rays->tiles_x, ty = tile / rays->tiles_x;
-    for (int c = 0; c < num_casters; ++c)
-      casters[c].TileCandidates(rays->tiles[tile], &candidates[c]);
-    // Hints restart on every tile, so a tile's output does not depend on which thread drew it.
-    std::fill(hints.begin(), hints.end(), -1);
-    for (int v = ty * internal::kTileSize; v < std::min(height, (ty + 1) * internal::kTileSize);
-         ++v) {
-      uint8_t* bgr = view.color.ptr<uint8_t>(v);
-      float* depth = view.depth_m.ptr<float>(v);
-      float* range = view.range_m.ptr<float>(v);
-      for (int u = tx * internal::kTileSize; u < std::min(width, (tx + 1) * internal::kTileSize);
-           ++u) {
-        const internal::PixelRay& ray = rays->rays[static_cast<size_t>(v) * width + u];
-        depth[u] = kNaN;
-        range[u] = kNaN;
-        if (!ray.valid()) {
-          bgr[3 * u] = bgr[3 * u + 1] = bgr[3 * u + 2] = 0;
-          continue;
-        }
-        const Eigen::Vector3d bearing(ray.x, ray.y, ray.z);
-        Eigen::Vector3f radiance = Eigen::Vector3f::Zero();
-        for (int c = 0; c < num_casters; ++c) {
+    const int u0 = tx * internal::kTileSize, u1 = std::min(width, u0 + internal::kTileSize);
+    const int v0 = ty * internal::kTileSize, v1 = std::min(height, v0 + internal::kTileSize);
+    const int tile_width = u1 - u0, count = tile_width * (v1 - v0);
+    const auto at = [&](int u, int v) { return (v - v0) * tile_width + (u - u0); };
+    for (int v = v0; v < v1; ++v) {
+      std::fill(view.depth_m.ptr<float>(v) + u0, view.depth_m.ptr<float>(v) + u1, kNaN);
+      std::fill(view.range_m.ptr<float>(v) + u0, view.range_m.ptr<float>(v) + u1, kNaN);
+    }
+    std::fill_n(scratch.radiance.begin(), count, Eigen::Vector3f::Zero());
+    for (int c = 0; c < num_casters; ++c) {
+      const internal::ViewCaster& caster = casters[c];
+      caster.TileCandidates(rays->tiles[tile], &scratch.candidates);
+      const bool colour = c < num_colour;
+      // The hint restarts on every tile, so a tile's output does not depend on which thread
+      // drew it.
+      int hint = -1;
+      for (int v = v0; v < v1; ++v) {
+        const internal::PixelRay* row = &rays->rays[static_cast<size_t>(v) * width];
+        for (int u = u0; u < u1; ++u) {
+          const int k = at(u, v);
+          scratch.face[k] = -1;
+          const internal::PixelRay& ray = row[u];
+          if (!ray.valid()) continue;
+          const Eigen::Vector3d bearing(ray.x, ray.y, ray.z);
           internal::ViewHit hit;
-          if (!casters[c].Cast(bearing, candidates[c], hints[c], &hit)) continue;
-          hints[c] = hit.face.box;
+          if (!caster.Cast(bearing, scratch.candidates, hint, &hit)) continue;
+          hint = hit.face.box;
           if (c == depth_caster) {
-            depth[u] = static_cast<float>(hit.face.t_m * bearing.z());
-            range[u] = static_cast<float>(hit.face.t_m);
+            view.depth_m.ptr<float>(v)[u] = static_cast<float>(hit.face.t_m * bearing.z());
+            view.range_m.ptr<float>(v)[u] = static_cast<float>(hit.face.t_m);
           }
-          if (c < num_colour) radiance += internal::Shade(looks, hit, ray.angle_rad);
+          if (!colour) continue;
+          const int face = internal::FaceIndex(hit.face);
+          scratch.face[k] = face;
+          scratch.samples[k] = internal::PatternSample(hit, ray.angle_rad);
+          scratch.light[k] = internal::LightFactor(looks[face], hit.face.t_m);
         }
+      }
+      if (!colour) continue;
+      for (int k = 0; k < count;) {
+        const int face = scratch.face[k];
+        int end = k + 1;
+        while (end < count && scratch.face[end] == face) ++end;
+        if (face >= 0) {
+          looks[face].pattern.Colors({&scratch.samples[k], static_cast<size_t>(end - k)},
+                                     &scratch.colors[k]);
+          for (int i = k; i < end; ++i) scratch.radiance[i] += scratch.colors[i] * scratch.light[i];
+        }
+        k = end;
+      }
+    }
+    for (int v = v0; v < v1; ++v) {
+      uint8_t* bgr = view.color.ptr<uint8_t>(v);
+      for (int u = u0; u < u1; ++u) {
+        // Pixels without a hit have no radiance: black.
+        const Eigen::Vector3f& radiance = scratch.radiance[at(u, v)];
         bgr[3 * u] = srgb(radiance.z() * scale);
         bgr[3 * u + 1] = srgb(radiance.y() * scale);
         bgr[3 * u + 2] = srgb(radiance.x() * scale);
@@ -350,10 +391,9 @@ RenderedView Render(const Raycaster& raycaster, const core::CameraModel& camera,
   const int num_threads = std::clamp(options.threads, 1, std::max(1, num_tiles));
   std::atomic<int> next_tile{0};
   const auto worker = [&] {
-    std::vector<std::vector<int>> candidates(num_casters);
-    std::vector<int> hints(num_casters);
+    TileScratch scratch;
     for (int t = next_tile.fetch_add(1); t < num_tiles; t = next_tile.fetch_add(1)) {
-      render_tile(t, candidates, hints);
+      render_tile(t, scratch);
     }
   };
   std::vector<std::thread> threads;

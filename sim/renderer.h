@@ -99,9 +99,11 @@ struct RenderedView {
 // Materials are read from raycaster.geometry() on every call.
 //
 // Cost: primary rays skip the BVH walk: per view, each box's slab bounds from the camera centre
-// are precomputed and each tile tests only the boxes in its cone (BoxesInCone), nearest first
-// (sim/internal/view_caster.h), with the same hits as Cast. With N blur poses a pixel costs N
-// casts and shadings (one more cast when no blur pose equals T_world_camera).
+// are precomputed and each tile tests only the boxes in its cone (BoxesInCone) that its rays can
+// reach, nearest possible first (sim/internal/view_caster.h), with the same hits as Cast. A tile's
+// rays are cast first and its patterns looked up after, a run of pixels on one face at a time
+// (SurfacePattern::Colors). With N blur poses a pixel costs N casts and shadings (one more cast
+// when no blur pose equals T_world_camera).
 RenderedView Render(const Raycaster& raycaster, const core::CameraModel& camera,
                     const core::SE3& T_world_camera, const RenderOptions& options = {});
 

@@ -376,5 +376,31 @@ TEST(TexturesTest, MaterialsLookDifferentAndPatternsAreDeterministic) {
   EXPECT_GT(other / 1000, 0.05);
 }
 
+// The renderer looks patterns up a run of pixels at a time, with per-cell values carried along
+// the run: the colours must be those of one lookup per point, whatever the order of the cells.
+TEST(TexturesTest, ColorsOfARunEqualSingleLookups) {
+  const Eigen::Vector3f grey(0.6f, 0.6f, 0.6f);
+  for (const Pattern p :
+       {Pattern::kNoise, Pattern::kTiles, Pattern::kPlanks, Pattern::kPosters, Pattern::kChecker}) {
+    const SurfacePattern pattern(MakeMaterial(p, grey, 4, 0.2f, 0.6f), 2);
+    // A wandering path across many cells, back and forth, at varied footprints (none included).
+    std::vector<SurfaceSample> samples;
+    for (int k = 0; k < 3000; ++k) {
+      const double s = 0.002 * k;
+      samples.push_back({-1.0 + 3.0 * std::sin(s), 0.5 + 2.0 * std::sin(2.3 * s),
+                         k % 7 == 0 ? 0.0 : 50.0 + 40.0 * (k % 23)});
+    }
+    std::vector<Eigen::Vector3f> colors(samples.size());
+    pattern.Colors(samples, colors.data());
+    for (size_t k = 0; k < samples.size(); ++k) {
+      const SurfaceSample& q = samples[k];
+      const Eigen::Vector3f single =
+          pattern.ColorWithInverseFootprint(q.u_m, q.v_m, q.inv_footprint);
+      ASSERT_EQ(std::memcmp(colors[k].data(), single.data(), sizeof(single)), 0)
+          << static_cast<int>(p) << " at " << k;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace exo::sim

@@ -71,6 +71,26 @@ inline double EdgeDistance(double fu, double fv) {
   return std::min(std::min(fu, 1.0 - fu), std::min(fv, 1.0 - fv));
 }
 
+// The values of the last lattice cell (i, j) that a run of lookups asked for, so that patterns
+// compute per-cell values (hashes, draws) once per cell rather than once per pixel.
+template <typename Value>
+class CellCache {
+ public:
+  template <typename Compute>
+  const Value& Get(int32_t i, int32_t j, const Compute& compute) {
+    if (!valid_ || i != i_ || j != j_) {
+      value_ = compute();
+      i_ = i, j_ = j, valid_ = true;
+    }
+    return value_;
+  }
+
+ private:
+  bool valid_ = false;
+  int32_t i_ = 0, j_ = 0;
+  Value value_{};
+};
+
 // Offsets of FractalNoise's two table samples for a seed.
 void NoiseOffsets(uint32_t seed, double offsets[4]) {
   const uint32_t h = Mix(seed);
@@ -80,14 +100,110 @@ void NoiseOffsets(uint32_t seed, double offsets[4]) {
   offsets[3] = 8.0 * Unit(Finalise(h + 2 * kHashY));
 }
 
-float TableNoise(const double offsets[4], double x, double y, int octaves, double detail);
+// Periodic value noise (period `period` lattice cells) for the tables below.
+float PeriodicValueNoise(uint32_t seed, double x, double y, int period) {
+  const int32_t ix = FloorInt(x), iy = FloorInt(y);
+  const auto tx = static_cast<float>(x - ix), ty = static_cast<float>(y - iy);
+  const float sx = tx * tx * (3.0f - 2.0f * tx);
+  const float sy = ty * ty * (3.0f - 2.0f * ty);
+  const auto wrap = [period](int32_t i) { return ((i % period) + period) % period; };
+  const float a = Unit(Hash(seed, wrap(ix), wrap(iy)));
+  const float b = Unit(Hash(seed, wrap(ix + 1), wrap(iy)));
+  const float c = Unit(Hash(seed, wrap(ix), wrap(iy + 1)));
+  const float d = Unit(Hash(seed, wrap(ix + 1), wrap(iy + 1)));
+  const float top = a + sx * (b - a);
+  const float bottom = c + sx * (d - c);
+  return top + sy * (bottom - top);
+}
+
+// Fractal value noise precomputed on a periodic grid, every detail level at once: texel k of
+// level l holds the sum of octaves 0..l with the finer ones at their mean, so a lookup is one
+// bilinear interpolation of 4-vectors, whatever the level of detail. One period plus a copy of
+// its first row and column (so a lookup's four texels need no wrapping), 266 kB, built on first
+// use.
+class NoiseTable {
+ public:
+  static constexpr int kOctaves = 4;
+  static constexpr int kSize = 128;          // Texels per side; the period.
+  static constexpr int kTexelsPerCell = 16;  // Per base lattice cell: the period is 8 cells.
+  static constexpr int kStride = kSize + 1;  // Texels per stored row.
+
+  NoiseTable() : texels_(static_cast<size_t>(kStride) * kStride) {
+    for (int j = 0; j < kSize; ++j) {
+      for (int i = 0; i < kSize; ++i) {
+        float sum = 0.0f, amplitude = 0.5f;
+        Eigen::Vector4f levels;
+        for (int o = 0; o < kOctaves; ++o) {
+          const double scale = static_cast<double>(1 << o) / kTexelsPerCell;
+          const double shift = 0.37 * o;  // Octave lattices do not share corners.
+          const int period = (kSize / kTexelsPerCell) << o;
+          sum += amplitude *
+                 PeriodicValueNoise(0x5eedu + o, i * scale + shift, j * scale + shift, period);
+          amplitude *= 0.5f;
+          levels[o] = sum + amplitude;  // Octaves o+1, o+2, ... at their mean 0.5.
+        }
+        texel(i, j) = levels;
+      }
+      texel(kSize, j) = texel(0, j);
+    }
+    for (int i = 0; i <= kSize; ++i) texel(i, kSize) = texel(i, 0);
+  }
+
+  // Bilinear lookup at (x, y) in base lattice cells.
+  [[gnu::always_inline]] Eigen::Vector4f Sample(double x, double y) const {
+    const double tx = x * kTexelsPerCell, ty = y * kTexelsPerCell;
+    const int32_t ix = FloorInt(tx), iy = FloorInt(ty);
+    const auto fx = static_cast<float>(tx - ix), fy = static_cast<float>(ty - iy);
+    const Eigen::Vector4f* t =
+        &texels_[static_cast<size_t>(iy & (kSize - 1)) * kStride + (ix & (kSize - 1))];
+    const Eigen::Vector4f top = t[0] + fx * (t[1] - t[0]);
+    const Eigen::Vector4f bottom = t[kStride] + fx * (t[kStride + 1] - t[kStride]);
+    return top + fy * (bottom - top);
+  }
+
+  // The levels' deviations from 0.5 are normalised by the amplitudes of all octaves (1); this
+  // rescales them to the amplitudes of the first n, 1 - 2^-n.
+  static float Gain(int n) { return 1.0f / (1.0f - 1.0f / static_cast<float>(1 << n)); }
+
+ private:
+  Eigen::Vector4f& texel(int i, int j) { return texels_[static_cast<size_t>(j) * kStride + i]; }
+
+  std::vector<Eigen::Vector4f> texels_;
+};
+
+inline const NoiseTable& Table() {
+  static const NoiseTable table;
+  return table;
+}
+
+// Inlined into each pattern, where `octaves` is a constant.
+[[gnu::always_inline]] inline float TableNoise(const NoiseTable& table, const double offsets[4],
+                                               double x, double y, int octaves, double detail) {
+  // Two samples at incommensurate scales and angles (x1.37, 37 degrees), at offsets drawn from
+  // the seed, so the table's period never shows.
+  const Eigen::Vector4f levels = 0.5f * (table.Sample(x + offsets[0], y + offsets[1]) +
+                                         table.Sample(1.37 * (0.8 * x - 0.6 * y) + offsets[2],
+                                                      1.37 * (0.6 * x + 0.8 * y) + offsets[3]));
+  const int n = std::clamp(octaves, 1, NoiseTable::kOctaves);
+  const float d = static_cast<float>(std::clamp(detail, 0.0, static_cast<double>(n)));
+  float value = 0.5f;  // Mean, as the sum of n octaves' means.
+  if (d < 1.0f) {
+    value += d * (levels[0] - 0.5f);
+  } else {
+    const int k = static_cast<int>(d);
+    value = levels[k - 1];
+    if (k < n) value += (d - k) * (levels[k] - levels[k - 1]);
+  }
+  return 0.5f + (value - 0.5f) * NoiseTable::Gain(n);
+}
 
 }  // namespace
 
 // What every pattern needs of one lookup, with the divisions done once.
 struct SurfacePattern::Lookup {
-  Lookup(const SurfacePattern& pattern, double inv_footprint)
+  Lookup(const SurfacePattern& pattern, const NoiseTable& noise_table, double inv_footprint)
       : m(pattern),
+        table(noise_table),
         albedo(pattern.albedo_rgb_),
         contrast(pattern.contrast_),
         seed(pattern.seed_),
@@ -107,11 +223,12 @@ struct SurfacePattern::Lookup {
     return static_cast<float>(std::clamp(0.5 + inside_m * inv_fp, 0.0, 1.0));
   }
   // The face's own noise (offsets precomputed).
-  float OwnNoise(double x, double y, int octaves, float log2_k) const {
-    return TableNoise(m.noise_offset_, x, y, octaves, Detail(log2_k, octaves));
+  [[gnu::always_inline]] float OwnNoise(double x, double y, int octaves, float log2_k) const {
+    return TableNoise(table, m.noise_offset_, x, y, octaves, Detail(log2_k, octaves));
   }
 
   const SurfacePattern& m;
+  const NoiseTable& table;
   const Eigen::Vector3f& albedo;
   float contrast;
   uint32_t seed;
@@ -144,25 +261,42 @@ Eigen::Vector3f NoiseWithFlecks(const Surface& f, double u, double v) {
   return base * (1.0f + f.contrast * (0.6f * light - 0.7f * dark));
 }
 
-Eigen::Vector3f Tiles(const Surface& f, double u, double v) {
+// Per tile: a uniform for its shade.
+using TileCells = CellCache<float>;
+
+Eigen::Vector3f Tiles(const Surface& f, double u, double v, TileCells& tiles) {
   const double gu = u * f.inv_s, gv = v * f.inv_s;
   const int32_t iu = FloorInt(gu), iv = FloorInt(gv);
   const double grout_half_m = std::max(0.04 * f.s, 0.003);
   const float tile = f.Coverage(EdgeDistance(gu - iu, gv - iv) * f.s - grout_half_m);
   const Eigen::Vector3f grout = f.albedo * (1.0f - 0.8f * f.contrast);
   if (tile == 0.0f) return grout;
-  const float shade = 1.0f + 0.7f * f.contrast * (2.0f * Unit(Hash(f.seed, iu, iv)) - 1.0f);
+  const float unit = tiles.Get(iu, iv, [&] { return Unit(Hash(f.seed, iu, iv)); });
+  const float shade = 1.0f + 0.7f * f.contrast * (2.0f * unit - 1.0f);
   // Speckle at 1/5 of the tile size: log2(0.2) = -2.32.
   const float speckle = Stretch(f.OwnNoise(5.0 * gu, 5.0 * gv, 2, -2.32f));
   const Eigen::Vector3f face = f.albedo * (shade * (1.0f + 0.25f * f.contrast * speckle));
   return Lerp(grout, face, tile);
 }
 
-Eigen::Vector3f Planks(const Surface& f, double u, double v) {
+// Per row of planks: a uniform for the stagger of its ends. Per plank: the draws for its shade,
+// grain offset and knot.
+struct PlankDraws {
+  float unit;           // Shade and grain offset.
+  bool knot;            // Most planks have one...
+  float along, across;  // ...somewhere on them.
+};
+struct PlankCells {
+  CellCache<float> rows;
+  CellCache<PlankDraws> planks;
+};
+
+Eigen::Vector3f Planks(const Surface& f, double u, double v, PlankCells& cells) {
   const double width_m = f.s, length_m = 5.0 * f.s;
   const double gv = v * f.inv_s;
   const int32_t row = FloorInt(gv);
-  const double x = u + Unit(Hash(f.seed, row, 0x5eed)) * length_m;  // Staggered plank ends.
+  const float stagger = cells.rows.Get(row, 0, [&] { return Unit(Hash(f.seed, row, 0x5eed)); });
+  const double x = u + stagger * length_m;  // Staggered plank ends.
   const double gx = x * (0.2 * f.inv_s);
   const int32_t col = FloorInt(gx);
   const double seam_half_m = std::max(0.015 * width_m, 0.002);
@@ -171,18 +305,26 @@ Eigen::Vector3f Planks(const Surface& f, double u, double v) {
   const float plank = f.Coverage(to_seam_m - seam_half_m);
   const Eigen::Vector3f seam = f.albedo * (1.0f - 0.85f * f.contrast);
   if (plank == 0.0f) return seam;
-  const uint32_t h = Hash(f.seed, row, col);
-  const float shade = 1.0f + 0.6f * f.contrast * (2.0f * Unit(h) - 1.0f);
+  const PlankDraws& draws = cells.planks.Get(row, col, [&] {
+    const uint32_t h = Hash(f.seed, row, col);
+    uint32_t state = h;
+    PlankDraws d;
+    d.unit = Unit(h);
+    d.knot = Next(&state) < 0.7f;
+    d.along = Next(&state);
+    d.across = Next(&state);
+    return d;
+  });
+  const float shade = 1.0f + 0.6f * f.contrast * (2.0f * draws.unit - 1.0f);
   // Grain: noise 1.5 x scale along the plank, 0.06 x scale across (log2(0.06) = -4.06); its
   // detail is limited by the finer axis.
   const float grain =
-      Stretch(f.OwnNoise(x * (f.inv_s / 1.5) + 64.0 * Unit(h), gv * (1.0 / 0.06), 3, -4.06f));
+      Stretch(f.OwnNoise(x * (f.inv_s / 1.5) + 64.0 * draws.unit, gv * (1.0 / 0.06), 3, -4.06f));
   Eigen::Vector3f wood = f.albedo * (shade * (1.0f + 0.7f * f.contrast * grain));
   // Most planks have a knot: a dark ellipse 0.3 x 0.14 of the width, somewhere along them.
-  uint32_t state = h;
-  if (Next(&state) < 0.7f) {
-    const double along_m = (gx - col - (0.1 + 0.8 * Next(&state))) * length_m;
-    const double across_m = (gv - row - (0.3 + 0.4 * Next(&state))) * width_m;
+  if (draws.knot) {
+    const double along_m = (gx - col - (0.1 + 0.8 * draws.along)) * length_m;
+    const double across_m = (gv - row - (0.3 + 0.4 * draws.across)) * width_m;
     const double a_m = 0.15 * width_m, b_m = 0.07 * width_m;
     // Signed distance to the ellipse, approximated through its normalised radius.
     const double r =
@@ -193,22 +335,26 @@ Eigen::Vector3f Planks(const Surface& f, double u, double v) {
   return Lerp(seam, wood, plank);
 }
 
-Eigen::Vector3f Posters(const Surface& f, double u, double v) {
+// Per cell: the draws that place, size and colour its poster.
+struct PosterDraws {
+  float draws[11];
+};
+using PosterCells = CellCache<PosterDraws>;
+
+Eigen::Vector3f Posters(const Surface& f, double u, double v, PosterCells& cells) {
   constexpr int kBackgroundOctaves = 4;
   const float background_contrast = 0.6f * f.contrast;
   // One candidate poster per cell of 2 x scale, placed and sized by the cell's hash.
   const double cell_m = 2.0 * f.s;
   const int32_t cu = FloorInt(0.5 * u * f.inv_s), cv = FloorInt(0.5 * v * f.inv_s);
-  uint32_t state = Hash(f.seed ^ 0xb0a5u, cu, cv);
-  // Draws in a fixed sequence (one statement each: argument evaluation order is unspecified),
-  // and only as far as this point needs them.
-  float draws[11];
-  const auto draw = [&](int first, int last) {
-    for (int i = first; i <= last; ++i) draws[i] = Next(&state);
-  };
-  draw(0, 0);
+  const PosterDraws& cell = cells.Get(cu, cv, [&] {
+    uint32_t state = Hash(f.seed ^ 0xb0a5u, cu, cv);
+    PosterDraws d;
+    for (float& draw : d.draws) draw = Next(&state);
+    return d;
+  });
+  const float* draws = cell.draws;
   if (draws[0] >= 0.7f) return Noise(f, background_contrast, u, v, kBackgroundOctaves);
-  draw(1, 4);
   const double half_w = cell_m * (0.2 + 0.25 * draws[1]);
   const double half_h = cell_m * (0.2 + 0.25 * draws[2]);
   const double lu = u - cu * cell_m - (half_w + (cell_m - 2.0 * half_w) * draws[3]);
@@ -216,7 +362,6 @@ Eigen::Vector3f Posters(const Surface& f, double u, double v) {
   const double inside_m = std::min(half_w - std::abs(lu), half_h - std::abs(lv));
   const float poster = f.Coverage(inside_m);
   if (poster == 0.0f) return Noise(f, background_contrast, u, v, kBackgroundOctaves);
-  draw(5, 10);
   const auto colour_from = [](const float* d) {
     return Eigen::Vector3f(0.05f + 0.9f * d[0], 0.05f + 0.9f * d[1], 0.05f + 0.9f * d[2]);
   };
@@ -249,97 +394,6 @@ Eigen::Vector3f Checker(const Surface& f, double u, double v) {
   return Lerp(0.5f * (bright + dark), own, static_cast<float>(k));
 }
 
-// Periodic value noise (period `period` lattice cells) for the tables below.
-float PeriodicValueNoise(uint32_t seed, double x, double y, int period) {
-  const int32_t ix = FloorInt(x), iy = FloorInt(y);
-  const auto tx = static_cast<float>(x - ix), ty = static_cast<float>(y - iy);
-  const float sx = tx * tx * (3.0f - 2.0f * tx);
-  const float sy = ty * ty * (3.0f - 2.0f * ty);
-  const auto wrap = [period](int32_t i) { return ((i % period) + period) % period; };
-  const float a = Unit(Hash(seed, wrap(ix), wrap(iy)));
-  const float b = Unit(Hash(seed, wrap(ix + 1), wrap(iy)));
-  const float c = Unit(Hash(seed, wrap(ix), wrap(iy + 1)));
-  const float d = Unit(Hash(seed, wrap(ix + 1), wrap(iy + 1)));
-  const float top = a + sx * (b - a);
-  const float bottom = c + sx * (d - c);
-  return top + sy * (bottom - top);
-}
-
-// Fractal value noise precomputed on a periodic grid, every detail level at once: texel k of
-// level l holds the sum of octaves 0..l with the finer ones at their mean, so a lookup is one
-// bilinear interpolation of 4-vectors, whatever the level of detail. 1 MB, built on first use.
-class NoiseTable {
- public:
-  static constexpr int kOctaves = 4;
-  static constexpr int kSize = 128;          // Texels per side; the period.
-  static constexpr int kTexelsPerCell = 16;  // Per base lattice cell: the period is 8 cells.
-
-  NoiseTable() : texels_(static_cast<size_t>(kSize) * kSize) {
-    for (int j = 0; j < kSize; ++j) {
-      for (int i = 0; i < kSize; ++i) {
-        float sum = 0.0f, amplitude = 0.5f;
-        Eigen::Vector4f levels;
-        for (int o = 0; o < kOctaves; ++o) {
-          const double scale = static_cast<double>(1 << o) / kTexelsPerCell;
-          const double shift = 0.37 * o;  // Octave lattices do not share corners.
-          const int period = (kSize / kTexelsPerCell) << o;
-          sum += amplitude *
-                 PeriodicValueNoise(0x5eedu + o, i * scale + shift, j * scale + shift, period);
-          amplitude *= 0.5f;
-          levels[o] = sum + amplitude;  // Octaves o+1, o+2, ... at their mean 0.5.
-        }
-        texels_[static_cast<size_t>(j) * kSize + i] = levels;
-      }
-    }
-  }
-
-  // Bilinear lookup at (x, y) in base lattice cells.
-  [[gnu::always_inline]] Eigen::Vector4f Sample(double x, double y) const {
-    const double tx = x * kTexelsPerCell, ty = y * kTexelsPerCell;
-    const int32_t ix = FloorInt(tx), iy = FloorInt(ty);
-    const auto fx = static_cast<float>(tx - ix), fy = static_cast<float>(ty - iy);
-    const int x0 = ix & (kSize - 1), x1 = (ix + 1) & (kSize - 1);
-    const size_t row0 = static_cast<size_t>(iy & (kSize - 1)) * kSize;
-    const size_t row1 = static_cast<size_t>((iy + 1) & (kSize - 1)) * kSize;
-    const Eigen::Vector4f top = texels_[row0 + x0] + fx * (texels_[row0 + x1] - texels_[row0 + x0]);
-    const Eigen::Vector4f bottom =
-        texels_[row1 + x0] + fx * (texels_[row1 + x1] - texels_[row1 + x0]);
-    return top + fy * (bottom - top);
-  }
-
-  // The levels' deviations from 0.5 are normalised by the amplitudes of all octaves (1); this
-  // rescales them to the amplitudes of the first n, 1 - 2^-n.
-  static float Gain(int n) { return 1.0f / (1.0f - 1.0f / static_cast<float>(1 << n)); }
-
- private:
-  std::vector<Eigen::Vector4f> texels_;
-};
-
-const NoiseTable& Table() {
-  static const NoiseTable table;
-  return table;
-}
-
-float TableNoise(const double offsets[4], double x, double y, int octaves, double detail) {
-  const NoiseTable& table = Table();
-  // Two samples at incommensurate scales and angles (x1.37, 37 degrees), at offsets drawn from
-  // the seed, so the table's period never shows.
-  const Eigen::Vector4f levels = 0.5f * (table.Sample(x + offsets[0], y + offsets[1]) +
-                                         table.Sample(1.37 * (0.8 * x - 0.6 * y) + offsets[2],
-                                                      1.37 * (0.6 * x + 0.8 * y) + offsets[3]));
-  const int n = std::clamp(octaves, 1, NoiseTable::kOctaves);
-  const float d = static_cast<float>(std::clamp(detail, 0.0, static_cast<double>(n)));
-  float value = 0.5f;  // Mean, as the sum of n octaves' means.
-  if (d < 1.0f) {
-    value += d * (levels[0] - 0.5f);
-  } else {
-    const int k = static_cast<int>(d);
-    value = levels[k - 1];
-    if (k < n) value += (d - k) * (levels[k] - levels[k - 1]);
-  }
-  return 0.5f + (value - 0.5f) * NoiseTable::Gain(n);
-}
-
 }  // namespace
 
 float ValueNoise(uint32_t seed, double x, double y) {
@@ -360,7 +414,7 @@ float ValueNoise(uint32_t seed, double x, double y) {
 float FractalNoise(uint32_t seed, double x, double y, int octaves, double detail) {
   double offsets[4];
   NoiseOffsets(seed, offsets);
-  return TableNoise(offsets, x, y, octaves, detail);
+  return TableNoise(Table(), offsets, x, y, octaves, detail);
 }
 
 SurfacePattern::SurfacePattern(const Material& material, uint32_t face_seed)
@@ -379,20 +433,40 @@ Eigen::Vector3f SurfacePattern::Color(double u_m, double v_m, double footprint_m
 
 Eigen::Vector3f SurfacePattern::ColorWithInverseFootprint(double u_m, double v_m,
                                                           double inv_footprint) const {
-  const Lookup surface(*this, inv_footprint);
+  const SurfaceSample sample = {u_m, v_m, inv_footprint};
+  Eigen::Vector3f color;
+  Colors({&sample, 1}, &color);
+  return color;
+}
+
+void SurfacePattern::Colors(std::span<const SurfaceSample> samples, Eigen::Vector3f* colors) const {
+  // One pattern for the whole run; per-cell values carry over from one sample to the next.
+  const NoiseTable& table = Table();
+  const auto each = [&](const auto& color_of) {
+    for (size_t i = 0; i < samples.size(); ++i) {
+      const SurfaceSample& sample = samples[i];
+      colors[i] = color_of(Lookup(*this, table, sample.inv_footprint), sample.u_m, sample.v_m);
+    }
+  };
   switch (pattern_) {
     case Pattern::kNoise:
-      return NoiseWithFlecks(surface, u_m, v_m);
-    case Pattern::kTiles:
-      return Tiles(surface, u_m, v_m);
-    case Pattern::kPlanks:
-      return Planks(surface, u_m, v_m);
-    case Pattern::kPosters:
-      return Posters(surface, u_m, v_m);
+      return each([](const Surface& f, double u, double v) { return NoiseWithFlecks(f, u, v); });
+    case Pattern::kTiles: {
+      TileCells cells;
+      return each([&](const Surface& f, double u, double v) { return Tiles(f, u, v, cells); });
+    }
+    case Pattern::kPlanks: {
+      PlankCells cells;
+      return each([&](const Surface& f, double u, double v) { return Planks(f, u, v, cells); });
+    }
+    case Pattern::kPosters: {
+      PosterCells cells;
+      return each([&](const Surface& f, double u, double v) { return Posters(f, u, v, cells); });
+    }
     case Pattern::kChecker:
-      return Checker(surface, u_m, v_m);
+      return each([](const Surface& f, double u, double v) { return Checker(f, u, v); });
   }
-  return albedo_rgb_;
+  std::fill(colors, colors + samples.size(), albedo_rgb_);
 }
 
 Eigen::Vector3f SurfaceColor(const Material& material, double u_m, double v_m, uint32_t face_seed,

@@ -5,6 +5,7 @@
 #define EXO_SIM_TEXTURES_H_
 
 #include <cstdint>
+#include <span>
 
 #include <Eigen/Core>
 
@@ -22,9 +23,17 @@ inline Eigen::Vector2d FaceCoordinates(const Eigen::Vector3d& p_axes_m, int axis
                    : Eigen::Vector2d(p_axes_m.x(), axis == 1 ? p_axes_m.z() : p_axes_m.y());
 }
 
+// A point of a face to colour: surface coordinates [m] and 1 / footprint [1/m] (0 for no
+// footprint).
+struct SurfaceSample {
+  double u_m = 0.0;
+  double v_m = 0.0;
+  double inv_footprint = 0.0;
+};
+
 // A material's pattern on one face, with what does not depend on the point precomputed (seeds,
 // inverse scale, noise offsets): the renderer builds one per box face and view. Copyable;
-// Color() is const and thread-safe.
+// the Color functions are const and thread-safe.
 class SurfacePattern {
  public:
   explicit SurfacePattern(const Material& material = {}, uint32_t face_seed = 0);
@@ -32,6 +41,10 @@ class SurfacePattern {
   Eigen::Vector3f Color(double u_m, double v_m, double footprint_m = 0.0) const;
   // The same with 1 / footprint_m given [1/m] (0 for no footprint): saves the renderer a division.
   Eigen::Vector3f ColorWithInverseFootprint(double u_m, double v_m, double inv_footprint) const;
+  // ColorWithInverseFootprint of every sample, into colors[i] (as many as samples): the same
+  // values, cheaper for a run of nearby samples (a row of pixels on the face), whose per-cell
+  // values (tile shades, plank and poster draws) are computed once per cell of the run.
+  void Colors(std::span<const SurfaceSample> samples, Eigen::Vector3f* colors) const;
 
   struct Lookup;  // One Color() call's view of the pattern; defined in textures.cc.
 

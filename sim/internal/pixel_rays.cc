@@ -19,6 +19,7 @@ bool SameIntrinsics(const core::CameraIntrinsics& a, const core::CameraIntrinsic
 // Bounds each tile's bearings by four planes through the camera centre: in the gnomonic chart
 // around the tile's mean bearing c (coordinates x = b.e1 / b.c, y = b.e2 / b.c), the bearings'
 // bounding rectangle [x0, x1] x [y0, y1] is the cone e1 - x0 c, x1 c - e1, e2 - y0 c, y1 c - e2.
+// Also by the round cone around c through the bearing farthest from it.
 void ComputeTileCones(PixelRays* out) {
   const int width = out->intrinsics.width, height = out->intrinsics.height;
   out->tiles_x = (width + kTileSize - 1) / kTileSize;
@@ -54,6 +55,11 @@ void ComputeTileCones(PixelRays* out) {
       }
       if (!narrow) continue;
       constexpr double kMargin = 1e-6;  // Against rounding of the bearings on the boundary.
+      double min_cos = 1.0;
+      for (const Eigen::Vector3d& b : bearings) min_cos = std::min(min_cos, b.normalized().dot(c));
+      cone.axis = c;
+      cone.cos_half_angle = std::max(-1.0, min_cos - kMargin);
+      cone.sin_half_angle = std::sqrt(1.0 - cone.cos_half_angle * cone.cos_half_angle);
       x0 -= kMargin, x1 += kMargin, y0 -= kMargin, y1 += kMargin;
       cone.normals[0] = e1 - x0 * c;
       cone.normals[1] = x1 * c - e1;

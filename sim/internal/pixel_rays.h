@@ -3,6 +3,7 @@
 #ifndef EXO_SIM_INTERNAL_PIXEL_RAYS_H_
 #define EXO_SIM_INTERNAL_PIXEL_RAYS_H_
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <vector>
@@ -26,7 +27,21 @@ inline constexpr int kTileSize = 16;  // Pixels per side of a tile.
 struct TileCone {
   Eigen::Vector3d normals[4] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
                                 Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  // A round cone around the same bearings: the angle between `axis` (unit, camera frame) and
+  // each of them is at most the half angle. cos -1 (sin 0) bounds nothing, as with the normals.
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();
+  double cos_half_angle = -1.0;
+  double sin_half_angle = 0.0;
   bool any_valid = false;  // False: no pixel of the tile has a bearing.
+
+  // An upper bound of d . b over the tile's bearings b (as unit vectors) for a unit direction
+  // `d` with cos_to_axis = d . axis: 1 when d is inside the round cone, else the cosine of the
+  // angle from d to the cone's rim.
+  double MaxCosine(double cos_to_axis) const {
+    if (cos_to_axis >= cos_half_angle) return 1.0;
+    const double sin_to_axis = std::sqrt(std::max(0.0, 1.0 - cos_to_axis * cos_to_axis));
+    return cos_to_axis * cos_half_angle + sin_to_axis * sin_half_angle;
+  }
 };
 
 struct PixelRays {

@@ -25,21 +25,31 @@ struct FaceLook {
   float light = 0.0f;
 };
 
-// Six per box, indexed 6 * box + 2 * axis + (sign > 0), from the geometry's current materials
-// (a box with an out-of-range material index gets the default Material).
+// Six per box, indexed by FaceIndex, from the geometry's current materials (a box with an
+// out-of-range material index gets the default Material).
 std::vector<FaceLook> FaceLooks(const SceneGeometry& geometry);
 
-// Reflected linear radiance (before exposure) of a hit of a ray whose pixel spans
-// pixel_angle_rad.
-inline Eigen::Vector3f Shade(const std::vector<FaceLook>& looks, const ViewHit& hit,
-                             float pixel_angle_rad) {
-  const FaceLook& look = looks[6 * hit.face.box + 2 * hit.face.axis + (hit.face.sign > 0 ? 1 : 0)];
+// 6 * box + 2 * axis + (sign > 0).
+inline int FaceIndex(const Raycaster::FaceHit& face) {
+  return 6 * face.box + 2 * face.axis + (face.sign > 0 ? 1 : 0);
+}
+
+// A hit's reflected linear radiance (before exposure) is the colour of its face's pattern at
+// PatternSample times LightFactor; the two are apart so that the renderer can look up the colours
+// of many pixels on one face at once (SurfacePattern::Colors).
+
+// Where the pattern is looked up for a hit of a ray whose pixel spans pixel_angle_rad.
+inline SurfaceSample PatternSample(const ViewHit& hit, float pixel_angle_rad) {
+  const Eigen::Vector2d uv = FaceCoordinates(hit.p_axes, hit.face.axis);
   // The pixel's footprint on the face: range x angular size / cos(incidence), grazing capped.
   const double inv_footprint = std::max(hit.cos_incidence, 0.2) / (hit.face.t_m * pixel_angle_rad);
-  const Eigen::Vector2d uv = FaceCoordinates(hit.p_axes, hit.face.axis);
-  const auto t = static_cast<float>(hit.face.t_m);
-  return look.pattern.ColorWithInverseFootprint(uv.x(), uv.y(), inv_footprint) *
-         (look.light / (1.0f + kFalloffPerM2 * t * t));
+  return {uv.x(), uv.y(), inv_footprint};
+}
+
+// Radiance per unit of pattern colour of a hit on the face at range t_m.
+inline float LightFactor(const FaceLook& look, double t_m) {
+  const auto t = static_cast<float>(t_m);
+  return look.light / (1.0f + kFalloffPerM2 * t * t);
 }
 
 // 8-bit sRGB encoding of linear radiance in [0, 1] (clipped), tabulated finely enough that
