@@ -37,9 +37,8 @@ field() { grep -m1 "\"$1\":" "$2" | sed 's/.*: *//; s/,$//'; }
 
 printf '\n%-62s %4s %7s %9s %7s\n' "exosense map flags" "kf" "MB" "walked m" "MB/m"
 run=0
-for flags in "" "--keyframe-angle 30" "--keyframe-angle 180" \
-             "--keyframe-angle 180 --keyframe-distance 0.5" "--jpeg-quality 75" \
-             "--jpeg-quality 75 --keyframe-angle 180 --keyframe-distance 0.5"; do
+for flags in "" "--keyframe-turn rotation" "--depth-step 1" "--keyframe-distance 0.5" \
+             "--jpeg-quality 90 --depth-resolution full --depth-step 0 --keyframe-turn rotation"; do
   run=$((run + 1))
   db="$WORK/run$run.db"
   # shellcheck disable=SC2086  # $flags is a list of flags.

@@ -14,7 +14,6 @@
 #include <iostream>
 #include <map>
 #include <nlohmann/json.hpp>
-#include <opencv2/imgproc.hpp>
 #include <string>
 #include <vector>
 
@@ -27,95 +26,68 @@
 namespace exo::bench {
 namespace {
 
-// A keyframe rule. `heading_only` compares the yaw of the body's x axis in the world's horizontal
-// plane instead of the whole rotation, so thigh swing (pitch) does not make keyframes.
+// A keyframe rule. `heading` counts turning about the world's up axis (+z) instead of the whole
+// rotation, so thigh swing (pitch) does not make keyframes.
 struct Rule {
   std::string name;
   double distance_m = 0.30;
   double angle_deg = 15.0;
-  bool heading_only = false;
+  bool heading = false;
 };
 
-enum class DepthForm { kFull, kNoiseQuantised, kHalf, kHalfNoiseQuantised, kNone };
-
+// An encoding: the pipeline's image options (JPEG quality, depth resolution and quantisation).
 struct Encoding {
   std::string name;
-  int jpeg_quality = 90;
-  int png_level = 3;
-  DepthForm depth = DepthForm::kFull;
+  pipeline::ImageEncoderOptions images;
+  bool depth = true;  // False: no depth stored.
 };
 
 const std::vector<Rule>& Rules() {
   static const std::vector<Rule> rules = {
-      {"0.3 m / 15 deg (default)", 0.30, 15.0, false}, {"0.3 m / 30 deg", 0.30, 30.0, false},
-      {"0.3 m / 15 deg heading", 0.30, 15.0, true},    {"0.3 m only", 0.30, 1000.0, false},
-      {"0.5 m / 15 deg heading", 0.50, 15.0, true},    {"0.5 m only", 0.50, 1000.0, false},
+      {"0.3 m / 15 deg heading (default)", 0.30, 15.0, true},
+      {"0.3 m / 15 deg rotation", 0.30, 15.0, false},
+      {"0.3 m / 30 deg rotation", 0.30, 30.0, false},
+      {"0.3 m only", 0.30, 1000.0, false},
+      {"0.5 m / 15 deg heading", 0.50, 15.0, true},
+      {"0.5 m only", 0.50, 1000.0, false},
   };
   return rules;
 }
 
-const std::vector<Encoding>& Encodings() {
-  static const std::vector<Encoding> encodings = {
-      {"jpeg90 png3 (default)", 90, 3, DepthForm::kFull},
-      {"jpeg90 png9", 90, 9, DepthForm::kFull},
-      {"jpeg75 png3", 75, 3, DepthForm::kFull},
-      {"jpeg90 png3 depth quantised sigma/2", 90, 3, DepthForm::kNoiseQuantised},
-      {"jpeg90 png3 depth 1/2 res", 90, 3, DepthForm::kHalf},
-      {"jpeg75 png3 depth 1/2 res quantised", 75, 3, DepthForm::kHalfNoiseQuantised},
-      {"jpeg75 no depth", 75, 3, DepthForm::kNone},
-  };
-  return encodings;
+pipeline::ImageEncoderOptions Images(int jpeg_quality, int depth_downsample, double step_sigmas) {
+  pipeline::ImageEncoderOptions images;
+  images.jpeg_quality = jpeg_quality;
+  images.depth_downsample = depth_downsample;
+  images.depth_step_sigmas = step_sigmas;
+  return images;
 }
 
-double Heading(const core::SE3& T_world_body) {
-  const Eigen::Vector3d x = T_world_body.rotation() * Eigen::Vector3d::UnitX();
-  return std::atan2(x.y(), x.x());
+const std::vector<Encoding>& Encodings() {
+  static const std::vector<Encoding> encodings = {
+      {"jpeg75, depth 1/2 vst sigma/2 (default)", {}},
+      {"jpeg90, depth full png16 (before)", Images(90, 1, 0.0)},
+      {"jpeg75, depth full png16", Images(75, 1, 0.0)},
+      {"jpeg75, depth 1/2 png16", Images(75, 2, 0.0)},
+      {"jpeg75, depth full vst sigma/2", Images(75, 1, 0.5)},
+      {"jpeg75, depth 1/2 vst sigma", Images(75, 2, 1.0)},
+      {"jpeg75, no depth", Images(75, 2, 0.5), false},
+  };
+  return encodings;
 }
 
 // Frame indices of the keyframes under `rule`, among frames with a pose (as the mapper skips
 // frames without one).
 std::vector<size_t> SelectFrames(const std::vector<std::optional<core::SE3>>& poses,
                                  const Rule& rule) {
+  pipeline::KeyframeSelectorOptions options{.min_distance_m = rule.distance_m,
+                                            .min_angle_rad = rule.angle_deg * M_PI / 180.0};
+  if (rule.heading) options.up_world = Eigen::Vector3d::UnitZ();
+  pipeline::KeyframeSelector selector(options);
   std::vector<size_t> frames;
-  if (!rule.heading_only) {
-    pipeline::KeyframeSelector selector(
-        {.min_distance_m = rule.distance_m, .min_angle_rad = rule.angle_deg * M_PI / 180.0});
-    for (size_t i = 0; i < poses.size(); ++i) {
-      if (poses[i] && selector.Consider(*poses[i])) frames.push_back(i);
-    }
-    return frames;
-  }
-  std::optional<core::SE3> last;
   for (size_t i = 0; i < poses.size(); ++i) {
-    if (!poses[i]) continue;
-    if (last) {
-      const double moved = (last->translation() - poses[i]->translation()).norm();
-      const double turned =
-          std::abs(std::remainder(Heading(*poses[i]) - Heading(*last), 2.0 * M_PI));
-      if (moved < rule.distance_m && turned < rule.angle_deg * M_PI / 180.0) continue;
-    }
-    last = poses[i];
-    frames.push_back(i);
+    if (poses[i] && selector.Consider(*poses[i])) frames.push_back(i);
   }
   return frames;
-}
-
-// Rounds depth to steps of half the sensor's axial noise at that depth (sigma(z) = a + b z^2), so
-// the rounding error (uniform, rms step / sqrt(12) = sigma / 6.9) stays far below the noise.
-cv::Mat QuantiseDepth(const cv::Mat& depth, double scale_m, const pipeline::DepthNoise& noise) {
-  cv::Mat out = depth.clone();
-  for (int v = 0; v < out.rows; ++v) {
-    auto* row = out.ptr<uint16_t>(v);
-    for (int u = 0; u < out.cols; ++u) {
-      if (row[u] == 0) continue;
-      const double z = row[u] * scale_m;
-      const double sigma = noise.sigma_a_m + noise.sigma_b_per_m * z * z;
-      const int step = std::max(1, static_cast<int>(0.5 * sigma / scale_m));
-      const int q = static_cast<int>(std::lround(static_cast<double>(row[u]) / step)) * step;
-      row[u] = static_cast<uint16_t>(std::min(q, 65535));
-    }
-  }
-  return out;
 }
 
 struct EncodedSizes {
@@ -125,25 +97,15 @@ struct EncodedSizes {
 
 StatusOr<EncodedSizes> Encode(const core::RgbdFrame& frame, const pipeline::DepthNoise& noise,
                               const Encoding& encoding) {
-  pipeline::ImageEncoderOptions options;
-  options.jpeg_quality = encoding.jpeg_quality;
-  options.png_compression = encoding.png_level;
   EncodedSizes sizes;
-  EXO_ASSIGN_OR_RETURN(core::EncodedImage color, pipeline::EncodeColorJpeg(frame.color, options));
+  EXO_ASSIGN_OR_RETURN(core::EncodedImage color,
+                       pipeline::EncodeColorJpeg(frame.color, encoding.images));
   sizes.color = color.bytes.size();
-  if (frame.depth.empty() || encoding.depth == DepthForm::kNone) return sizes;
-  cv::Mat depth = frame.depth;
-  if (encoding.depth == DepthForm::kHalf || encoding.depth == DepthForm::kHalfNoiseQuantised) {
-    // Nearest neighbour: averaging depth across an edge invents surfaces.
-    cv::resize(frame.depth, depth, cv::Size(frame.depth.cols / 2, frame.depth.rows / 2), 0, 0,
-               cv::INTER_NEAREST);
-  }
-  if (encoding.depth == DepthForm::kNoiseQuantised ||
-      encoding.depth == DepthForm::kHalfNoiseQuantised) {
-    depth = QuantiseDepth(depth, frame.depth_scale_m, noise);
-  }
-  EXO_ASSIGN_OR_RETURN(core::EncodedImage png, pipeline::EncodeDepthPng16(depth, options));
-  sizes.depth = png.bytes.size();
+  if (frame.depth.empty() || !encoding.depth) return sizes;
+  EXO_ASSIGN_OR_RETURN(
+      core::EncodedImage depth,
+      pipeline::EncodeKeyframeDepth(frame.depth, frame.depth_scale_m, noise, encoding.images));
+  sizes.depth = depth.bytes.size();
   return sizes;
 }
 

@@ -28,7 +28,9 @@ struct Blob {
   bool empty() const { return bytes.empty(); }
 };
 
-// An encoded image as stored: "jpeg" (8-bit colour) or "png16" (16-bit single-channel depth).
+// An encoded image as stored: "jpeg" (8-bit colour), "png16" (16-bit single-channel depth) or
+// "depth-vst16" (depth quantised in steps of its noise; pipeline/keyframe_encoder.h decodes it).
+// Depth may be smaller than colour by an integer factor: its width/height say so.
 struct EncodedImage {
   std::string codec;
   std::string bytes;
@@ -60,7 +62,7 @@ struct KeyframeData {
   CameraIntrinsics intrinsics;
   double depth_scale_m = 1e-3;  // Metres per depth unit in `depth`.
   EncodedImage color;           // "jpeg".
-  EncodedImage depth;           // "png16"; may be empty (no depth).
+  EncodedImage depth;           // "png16" or "depth-vst16"; may be empty (no depth).
   // Place recognition and room payloads; empty when the pipeline did not compute them.
   Blob features;  // Keypoints, descriptors and 3D points (pipeline/place defines the codec).
   Blob bow;       // Bag-of-words vector (pipeline/place).

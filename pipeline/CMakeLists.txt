@@ -21,6 +21,7 @@ exo_test(pipeline_test
     dataset/euroc_sequence_test.cc
     dataset/exosense_sequence_test.cc
     dataset/sequence_test.cc
+    keyframe_encoder_test.cc
     keyframe_selector_test.cc
     odometry/feature_tracker_test.cc
   DEPS exo_pipeline exo_sim opencv_calib3d opencv_imgcodecs)

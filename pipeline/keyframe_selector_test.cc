@@ -37,6 +37,53 @@ TEST(KeyframeSelectorTest, StandingStillGivesOneKeyframe) {
   EXPECT_EQ(SelectKeyframes(poses, {}).size(), 1u);
 }
 
+// A thigh-mounted unit walking along x at 0.5 m/s: pitch swings +-25 degrees about the body's
+// lateral axis each 1.1 s stride, and the heading turns 90 degrees once. With the up axis known
+// only the distance and the turn make keyframes; counting the whole rotation, the swing does too.
+TEST(KeyframeSelectorTest, HeadingRuleIgnoresThighSwing) {
+  std::vector<core::SE3> poses;
+  for (int i = 0; i <= 400; ++i) {  // 20 s at 20 Hz, 10 m.
+    const double t = 0.05 * i;
+    const double yaw = t < 10.0 ? 0.0 : std::min(1.0, (t - 10.0) / 2.0) * M_PI / 2.0;
+    const double pitch = 25.0 * M_PI / 180.0 * std::sin(2.0 * M_PI * t / 1.1);
+    const Eigen::Quaterniond q(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) *
+                               Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()));
+    poses.emplace_back(q, Eigen::Vector3d(0.5 * t, 0.0, 0.0));
+  }
+  KeyframeSelectorOptions heading;
+  heading.up_world = Eigen::Vector3d::UnitZ();
+  // 10 m at 0.3 m: 34 by distance (first included); the 90-degree turn over 2 s (1 m) adds at
+  // most 6 for its 15-degree steps, of which some coincide with distance ones.
+  const size_t with_heading = SelectKeyframes(poses, heading).size();
+  EXPECT_GE(with_heading, 34u);
+  EXPECT_LE(with_heading, 40u);
+  // The swing alone passes 15 degrees several times per stride.
+  EXPECT_GT(SelectKeyframes(poses, {}).size(), 2 * with_heading);
+}
+
+TEST(KeyframeSelectorTest, HeadingChangeIsTheTwistAboutUp) {
+  const Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
+  const Eigen::Quaterniond a(Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized()));
+  // Yaw by 40 degrees on top of a, then tilt about a horizontal axis: the twist stays 40.
+  const Eigen::Quaterniond b =
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.5, Eigen::Vector3d::UnitX())) *
+      Eigen::Quaterniond(Eigen::AngleAxisd(40 * M_PI / 180, up)) * a;
+  const Eigen::Quaterniond yawed = Eigen::Quaterniond(Eigen::AngleAxisd(40 * M_PI / 180, up)) * a;
+  EXPECT_NEAR(HeadingChange(a, yawed, up), 40 * M_PI / 180, 1e-12);
+  EXPECT_NEAR(HeadingChange(yawed, a, up), -40 * M_PI / 180, 1e-12);
+  // Pure tilt: no heading change.
+  const Eigen::Quaterniond tilted =
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitY())) * a;
+  EXPECT_NEAR(HeadingChange(a, tilted, up), 0.0, 1e-12);
+  // Tilt and yaw together: the twist is neither 0 nor the whole angle.
+  const double mixed = HeadingChange(a, b, up);
+  EXPECT_GT(std::abs(mixed), 0.3);
+  EXPECT_LT(std::abs(mixed), core::RotationAngle(b * a.conjugate()));
+  // A sign flip of the quaternion is the same rotation.
+  const Eigen::Quaterniond minus_yawed(-yawed.w(), -yawed.x(), -yawed.y(), -yawed.z());
+  EXPECT_NEAR(HeadingChange(a, minus_yawed, up), 40 * M_PI / 180, 1e-12);
+}
+
 TEST(KeyframeSelectorTest, OptionsAreValidated) {
   KeyframeSelectorOptions options;
   options.min_distance_m = 0.0;
@@ -44,6 +91,11 @@ TEST(KeyframeSelectorTest, OptionsAreValidated) {
   options.min_distance_m = 0.3;
   options.min_angle_rad = std::nan("");
   EXPECT_EQ(options.Validate().code(), StatusCode::kInvalidArgument);
+  options.min_angle_rad = 0.2;
+  options.up_world = Eigen::Vector3d(0, 0, 2);
+  EXPECT_EQ(options.Validate().code(), StatusCode::kInvalidArgument);
+  options.up_world = Eigen::Vector3d(0, 0, 1);
+  EXPECT_TRUE(options.Validate().ok());
 }
 
 }  // namespace

@@ -35,6 +35,24 @@ std::string SensorConfigJson(const Sequence& sequence) {
 }
 
 // Encodes frame `index` of `stream` as a keyframe at pose T_world_body.
+// The selector's options once OfflineMapperOptions::turn is resolved.
+KeyframeSelectorOptions ResolveTurn(const Sequence& sequence, const OfflineMapperOptions& options) {
+  KeyframeSelectorOptions keyframes = options.keyframes;
+  switch (options.turn) {
+    case OfflineMapperOptions::Turn::kAuto:
+      if (!keyframes.up_world && options.poses.empty())
+        keyframes.up_world = sequence.groundtruth_up;
+      break;
+    case OfflineMapperOptions::Turn::kHeading:
+      if (!keyframes.up_world) keyframes.up_world = Eigen::Vector3d::UnitZ();
+      break;
+    case OfflineMapperOptions::Turn::kRotation:
+      keyframes.up_world.reset();
+      break;
+  }
+  return keyframes;
+}
+
 StatusOr<core::KeyframeData> MakeKeyframe(const SensorStream& stream, size_t index, int32_t seq,
                                           const core::SE3& T_world_body,
                                           const ImageEncoderOptions& images) {
@@ -48,7 +66,8 @@ StatusOr<core::KeyframeData> MakeKeyframe(const SensorStream& stream, size_t ind
   kf.depth_scale_m = frame.depth_scale_m;
   EXO_ASSIGN_OR_RETURN(kf.color, EncodeColorJpeg(frame.color, images));
   if (!frame.depth.empty()) {
-    EXO_ASSIGN_OR_RETURN(kf.depth, EncodeDepthPng16(frame.depth, images));
+    EXO_ASSIGN_OR_RETURN(kf.depth, EncodeKeyframeDepth(frame.depth, frame.depth_scale_m,
+                                                       stream.sensor.depth_noise, images));
   }
   return kf;
 }
@@ -86,7 +105,8 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
   result.warnings = sequence.warnings;
 
   // Poses first (cheap), so that only keyframes are decoded and encoded.
-  KeyframeSelector selector(options.keyframes);
+  const KeyframeSelectorOptions keyframes = ResolveTurn(sequence, options);
+  KeyframeSelector selector(keyframes);
   std::vector<core::SE3> keyframe_poses;
   for (size_t i = 0; i < stream->frames.size(); ++i) {
     StatusOr<core::SE3> T_world_body = core::InterpolatePose(poses, stream->frames[i].timestamp_s);
@@ -144,7 +164,10 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
       nlohmann::json{{"pose_source", options.pose_source},
                      {"keyframe_min_distance_m", options.keyframes.min_distance_m},
                      {"keyframe_min_angle_rad", options.keyframes.min_angle_rad},
-                     {"jpeg_quality", options.images.jpeg_quality}}
+                     {"keyframe_turn", keyframes.up_world ? "heading" : "rotation"},
+                     {"jpeg_quality", options.images.jpeg_quality},
+                     {"depth_downsample", options.images.depth_downsample},
+                     {"depth_step_sigmas", options.images.depth_step_sigmas}}
           .dump();
   StatusOr<int64_t> version = sink->CommitSession(result.session_id, request);
   if (!version.ok()) return fail(version.status());

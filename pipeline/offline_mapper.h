@@ -24,6 +24,12 @@ struct OfflineMapperOptions {
   core::Trajectory poses;
   std::string pose_source = "groundtruth";  // Recorded with the session: "odometry", "external:F".
   KeyframeSelectorOptions keyframes;
+  // How keyframes.min_angle_rad counts turning. kAuto: the heading about the world's up axis when
+  // the poses are the ground truth of a sequence that names it (Sequence::groundtruth_up), else
+  // the whole rotation. kHeading: about keyframes.up_world, default +z. kRotation: the whole
+  // rotation.
+  enum class Turn { kAuto, kHeading, kRotation };
+  Turn turn = Turn::kAuto;
   ImageEncoderOptions images;
   std::string rgbd_sensor;  // Stream to map. Default: empty = the first RGB-D stream.
   std::string device = "dataset";

@@ -9,6 +9,7 @@
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
+#include "pipeline/keyframe_encoder.h"
 
 // Last: <resolv.h>, which httplib.h includes, defines a macro `_res` that breaks Eigen.
 #include <httplib.h>
@@ -350,6 +351,12 @@ class MapServer::Impl {
     }
     EXO_ASSIGN_OR_RETURN(core::EncodedImage image,
                          store_->GetKeyframeImage(map_id, keyframe_id, kind));
+    if (image.codec == "depth-vst16") {
+      // Clients get depth as a plain 16-bit PNG in the keyframe's depth units (at the stored
+      // resolution, which may be below the colour image's).
+      EXO_ASSIGN_OR_RETURN(cv::Mat depth, pipeline::DecodeImage(image));
+      EXO_ASSIGN_OR_RETURN(image, pipeline::EncodeDepthPng16(depth, {}));
+    }
     res.status = 200;
     // Keyframe images never change once written.
     res.set_header("Cache-Control", "private, max-age=31536000, immutable");

@@ -313,7 +313,8 @@ StatusOr<SimResult> SimulateSequence(const SimOptions& options) {
   const Json manifest = {{"format", "exosense-sequence"},
                          {"version", 1},
                          {"sensors", sensors},
-                         {"groundtruth", "groundtruth.txt"}};
+                         {"groundtruth", "groundtruth.txt"},
+                         {"groundtruth_up", {0.0, 0.0, 1.0}}};  // The scene's world is z-up.
   EXO_RETURN_IF_ERROR(WriteText(out / "manifest.json", manifest.dump(1)));
   EXO_RETURN_IF_ERROR(WriteText(out / "scene.json", SceneToJson(scene)));
 

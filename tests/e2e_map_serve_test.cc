@@ -134,7 +134,13 @@ TEST_F(EndToEndTest, MapThenServeOverRealSocket) {
   const cv::Mat depth_decoded =
       cv::imdecode(cv::Mat(1, static_cast<int>(depth->body.size()), CV_8UC1, depth->body.data()),
                    cv::IMREAD_UNCHANGED);
-  EXPECT_EQ(depth_decoded.type(), CV_16UC1);
+  // Stored at half resolution as depth-vst16; served as a plain 16-bit PNG in millimetres (the
+  // 7-Scenes depth factor): most pixels of a kitchen lie between 0.3 and 6 m.
+  ASSERT_EQ(depth_decoded.type(), CV_16UC1);
+  EXPECT_EQ(depth_decoded.cols, 320);
+  EXPECT_EQ(depth_decoded.rows, 240);
+  const cv::Mat plausible = (depth_decoded >= 300) & (depth_decoded <= 6000);
+  EXPECT_GT(cv::countNonZero(plausible), depth_decoded.total() / 2);
 
   auto missing = client.Get("/v1/maps/" + std::to_string(map_id) + "/keyframes/999999/image");
   ASSERT_TRUE(missing);

@@ -6,7 +6,9 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "core/trajectory.h"
 #include "pipeline/dataset/sequence.h"
+#include "pipeline/keyframe_selector.h"
 #include "tests/subprocess.h"
 
 namespace exo {
@@ -55,7 +57,30 @@ TEST(SimMapTest, SimulatedSequenceIsReadAndMapped) {
   ASSERT_EQ(mapped.exit_code, 0);
   const nlohmann::json result = nlohmann::json::parse(mapped.out);
   EXPECT_EQ(result["frames"].get<int>(), 46);
-  EXPECT_GE(result["keyframes"].get<int>(), 2);
+
+  // The simulator's world is z-up, so keyframes count heading changes, not the thigh's swing:
+  // the same count as the selector's on the ground truth at the frame times, and fewer than
+  // with the whole rotation.
+  ASSERT_TRUE(sequence->groundtruth_up.has_value());
+  EXPECT_EQ(*sequence->groundtruth_up, Eigen::Vector3d::UnitZ());
+  std::vector<core::SE3> poses;
+  for (const pipeline::FrameRecord& f : sequence->Find("rgbd_d435i")->frames) {
+    auto T = core::InterpolatePose(sequence->groundtruth, f.timestamp_s);
+    if (T.ok()) poses.push_back(*T);
+  }
+  pipeline::KeyframeSelectorOptions heading;
+  heading.up_world = Eigen::Vector3d::UnitZ();
+  const size_t expected = pipeline::SelectKeyframes(poses, heading).size();
+  EXPECT_GE(expected, 2u);
+  EXPECT_EQ(result["keyframes"].get<size_t>(), expected);
+  const testing::CommandResult rotation = testing::RunCommand(
+      {kBinary, "map", "--dataset", seq, "--db", (dir / "rot.db").string(), "--map", "flat",
+       "--rgbd-sensor", "rgbd_d435i", "--keyframe-turn", "rotation", "--json", "--quiet"},
+      (dir / "rot.log").string());
+  ASSERT_EQ(rotation.exit_code, 0);
+  EXPECT_EQ(nlohmann::json::parse(rotation.out)["keyframes"].get<size_t>(),
+            pipeline::SelectKeyframes(poses, {}).size());
+  EXPECT_GT(pipeline::SelectKeyframes(poses, {}).size(), expected);
   fs::remove_all(dir);
 }
 

@@ -16,9 +16,12 @@ namespace exo::cli {
 int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
   std::string dataset, db, map_name, poses = "groundtruth", rgbd_sensor;
   double depth_factor = 5000.0;
-  double keyframe_distance_m = 0.30;
-  double keyframe_angle_deg = 15.0;
-  int jpeg_quality = 90;
+  pipeline::OfflineMapperOptions options;
+  double keyframe_distance_m = options.keyframes.min_distance_m;
+  double keyframe_angle_deg = options.keyframes.min_angle_rad * 180.0 / M_PI;
+  std::string keyframe_turn = "auto", depth_resolution = "half";
+  int jpeg_quality = options.images.jpeg_quality;
+  double depth_step = options.images.depth_step_sigmas;
   bool skip_missing = false, json = false, quiet = false;
 
   FlagSet flags(
@@ -37,7 +40,16 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
                   "TUM layout: depth units per metre (5000 TUM, 1000 7-Scenes)");
   flags.AddDouble("keyframe-distance", &keyframe_distance_m, "new keyframe after moving [m]");
   flags.AddDouble("keyframe-angle", &keyframe_angle_deg, "new keyframe after turning [deg]");
+  flags.AddString("keyframe-turn", &keyframe_turn,
+                  "what turning is: heading (about the world's up axis, +z), rotation (the "
+                  "whole rotation, thigh swing included), auto (heading when the dataset's "
+                  "ground truth is gravity-aligned and used)");
   flags.AddInt("jpeg-quality", &jpeg_quality, "JPEG quality of stored colour images, 1..100");
+  flags.AddString("depth-resolution", &depth_resolution,
+                  "stored depth: half (2x2 blocks averaged without crossing edges) or full");
+  flags.AddDouble("depth-step", &depth_step,
+                  "stored depth quantisation step in sigmas of the sensor's depth noise; 0 = "
+                  "lossless 16-bit PNG");
   flags.AddBool("skip-missing-frames", &skip_missing,
                 "skip frames whose files are missing (reported) instead of failing");
   flags.AddBool("json", &json, "print the result as JSON");
@@ -55,7 +67,24 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
     return 2;
   }
 
-  pipeline::OfflineMapperOptions options;
+  if (keyframe_turn == "auto") {
+    options.turn = pipeline::OfflineMapperOptions::Turn::kAuto;
+  } else if (keyframe_turn == "heading") {
+    options.turn = pipeline::OfflineMapperOptions::Turn::kHeading;
+  } else if (keyframe_turn == "rotation") {
+    options.turn = pipeline::OfflineMapperOptions::Turn::kRotation;
+  } else {
+    err << "exosense map: --keyframe-turn must be auto, heading or rotation, got '" << keyframe_turn
+        << "'\n";
+    return 2;
+  }
+  if (depth_resolution != "half" && depth_resolution != "full") {
+    err << "exosense map: --depth-resolution must be half or full, got '" << depth_resolution
+        << "'\n";
+    return 2;
+  }
+  options.images.depth_downsample = depth_resolution == "half" ? 2 : 1;
+  options.images.depth_step_sigmas = depth_step;
   if (poses != "groundtruth") {
     StatusOr<core::Trajectory> external = core::ReadTumTrajectory(poses);
     if (!external.ok()) {

@@ -326,6 +326,7 @@ StatusOr<Sequence> OpenEurocSequence(const std::string& dir, const SequenceOptio
   if (internal::IsRegularFile(groundtruth_txt)) {
     EXO_ASSIGN_OR_RETURN(sequence.groundtruth,
                          internal::ReadGroundtruth(groundtruth_txt, options.max_index_file_bytes));
+    sequence.groundtruth_up = Eigen::Vector3d::UnitZ();  // EuRoC's world frame is gravity-aligned.
   }
   return sequence;
 }

@@ -310,7 +310,8 @@ StatusOr<Sequence> ParseManifest(const json& manifest, const std::string& file,
                                  const std::string& dir, const SequenceOptions& options) {
   const Where top{&file, ""};
   EXO_RETURN_IF_ERROR(ExpectObject(manifest, top));
-  EXO_RETURN_IF_ERROR(CheckKeys(manifest, top, {"format", "version", "sensors", "groundtruth"}));
+  EXO_RETURN_IF_ERROR(
+      CheckKeys(manifest, top, {"format", "version", "sensors", "groundtruth", "groundtruth_up"}));
   EXO_ASSIGN_OR_RETURN(const std::string format, String(manifest, top, "format"));
   if (format != "exosense-sequence") {
     return top.Child("format").Error("expected 'exosense-sequence', got '" + format + "'");
@@ -345,6 +346,13 @@ StatusOr<Sequence> ParseManifest(const json& manifest, const std::string& file,
     EXO_ASSIGN_OR_RETURN(
         sequence.groundtruth,
         internal::ReadGroundtruth(internal::ResolvePath(dir, path), options.max_index_file_bytes));
+  }
+  EXO_ASSIGN_OR_RETURN(const std::vector<double> up,
+                       Numbers(manifest, top, "groundtruth_up", 3, false));
+  if (!up.empty()) {
+    const Eigen::Vector3d u(up[0], up[1], up[2]);
+    if (!(u.norm() > 0.0)) return top.Child("groundtruth_up").Error("must not be zero");
+    sequence.groundtruth_up = u.normalized();
   }
   return sequence;
 }

@@ -49,7 +49,9 @@
 //       "noise": {"gyro_noise_density": 1.7e-4, "gyro_random_walk": 1.9e-5,   // optional; all
 //                 "accel_noise_density": 2.0e-3, "accel_random_walk": 3.0e-3}, // four if given
 //       "samples": "imu0/imu.csv"}],            // lines "t gx gy gz ax ay az" (space or comma)
-//    "groundtruth": "groundtruth.txt"}          // optional; TUM format, T_world_body
+//    "groundtruth": "groundtruth.txt",          // optional; TUM format, T_world_body
+//    "groundtruth_up": [0, 0, 1]}               // optional: the ground truth's world is
+//                                               // gravity-aligned with this up direction
 //
 // Paths are relative to the folder. Index files: one record per line, '#' starts a comment line,
 // timestamps in seconds, strictly increasing; IMU in rad/s and m/s^2 in the body (IMU) frame.
@@ -115,9 +117,13 @@ struct Sequence {
   std::string root;    // The folder that was opened.
   std::string format;  // "tum", "euroc" or "exosense".
   std::vector<SensorStream> streams;
-  // Ground-truth body poses in a gravity-aligned world frame when the dataset has them (else
-  // empty). For TUM/7-Scenes the body frame is the camera frame (no IMU).
+  // Ground-truth body poses when the dataset has them (else empty). For TUM/7-Scenes the body
+  // frame is the camera frame (no IMU).
   core::Trajectory groundtruth;
+  // The up direction (unit) of the ground truth's world frame when it is gravity-aligned: +z for
+  // EuRoC (Vicon/Leica frame) and the own layout's optional manifest key "groundtruth_up" (the
+  // simulator writes +z); unknown for TUM (7-Scenes' frame is its first camera's).
+  std::optional<Eigen::Vector3d> groundtruth_up;
   // Non-fatal findings, each naming the file (and line): e.g. frames skipped because their files
   // are missing when SequenceOptions::skip_missing_frames is set, or EuRoC cam1 timestamps
   // without a cam0 image. Never silently dropped: the CLI prints them.

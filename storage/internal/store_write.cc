@@ -58,9 +58,9 @@ Status ValidateKeyframe(const core::KeyframeData& kf) {
   if (kf.color.codec != "jpeg" || kf.color.bytes.empty()) {
     return InvalidArgumentError(where + ": colour image must be non-empty JPEG");
   }
-  if (!kf.depth.bytes.empty() && kf.depth.codec != "png16") {
-    return InvalidArgumentError(where + ": depth image must be png16, got '" + kf.depth.codec +
-                                "'");
+  if (!kf.depth.bytes.empty() && kf.depth.codec != "png16" && kf.depth.codec != "depth-vst16") {
+    return InvalidArgumentError(where + ": depth image must be png16 or depth-vst16, got '" +
+                                kf.depth.codec + "'");
   }
   if (!(kf.depth_scale_m > 0.0) || !std::isfinite(kf.depth_scale_m)) {
     return InvalidArgumentError(where + ": depth_scale_m must be > 0");
