@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <vector>
 
 namespace exo::storage::internal {
 namespace {
@@ -14,6 +15,7 @@ static_assert(std::endian::native == std::endian::little,
               "payload codecs write host floats as little-endian");
 
 constexpr char kGridMagic[4] = {'E', 'X', 'G', '1'};
+constexpr char kGridMagicV2[4] = {'E', 'X', 'G', '2'};
 constexpr size_t kMaxLayers = 64;
 constexpr size_t kMaxLayerName = 64;
 
@@ -84,11 +86,46 @@ Status ValidateGrid(const core::GridMap& grid) {
   return Status::Ok();
 }
 
-core::Blob EncodeGrid(const core::GridMap& grid) {
+namespace {
+
+// Byte planes of n floats: out[b * n + k] = byte b of value k (and back).
+void Shuffle(const float* values, size_t n, unsigned char* out) {
+  const auto* bytes = reinterpret_cast<const unsigned char*>(values);
+  for (size_t k = 0; k < n; ++k) {
+    for (size_t b = 0; b < 4; ++b) out[b * n + k] = bytes[4 * k + b];
+  }
+}
+
+void Unshuffle(const unsigned char* planes, size_t n, float* values) {
+  auto* bytes = reinterpret_cast<unsigned char*>(values);
+  for (size_t k = 0; k < n; ++k) {
+    for (size_t b = 0; b < 4; ++b) bytes[4 * k + b] = planes[b * n + k];
+  }
+}
+
+// Deflate of `raw` in zlib format at `level` with `strategy`.
+std::string Deflate(const unsigned char* raw, size_t size, int level, int strategy) {
+  z_stream stream{};
+  deflateInit2(&stream, level, Z_DEFLATED, 15, 8, strategy);
+  std::string packed(deflateBound(&stream, static_cast<uLong>(size)), '\0');
+  stream.next_in = const_cast<Bytef*>(raw);
+  stream.avail_in = static_cast<uInt>(size);
+  stream.next_out = reinterpret_cast<Bytef*>(packed.data());
+  stream.avail_out = static_cast<uInt>(packed.size());
+  deflate(&stream, Z_FINISH);  // deflateBound guarantees room for Z_STREAM_END in one call.
+  packed.resize(stream.total_out);
+  deflateEnd(&stream);
+  return packed;
+}
+
+}  // namespace
+
+core::Blob EncodeGrid(const core::GridMap& grid, GridCodec codec) {
+  const bool shuffled = codec == GridCodec::kShuffled;
   core::Blob blob;
-  blob.codec = kGridCodec;
+  blob.codec = shuffled ? kGridCodec : kGridCodecV1;
   std::string& out = blob.bytes;
-  out.append(kGridMagic, sizeof(kGridMagic));
+  out.append(shuffled ? kGridMagicV2 : kGridMagic, sizeof(kGridMagic));
   Put(&out, grid.resolution_m());
   Put(&out, static_cast<int32_t>(grid.size_x()));
   Put(&out, static_cast<int32_t>(grid.size_y()));
@@ -100,13 +137,17 @@ core::Blob EncodeGrid(const core::GridMap& grid) {
     Put(&out, static_cast<uint16_t>(name.size()));
     out += name;
     const core::GridMap::Layer& layer = grid.layer(name);
-    const uLong raw_size = static_cast<uLong>(layer.size() * sizeof(float));
-    std::string packed(compressBound(raw_size), '\0');
-    uLongf packed_size = packed.size();
-    // Level 6 (zlib's default): NaN runs of unknown cells compress well at any level.
-    compress2(reinterpret_cast<Bytef*>(packed.data()), &packed_size,
-              reinterpret_cast<const Bytef*>(layer.data()), raw_size, 6);
-    packed.resize(packed_size);
+    const size_t n = static_cast<size_t>(layer.size());
+    std::string packed;
+    if (shuffled) {
+      std::vector<unsigned char> planes(4 * n);
+      Shuffle(layer.data(), n, planes.data());
+      packed = Deflate(planes.data(), planes.size(), 1, Z_RLE);
+    } else {
+      // Level 6 (zlib's default): NaN runs of unknown cells compress well at any level.
+      packed = Deflate(reinterpret_cast<const unsigned char*>(layer.data()), 4 * n, 6,
+                       Z_DEFAULT_STRATEGY);
+    }
     Put(&out, static_cast<uint32_t>(packed.size()));
     out += packed;
   }
@@ -116,8 +157,9 @@ core::Blob EncodeGrid(const core::GridMap& grid) {
 StatusOr<core::GridMap> DecodeGrid(std::string_view bytes) {
   Reader in(bytes);
   std::string_view magic;
-  if (!in.GetBytes(sizeof(kGridMagic), &magic) ||
-      magic != std::string_view(kGridMagic, sizeof(kGridMagic))) {
+  if (!in.GetBytes(sizeof(kGridMagic), &magic)) return Corrupt("grid", "bad magic");
+  const bool shuffled = magic == std::string_view(kGridMagicV2, sizeof(kGridMagicV2));
+  if (!shuffled && magic != std::string_view(kGridMagic, sizeof(kGridMagic))) {
     return Corrupt("grid", "bad magic");
   }
   double resolution = 0.0, origin_x = 0.0, origin_y = 0.0;
@@ -145,12 +187,15 @@ StatusOr<core::GridMap> DecodeGrid(std::string_view bytes) {
       return Corrupt("grid", "truncated layer " + std::to_string(i));
     }
     core::GridMap::Layer layer(size_x, size_y);
+    std::vector<unsigned char> planes(shuffled ? raw_size : 0);
+    Bytef* target = shuffled ? planes.data() : reinterpret_cast<Bytef*>(layer.data());
     uLongf unpacked_size = raw_size;
-    const int rc = uncompress(reinterpret_cast<Bytef*>(layer.data()), &unpacked_size,
+    const int rc = uncompress(target, &unpacked_size,
                               reinterpret_cast<const Bytef*>(packed.data()), packed.size());
     if (rc != Z_OK || unpacked_size != raw_size) {
       return Corrupt("grid", "layer '" + std::string(name) + "' does not decompress");
     }
+    if (shuffled) Unshuffle(planes.data(), raw_size / sizeof(float), layer.data());
     EXO_RETURN_IF_ERROR(grid->SetLayer(std::string(name), std::move(layer)));
   }
   if (!in.AtEnd()) return Corrupt("grid", "trailing bytes");

@@ -18,13 +18,20 @@
 
 namespace exo::storage::internal {
 
-inline constexpr char kGridCodec[] = "grid-f32-zlib-v1";
+// Terrain grids: float32 layers, each byte-shuffled (the 4 bytes of every float in 4 planes, so
+// the sign/exponent planes of nearby heights are near-constant runs) and deflated at level 1 with
+// run-length matching: 5x faster to encode than v1 (zlib level 6 on raw floats) at about the
+// same size (BENCHMARKS.md "Map store"). Decoding reads both.
+inline constexpr char kGridCodec[] = "grid-f32-shuffle-v2";
+inline constexpr char kGridCodecV1[] = "grid-f32-zlib-v1";
 inline constexpr char kImuCodec[] = "imu-f64-v1";
 // Largest grid side the store accepts [cells]: 4096 cells = 82 m at 2 cm.
 inline constexpr int kMaxGridCells = 4096;
 
-// All layers of `grid` (float32, zlib-compressed) with its geometry.
-core::Blob EncodeGrid(const core::GridMap& grid);
+// All layers of `grid` with its geometry, as kGridCodec (default) or kGridCodecV1.
+enum class GridCodec { kShuffled, kV1 };
+core::Blob EncodeGrid(const core::GridMap& grid, GridCodec codec = GridCodec::kShuffled);
+// Either codec; the bytes name which.
 StatusOr<core::GridMap> DecodeGrid(std::string_view bytes);
 // Checks what EncodeGrid needs: positive finite resolution, sides 1..kMaxGridCells, finite
 // origin, 1-64 layers with names of 1-64 printable characters.

@@ -1,5 +1,6 @@
 #include "storage/internal/payload_codec.h"
 
+#include <cstring>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -39,6 +40,25 @@ TEST(PayloadCodecTest, GridRoundTripsExactlyIncludingUnknownCells) {
         EXPECT_EQ(a.data()[k], b.data()[k]);
       }
     }
+  }
+}
+
+// Stores written before v2 hold grid-f32-zlib-v1 blobs: they still decode, to the same grid.
+TEST(PayloadCodecTest, V1GridsStillDecode) {
+  core::GridMap grid = SampleGrid();
+  for (int i = 0; i < 30; ++i) grid.layer("variance")(i, 15) = 1e-4f * static_cast<float>(i);
+  const core::Blob v1 = EncodeGrid(grid, GridCodec::kV1);
+  EXPECT_EQ(v1.codec, kGridCodecV1);
+  const core::Blob v2 = EncodeGrid(grid);
+  EXPECT_NE(v1.bytes, v2.bytes);
+  auto a = DecodeGrid(v1.bytes);
+  auto b = DecodeGrid(v2.bytes);
+  ASSERT_TRUE(a.ok() && b.ok());
+  for (const std::string& name : grid.LayerNames()) {
+    EXPECT_EQ(std::memcmp(a->layer(name).data(), b->layer(name).data(),
+                          sizeof(float) * a->layer(name).size()),
+              0)
+        << name;
   }
 }
 
