@@ -113,7 +113,14 @@ Status ConfigureWriter(Connection* db) {
                                    "' cannot use write-ahead logging (journal_mode " +
                                    (row ? wal.ColumnText(0) : std::string("?")) + ")");
   }
-  return db->Exec("PRAGMA synchronous = FULL");
+  EXO_RETURN_IF_ERROR(db->Exec("PRAGMA synchronous = FULL"));
+  // Checkpoint every ~8 MB of WAL whatever the page size (SQLite's 1000 pages would be 32 MB at
+  // 32 KB pages, re-read on every open after a crash), and truncate a WAL that a long reader
+  // let grow beyond 64 MB once it is checkpointed.
+  EXO_ASSIGN_OR_RETURN(int64_t page_size, db->PragmaInt("page_size"));
+  EXO_RETURN_IF_ERROR(db->Exec("PRAGMA wal_autocheckpoint = " +
+                               std::to_string(std::max<int64_t>(64, (8 << 20) / page_size))));
+  return db->Exec("PRAGMA journal_size_limit = " + std::to_string(64 << 20));
 }
 
 // A database with tables but a foreign application id, or without ours, is not a map store.

@@ -3,6 +3,7 @@
 #include <atomic>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -268,6 +269,44 @@ TEST_F(SqliteMapStoreTest, ReadersSeeWholeVersionsWhileWriterCommits) {
   EXPECT_EQ(bad_reads, 0);
   EXPECT_GT(reads, 0);
   EXPECT_EQ(store->FindMap("home")->keyframe_count, 30);
+}
+
+// Regression: a statement left stepped at COMMIT kept a read transaction open, so the automatic
+// checkpoint never ran once chunks carried submaps or IMU, and the WAL grew with every chunk (172
+// MB after 20 chunks; BENCHMARKS.md "Store bugs" 1). The writer checkpoints every ~8 MB of WAL:
+// the database file takes the data and the WAL stays near that size.
+TEST_F(SqliteMapStoreTest, WalIsCheckpointedWhileChunksWithSubmapsAndImuArrive) {
+  auto store = Open();
+  auto session = store->BeginSession("home", {"dev", "src", "{}", "groundtruth", 0.0});
+  ASSERT_TRUE(session.ok());
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> height(0.0f, 0.05f);
+  for (int c = 0; c < 30; ++c) {
+    core::SessionChunk chunk;
+    chunk.chunk_id = "c" + std::to_string(c);
+    for (int k = 0; k < 4; ++k) {
+      const int seq = 4 * c + k;
+      chunk.keyframes.push_back(Keyframe(seq, 0.3 * seq, std::string(20000, 'a' + k)));
+      core::GridMap grid(0.02, 200, 100, Eigen::Vector2d(-1.0, -1.0));
+      grid.AddLayer("elevation");
+      for (int i = 0; i < 200; ++i) {
+        for (int j = 0; j < 100; ++j)
+          grid.layer("elevation")(i, j) = height(rng);  // Incompressible.
+      }
+      chunk.submaps.push_back({seq, std::move(grid)});
+    }
+    for (int i = 0; i < 40; ++i) {
+      chunk.imu.push_back(
+          {c * 0.4 + i * 0.01, Eigen::Vector3d::Zero(), Eigen::Vector3d(0, 0, 9.81)});
+    }
+    ASSERT_TRUE(store->AppendChunk(*session, chunk).ok()) << c;
+  }
+  // 30 chunks x 4 x (~70 kB grid + 20 kB image) = ~11 MB, measured while the store is open.
+  const auto db_bytes = fs::file_size(path_);
+  const auto wal_bytes = fs::exists(path_ + "-wal") ? fs::file_size(path_ + "-wal") : 0;
+  EXPECT_GT(db_bytes, 6'000'000u);
+  // 8 MB between checkpoints, plus the chunk that crossed it and the WAL frame headers.
+  EXPECT_LT(wal_bytes, 10'500'000u);
 }
 
 }  // namespace

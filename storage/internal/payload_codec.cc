@@ -190,8 +190,8 @@ StatusOr<core::GridMap> DecodeGrid(std::string_view bytes) {
     std::vector<unsigned char> planes(shuffled ? raw_size : 0);
     Bytef* target = shuffled ? planes.data() : reinterpret_cast<Bytef*>(layer.data());
     uLongf unpacked_size = raw_size;
-    const int rc = uncompress(target, &unpacked_size,
-                              reinterpret_cast<const Bytef*>(packed.data()), packed.size());
+    const int rc = uncompress(target, &unpacked_size, reinterpret_cast<const Bytef*>(packed.data()),
+                              packed.size());
     if (rc != Z_OK || unpacked_size != raw_size) {
       return Corrupt("grid", "layer '" + std::string(name) + "' does not decompress");
     }
