@@ -177,8 +177,10 @@ struct StoreStats {
     int64_t map_id = 0;
     std::string state;
     int32_t keyframes = 0;
-    int64_t bytes = 0;      // Blobs the session referenced first (its own data).
-    double walked_m = 0.0;  // Path length through its keyframes' odometry poses.
+    int64_t bytes = 0;  // Blobs the session referenced first (its own data).
+    // Path length through its keyframes' odometry poses: chords, 3% shorter than the walked path
+    // on flat-small at 0.3 m spacing, so bytes_per_m errs high (BENCHMARKS.md "Map store").
+    double walked_m = 0.0;
   };
   struct Map {
     int64_t id = 0;
