@@ -35,6 +35,9 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
   std::string dataset, output, cameras, frame;
   double depth_factor = 5000.0;
   int max_features = 150;
+  int every = 1;
+  pipeline::WindowEstimatorOptions estimator;
+  double keyframe_angle_deg = estimator.keyframe_angle_rad * 180.0 / M_PI;
   bool no_imu = false, no_depth = false, json = false, quiet = false;
   FlagSet flags(
       "odometry",
@@ -47,6 +50,12 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
   flags.AddDouble("depth-factor", &depth_factor,
                   "TUM layout: depth units per metre (5000 TUM, 1000 7-Scenes)");
   flags.AddInt("max-features", &max_features, "features tracked per camera");
+  flags.AddInt("every", &every, "use every n-th frame of each camera (2: 30 Hz data as 15 Hz)");
+  flags.AddDouble("keyframe-distance", &estimator.keyframe_distance_m,
+                  "window keyframe after moving this far [m]");
+  flags.AddDouble("keyframe-angle", &keyframe_angle_deg, "... or turning this much [deg]");
+  flags.AddDouble("keyframe-interval", &estimator.keyframe_interval_s, "... or this long [s]");
+  flags.AddInt("window", &estimator.window_keyframes, "keyframes in the sliding window");
   flags.AddBool("no-imu", &no_imu, "ignore the IMU");
   flags.AddBool("no-depth", &no_depth, "ignore the depth of RGB-D streams");
   flags.AddBool("json", &json, "print the result as JSON");
@@ -59,10 +68,18 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
     out << flags.Usage();
     return 0;
   }
-  if (!(depth_factor > 0.0) || max_features < 8) {
-    err << "exosense odometry: --depth-factor must be > 0 and --max-features >= 8\n";
+  if (!(depth_factor > 0.0) || max_features < 8 || every < 1) {
+    err << "exosense odometry: --depth-factor must be > 0, --max-features >= 8, --every >= 1\n";
     return 2;
   }
+  if (!(estimator.keyframe_distance_m > 0.0) || !(keyframe_angle_deg > 0.0) ||
+      !(estimator.keyframe_interval_s > 0.0) || estimator.window_keyframes < 2 ||
+      estimator.window_keyframes > 64) {
+    err << "exosense odometry: --keyframe-distance, --keyframe-angle and --keyframe-interval must "
+           "be > 0, --window in 2..64\n";
+    return 2;
+  }
+  estimator.keyframe_angle_rad = keyframe_angle_deg * M_PI / 180.0;
   pipeline::SequenceOptions sequence_options;
   sequence_options.tum_depth_scale_m = 1.0 / depth_factor;
   StatusOr<pipeline::Sequence> sequence = pipeline::OpenSequence(dataset, sequence_options);
@@ -86,6 +103,8 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
   options.use_imu = !no_imu;
   options.use_depth = !no_depth;
   options.max_features_per_camera = max_features;
+  options.frame_stride = every;
+  options.estimator = estimator;
   if (!quiet) {
     const bool tty = ::isatty(STDERR_FILENO) != 0;
     options.progress = [&err, tty, last = size_t{0}](size_t done, size_t total) mutable {
@@ -120,7 +139,15 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
       {"sequence_s", stats.sequence_s},
       {"wall_s", stats.wall_s},
       {"cpu_s", stats.cpu_s},
+      {"keyframes", stats.keyframes},
+      {"load_wait_s", stats.load_wait_s},
+      {"track_s", stats.track_s},
+      {"estimate_s", stats.estimate_s},
       {"realtime_factor", stats.wall_s > 0 ? stats.sequence_s / stats.wall_s : 0.0},
+      // Without reading the dataset: what a live camera delivering decoded images costs.
+      {"processing_realtime_factor", stats.track_s + stats.estimate_s > 0
+                                         ? stats.sequence_s / (stats.track_s + stats.estimate_s)
+                                         : 0.0},
       {"cpu_percent_mean", stats.sequence_s > 0 ? 100.0 * stats.cpu_s / stats.sequence_s : 0.0}};
   if (!sequence->groundtruth.empty()) {
     if (auto ate = eval::ComputeAte(sequence->groundtruth, result->trajectory); ate.ok()) {

@@ -444,6 +444,9 @@ Status FeatureTrackerOptions::Validate() const {
     return InvalidArgumentError("tracker: quality_level must be in [0, 1)");
   }
   if (border_px < 0) return InvalidArgumentError("tracker: border_px must be >= 0");
+  if (!(redetect_fraction > 0.0 && redetect_fraction <= 1.0)) {
+    return InvalidArgumentError("tracker: redetect_fraction must be in (0, 1]");
+  }
   EXO_RETURN_IF_ERROR(CheckKlt("tracker", klt_window_px, klt_pyramid_levels, klt_max_iterations,
                                klt_epsilon_px, fb_threshold_px));
   if (!std::isfinite(ransac_threshold_px) || ransac_threshold_px <= 0) {
@@ -486,7 +489,10 @@ struct FeatureTracker::State {
 void FeatureTracker::State::Detect(const cv::Mat& grey, const cv::Mat& half,
                                    std::vector<TrackedFeature>* out) {
   const int wanted = options.max_features - static_cast<int>(out->size());
-  if (wanted <= 0) return;
+  if (wanted <= 0 ||
+      static_cast<double>(out->size()) >= options.redetect_fraction * options.max_features) {
+    return;
+  }
   // Corners of the half-resolution image (a quarter of the cost) are placed at the even pixel
   // below them: KLT tracks the patch there, the exact corner does not matter.
   const int scale = half.empty() ? 1 : 2;

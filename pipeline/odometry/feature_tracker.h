@@ -82,6 +82,10 @@ struct FeatureTrackerOptions {
   double min_eigenvalue = 3e-4;
   double quality_level = 0.01;
   int border_px = 10;  // Features keep this far from the image edge [px]. Default: 10.
+  // New corners are detected only when fewer than this fraction of max_features are tracked: a
+  // detection (corner response over the image, non-maximum suppression, sorting) costs more than
+  // tracking 150 features, and a frame that lost a few adds nothing worth it. Default: 0.85.
+  double redetect_fraction = 0.85;
   // Detect on the half-resolution pyramid level: a quarter of the cost of the full image, and
   // corners with a 6 x 6 px support, which track better (measured on the simulated walk). The
   // full image is used when there is no such level (klt_pyramid_levels = 0). Default: true.

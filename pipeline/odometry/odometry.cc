@@ -5,10 +5,14 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
+#include <deque>
 #include <map>
+#include <mutex>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 #include <optional>
+#include <thread>
 
 #include "pipeline/odometry/feature_tracker.h"
 
@@ -38,9 +42,152 @@ double FocalPx(const core::CameraIntrinsics& intrinsics) {
   return 0.5 * (intrinsics.fx + intrinsics.fy);
 }
 
+using FrameSets = std::map<double, std::vector<std::pair<int, size_t>>>;
+
+// The decoded images of one camera of a frame set.
+struct LoadedCamera {
+  cv::Mat grey;
+  cv::Mat depth;  // RGB-D with use_depth; else empty.
+  double depth_scale_m = 0.0;
+  cv::Mat right_grey;  // The stereo partner's image, when the camera has one.
+};
+
+struct LoadedSet {
+  Status status;
+  std::vector<LoadedCamera> cameras;  // In the order of the frame set's members.
+};
+
+LoadedSet LoadFrameSet(const std::vector<CameraInput>& inputs,
+                       const std::vector<std::pair<int, size_t>>& members, bool use_depth) {
+  LoadedSet set;
+  for (const auto& [input_index, frame_index] : members) {
+    const CameraInput& in = inputs[input_index];
+    LoadedCamera camera;
+    if (in.rgbd) {
+      StatusOr<core::RgbdFrame> frame = LoadRgbdFrame(*in.stream, frame_index);
+      if (!frame.ok()) return {frame.status(), {}};
+      cv::cvtColor(frame->color, camera.grey, cv::COLOR_BGR2GRAY);
+      if (use_depth) {
+        camera.depth = frame->depth;
+        camera.depth_scale_m = frame->depth_scale_m;
+      }
+    } else {
+      StatusOr<cv::Mat> grey = LoadGreyImage(*in.stream, frame_index);
+      if (!grey.ok()) return {grey.status(), {}};
+      camera.grey = *std::move(grey);
+    }
+    if (in.stereo_right >= 0) {
+      StatusOr<cv::Mat> right = LoadGreyImage(*inputs[in.stereo_right].stream, frame_index);
+      if (!right.ok()) return {right.status(), {}};
+      camera.right_grey = *std::move(right);
+    }
+    set.cameras.push_back(std::move(camera));
+  }
+  return set;
+}
+
+// Decodes frame sets on a thread of its own, a few ahead of the estimator, so that reading the
+// dataset (PNG/JPEG decoding: a live camera does not need it) overlaps the processing.
+class Prefetcher {
+ public:
+  Prefetcher(const std::vector<CameraInput>& inputs, const FrameSets& sets, bool use_depth)
+      : thread_([this, &inputs, &sets, use_depth] {
+          for (const auto& [timestamp, members] : sets) {
+            LoadedSet set = LoadFrameSet(inputs, members, use_depth);
+            std::unique_lock<std::mutex> lock(mutex_);
+            space_.wait(lock, [this] { return stop_ || queue_.size() < kDepth; });
+            if (stop_) return;
+            queue_.push_back(std::move(set));
+            ready_.notify_one();
+          }
+        }) {}
+  ~Prefetcher() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    space_.notify_all();
+    thread_.join();
+  }
+  // The next frame set's images, in order; waits for them.
+  LoadedSet Next() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    ready_.wait(lock, [this] { return !queue_.empty(); });
+    LoadedSet set = std::move(queue_.front());
+    queue_.pop_front();
+    space_.notify_one();
+    return set;
+  }
+
+ private:
+  static constexpr size_t kDepth = 4;
+  std::mutex mutex_;
+  std::condition_variable ready_, space_;
+  std::deque<LoadedSet> queue_;
+  bool stop_ = false;
+  std::thread thread_;  // Last: starts once the members above exist.
+};
+
+// Tracks one camera of a frame set (and matches its stereo partner): its observations, then the
+// partner's. Updates only this camera's tracker and pose memory.
+StatusOr<std::vector<CameraObservations>> TrackCamera(std::vector<CameraInput>& inputs,
+                                                      int input_index, const LoadedCamera& images,
+                                                      double timestamp,
+                                                      const core::SE3& T_world_body, bool use_imu) {
+  CameraInput& in = inputs[input_index];
+  const core::SE3 T_world_camera = T_world_body * in.stream->sensor.T_body_sensor;
+  std::optional<Eigen::Matrix3d> R_prev_cur;
+  if (in.has_last && use_imu) {
+    R_prev_cur = (in.last_T_world_camera.rotation().inverse() * T_world_camera.rotation())
+                     .toRotationMatrix();
+  }
+  EXO_ASSIGN_OR_RETURN(std::vector<TrackedFeature> features,
+                       in.tracker->Track(images.grey, timestamp, R_prev_cur));
+  std::vector<CameraObservations> out;
+  CameraObservations camera{in.estimator_index, {}};
+  camera.features.reserve(features.size());
+  const cv::Mat& depth = images.depth;
+  for (const TrackedFeature& f : features) {
+    FeatureObservation obs;
+    obs.landmark_id = LandmarkId(input_index, f.id);
+    obs.bearing = f.bearing;
+    if (!depth.empty()) {
+      const int u = static_cast<int>(std::lround(f.pixel.x));
+      const int v = static_cast<int>(std::lround(f.pixel.y));
+      if (u >= 0 && v >= 0 && u < depth.cols && v < depth.rows) {
+        const uint16_t d = depth.at<uint16_t>(v, u);
+        if (d > 0) obs.depth_m = d * images.depth_scale_m;
+      }
+    }
+    camera.features.push_back(obs);
+  }
+  out.push_back(std::move(camera));
+  if (in.stereo_right >= 0) {
+    const CameraInput& right = inputs[in.stereo_right];
+    const core::SE3 T_left_right =
+        in.stream->sensor.T_body_sensor.Inverse() * right.stream->sensor.T_body_sensor;
+    EXO_ASSIGN_OR_RETURN(std::vector<StereoMatch> matches,
+                         MatchStereo(features, images.grey, images.right_grey, T_left_right,
+                                     right.stream->sensor.intrinsics));
+    CameraObservations right_obs{right.estimator_index, {}};
+    for (size_t k = 0; k < matches.size(); ++k) {
+      if (!matches[k].found) continue;
+      FeatureObservation obs;
+      obs.landmark_id = LandmarkId(input_index, features[k].id);
+      obs.bearing = matches[k].bearing_right;
+      right_obs.features.push_back(obs);
+    }
+    out.push_back(std::move(right_obs));
+  }
+  in.last_T_world_camera = T_world_camera;
+  in.has_last = true;
+  return out;
+}
+
 }  // namespace
 
 StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOptions& options) {
+  if (options.frame_stride < 1) return InvalidArgumentError("frame_stride must be >= 1");
   std::vector<CameraInput> inputs;
   std::vector<EstimatorCamera> cameras;
   for (const SensorStream& stream : sequence.streams) {
@@ -95,11 +242,11 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
   WindowEstimator estimator(cameras, estimator_options);
 
   // Frame sets: every distinct timestamp of the selected (non-right) streams.
-  std::map<double, std::vector<std::pair<int, size_t>>> frame_sets;
+  FrameSets frame_sets;
   for (size_t i = 0; i < inputs.size(); ++i) {
     if (inputs[i].is_right) continue;
     const auto& frames = inputs[i].stream->frames;
-    for (size_t k = 0; k < frames.size(); ++k) {
+    for (size_t k = 0; k < frames.size(); k += static_cast<size_t>(options.frame_stride)) {
       frame_sets[frames[k].timestamp_s].push_back({static_cast<int>(i), k});
     }
   }
@@ -107,13 +254,22 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
   OdometryResult result;
   result.stats.used_imu = imu != nullptr;
   for (const CameraInput& in : inputs) result.stats.cameras.push_back(in.stream->sensor.name);
-  const auto wall_start = std::chrono::steady_clock::now();
+  using Clock = std::chrono::steady_clock;
+  const auto seconds_since = [](Clock::time_point t) {
+    return std::chrono::duration<double>(Clock::now() - t).count();
+  };
+  const auto wall_start = Clock::now();
   const double cpu_start = CpuSeconds();
   double cpu_mark = cpu_start, wall_mark_t = frame_sets.begin()->first;
-  auto wall_mark = wall_start;
   size_t imu_next = 0;
   size_t done = 0;
+  Prefetcher prefetcher(inputs, frame_sets, options.use_depth);
   for (const auto& [timestamp, members] : frame_sets) {
+    const auto wait_start = Clock::now();
+    LoadedSet loaded = prefetcher.Next();
+    result.stats.load_wait_s += seconds_since(wait_start);
+    if (!loaded.status.ok()) return loaded.status;
+    const auto process_start = Clock::now();
     // IMU up to a little beyond the frame, so that the interval to it is covered.
     while (imu != nullptr && imu_next < imu->imu.size() &&
            imu->imu[imu_next].timestamp_s <= timestamp + 0.02) {
@@ -121,68 +277,17 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
     }
     const core::SE3 T_world_body = estimator.PredictPose(timestamp);
     std::vector<CameraObservations> observations;
-    for (const auto& [input_index, frame_index] : members) {
-      CameraInput& in = inputs[input_index];
-      cv::Mat grey;
-      cv::Mat depth;
-      double depth_scale = 0.0;
-      if (in.rgbd) {
-        EXO_ASSIGN_OR_RETURN(core::RgbdFrame frame, LoadRgbdFrame(*in.stream, frame_index));
-        cv::cvtColor(frame.color, grey, cv::COLOR_BGR2GRAY);
-        if (options.use_depth) {
-          depth = frame.depth;
-          depth_scale = frame.depth_scale_m;
-        }
-      } else {
-        EXO_ASSIGN_OR_RETURN(grey, LoadGreyImage(*in.stream, frame_index));
-      }
-      const core::SE3 T_world_camera = T_world_body * in.stream->sensor.T_body_sensor;
-      std::optional<Eigen::Matrix3d> R_prev_cur;
-      if (in.has_last && estimator_options.use_imu) {
-        R_prev_cur = (in.last_T_world_camera.rotation().inverse() * T_world_camera.rotation())
-                         .toRotationMatrix();
-      }
-      EXO_ASSIGN_OR_RETURN(std::vector<TrackedFeature> features,
-                           in.tracker->Track(grey, timestamp, R_prev_cur));
-      CameraObservations camera{in.estimator_index, {}};
-      camera.features.reserve(features.size());
-      for (const TrackedFeature& f : features) {
-        FeatureObservation obs;
-        obs.landmark_id = LandmarkId(input_index, f.id);
-        obs.bearing = f.bearing;
-        if (!depth.empty()) {
-          const int u = static_cast<int>(std::lround(f.pixel.x));
-          const int v = static_cast<int>(std::lround(f.pixel.y));
-          if (u >= 0 && v >= 0 && u < depth.cols && v < depth.rows) {
-            const uint16_t d = depth.at<uint16_t>(v, u);
-            if (d > 0) obs.depth_m = d * depth_scale;
-          }
-        }
-        camera.features.push_back(obs);
-      }
-      observations.push_back(std::move(camera));
-      if (in.stereo_right >= 0) {
-        CameraInput& right = inputs[in.stereo_right];
-        EXO_ASSIGN_OR_RETURN(cv::Mat right_grey, LoadGreyImage(*right.stream, frame_index));
-        const core::SE3 T_left_right =
-            in.stream->sensor.T_body_sensor.Inverse() * right.stream->sensor.T_body_sensor;
-        EXO_ASSIGN_OR_RETURN(
-            std::vector<StereoMatch> matches,
-            MatchStereo(features, grey, right_grey, T_left_right, right.stream->sensor.intrinsics));
-        CameraObservations right_obs{right.estimator_index, {}};
-        for (size_t k = 0; k < matches.size(); ++k) {
-          if (!matches[k].found) continue;
-          FeatureObservation obs;
-          obs.landmark_id = LandmarkId(input_index, features[k].id);
-          obs.bearing = matches[k].bearing_right;
-          right_obs.features.push_back(obs);
-        }
-        observations.push_back(std::move(right_obs));
-      }
-      in.last_T_world_camera = T_world_camera;
-      in.has_last = true;
+    for (size_t m = 0; m < members.size(); ++m) {
+      EXO_ASSIGN_OR_RETURN(std::vector<CameraObservations> camera,
+                           TrackCamera(inputs, members[m].first, loaded.cameras[m], timestamp,
+                                       T_world_body, estimator_options.use_imu));
+      for (CameraObservations& obs : camera) observations.push_back(std::move(obs));
     }
+    const auto estimate_start = Clock::now();
+    result.stats.track_s += seconds_since(process_start);
     EstimatorState state = estimator.AddFrame(timestamp, observations);
+    result.stats.estimate_s += seconds_since(estimate_start);
+    if (state.keyframe) ++result.stats.keyframes;
     // Trackers predict from the refined pose next time.
     for (const auto& [input_index, frame_index] : members) {
       inputs[input_index].last_T_world_camera =
@@ -193,19 +298,16 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
     result.states.push_back(std::move(state));
     ++done;
     if (timestamp - wall_mark_t >= 1.0) {
-      const auto now = std::chrono::steady_clock::now();
       const double cpu = CpuSeconds();
       result.stats.cpu_percent.push_back({timestamp - frame_sets.begin()->first,
                                           100.0 * (cpu - cpu_mark) / (timestamp - wall_mark_t)});
       cpu_mark = cpu;
       wall_mark_t = timestamp;
-      wall_mark = now;
     }
     if (options.progress) options.progress(done, frame_sets.size());
   }
   result.stats.frames = done;
-  result.stats.wall_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  result.stats.wall_s = seconds_since(wall_start);
   result.stats.cpu_s = CpuSeconds() - cpu_start;
   result.stats.sequence_s = frame_sets.rbegin()->first - frame_sets.begin()->first;
   return result;

@@ -3,6 +3,8 @@
 // RGB-D cameras, whose depth gives metric 3D), matches a stereo pair when there is one, and feeds
 // the sliding-window estimator (window_estimator.h) with bearings, depths and IMU samples.
 //
+// Images are decoded on a second thread, a few frame sets ahead of the processing.
+//
 // Configurations follow from the streams: the full simulated rig (3 fisheye cameras, 2 RGB-D,
 // IMU), RGB-D only without IMU (7-Scenes), stereo + IMU (EuRoC), or any subset of cameras.
 #ifndef EXO_PIPELINE_ODOMETRY_ODOMETRY_H_
@@ -25,6 +27,8 @@ struct OdometryOptions {
   bool use_imu = true;    // When the sequence has an IMU.
   bool use_depth = true;  // Depth of RGB-D streams.
   int max_features_per_camera = 150;
+  // Use every n-th frame of each camera stream (e.g. 2: 7-Scenes' 30 Hz as 15 Hz). Default 1.
+  int frame_stride = 1;
   WindowEstimatorOptions estimator;
   // Progress: (frames done, total frames). May be empty.
   std::function<void(size_t, size_t)> progress;
@@ -32,10 +36,17 @@ struct OdometryOptions {
 
 struct OdometryStats {
   size_t frames = 0;           // Frame sets processed (one per distinct timestamp).
+  size_t keyframes = 0;        // Frames that became window keyframes (one window solve each).
   size_t degraded_frames = 0;  // Frames whose state was marked degraded.
-  double wall_s = 0.0;         // Processing time.
-  double cpu_s = 0.0;          // Process CPU time while processing.
+  double wall_s = 0.0;         // End to end, reading the dataset included.
+  double cpu_s = 0.0;          // Process CPU time (both threads: reading and processing).
   double sequence_s = 0.0;     // Duration of the data.
+  // Wall time of the processing thread: waiting for the reader thread's decoded images, feature
+  // tracking (plus stereo matching), and the estimator. track_s + estimate_s is what a live
+  // camera, which delivers decoded images, would cost.
+  double load_wait_s = 0.0;
+  double track_s = 0.0;
+  double estimate_s = 0.0;
   // CPU use over time (as the paper's Fig. 6): (sequence time [s], CPU [% of one core]) per
   // second of data.
   std::vector<std::pair<double, double>> cpu_percent;

@@ -401,7 +401,7 @@ struct WindowEstimator::Impl {
       }
     }
     ceres::Solver::Options solver;
-    solver.linear_solver_type = ceres::SPARSE_SCHUR;
+    solver.linear_solver_type = ceres::DENSE_SCHUR;
     solver.max_num_iterations = options.max_iterations;
     solver.num_threads = 1;
     ceres::Solver::Summary summary;
