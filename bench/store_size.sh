@@ -42,7 +42,9 @@ for flags in "" "--keyframe-turn rotation" "--depth-step 1" "--keyframe-distance
   run=$((run + 1))
   db="$WORK/run$run.db"
   # shellcheck disable=SC2086  # $flags is a list of flags.
-  "$EXO" map --dataset "$SEQ" --db "$db" --map flat-small --quiet $flags > /dev/null
+  # Ground-truth poses: the keyframes exo_store_whatif emulates (odometry would move them a bit).
+  "$EXO" map --dataset "$SEQ" --db "$db" --map flat-small --poses groundtruth --quiet $flags \
+    > /dev/null
   "$EXO" db stats --db "$db" --json > "$WORK/run$run.json"
   printf '%-62s %4s %7.2f %9.2f %7.3f\n' "${flags:-(defaults)}" \
     "$(field keyframes "$WORK/run$run.json")" \

@@ -6,6 +6,7 @@ exo_library(exo_clients
     cli/flags.cc
     cli/map_command.cc
     cli/odometry_command.cc
+    cli/progress.cc
     cli/serve_command.cc
     cli/sim_command.cc
   PUBLIC_DEPS exo_core

@@ -33,5 +33,5 @@ exo_test(imu_preintegration_test
   DEPS exo_pipeline exo_sim Ceres::ceres)
 
 exo_test(odometry_test
-  SOURCES odometry/window_estimator_test.cc
+  SOURCES odometry/odometry_test.cc odometry/window_estimator_test.cc
   DEPS exo_pipeline exo_sim exo_eval)

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The demo: set up and build, map a dataset (default: 7-Scenes RedKitchen from ../shared/data)
-# into a fresh map store with its ground-truth poses, and serve it on localhost.
+# into a fresh map store with the poses of the pipeline's own odometry (RGB-D only here), and serve
+# it on localhost.
 #   scripts/demo.sh [DATASET_DIR]      (PORT=8080 by default)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,7 +13,7 @@ DEPTH_FACTOR="${DEPTH_FACTOR:-1000}"   # 7-Scenes depth is in millimetres; TUM u
 if [ ! -d "$DATASET" ]; then
   cat >&2 <<MSG
 demo: dataset folder '$DATASET' not found.
-The demo needs an RGB-D sequence with ground-truth poses: the 7-Scenes RedKitchen copy in
+The demo needs an RGB-D sequence: the 7-Scenes RedKitchen copy in
 ../shared/data/7scenes-redkitchen (beside the project root), or any TUM RGB-D folder
 (rgb.txt, depth.txt, groundtruth.txt) given as the first argument, with DEPTH_FACTOR=5000.
 MSG
@@ -23,7 +24,7 @@ scripts/setup.sh build
 mkdir -p build/demo
 DB=build/demo/exosense.db
 rm -f "$DB" "$DB-wal" "$DB-shm"   # A fresh store each run: the demo is repeatable.
-build/bin/exosense map --dataset "$DATASET" --db "$DB" --map demo-home --poses groundtruth \
+build/bin/exosense map --dataset "$DATASET" --db "$DB" --map demo-home --poses odometry \
   --depth-factor "$DEPTH_FACTOR"
 echo
 echo "Open http://127.0.0.1:$PORT/v1/maps in a browser, or curl the URLs below."

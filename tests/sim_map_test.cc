@@ -50,10 +50,10 @@ TEST(SimMapTest, SimulatedSequenceIsReadAndMapped) {
   EXPECT_NEAR(frame->depth_scale_m, 1e-3, 1e-12);
 
   const std::string db = (dir / "map.db").string();
-  const testing::CommandResult mapped =
-      testing::RunCommand({kBinary, "map", "--dataset", seq, "--db", db, "--map", "flat",
-                           "--rgbd-sensor", "rgbd_d435i", "--json", "--quiet"},
-                          (dir / "map.log").string());
+  const testing::CommandResult mapped = testing::RunCommand(
+      {kBinary, "map", "--dataset", seq, "--db", db, "--map", "flat", "--rgbd-sensor", "rgbd_d435i",
+       "--poses", "groundtruth", "--json", "--quiet"},
+      (dir / "map.log").string());
   ASSERT_EQ(mapped.exit_code, 0);
   const nlohmann::json result = nlohmann::json::parse(mapped.out);
   EXPECT_EQ(result["frames"].get<int>(), 46);
@@ -73,14 +73,31 @@ TEST(SimMapTest, SimulatedSequenceIsReadAndMapped) {
   const size_t expected = pipeline::SelectKeyframes(poses, heading).size();
   EXPECT_GE(expected, 2u);
   EXPECT_EQ(result["keyframes"].get<size_t>(), expected);
-  const testing::CommandResult rotation = testing::RunCommand(
-      {kBinary, "map", "--dataset", seq, "--db", (dir / "rot.db").string(), "--map", "flat",
-       "--rgbd-sensor", "rgbd_d435i", "--keyframe-turn", "rotation", "--json", "--quiet"},
-      (dir / "rot.log").string());
+  const testing::CommandResult rotation =
+      testing::RunCommand({kBinary, "map", "--dataset", seq, "--db", (dir / "rot.db").string(),
+                           "--map", "flat", "--rgbd-sensor", "rgbd_d435i", "--poses", "groundtruth",
+                           "--keyframe-turn", "rotation", "--json", "--quiet"},
+                          (dir / "rot.log").string());
   ASSERT_EQ(rotation.exit_code, 0);
   EXPECT_EQ(nlohmann::json::parse(rotation.out)["keyframes"].get<size_t>(),
             pipeline::SelectKeyframes(poses, {}).size());
   EXPECT_GT(pipeline::SelectKeyframes(poses, {}).size(), expected);
+
+  // The default pose source is the pipeline's own odometry (full rig: 3 fisheye cameras, 2 RGB-D,
+  // IMU). Its keyframes follow the estimated walk: about as many as on the ground truth.
+  const testing::CommandResult odometry =
+      testing::RunCommand({kBinary, "map", "--dataset", seq, "--db", (dir / "odo.db").string(),
+                           "--map", "flat", "--rgbd-sensor", "rgbd_d435i", "--json", "--quiet"},
+                          (dir / "odo.log").string());
+  ASSERT_EQ(odometry.exit_code, 0);
+  const nlohmann::json mapped_odometry = nlohmann::json::parse(odometry.out);
+  EXPECT_EQ(mapped_odometry["pose_source"], "odometry");
+  EXPECT_TRUE(mapped_odometry["odometry"]["imu"].get<bool>());
+  EXPECT_EQ(mapped_odometry["odometry"]["degraded_frames"].get<int>(), 0);
+  EXPECT_EQ(mapped_odometry["frames_without_pose"].get<int>(), 0);
+  const int keyframes = mapped_odometry["keyframes"].get<int>();
+  EXPECT_GE(keyframes, static_cast<int>(expected) - 1);
+  EXPECT_LE(keyframes, static_cast<int>(expected) + 1);
   fs::remove_all(dir);
 }
 

@@ -1,4 +1,3 @@
-#include <unistd.h>
 
 #include <filesystem>
 #include <iostream>
@@ -6,15 +5,17 @@
 
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
+#include "clients/cli/progress.h"
 #include "core/trajectory.h"
 #include "pipeline/dataset/sequence.h"
+#include "pipeline/odometry/odometry.h"
 #include "pipeline/offline_mapper.h"
 #include "storage/map_store.h"
 
 namespace exo::cli {
 
 int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
-  std::string dataset, db, map_name, poses = "groundtruth", rgbd_sensor;
+  std::string dataset, db, map_name, poses = "odometry", rgbd_sensor;
   double depth_factor = 5000.0;
   pipeline::OfflineMapperOptions options;
   double keyframe_distance_m = options.keyframes.min_distance_m;
@@ -33,8 +34,9 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
   flags.AddString("db", &db, "map store file (SQLite; created when missing)", true);
   flags.AddString("map", &map_name, "map (home) name; created when missing", true);
   flags.AddString("poses", &poses,
-                  "pose source: groundtruth, or a TUM trajectory file of body poses (e.g. "
-                  "OpenVINS output), interpolated to the frames");
+                  "pose source: odometry (the estimator, exosense odometry), groundtruth, or a "
+                  "TUM trajectory file of body poses (e.g. OpenVINS output), interpolated to the "
+                  "frames");
   flags.AddString("rgbd-sensor", &rgbd_sensor, "RGB-D stream to map (default: the first)");
   flags.AddDouble("depth-factor", &depth_factor,
                   "TUM layout: depth units per metre (5000 TUM, 1000 7-Scenes)");
@@ -85,7 +87,7 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
   }
   options.images.depth_downsample = depth_resolution == "half" ? 2 : 1;
   options.images.depth_step_sigmas = depth_step;
-  if (poses != "groundtruth") {
+  if (poses != "groundtruth" && poses != "odometry") {
     StatusOr<core::Trajectory> external = core::ReadTumTrajectory(poses);
     if (!external.ok()) {
       err << "exosense map: --poses: " << external.status().message() << "\n";
@@ -106,18 +108,7 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
     err << "exosense map: " << s.message() << "\n";
     return 2;
   }
-  if (!quiet) {
-    // On a terminal one line updated in place; in a log one line per 10%.
-    const bool tty = ::isatty(STDERR_FILENO) != 0;
-    options.progress = [&err, tty, last = size_t{0}](size_t done, size_t total) mutable {
-      const size_t percent = total == 0 ? 100 : done * 100 / total;
-      if (percent / 10 != last / 10 || done == total) {
-        err << (tty ? "\r" : "") << "mapping: " << done << "/" << total << " frames (" << percent
-            << "%)" << (done == total || !tty ? "\n" : "") << std::flush;
-        last = percent;
-      }
-    };
-  }
+  if (!quiet) options.progress = ProgressPrinter(err, "mapping");
 
   pipeline::SequenceOptions sequence_options;
   sequence_options.tum_depth_scale_m = 1.0 / depth_factor;
@@ -129,6 +120,27 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
   if (!sequence.ok()) {
     err << "exosense map: " << sequence.status().message() << "\n";
     return 1;
+  }
+  nlohmann::json odometry_report;
+  if (poses == "odometry") {
+    pipeline::OdometryOptions odometry;
+    if (!quiet) odometry.progress = ProgressPrinter(err, "odometry");
+    StatusOr<pipeline::OdometryResult> estimated = pipeline::RunOdometry(*sequence, odometry);
+    if (!estimated.ok()) {
+      err << "exosense map: odometry: " << estimated.status().message() << "\n";
+      return 1;
+    }
+    options.poses = std::move(estimated->trajectory);
+    options.pose_source = "odometry";
+    // With the IMU the estimator's world is gravity-aligned, z up.
+    if (estimated->stats.used_imu && keyframe_turn == "auto") {
+      options.keyframes.up_world = Eigen::Vector3d::UnitZ();
+    }
+    odometry_report = {{"frames", estimated->stats.frames},
+                       {"degraded_frames", estimated->stats.degraded_frames},
+                       {"cameras", estimated->stats.cameras},
+                       {"imu", estimated->stats.used_imu},
+                       {"wall_s", estimated->stats.wall_s}};
   }
   StatusOr<std::unique_ptr<storage::MapStore>> store = storage::OpenSqliteMapStore(db);
   if (!store.ok()) {
@@ -149,6 +161,8 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
                           {"map_id", map_id},
                           {"session_id", result->session_id},
                           {"version_id", result->version_id},
+                          {"pose_source", options.pose_source},
+                          {"odometry", odometry_report},
                           {"frames", result->frames},
                           {"frames_without_pose", result->frames_without_pose},
                           {"keyframes", result->keyframe_frames.size()},

@@ -1,7 +1,6 @@
 // `exosense odometry`: runs the visual-inertial odometry over a recorded sequence and writes the
 // estimated trajectory (TUM format), with timing and, when the dataset has ground truth, its ATE
 // and RPE.
-#include <unistd.h>
 
 #include <iomanip>
 #include <nlohmann/json.hpp>
@@ -10,6 +9,7 @@
 
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
+#include "clients/cli/progress.h"
 #include "core/trajectory.h"
 #include "eval/ate.h"
 #include "eval/rpe.h"
@@ -105,17 +105,7 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
   options.max_features_per_camera = max_features;
   options.frame_stride = every;
   options.estimator = estimator;
-  if (!quiet) {
-    const bool tty = ::isatty(STDERR_FILENO) != 0;
-    options.progress = [&err, tty, last = size_t{0}](size_t done, size_t total) mutable {
-      const size_t percent = total == 0 ? 100 : done * 100 / total;
-      if (percent / 10 != last / 10 || done == total) {
-        err << (tty ? "\r" : "") << "odometry: " << done << "/" << total << " frames (" << percent
-            << "%)" << (done == total || !tty ? "\n" : "") << std::flush;
-        last = percent;
-      }
-    };
-  }
+  if (!quiet) options.progress = ProgressPrinter(err, "odometry");
   StatusOr<pipeline::OdometryResult> result = pipeline::RunOdometry(*sequence, options);
   if (!result.ok()) {
     err << "exosense odometry: " << result.status().message() << "\n";
@@ -148,7 +138,9 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
       {"processing_realtime_factor", stats.track_s + stats.estimate_s > 0
                                          ? stats.sequence_s / (stats.track_s + stats.estimate_s)
                                          : 0.0},
-      {"cpu_percent_mean", stats.sequence_s > 0 ? 100.0 * stats.cpu_s / stats.sequence_s : 0.0}};
+      {"cpu_percent_mean", stats.sequence_s > 0 ? 100.0 * stats.cpu_s / stats.sequence_s : 0.0},
+      // Per second of data: [time since the first frame s, CPU % of one core].
+      {"cpu_percent", stats.cpu_percent}};
   if (!sequence->groundtruth.empty()) {
     if (auto ate = eval::ComputeAte(sequence->groundtruth, result->trajectory); ate.ok()) {
       report["ate_rmse_m"] = ate->rmse_m;
