@@ -302,8 +302,15 @@ Status WriteTrajectoryPlot(const std::string& path, const TrajectoryPlotInput& i
   int row = kTopPadPx;
   if (!options.title.empty()) {
     const double scale = 0.6;
-    PutText(image, options.title,
-            {(options.width_px - TextSize(options.title, scale).width) / 2, row + 20}, scale,
+    // A title wider than the image (long file paths) loses its start, marked by "...": the
+    // file names at the end are what tells plots apart.
+    std::string title = options.title;
+    for (size_t cut = 1;
+         TextSize(title, scale).width > options.width_px - 20 && cut < options.title.size();
+         ++cut) {
+      title = "..." + options.title.substr(cut);
+    }
+    PutText(image, title, {(options.width_px - TextSize(title, scale).width) / 2, row + 20}, scale,
             cv::Scalar(0, 0, 0));
     row += kTitleHeightPx;
   }

@@ -28,7 +28,9 @@ struct CameraInput {
   std::unique_ptr<FeatureTracker> tracker;
   bool rgbd = false;
   int stereo_right = -1;  // Index (into inputs) of the right camera whose images it matches.
-  bool is_right = false;  // Only matched against its left camera, not tracked itself.
+  // Matched against its left camera's features; tracked itself only while the left sees too
+  // little (kMinStereoTracks).
+  bool is_right = false;
   core::SE3 last_T_world_camera;
   bool has_last = false;
 };
@@ -128,26 +130,24 @@ class Prefetcher {
   std::thread thread_;  // Last: starts once the members above exist.
 };
 
-// Tracks one camera of a frame set (and matches its stereo partner): its observations, then the
-// partner's. Updates only this camera's tracker and pose memory.
-StatusOr<std::vector<CameraObservations>> TrackCamera(std::vector<CameraInput>& inputs,
-                                                      int input_index, const LoadedCamera& images,
-                                                      double timestamp,
-                                                      const core::SE3& T_world_body, bool use_imu) {
-  CameraInput& in = inputs[input_index];
+// Tracks `in` on `grey` with its own tracker (the IMU's rotation since its last frame as the
+// prior), as observations with depth from `depth` where valid; `features` gets the tracks.
+StatusOr<CameraObservations> TrackAlone(CameraInput& in, int input_index, const cv::Mat& grey,
+                                        const cv::Mat& depth, double depth_scale_m,
+                                        double timestamp, const core::SE3& T_world_body,
+                                        bool use_imu, std::vector<TrackedFeature>* features) {
   const core::SE3 T_world_camera = T_world_body * in.stream->sensor.T_body_sensor;
   std::optional<Eigen::Matrix3d> R_prev_cur;
   if (in.has_last && use_imu) {
     R_prev_cur = (in.last_T_world_camera.rotation().inverse() * T_world_camera.rotation())
                      .toRotationMatrix();
   }
-  EXO_ASSIGN_OR_RETURN(std::vector<TrackedFeature> features,
-                       in.tracker->Track(images.grey, timestamp, R_prev_cur));
-  std::vector<CameraObservations> out;
+  EXO_ASSIGN_OR_RETURN(*features, in.tracker->Track(grey, timestamp, R_prev_cur));
+  in.last_T_world_camera = T_world_camera;
+  in.has_last = true;
   CameraObservations camera{in.estimator_index, {}};
-  camera.features.reserve(features.size());
-  const cv::Mat& depth = images.depth;
-  for (const TrackedFeature& f : features) {
+  camera.features.reserve(features->size());
+  for (const TrackedFeature& f : *features) {
     FeatureObservation obs;
     obs.landmark_id = LandmarkId(input_index, f.id);
     obs.bearing = f.bearing;
@@ -156,31 +156,56 @@ StatusOr<std::vector<CameraObservations>> TrackCamera(std::vector<CameraInput>& 
       const int v = static_cast<int>(std::lround(f.pixel.y));
       if (u >= 0 && v >= 0 && u < depth.cols && v < depth.rows) {
         const uint16_t d = depth.at<uint16_t>(v, u);
-        if (d > 0) obs.depth_m = d * images.depth_scale_m;
+        if (d > 0) obs.depth_m = d * depth_scale_m;
       }
     }
     camera.features.push_back(obs);
   }
+  return camera;
+}
+
+// Below this many tracks in the left camera of a stereo pair (covered, blinded) the right camera
+// is tracked on its own instead of matched against the left's features.
+constexpr size_t kMinStereoTracks = 20;
+
+// Tracks one camera of a frame set and its stereo partner: the camera's observations, then the
+// partner's (matched against the camera's features, or tracked alone while the camera sees too
+// little). Updates only these cameras' trackers and pose memories.
+StatusOr<std::vector<CameraObservations>> TrackCamera(std::vector<CameraInput>& inputs,
+                                                      int input_index, const LoadedCamera& images,
+                                                      double timestamp,
+                                                      const core::SE3& T_world_body, bool use_imu) {
+  CameraInput& in = inputs[input_index];
+  std::vector<TrackedFeature> features;
+  std::vector<CameraObservations> out;
+  EXO_ASSIGN_OR_RETURN(CameraObservations camera,
+                       TrackAlone(in, input_index, images.grey, images.depth, images.depth_scale_m,
+                                  timestamp, T_world_body, use_imu, &features));
   out.push_back(std::move(camera));
-  if (in.stereo_right >= 0) {
-    const CameraInput& right = inputs[in.stereo_right];
-    const core::SE3 T_left_right =
-        in.stream->sensor.T_body_sensor.Inverse() * right.stream->sensor.T_body_sensor;
-    EXO_ASSIGN_OR_RETURN(std::vector<StereoMatch> matches,
-                         MatchStereo(features, images.grey, images.right_grey, T_left_right,
-                                     right.stream->sensor.intrinsics));
-    CameraObservations right_obs{right.estimator_index, {}};
-    for (size_t k = 0; k < matches.size(); ++k) {
-      if (!matches[k].found) continue;
-      FeatureObservation obs;
-      obs.landmark_id = LandmarkId(input_index, features[k].id);
-      obs.bearing = matches[k].bearing_right;
-      right_obs.features.push_back(obs);
-    }
-    out.push_back(std::move(right_obs));
+  if (in.stereo_right < 0) return out;
+  CameraInput& right = inputs[in.stereo_right];
+  if (features.size() < kMinStereoTracks) {
+    std::vector<TrackedFeature> right_features;
+    EXO_ASSIGN_OR_RETURN(CameraObservations right_alone,
+                         TrackAlone(right, in.stereo_right, images.right_grey, cv::Mat(), 0.0,
+                                    timestamp, T_world_body, use_imu, &right_features));
+    out.push_back(std::move(right_alone));
+    return out;
   }
-  in.last_T_world_camera = T_world_camera;
-  in.has_last = true;
+  const core::SE3 T_left_right =
+      in.stream->sensor.T_body_sensor.Inverse() * right.stream->sensor.T_body_sensor;
+  EXO_ASSIGN_OR_RETURN(std::vector<StereoMatch> matches,
+                       MatchStereo(features, images.grey, images.right_grey, T_left_right,
+                                   right.stream->sensor.intrinsics));
+  CameraObservations right_obs{right.estimator_index, {}};
+  for (size_t k = 0; k < matches.size(); ++k) {
+    if (!matches[k].found) continue;
+    FeatureObservation obs;
+    obs.landmark_id = LandmarkId(input_index, features[k].id);
+    obs.bearing = matches[k].bearing_right;
+    right_obs.features.push_back(obs);
+  }
+  out.push_back(std::move(right_obs));
   return out;
 }
 

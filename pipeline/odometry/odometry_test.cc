@@ -7,7 +7,6 @@
 #include <unistd.h>
 
 #include <filesystem>
-#include <set>
 
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
@@ -137,25 +136,18 @@ TEST_F(OdometryTest, BlackAndFeaturelessFramesAreCarriedByTheImuAndRecover) {
 
 TEST_F(OdometryTest, ACoveredCameraLeavesTheOthersToCarryOn) {
   Sequence sequence = Open();
-  // The left camera of the stereo pair covered for a whole second. Its partner is matched
-  // against its features only, so the pair is blind: frame sets at the pair's times (20 Hz) are
-  // carried by the IMU and flagged, those at the RGB-D camera's times (15 Hz) see enough.
+  // The left camera of the stereo pair covered for a whole second: the right camera, matched
+  // against the left's features otherwise, is tracked on its own meanwhile.
   Replace(&sequence, "cam0", 1.5, 2.5, Uniform(sequence, "cam0", CV_8UC1, 5), "covered.png");
   const OdometryResult result = Run(sequence);
-  std::set<double> rgbd_times;
-  for (const FrameRecord& f : sequence.Find("rgbd_d435i")->frames) rgbd_times.insert(f.timestamp_s);
-  int seeing = 0, flagged = 0;
-  for (const EstimatorState* s : StatesIn(result, 1.5, 2.5)) {
-    if (rgbd_times.count(s->timestamp_s) > 0) {
-      EXPECT_FALSE(s->degraded) << s->timestamp_s << ": " << s->degraded_reason;
-      ++seeing;
-    } else if (s->degraded) {
-      EXPECT_NE(s->degraded_reason.find("few features"), std::string::npos) << s->degraded_reason;
-      ++flagged;
-    }
+  const auto covered = StatesIn(result, 1.5, 2.5);
+  ASSERT_GE(covered.size(), 30u);  // 20 Hz and 15 Hz frame sets over 1 s.
+  // The right camera's first two frames alone detect its features, then triangulate them (the
+  // pair's frame sets at 1.5 and 1.55 s are carried by the IMU); after that it carries.
+  for (const EstimatorState* s : covered) {
+    if (s->timestamp_s < 1.6) continue;
+    EXPECT_FALSE(s->degraded) << s->timestamp_s << ": " << s->degraded_reason;
   }
-  EXPECT_GE(seeing, 14);  // 15 Hz over 1 s.
-  EXPECT_GE(flagged, 10);
   for (const EstimatorState* s : StatesIn(result, 3.0, 4.0)) {
     EXPECT_FALSE(s->degraded) << s->timestamp_s << ": " << s->degraded_reason;
   }
