@@ -95,7 +95,14 @@ class Prefetcher {
   Prefetcher(const std::vector<CameraInput>& inputs, const FrameSets& sets, bool use_depth)
       : thread_([this, &inputs, &sets, use_depth] {
           for (const auto& [timestamp, members] : sets) {
-            LoadedSet set = LoadFrameSet(inputs, members, use_depth);
+            LoadedSet set;
+            try {
+              set = LoadFrameSet(inputs, members, use_depth);
+            } catch (const cv::Exception& e) {  // Never let it end the thread (and process).
+              set.status =
+                  DataLossError("could not read the frames at t = " + std::to_string(timestamp) +
+                                " s: " + e.what());
+            }
             std::unique_lock<std::mutex> lock(mutex_);
             space_.wait(lock, [this] { return stop_ || queue_.size() < kDepth; });
             if (stop_) return;
