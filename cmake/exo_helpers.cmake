@@ -19,8 +19,10 @@ function(exo_library name)
 endfunction()
 
 # exo_test(name SOURCES ... DEPS ...): one gtest binary, each TEST registered with ctest.
+# ONE_PROCESS: one ctest entry running every test of the binary in one process, for suites whose
+# shared fixture (SetUpTestSuite) is expensive; else one ctest entry per test.
 function(exo_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "ONE_PROCESS" "" "SOURCES;DEPS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main GTest::gmock)
@@ -29,5 +31,9 @@ function(exo_test name)
     EXO_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data"
     EXO_BINARY_DIR="${CMAKE_BINARY_DIR}")
   exo_warnings(${name})
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  if(ARG_ONE_PROCESS)
+    add_test(NAME ${name} COMMAND ${name})
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  endif()
 endfunction()

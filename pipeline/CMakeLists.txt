@@ -33,5 +33,10 @@ exo_test(imu_preintegration_test
   DEPS exo_pipeline exo_sim Ceres::ceres)
 
 exo_test(odometry_test
-  SOURCES odometry/odometry_test.cc odometry/window_estimator_test.cc
+  SOURCES odometry/window_estimator_test.cc
   DEPS exo_pipeline exo_sim exo_eval)
+
+# The whole odometry on damaged inputs: one simulated walk shared by all its tests.
+exo_test(odometry_frontend_test ONE_PROCESS
+  SOURCES odometry/odometry_test.cc
+  DEPS exo_pipeline exo_sim exo_eval opencv_imgcodecs)
