@@ -98,6 +98,27 @@ TEST(SimMapTest, SimulatedSequenceIsReadAndMapped) {
   const int keyframes = mapped_odometry["keyframes"].get<int>();
   EXPECT_GE(keyframes, static_cast<int>(expected) - 1);
   EXPECT_LE(keyframes, static_cast<int>(expected) + 1);
+
+  // `exosense odometry` alone, on the front stereo pair and the IMU: the trajectory file and its
+  // report.
+  const std::string traj = (dir / "traj.txt").string();
+  const testing::CommandResult estimated =
+      testing::RunCommand({kBinary, "odometry", "--dataset", seq, "--cameras", "cam0,cam1", "--out",
+                           traj, "--json", "--quiet"},
+                          (dir / "odometry.log").string());
+  ASSERT_EQ(estimated.exit_code, 0);
+  const nlohmann::json report = nlohmann::json::parse(estimated.out);
+  EXPECT_EQ(report["cameras"], nlohmann::json::array({"cam0", "cam1"}));
+  EXPECT_TRUE(report["imu"].get<bool>());
+  EXPECT_EQ(report["frames"].get<int>(), 61);  // cam0 at 20 Hz over 3 s.
+  EXPECT_TRUE(report["degraded_reasons"].is_object());
+  EXPECT_EQ(report["degraded_frames"].get<int>(), 0);
+  EXPECT_TRUE(report["degraded_reasons"].empty());
+  EXPECT_GT(report["processing_realtime_factor"].get<double>(), 0.0);
+  EXPECT_LT(report["ate_rmse_m"].get<double>(), 0.02);  // Measured 1-3 mm on such walks.
+  auto written = core::ReadTumTrajectory(traj);
+  ASSERT_TRUE(written.ok());
+  EXPECT_EQ(written->size(), 61u);
   fs::remove_all(dir);
 }
 

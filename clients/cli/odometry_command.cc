@@ -3,6 +3,7 @@
 // and RPE.
 
 #include <iomanip>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <ostream>
 #include <sstream>
@@ -119,11 +120,25 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
   }
 
   const pipeline::OdometryStats& stats = result->stats;
+  // Degraded frames by reason, without the reason's numbers ("few features (3 tracked)" ->
+  // "few features").
+  std::map<std::string, int> degraded_reasons;
+  for (const pipeline::EstimatorState& state : result->states) {
+    if (!state.degraded) continue;
+    std::stringstream reasons(state.degraded_reason);
+    std::string reason;
+    while (std::getline(reasons, reason, ';')) {
+      const size_t start = reason.find_first_not_of(' ');
+      if (start == std::string::npos) continue;
+      ++degraded_reasons[reason.substr(start, reason.find(" (", start) - start)];
+    }
+  }
   nlohmann::json report{
       {"dataset", dataset},
       {"out", output},
       {"frames", stats.frames},
       {"degraded_frames", stats.degraded_frames},
+      {"degraded_reasons", degraded_reasons},
       {"cameras", stats.cameras},
       {"imu", stats.used_imu},
       {"sequence_s", stats.sequence_s},
