@@ -7,10 +7,13 @@ exo_library(exo_pipeline
     dataset/tum_sequence.cc
     keyframe_selector.cc
     keyframe_encoder.cc
+    odometry/epipolar.cc
     odometry/feature_tracker.cc
     odometry/imu_factor.cc
     odometry/imu_preintegration.cc
+    odometry/internal/klt.cc
     odometry/odometry.cc
+    odometry/stereo_matcher.cc
     odometry/window_estimator.cc
     offline_mapper.cc
   PUBLIC_DEPS exo_core
@@ -23,7 +26,9 @@ exo_test(pipeline_test
     dataset/sequence_test.cc
     keyframe_encoder_test.cc
     keyframe_selector_test.cc
+    odometry/epipolar_test.cc
     odometry/feature_tracker_test.cc
+    odometry/stereo_matcher_test.cc
   DEPS exo_pipeline exo_sim opencv_calib3d opencv_imgcodecs)
 
 # IMU preintegration and factor: its own binary so it runs in ~1 s without the dataset tests.

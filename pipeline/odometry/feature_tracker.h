@@ -1,8 +1,8 @@
 // Sparse feature tracking for visual(-inertial) odometry: one FeatureTracker per camera tracks
 // Shi-Tomasi corners from frame to frame with pyramidal KLT, seeded by a gyro rotation
 // prediction, rejects bad tracks (forward-backward check, epipolar RANSAC on bearing vectors),
-// and refills the image on a grid. MatchStereo finds the left features in the right image of a
-// stereo pair.
+// and refills the image on a grid. The stereo matcher (stereo_matcher.h) finds them in the right
+// image of a stereo pair.
 //
 // Cameras are any core::CameraModel (pinhole radial-tangential or equidistant fisheye, rays
 // beyond 90 degrees included): geometry is done on unit bearing vectors, never on a
@@ -22,6 +22,7 @@
 #include "core/camera_model.h"
 #include "core/se3.h"
 #include "core/status.h"
+#include "pipeline/odometry/epipolar.h"
 
 namespace exo::pipeline {
 
@@ -32,42 +33,6 @@ struct TrackedFeature {
   Eigen::Vector3d bearing = Eigen::Vector3d::UnitZ();  // Unit vector in the camera frame.
   int track_length = 1;  // Frames it has been observed in, this one included (1 = new).
 };
-
-// Epipolar RANSAC on bearing-vector correspondences (see FindEpipolarInliers).
-struct EpipolarRansacOptions {
-  // Inlier when both bearings are within this angle of their epipolar planes [rad].
-  // Default: 0.005 rad (~1.5 px at the rig fisheye's 290 px/rad).
-  double threshold_rad = 0.005;
-  double confidence = 0.999;  // Stop when an all-inlier sample was drawn this surely. Default.
-  int max_iterations = 300;   // Default: 300.
-  // With a rotation prior the 2-point model is used; when it explains fewer than this fraction of
-  // the points (the prior disagrees with the images, e.g. a gyro timing error), the 8-point model
-  // is tried as well and the better one kept. Default: 0.6.
-  double prior_min_inlier_fraction = 0.6;
-  uint64_t seed = 1;  // Sampling is deterministic for a given seed.
-
-  // threshold_rad in (0, 0.5), confidence in (0, 1), max_iterations >= 1, fraction in [0, 1].
-  Status Validate() const;
-};
-
-// Marks which correspondences (bearing_a[i], bearing_b[i]) fit one relative pose a <- b, i.e. an
-// essential matrix E = [t_a_b]x R_a_b with bearing_a^T E bearing_b = 0. Residual: the larger of
-// the two angles between a bearing and the epipolar plane the other one defines.
-//
-// Model: with `R_a_b_prior` (e.g. integrated gyro), translation-only 2-point RANSAC (t is the
-// cross product of two epipolar-plane normals; few iterations, robust at high rotation rates),
-// falling back to the linear 8-point model when the prior explains too little (see options).
-// Without it, the linear 8-point model on bearings. Both work on unit vectors, so rays at any
-// angle to the optical axis (fisheye beyond 90 degrees) are handled. The best model is re-fit to
-// its inliers once. With fewer than 8 correspondences (2 with a prior) nothing can be rejected
-// and all are returned as inliers. Degenerate motion (no translation) makes every E fit the
-// inliers; outliers are then only rejected when they contradict the sampled translation.
-//
-// Inputs must have equal size and unit-norm entries (programmer error otherwise).
-std::vector<bool> FindEpipolarInliers(const std::vector<Eigen::Vector3d>& bearing_a,
-                                      const std::vector<Eigen::Vector3d>& bearing_b,
-                                      const std::optional<Eigen::Matrix3d>& R_a_b_prior,
-                                      const EpipolarRansacOptions& options);
 
 struct FeatureTrackerOptions {
   // Detection.
@@ -182,59 +147,6 @@ class FeatureTracker {
   explicit FeatureTracker(std::unique_ptr<State> state);
   std::unique_ptr<State> state_;
 };
-
-struct StereoMatchOptions {
-  // Search: each left feature's 9 x 9 patch of the half-resolution images (18 x 18 px of the
-  // full ones) is compared by zero-mean normalised cross-correlation (ZNCC, insensitive to the
-  // cameras' different gain and offset) along its epipolar curve in the right image, for depths
-  // from min_depth_m to infinity in ~1 px steps there.
-  double min_depth_m = 0.2;  // Nearest point searched for [m]. Default: 0.2 m.
-  // The best ZNCC must reach min_zncc (also required of the refined match, full resolution) and
-  // beat every other local maximum more than 2 half-resolution px away by ambiguity_margin
-  // (repetitive texture is skipped). Defaults: 0.7, 0.05 (EuRoC V1_01 and the simulated rig).
-  double min_zncc = 0.7;
-  double ambiguity_margin = 0.05;
-  // Refinement: KLT from the search's pixel (one pyramid level), and back to the left image,
-  // after mapping the left image to the right one's gain and offset (the medians over the
-  // searched patch pairs; EuRoC's cam1 is ~15 grey levels darker). A feature whose left patch is
-  // flat or at the border is tracked with the full pyramid from its bearing at prior_depth_m.
-  int klt_window_px = 15;        // As FeatureTrackerOptions. Default: 15.
-  int klt_pyramid_levels = 3;    // Default: 3.
-  int klt_max_iterations = 30;   // Default: 30.
-  double klt_epsilon_px = 0.01;  // Default: 0.01.
-  double fb_threshold_px = 0.5;  // Right-to-left check [px]. Default: 0.5.
-  double prior_depth_m = 2.0;    // [m] Default: 2 m.
-  // Accept when both bearings are within this angle of the epipolar plane through the other one
-  // and the baseline [rad]. Default: 0.005 rad (~1.5 px at 290 px/rad, ~2.3 px at EuRoC's 458).
-  double epipolar_threshold_rad = 0.005;
-  int border_px = 2;  // Matches closer to the right image's edge are rejected [px]. Default: 2.
-
-  // Same rules as FeatureTrackerOptions; depths finite and > 0, min_zncc in [-1, 1], margin >= 0.
-  Status Validate() const;
-};
-
-struct StereoMatch {
-  bool found = false;
-  cv::Point2f pixel_right;                                   // Valid when found.
-  Eigen::Vector3d bearing_right = Eigen::Vector3d::UnitZ();  // Unit, right camera frame.
-  double epipolar_angle_rad = 0.0;  // Residual of the match (see epipolar_threshold_rad).
-};
-
-// Finds each left feature in the right image of a calibrated pair (unrectified; any camera
-// model): ZNCC search along the epipolar curve, gain-compensated KLT refinement with a
-// right-to-left consistency check, then the epipolar constraint, positive depth along both rays
-// (rays parallel within the threshold, i.e. far points, are accepted) and the ZNCC of the
-// refined match. Returns one StereoMatch per left feature, in order. T_left_right maps
-// right-camera points to the left camera (p_left = T_left_right * p_right); its translation must
-// not be zero. Thread-safe (no shared state).
-//
-// Errors (InvalidArgument): invalid intrinsics or options, empty or non-CV_8UC1 images, a right
-// image whose size differs from right_intrinsics, a zero baseline.
-StatusOr<std::vector<StereoMatch>> MatchStereo(const std::vector<TrackedFeature>& left_features,
-                                               const cv::Mat& left_grey, const cv::Mat& right_grey,
-                                               const core::SE3& T_left_right,
-                                               const core::CameraIntrinsics& right_intrinsics,
-                                               const StereoMatchOptions& options = {});
 
 }  // namespace exo::pipeline
 

@@ -1,220 +1,26 @@
 #include "pipeline/odometry/feature_tracker.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
-#include <filesystem>
 #include <map>
 #include <optional>
-#include <random>
 #include <set>
 #include <string>
-
-#include <time.h>
 
 #include <gtest/gtest.h>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "core/se3.h"
-#include "pipeline/dataset/sequence.h"
-#include "sim/gait.h"
-#include "sim/imu_model.h"
-#include "sim/renderer.h"
-#include "sim/rig.h"
-#include "sim/scene.h"
-#include "sim/sensor_noise.h"
+#include <time.h>
+
+#include "pipeline/odometry/internal/tracking_test_data.h"
+#include "pipeline/odometry/stereo_matcher.h"
 
 namespace exo::pipeline {
 namespace {
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return std::nan("");
-  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
-  return v[v.size() / 2];
-}
-
-double FractionBelow(const std::vector<double>& v, double limit) {
-  if (v.empty()) return 0.0;
-  return static_cast<double>(
-             std::count_if(v.begin(), v.end(), [&](double x) { return x < limit; })) /
-         static_cast<double>(v.size());
-}
-
-int CountTracked(const std::vector<TrackedFeature>& features) {
-  return static_cast<int>(
-      std::count_if(features.begin(), features.end(),
-                    [](const TrackedFeature& f) { return f.track_length >= 2; }));
-}
-
-// R_body0_body1 from gyro samples over [t0, t1] (trapezoidal rate, piecewise constant).
-Eigen::Matrix3d IntegrateGyro(const std::vector<core::ImuSample>& imu, double t0, double t1) {
-  Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
-  for (size_t i = 0; i + 1 < imu.size(); ++i) {
-    const double a = std::max(t0, imu[i].timestamp_s);
-    const double b = std::min(t1, imu[i + 1].timestamp_s);
-    if (b <= a) continue;
-    const Eigen::Vector3d w = 0.5 * (imu[i].gyro_rad_s + imu[i + 1].gyro_rad_s);
-    q = q * core::ExpSO3(w * (b - a));
-  }
-  return q.normalized().toRotationMatrix();
-}
-
-// ---------------------------------------------------------------------------------------------
-// A short walk through the simulated flat, rendered once for all tests: the rig's three fisheye
-// cameras (cam0/cam1 front stereo, cam2 lateral) at 20 Hz, with read noise, and a noisy IMU.
-
-struct SimFrame {
-  double t_s = 0.0;
-  core::SE3 T_world_cam;
-  cv::Mat grey;
-};
-
-// One tracker's output over the walk.
-struct TrackRun {
-  std::vector<std::vector<TrackedFeature>> features;  // Per frame.
-  std::vector<TrackStats> stats;
-};
-
-struct SimWalk {
-  sim::SceneGeometry geometry;
-  std::unique_ptr<sim::Raycaster> raycaster;
-  sim::RigSpec rig;
-  std::vector<std::unique_ptr<core::CameraModel>> cameras;  // cam0, cam1, cam2.
-  std::vector<std::vector<SimFrame>> frames;                // [camera][frame].
-  std::vector<core::ImuSample> imu;
-  double peak_rate_rad_s = 0.0;  // Largest body angular rate over the frames.
-  double render_s = 0.0;
-
-  // The gyro's rotation prediction R_prev_cur for camera c between frames k - 1 and k.
-  Eigen::Matrix3d GyroPrior(int c, size_t k) const {
-    const Eigen::Matrix3d R_body_cam =
-        rig.cameras[static_cast<size_t>(c)].T_body_sensor.RotationMatrix();
-    const Eigen::Matrix3d R_b0_b1 = IntegrateGyro(imu, frames[0][k - 1].t_s, frames[0][k].t_s);
-    return R_body_cam.transpose() * R_b0_b1 * R_body_cam;
-  }
-
-  std::optional<sim::RayHit> Hit(const SimFrame& frame, const Eigen::Vector3d& bearing) const {
-    return raycaster->Cast(frame.T_world_cam.translation(),
-                           frame.T_world_cam.RotationMatrix() * bearing, 30.0);
-  }
-
-  // Where the surface point seen along `bearing` in `from` appears in `to` (camera c_to);
-  // nullopt when nothing is hit, it does not project or it is occluded in `to`.
-  std::optional<Eigen::Vector2d> Transfer(const SimFrame& from, const Eigen::Vector3d& bearing,
-                                          int c_to, const SimFrame& to) const {
-    const auto hit = Hit(from, bearing);
-    if (!hit) return std::nullopt;
-    Eigen::Vector2d uv;
-    if (!cameras[static_cast<size_t>(c_to)]->Project(to.T_world_cam.Inverse() * hit->point_world,
-                                                     &uv)) {
-      return std::nullopt;
-    }
-    const Eigen::Vector3d o_to = to.T_world_cam.translation();
-    const double range = (hit->point_world - o_to).norm();
-    const auto seen = raycaster->Cast(o_to, (hit->point_world - o_to) / range, 30.0);
-    if (!seen || seen->t_m < range - 0.01) return std::nullopt;  // Occluded.
-    return uv;
-  }
-
-  // True when the surface within 3 px of `pixel` spans more than 10% in range: a corner formed
-  // by an occluding edge over the background (a T-junction), which has no single 3D point.
-  bool OnDepthEdge(int c, const SimFrame& frame, const cv::Point2f& pixel) const {
-    double lo = 1e9, hi = 0;
-    for (int dy = -3; dy <= 3; dy += 3) {
-      for (int dx = -3; dx <= 3; dx += 3) {
-        Eigen::Vector3d bearing;
-        if (!cameras[static_cast<size_t>(c)]->Unproject({pixel.x + dx, pixel.y + dy}, &bearing))
-          continue;
-        const auto hit = Hit(frame, bearing);
-        lo = std::min(lo, hit ? hit->t_m : 30.0);
-        hi = std::max(hi, hit ? hit->t_m : 30.0);
-      }
-    }
-    return hi > 1.1 * lo;
-  }
-
-  // Camera c tracked over the walk with (or without) the gyro prior; computed once.
-  const TrackRun& Run(int c, bool gyro_prior) const {
-    static std::map<std::pair<int, bool>, TrackRun> runs;
-    auto [it, inserted] = runs.try_emplace({c, gyro_prior});
-    if (!inserted) return it->second;
-    auto tracker = FeatureTracker::Create(rig.cameras[static_cast<size_t>(c)].intrinsics);
-    if (!tracker.ok()) std::abort();
-    for (size_t k = 0; k < frames[static_cast<size_t>(c)].size(); ++k) {
-      const SimFrame& frame = frames[static_cast<size_t>(c)][k];
-      std::optional<Eigen::Matrix3d> prior;
-      if (k > 0 && gyro_prior) prior = GyroPrior(c, k);
-      auto features = (*tracker)->Track(frame.grey, frame.t_s, prior);
-      if (!features.ok()) std::abort();
-      it->second.features.push_back(*features);
-      it->second.stats.push_back((*tracker)->last_stats());
-    }
-    return it->second;
-  }
-};
-
-// 1.3 s of walking (26 frames) from t = 1.8 s: full speed, through a foot strike and the thigh's
-// swing reversal, i.e. the highest rotation rates of the gait. cam1, the right one of the front
-// stereo pair (cam0's twin), is only rendered on every third frame, for the stereo tests.
-constexpr double kWalkStart_s = 1.8;
-constexpr int kWalkFrames = 26;
-constexpr int kStereoEvery = 3;
-
-const SimWalk& Walk() {
-  static const SimWalk* walk = [] {
-    const auto start = std::chrono::steady_clock::now();
-    auto* w = new SimWalk;
-    auto scene = sim::BuiltinScene("flat-small");
-    if (!scene.ok()) std::abort();
-    w->geometry = sim::BuildGeometry(*scene);
-    w->raycaster = std::make_unique<sim::Raycaster>(w->geometry);
-    auto rig = sim::MakeRig("default");
-    auto gait = sim::GaitTrajectory::Create(scene->routes[0]);
-    if (!rig.ok() || !gait.ok()) std::abort();
-    w->rig = *rig;
-    sim::ImuSimOptions imu_options;
-    imu_options.noise = w->rig.imu_noise;
-    imu_options.seed = 3;
-    w->imu = sim::SimulateImu(*gait, imu_options);
-    std::mt19937_64 rng(11);
-    for (int c = 0; c < 3; ++c) {
-      const sim::RigCamera& cam = w->rig.cameras[static_cast<size_t>(c)];
-      auto model = core::CreateCameraModel(cam.intrinsics);
-      if (!model.ok()) std::abort();
-      w->cameras.push_back(std::move(model).value());
-      std::vector<SimFrame> frames;
-      for (int k = 0; k < kWalkFrames; ++k) {
-        SimFrame f;
-        f.t_s = kWalkStart_s + k / cam.rate_hz;
-        const sim::BodyState state = gait->Evaluate(f.t_s);
-        w->peak_rate_rad_s = std::max(w->peak_rate_rad_s, state.omega_body_rad_s.norm());
-        f.T_world_cam = state.T_world_body * cam.T_body_sensor;
-        if (c == 1 && k % kStereoEvery != 0) {
-          frames.push_back(std::move(f));
-          continue;
-        }
-        const sim::RenderedView view =
-            sim::Render(*w->raycaster, *w->cameras.back(), f.T_world_cam);
-        f.grey = sim::ToGrey(view.color);
-        sim::AddImageNoise(f.grey, cam.image_noise_sigma, rng);
-        frames.push_back(std::move(f));
-      }
-      w->frames.push_back(std::move(frames));
-    }
-    w->render_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    return w;
-  }();
-  return *walk;
-}
-
-std::unique_ptr<FeatureTracker> MakeTracker(const core::CameraIntrinsics& intrinsics,
-                                            const FeatureTrackerOptions& options = {}) {
-  auto tracker = FeatureTracker::Create(intrinsics, options);
-  EXPECT_TRUE(tracker.ok()) << tracker.status().ToString();
-  return tracker.ok() ? std::move(tracker).value() : nullptr;
-}
+using namespace testing_data;
 
 // ---------------------------------------------------------------------------------------------
 
@@ -428,73 +234,6 @@ TEST(FeatureTrackerTest, SmallAndOddSizedImages) {
     }
   }
 }
-
-TEST(FeatureTrackerTest, StereoMatchesAgreeWithTrueGeometryAndDepth) {
-  const SimWalk& walk = Walk();
-  const core::SE3 T_left_right =
-      walk.rig.cameras[0].T_body_sensor.Inverse() * walk.rig.cameras[1].T_body_sensor;
-  const core::CameraIntrinsics& right = walk.rig.cameras[1].intrinsics;
-  const TrackRun& run = walk.Run(0, /*gyro_prior=*/true);
-  std::vector<double> errors, surface_errors;
-  size_t features_total = 0, found_total = 0, visible_total = 0, found_visible = 0;
-  for (size_t k = 0; k < walk.frames[0].size(); k += kStereoEvery) {
-    const SimFrame& left_frame = walk.frames[0][k];
-    const SimFrame& right_frame = walk.frames[1][k];
-    const std::vector<TrackedFeature>& features = run.features[k];
-    auto matches = MatchStereo(features, left_frame.grey, right_frame.grey, T_left_right, right);
-    ASSERT_TRUE(matches.ok()) << matches.status().ToString();
-    ASSERT_EQ(matches->size(), features.size());
-    for (size_t i = 0; i < features.size(); ++i) {
-      const TrackedFeature& f = features[i];
-      const StereoMatch& m = (*matches)[i];
-      ++features_total;
-      found_total += m.found ? 1 : 0;
-      // The true right pixel: the left ray's surface point projected into the right camera.
-      const auto uv = walk.Transfer(left_frame, f.bearing, 1, right_frame);
-      if (uv && walk.cameras[1]->IsInImage(*uv, 2.0)) {
-        ++visible_total;
-        found_visible += m.found ? 1 : 0;
-      }
-      if (!m.found) continue;
-      EXPECT_LT(m.epipolar_angle_rad, StereoMatchOptions().epipolar_threshold_rad);
-      EXPECT_NEAR(m.bearing_right.norm(), 1.0, 1e-9);
-      if (!uv) continue;
-      const double error = (*uv - Eigen::Vector2d(m.pixel_right.x, m.pixel_right.y)).norm();
-      errors.push_back(error);
-      if (!walk.OnDepthEdge(0, left_frame, f.pixel)) surface_errors.push_back(error);
-    }
-  }
-  std::printf(
-      "[ stereo ] %zu of %zu left features matched, %zu of the %zu visible in the right image; "
-      "error vs the true disparity: median %.3f px, %.1f%% < 1 px, %.1f%% < 2 px; away from "
-      "depth edges (%zu): %.1f%% < 2 px\n",
-      found_total, features_total, found_visible, visible_total, Median(errors),
-      100 * FractionBelow(errors, 1.0), 100 * FractionBelow(errors, 2.0), surface_errors.size(),
-      100 * FractionBelow(surface_errors, 2.0));
-  EXPECT_GT(static_cast<double>(found_visible), 0.8 * static_cast<double>(visible_total));
-  EXPECT_LT(Median(errors), 0.5);
-  EXPECT_GT(FractionBelow(errors, 2.0), 0.95);
-  // The rest are T-junctions on occluding edges, whose "corner" shifts with the viewpoint.
-  EXPECT_GT(FractionBelow(surface_errors, 2.0), 0.99);
-
-  // A wrong calibration (1 degree of extra pitch of the right camera) violates the epipolar
-  // constraint for nearly all matches.
-  const core::SE3 T_wrong =
-      T_left_right *
-      core::SE3(core::ExpSO3(Eigen::Vector3d(M_PI / 180.0, 0, 0)), Eigen::Vector3d::Zero());
-  auto tracker = MakeTracker(walk.rig.cameras[0].intrinsics);
-  auto features = tracker->Track(walk.frames[0][0].grey, 0.0, std::nullopt);
-  ASSERT_TRUE(features.ok());
-  auto good =
-      MatchStereo(*features, walk.frames[0][0].grey, walk.frames[1][0].grey, T_left_right, right);
-  auto bad = MatchStereo(*features, walk.frames[0][0].grey, walk.frames[1][0].grey, T_wrong, right);
-  ASSERT_TRUE(good.ok() && bad.ok());
-  const auto found = [](const std::vector<StereoMatch>& m) {
-    return std::count_if(m.begin(), m.end(), [](const StereoMatch& s) { return s.found; });
-  };
-  EXPECT_LT(found(*bad), 0.2 * static_cast<double>(found(*good)));
-}
-
 TEST(FeatureTrackerTest, MaskKeepsFeaturesOut) {
   const SimWalk& walk = Walk();
   const core::CameraIntrinsics& intrinsics = walk.rig.cameras[0].intrinsics;
@@ -590,106 +329,7 @@ TEST(FeatureTrackerTest, RejectsBadInput) {
   core::CameraIntrinsics no_size = intrinsics;
   no_size.width = 0;
   EXPECT_FALSE(FeatureTracker::Create(no_size, {}).ok());
-
-  const core::SE3 T_left_right(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.11, 0, 0));
-  EXPECT_FALSE(MatchStereo({}, grey, cv::Mat(), T_left_right, intrinsics).ok());
-  EXPECT_FALSE(MatchStereo({}, grey, cv::Mat(10, 10, CV_8UC1), T_left_right, intrinsics).ok());
-  EXPECT_FALSE(MatchStereo({}, grey, grey, core::SE3(), intrinsics).ok());  // No baseline.
-  auto none = MatchStereo({}, grey, grey, T_left_right, intrinsics);
-  ASSERT_TRUE(none.ok());
-  EXPECT_TRUE(none->empty());
 }
-
-// Synthetic bearings all around the camera (up to 120 degrees off the optical axis, beyond any
-// pinhole-normalised plane), a quarter of them outliers.
-TEST(EpipolarRansacTest, FindsInliersOnWideBearingsWithAndWithoutPrior) {
-  std::mt19937_64 rng(9);
-  std::normal_distribution<double> gauss;
-  std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  const Eigen::Matrix3d R_a_b = core::ExpSO3(Eigen::Vector3d(0.05, -0.2, 0.1)).toRotationMatrix();
-  const Eigen::Vector3d t_a_b(0.04, 0.01, 0.02);
-  const double noise_rad = 1.0 / 290.0 / 3.0;  // A third of a pixel.
-  int wide = 0;
-  std::vector<Eigen::Vector3d> a, b;
-  std::vector<bool> truth;
-  while (a.size() < 200) {
-    const Eigen::Vector3d dir = Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)).normalized();
-    if (std::acos(dir.z()) > 120.0 * M_PI / 180.0) continue;
-    const Eigen::Vector3d p_b = dir * (0.5 + 4.0 * uniform(rng));
-    const Eigen::Vector3d p_a = R_a_b * p_b + t_a_b;
-    const auto noisy = [&](const Eigen::Vector3d& v) {
-      return (v.normalized() + noise_rad * Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)))
-          .normalized();
-    };
-    const bool outlier = a.size() % 4 == 0;
-    Eigen::Vector3d bearing_a = noisy(p_a);
-    if (outlier) {  // A wrong match a few degrees away.
-      bearing_a =
-          (bearing_a + 0.08 * Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng))).normalized();
-    }
-    wide += dir.z() < 0 ? 1 : 0;
-    a.push_back(bearing_a);
-    b.push_back(noisy(p_b));
-    truth.push_back(!outlier);
-  }
-  ASSERT_GT(wide, 20);  // Rays beyond 90 degrees are part of the test.
-  EpipolarRansacOptions options;
-  options.threshold_rad = 1.5 / 290.0;
-  const auto score = [&](const std::vector<bool>& found, int* missed, int* wrong) {
-    *missed = *wrong = 0;
-    for (size_t i = 0; i < truth.size(); ++i) {
-      if (truth[i] && !found[i]) ++*missed;
-      if (!truth[i] && found[i]) ++*wrong;
-    }
-  };
-  int missed = 0, wrong = 0;
-  score(FindEpipolarInliers(a, b, std::nullopt, options), &missed, &wrong);
-  EXPECT_LE(missed, 4);  // Of 150 inliers (3-sigma threshold loses ~1%).
-  EXPECT_LE(wrong, 3);   // Of 50 outliers; some land near their epipolar plane by chance.
-  score(FindEpipolarInliers(a, b, R_a_b, options), &missed, &wrong);
-  EXPECT_LE(missed, 4);
-  EXPECT_LE(wrong, 3);
-  // A prior that is off by 3 degrees explains little: the 8-point fallback takes over.
-  const Eigen::Matrix3d R_off =
-      R_a_b * core::ExpSO3(Eigen::Vector3d(0, 0.05, 0)).toRotationMatrix();
-  score(FindEpipolarInliers(a, b, R_off, options), &missed, &wrong);
-  EXPECT_LE(missed, 4);
-  EXPECT_LE(wrong, 3);
-  // Too few correspondences to reject anything.
-  const std::vector<bool> few =
-      FindEpipolarInliers({a[0], a[1]}, {b[0], b[1]}, std::nullopt, options);
-  EXPECT_EQ(few, std::vector<bool>(2, true));
-}
-
-// ---------------------------------------------------------------------------------------------
-// EuRoC V1_01 (real stereo, pinhole radial-tangential, 752x480).
-
-class EurocTest : public ::testing::Test {
- protected:
-  void SetUp() override {
-    const std::string dir = std::string(EXO_SHARED_DATA_DIR) + "/euroc-v101-micro";
-    if (!std::filesystem::exists(dir)) GTEST_SKIP() << "no EuRoC data at " << dir;
-    auto sequence = OpenSequence(dir);
-    ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
-    sequence_ = std::move(sequence).value();
-    cam0_ = sequence_.Find("cam0");
-    cam1_ = sequence_.Find("cam1");
-    imu_ = sequence_.Find("imu0");
-    ASSERT_TRUE(cam0_ && cam1_ && imu_);
-  }
-  Eigen::Matrix3d GyroPrior(size_t k) const {
-    const Eigen::Matrix3d R_body_cam = cam0_->sensor.T_body_sensor.RotationMatrix();
-    return R_body_cam.transpose() *
-           IntegrateGyro(imu_->imu, cam0_->frames[k - 1].timestamp_s,
-                         cam0_->frames[k].timestamp_s) *
-           R_body_cam;
-  }
-
-  Sequence sequence_;
-  const SensorStream* cam0_ = nullptr;
-  const SensorStream* cam1_ = nullptr;
-  const SensorStream* imu_ = nullptr;
-};
 
 TEST_F(EurocTest, TracksTwentyFramesAndPassesRansac) {
   const core::CameraIntrinsics& intrinsics = cam0_->sensor.intrinsics;
@@ -737,42 +377,6 @@ TEST_F(EurocTest, TracksTwentyFramesAndPassesRansac) {
                                          1.0 / intrinsics.fx, inliers);
   ASSERT_FALSE(E.empty());
   EXPECT_GT(cv::countNonZero(inliers), 0.95 * static_cast<double>(p0.size()));
-}
-
-TEST_F(EurocTest, StereoMatchesFollowTheCalibratedEpipolarGeometry) {
-  const core::SE3 T_left_right =
-      cam0_->sensor.T_body_sensor.Inverse() * cam1_->sensor.T_body_sensor;
-  std::vector<double> epipolar_px, disparity;
-  size_t total = 0, found = 0;
-  for (size_t k = 0; k < 20; k += 5) {
-    auto left = LoadGreyImage(*cam0_, k);
-    // cam1 is indexed like cam0 (same timestamps); see sequence.h.
-    auto right = LoadGreyImage(*cam1_, k);
-    ASSERT_TRUE(left.ok() && right.ok());
-    ASSERT_NEAR(cam0_->frames[k].timestamp_s, cam1_->frames[k].timestamp_s, 1e-6);
-    auto tracker = MakeTracker(cam0_->sensor.intrinsics);
-    auto features = tracker->Track(*left, 0.0, std::nullopt);
-    ASSERT_TRUE(features.ok());
-    auto matches = MatchStereo(*features, *left, *right, T_left_right, cam1_->sensor.intrinsics);
-    ASSERT_TRUE(matches.ok()) << matches.status().ToString();
-    for (size_t i = 0; i < matches->size(); ++i) {
-      ++total;
-      const StereoMatch& m = (*matches)[i];
-      if (!m.found) continue;
-      ++found;
-      epipolar_px.push_back(m.epipolar_angle_rad * cam1_->sensor.intrinsics.fx);
-      disparity.push_back((*features)[i].pixel.x - m.pixel_right.x);
-    }
-  }
-  std::printf(
-      "[ euroc stereo ] %zu of %zu matched; epipolar residual median %.2f px; disparity "
-      "median %.1f px\n",
-      found, total, Median(epipolar_px), Median(disparity));
-  EXPECT_GT(static_cast<double>(found), 0.6 * static_cast<double>(total));
-  EXPECT_LT(Median(epipolar_px), 0.6);
-  // The room is 2-6 m away and the baseline 11 cm: disparities of ~10-30 px, right image left.
-  EXPECT_GT(Median(disparity), 5.0);
-  EXPECT_LT(Median(disparity), 60.0);
 }
 
 // ---------------------------------------------------------------------------------------------

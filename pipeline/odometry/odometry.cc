@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "pipeline/odometry/feature_tracker.h"
+#include "pipeline/odometry/stereo_matcher.h"
 
 namespace exo::pipeline {
 namespace {
