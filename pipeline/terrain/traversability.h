@@ -1,0 +1,52 @@
+// Per-cell traversability of an elevation grid (paper III-E, eq. 2-3) and the surface-normals
+// baseline it is compared with (Exp E).
+//
+// Step-height method (ours, the paper's):
+//   h_max(i) = max |h_j - h_i| over known cells j within radius s* of cell i     (eq. 2)
+//   t_i      = 1 - min(h_max(i) / h*, 1)                                         (eq. 3)
+// s* (stride) and h* (step height) are per-patient query parameters, never constants.
+// Normals baseline (after Wermelinger et al. 2016's slope term): the normal of a plane fitted to
+// the known cells within `normal_radius_m`, t_i = 1 - min(slope_i / critical_slope, 1).
+// Both give NaN where the cell's height is unknown; unknown neighbours are ignored.
+#ifndef EXO_PIPELINE_TERRAIN_TRAVERSABILITY_H_
+#define EXO_PIPELINE_TERRAIN_TRAVERSABILITY_H_
+
+#include <string>
+
+#include "core/grid_map.h"
+#include "core/status.h"
+
+namespace exo::pipeline::terrain {
+
+inline constexpr char kElevation[] = "elevation";            // Height [m]; NaN = unknown.
+inline constexpr char kVariance[] = "variance";              // Height variance [m^2].
+inline constexpr char kTraversability[] = "traversability";  // 0 (no) .. 1 (yes); NaN unknown.
+inline constexpr char kStepHeight[] = "step_height";         // h_max of eq. 2 [m].
+
+struct StepTraversabilityOptions {
+  double stride_m = 0.20;       // s*: radius of the neighbourhood [m]. Paper default 0.20 m.
+  double step_height_m = 0.20;  // h*: nominal step height [m]. Paper default 0.20 m.
+  Status Validate() const;
+};
+
+struct NormalsTraversabilityOptions {
+  double normal_radius_m = 0.05;    // Plane-fit radius [m].
+  double critical_slope_deg = 30;   // Slope at which t reaches 0 [deg].
+  int min_cells = 5;                // Known cells needed for a plane fit; else NaN.
+  Status Validate() const;
+};
+
+// Returns a grid of the same geometry with layers kTraversability and kStepHeight, computed from
+// `layer` of `grid` (which must exist). Fails on invalid options or a missing layer.
+StatusOr<core::GridMap> StepTraversability(const core::GridMap& grid,
+                                           const StepTraversabilityOptions& options = {},
+                                           const std::string& layer = kElevation);
+
+// Returns a grid of the same geometry with layer kTraversability from the normals baseline.
+StatusOr<core::GridMap> NormalsTraversability(const core::GridMap& grid,
+                                              const NormalsTraversabilityOptions& options = {},
+                                              const std::string& layer = kElevation);
+
+}  // namespace exo::pipeline::terrain
+
+#endif  // EXO_PIPELINE_TERRAIN_TRAVERSABILITY_H_
