@@ -16,6 +16,10 @@ exo_library(exo_pipeline
     odometry/stereo_matcher.cc
     odometry/window_estimator.cc
     offline_mapper.cc
+    terrain/depth_projector.cc
+    terrain/elevation_map.cc
+    terrain/room_fusion.cc
+    terrain/traversability.cc
   PUBLIC_DEPS exo_core
   PRIVATE_DEPS opencv_imgcodecs opencv_imgproc opencv_video nlohmann_json::nlohmann_json Ceres::ceres)
 
@@ -45,3 +49,8 @@ exo_test(odometry_test
 exo_test(odometry_frontend_test ONE_PROCESS
   SOURCES odometry/odometry_test.cc
   DEPS exo_pipeline exo_sim exo_eval opencv_imgcodecs)
+
+# Terrain: elevation map, room fusion, traversability on hand-made grids.
+exo_test(terrain_test
+  SOURCES terrain/terrain_test.cc
+  DEPS exo_pipeline opencv_core)

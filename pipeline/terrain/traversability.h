@@ -30,9 +30,9 @@ struct StepTraversabilityOptions {
 };
 
 struct NormalsTraversabilityOptions {
-  double normal_radius_m = 0.05;    // Plane-fit radius [m].
-  double critical_slope_deg = 30;   // Slope at which t reaches 0 [deg].
-  int min_cells = 5;                // Known cells needed for a plane fit; else NaN.
+  double normal_radius_m = 0.05;   // Plane-fit radius [m].
+  double critical_slope_deg = 30;  // Slope at which t reaches 0 [deg].
+  int min_cells = 5;               // Known cells needed for a plane fit; else NaN.
   Status Validate() const;
 };
 

@@ -1,0 +1,56 @@
+// Depth image -> height measurements in the map frame, each with its variance from the sensor's
+// noise model (the "sensor model" of Fankhauser et al. 2018): axial noise sigma(z) = a + b z^2
+// along the depth, plus lateral noise of `lateral_px` pixels across it, propagated to the map's
+// height through the camera's orientation.
+#ifndef EXO_PIPELINE_TERRAIN_DEPTH_PROJECTOR_H_
+#define EXO_PIPELINE_TERRAIN_DEPTH_PROJECTOR_H_
+
+#include <vector>
+
+#include "core/camera_model.h"
+#include "core/se3.h"
+#include "core/status.h"
+#include "pipeline/dataset/sequence.h"
+#include "pipeline/terrain/elevation_map.h"
+
+namespace cv {
+class Mat;
+}
+
+namespace exo::pipeline::terrain {
+
+struct DepthProjectorOptions {
+  double min_range_m = 0.2;  // Depth outside [min, max] is skipped [m].
+  double max_range_m = 3.0;  // Beyond ~3 m the D435i's sigma exceeds 2 cm ([DS] ideal range).
+  int pixel_stride = 1;      // Use every n-th pixel in each direction. Default: all.
+  double lateral_px = 0.5;   // Lateral (across the ray) noise [px].
+  // Points higher than this above the sensor are not terrain (ceilings, lamps) [m].
+  double max_height_above_sensor_m = 1.5;
+  Status Validate() const;
+};
+
+class DepthProjector {
+ public:
+  // `intrinsics` of the depth image (after any downsampling), depth in units of `depth_scale_m`.
+  static StatusOr<DepthProjector> Create(const core::CameraIntrinsics& intrinsics,
+                                         double depth_scale_m, const DepthNoise& noise,
+                                         const DepthProjectorOptions& options = {});
+
+  // Appends the measurements of a CV_16UC1 depth image seen from T_map_camera to `out` (which is
+  // cleared first). Fails when the image's type or size disagree with the intrinsics.
+  Status Project(const cv::Mat& depth, const core::SE3& T_map_camera,
+                 std::vector<HeightMeasurement>* out) const;
+
+ private:
+  DepthProjector() = default;
+  int width_ = 0, height_ = 0;
+  double depth_scale_m_ = 1e-3;
+  DepthNoise noise_;
+  DepthProjectorOptions options_;
+  double inv_focal_ = 0.0;            // 1 / mean focal length [1/px].
+  std::vector<float> ray_x_, ray_y_;  // Per pixel: the ray (x, y, 1) of unit depth.
+};
+
+}  // namespace exo::pipeline::terrain
+
+#endif  // EXO_PIPELINE_TERRAIN_DEPTH_PROJECTOR_H_

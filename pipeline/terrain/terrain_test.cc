@@ -1,0 +1,293 @@
+// Unit tests of the terrain module on hand-made grids and scans: eq. 2-3 (a step of exactly h*,
+// a ramp, a wall), the normals baseline, the elevation map's fusion rules and its rolling
+// window's wrap-around, depth projection, and eq. 1's median fusion.
+#include <cmath>
+#include <numbers>
+
+#include <gtest/gtest.h>
+#include <opencv2/core/mat.hpp>
+
+#include "pipeline/terrain/depth_projector.h"
+#include "pipeline/terrain/elevation_map.h"
+#include "pipeline/terrain/room_fusion.h"
+#include "pipeline/terrain/traversability.h"
+
+namespace exo::pipeline::terrain {
+namespace {
+
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+// A 1 m x 1 m grid at 2 cm with heights from f(x, y) at cell centres.
+template <typename F>
+core::GridMap MakeGrid(F f, int n = 50, double res = 0.02) {
+  core::GridMap g(res, n, n, Eigen::Vector2d::Zero());
+  g.AddLayer(kElevation);
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < n; ++j) {
+      const Eigen::Vector2d c = g.CellCenter({i, j});
+      g.layer(kElevation)(i, j) = static_cast<float>(f(c.x(), c.y()));
+    }
+  }
+  return g;
+}
+
+TEST(StepTraversability, FlatGroundIsFullyTraversable) {
+  auto t = StepTraversability(MakeGrid([](double, double) { return 0.3; }));
+  ASSERT_TRUE(t.ok()) << t.status().ToString();
+  EXPECT_FLOAT_EQ(t->layer(kTraversability).minCoeff(), 1.0f);
+  EXPECT_FLOAT_EQ(t->layer(kStepHeight).maxCoeff(), 0.0f);
+}
+
+TEST(StepTraversability, StepOfExactlyStepHeight) {
+  // A step of h* = 0.2 m at x = 0.5 m: eq. 2 gives h_max = h* for cells within s* = 0.2 m of the
+  // edge (t = 0) and 0 beyond (t = 1).
+  auto t = StepTraversability(MakeGrid([](double x, double) { return x < 0.5 ? 0.0 : 0.2; }),
+                              {.stride_m = 0.2, .step_height_m = 0.2});
+  ASSERT_TRUE(t.ok());
+  const auto& tr = t->layer(kTraversability);
+  // Cell i has its centre at 0.01 + 0.02 i; the edge lies between cells 24 and 25.
+  EXPECT_FLOAT_EQ(tr(24, 25), 0.0f);  // 1 cm from the edge.
+  EXPECT_FLOAT_EQ(tr(15, 25), 0.0f);  // Centre 0.31: cell 25 (0.51) is 0.20 away, within s*.
+  EXPECT_FLOAT_EQ(tr(14, 25), 1.0f);  // Centre 0.29: the nearest upper cell is 0.22 away.
+  EXPECT_FLOAT_EQ(tr(35, 25), 1.0f);  // Upper side, 0.21 from the lower cells' nearest centre.
+  EXPECT_FLOAT_EQ(tr(34, 25), 0.0f);
+  EXPECT_NEAR(t->layer(kStepHeight)(24, 25), 0.2f, 1e-6);
+}
+
+TEST(StepTraversability, HalfStepGivesHalfScore) {
+  auto t = StepTraversability(MakeGrid([](double x, double) { return x < 0.5 ? 0.0 : 0.1; }));
+  ASSERT_TRUE(t.ok());
+  EXPECT_NEAR(t->layer(kTraversability)(24, 25), 0.5f, 1e-6);  // eq. 3: 1 - 0.1 / 0.2.
+}
+
+TEST(StepTraversability, RampScoresItsRiseOverTheStride) {
+  // Slope 0.25: within s* = 0.2 m the largest difference is 0.25 * 0.2 = 0.05 m (along x, at a
+  // lattice point exactly s* away), so t = 1 - 0.05 / 0.2 = 0.75 away from the borders.
+  auto t = StepTraversability(MakeGrid([](double x, double) { return 0.25 * x; }));
+  ASSERT_TRUE(t.ok());
+  EXPECT_NEAR(t->layer(kTraversability)(25, 25), 0.75f, 1e-5);
+  // A tighter stride sees less of the ramp.
+  auto short_stride = StepTraversability(MakeGrid([](double x, double) { return 0.25 * x; }),
+                                         {.stride_m = 0.1, .step_height_m = 0.2});
+  ASSERT_TRUE(short_stride.ok());
+  EXPECT_NEAR(short_stride->layer(kTraversability)(25, 25), 0.875f, 1e-5);
+}
+
+TEST(StepTraversability, WallIsUntraversableAndUnknownStaysUnknown) {
+  core::GridMap g = MakeGrid([](double x, double) { return x > 0.8 ? 1.8 : 0.0; });
+  g.layer(kElevation)(10, 10) = kNaN;
+  auto t = StepTraversability(g);
+  ASSERT_TRUE(t.ok());
+  EXPECT_FLOAT_EQ(t->layer(kTraversability)(45, 25), 0.0f);  // Wall top: its foot is within s*.
+  EXPECT_FLOAT_EQ(t->layer(kTraversability)(35, 25), 0.0f);  // Floor near the wall's foot.
+  EXPECT_FLOAT_EQ(t->layer(kTraversability)(20, 25), 1.0f);
+  EXPECT_TRUE(std::isnan(t->layer(kTraversability)(10, 10)));
+  EXPECT_FLOAT_EQ(t->layer(kTraversability)(11, 10), 1.0f);  // An unknown neighbour is ignored.
+}
+
+TEST(StepTraversability, UnknownNeighboursAreIgnoredNotZero) {
+  // A lone known cell among unknown ones: nothing to compare with, fully traversable (its height
+  // is 0.5 m; an unknown neighbour read as 0 would make it a wall).
+  core::GridMap g = MakeGrid([](double, double) { return kNaN; });
+  g.layer(kElevation)(5, 5) = 0.5f;
+  auto t = StepTraversability(g);
+  ASSERT_TRUE(t.ok());
+  EXPECT_FLOAT_EQ(t->layer(kTraversability)(5, 5), 1.0f);
+  EXPECT_EQ(t->CountKnown(kTraversability), 1);
+}
+
+TEST(StepTraversability, RejectsBadInput) {
+  EXPECT_FALSE(StepTraversability(MakeGrid([](double, double) { return 0.0; }),
+                                  {.stride_m = 0.2, .step_height_m = 0.0})
+                   .ok());
+  EXPECT_FALSE(
+      StepTraversability(MakeGrid([](double, double) { return 0.0; }), {}, "missing").ok());
+}
+
+TEST(NormalsTraversability, SlopeAgainstCriticalSlope) {
+  auto flat = NormalsTraversability(MakeGrid([](double, double) { return 0.1; }));
+  ASSERT_TRUE(flat.ok()) << flat.status().ToString();
+  EXPECT_NEAR(flat->layer(kTraversability)(25, 25), 1.0f, 1e-6);
+  const double slope = std::tan(15.0 * std::numbers::pi / 180.0);
+  auto ramp = NormalsTraversability(MakeGrid([&](double x, double) { return slope * x; }));
+  ASSERT_TRUE(ramp.ok());
+  EXPECT_NEAR(ramp->layer(kTraversability)(25, 25), 0.5f, 1e-4);  // 15 of 30 degrees.
+  // On a step the riser's cells tilt the fit: the baseline scores them low, as the paper notes.
+  auto step =
+      NormalsTraversability(MakeGrid([](double x, double) { return x < 0.5 ? 0.0 : 0.16; }));
+  ASSERT_TRUE(step.ok());
+  EXPECT_LT(step->layer(kTraversability)(24, 25), 0.1f);
+  EXPECT_NEAR(step->layer(kTraversability)(10, 25), 1.0f, 1e-6);
+}
+
+ElevationMapOptions SmallMap() {
+  ElevationMapOptions o;
+  o.resolution_m = 0.1;
+  o.length_m = 1.0;  // 10 x 10 cells.
+  return o;
+}
+
+TEST(ElevationMap, FusesConsistentMeasurementsLikeAKalmanFilter) {
+  ElevationMap map(SmallMap());
+  map.MoveTo({0, 0});
+  EXPECT_TRUE(std::isnan(map.HeightAt({0.05, 0.05})));
+  map.AddScan({{0.05f, 0.05f, 1.00f, 1e-4f}});
+  map.AddScan({{0.05f, 0.05f, 1.01f, 1e-4f}});  // 0.71 sigma of the innovation apart.
+  EXPECT_NEAR(map.HeightAt({0.05, 0.05}), 1.005f, 1e-6);
+  EXPECT_NEAR(map.VarianceAt({0.05, 0.05}), 0.5e-4f, 1e-9);
+  // Unequal variances weigh by the inverse variance.
+  map.AddScan({{0.15f, 0.05f, 0.0f, 1e-4f}});
+  map.AddScan({{0.15f, 0.05f, 0.03f, 3e-4f}});
+  EXPECT_NEAR(map.HeightAt({0.15, 0.05}), 0.0075f, 1e-6);
+}
+
+TEST(ElevationMap, ClearlyHigherReplacesClearlyLowerLosesConfidence) {
+  ElevationMap map(SmallMap());
+  map.MoveTo({0, 0});
+  map.AddScan({{0.05f, 0.05f, 0.0f, 1e-6f}});
+  map.AddScan({{0.05f, 0.05f, 0.3f, 1e-6f}});  // A box put down: replaced.
+  EXPECT_FLOAT_EQ(map.HeightAt({0.05, 0.05}), 0.3f);
+  EXPECT_FLOAT_EQ(map.VarianceAt({0.05, 0.05}), 1e-6f);
+  map.AddScan({{0.05f, 0.05f, 0.0f, 1e-6f}});  // Lower, later scan: the estimate stays, less sure.
+  EXPECT_FLOAT_EQ(map.HeightAt({0.05, 0.05}), 0.3f);
+  EXPECT_NEAR(map.VarianceAt({0.05, 0.05}), 1e-6f + 9e-7f, 1e-10);
+}
+
+TEST(ElevationMap, WithinOneScanTheTopSurfaceWins) {
+  ElevationMap map(SmallMap());
+  map.MoveTo({0, 0});
+  // One scan sees the floor and a step's edge in the same cell, in either order.
+  map.AddScan({{0.05f, 0.05f, 0.0f, 1e-6f}, {0.05f, 0.05f, 0.16f, 1e-6f}});
+  map.AddScan({{0.15f, 0.05f, 0.16f, 1e-6f}, {0.15f, 0.05f, 0.0f, 1e-6f}});
+  EXPECT_FLOAT_EQ(map.HeightAt({0.05, 0.05}), 0.16f);
+  EXPECT_FLOAT_EQ(map.HeightAt({0.15, 0.05}), 0.16f);
+  EXPECT_FLOAT_EQ(map.VarianceAt({0.15, 0.05}), 1e-6f);  // The lower point changed nothing.
+}
+
+TEST(ElevationMap, RollingWindowWrapsAroundWithoutLosingCellsThatStay) {
+  ElevationMap map(SmallMap());  // Window of 10 x 10 cells of 0.1 m.
+  map.MoveTo({0, 0});            // Covers [-0.5, 0.5)^2.
+  std::vector<HeightMeasurement> scan;
+  for (int i = -5; i < 5; ++i) {
+    for (int j = -5; j < 5; ++j) {
+      scan.push_back({0.1f * i + 0.05f, 0.1f * j + 0.05f, 0.01f * (i + 10 * j), 1e-4f});
+    }
+  }
+  EXPECT_EQ(map.AddScan(scan), 100u);
+  EXPECT_EQ(map.AddScan({{0.6f, 0.0f, 1.0f, 1e-4f}}), 0u);  // Outside the window.
+  map.MoveTo({0.33, -0.19});  // Shift +3 cells in x, -2 in y: window [-0.2, 0.8) x [-0.7, 0.3).
+  for (int i = -5; i < 5; ++i) {
+    for (int j = -5; j < 5; ++j) {
+      const Eigen::Vector2d p(0.1 * i + 0.05, 0.1 * j + 0.05);
+      const bool stays = i >= -2 && j <= 2;
+      if (stays) {
+        EXPECT_NEAR(map.HeightAt(p), 0.01f * (i + 10 * j), 1e-6) << i << " " << j;
+      } else {
+        EXPECT_TRUE(std::isnan(map.HeightAt(p))) << i << " " << j;
+      }
+    }
+  }
+  // The cells that entered reuse the buffer slots of those that left, and start unknown.
+  EXPECT_TRUE(std::isnan(map.HeightAt({0.75, -0.65})));
+  map.AddScan({{0.75f, -0.65f, 2.0f, 1e-4f}});
+  EXPECT_FLOAT_EQ(map.HeightAt({0.75, -0.65}), 2.0f);
+  EXPECT_NEAR(map.HeightAt({-0.15, 0.25}), 0.01f * (-2 + 20), 1e-6);  // Still there.
+  const core::GridMap snapshot = map.Snapshot();
+  EXPECT_NEAR(snapshot.origin_m().x(), -0.2, 1e-9);
+  EXPECT_NEAR(snapshot.origin_m().y(), -0.7, 1e-9);
+  EXPECT_EQ(snapshot.CountKnown(kElevation), 7 * 8 + 1);
+  EXPECT_FLOAT_EQ(snapshot.ValueAt(kElevation, {0.75, -0.65}), 2.0f);
+  // Moving back and far away: a jump larger than the window clears everything.
+  map.MoveTo({10, 10});
+  EXPECT_EQ(map.Snapshot().CountKnown(kElevation), 0);
+}
+
+TEST(ElevationMap, SubmapIsInTheNodesGravityAlignedFrame) {
+  ElevationMap map;  // 2 cm, 8 m.
+  map.MoveTo({1, 2});
+  map.AddScan({{2.01f, 2.01f, 0.5f, 1e-4f}});  // 1 m ahead of the node along world x.
+  // Node at (1, 2, 0.3) heading +90 deg (facing world +y), tilted 30 deg about its own x axis:
+  // the tilt does not count, world +x is the node frame's -y.
+  const Eigen::Quaterniond q = Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitZ()) *
+                               Eigen::AngleAxisd(0.5, Eigen::Vector3d::UnitX());
+  const core::GridMap sub = map.Submap(core::SE3(q, {1, 2, 0.3}), 4.0);
+  EXPECT_EQ(sub.size_x(), 200);
+  EXPECT_NEAR(sub.origin_m().x(), -2.0, 1e-9);
+  EXPECT_EQ(sub.CountKnown(kElevation), 1);
+  EXPECT_NEAR(sub.ValueAt(kElevation, {0.0, -1.01}), 0.2f, 1e-6);  // 0.5 - 0.3.
+  const core::SE3 g = GravityAligned(core::SE3(q, {1, 2, 0.3}));
+  EXPECT_NEAR(core::RotationAngle(g.rotation()), std::numbers::pi / 2, 1e-9);
+}
+
+TEST(DepthProjector, FlatFloorSeenFromAboveHasItsHeightAndTheNoiseModelsVariance) {
+  const core::CameraIntrinsics intr = core::CameraIntrinsics::Pinhole(64, 48, 50, 50, 32, 24);
+  DepthNoise noise{.sigma_a_m = 0.001, .sigma_b_per_m = 0.002};
+  auto projector = DepthProjector::Create(intr, 1e-3, noise, {.lateral_px = 0.0});
+  ASSERT_TRUE(projector.ok()) << projector.status().ToString();
+  // Camera 1.2 m above the floor looking straight down (camera z = map -z).
+  const core::SE3 T_map_camera(
+      Eigen::Quaterniond(Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitX())),
+      {0, 0, 1.2});
+  cv::Mat depth(48, 64, CV_16UC1, cv::Scalar(1200));
+  depth.at<uint16_t>(0, 0) = 0;  // No measurement.
+  std::vector<HeightMeasurement> points;
+  ASSERT_TRUE(projector->Project(depth, T_map_camera, &points).ok());
+  EXPECT_EQ(points.size(), 64u * 48u - 1u);
+  const double sigma = 0.001 + 0.002 * 1.2 * 1.2;
+  for (const HeightMeasurement& m : points) {
+    ASSERT_NEAR(m.z, 0.0f, 1e-5);
+    ASSERT_NEAR(m.variance, sigma * sigma, 1e-9);  // Looking straight down: all axial.
+  }
+  // The pixel at the principal point lies under the camera.
+  EXPECT_NEAR(points[24 * 64 + 32 - 1].x, 0.0f, 1e-6);
+  EXPECT_FALSE(projector->Project(cv::Mat(10, 10, CV_16UC1), T_map_camera, &points).ok());
+}
+
+// A 1 m x 1 m submap (2 cm) of constant height h relative to its node.
+core::GridMap ConstantSubmap(float h) {
+  core::GridMap g(0.02, 50, 50, {-0.5, -0.5});
+  g.AddLayer(kElevation, h);
+  g.AddLayer(kVariance, 1e-6f);
+  return g;
+}
+
+TEST(RoomFusion, MedianOfOverlappingHeightsRemovesAnOutlier) {
+  const core::GridMap a = ConstantSubmap(0.0f);
+  const core::GridMap b = ConstantSubmap(0.01f);
+  core::GridMap c = ConstantSubmap(-0.02f);
+  c.layer(kElevation)(25, 25) = 0.5f;  // A person's foot in one submap.
+  const core::SE3 at(Eigen::Quaterniond::Identity(), {2.0, 1.0, 0.1});
+  auto fused = FuseSubmaps({{&a, at}, {&b, at}, {&c, at}});
+  ASSERT_TRUE(fused.ok()) << fused.status().ToString();
+  EXPECT_NEAR(fused->origin_m().x(), 1.5, 1e-9);
+  EXPECT_EQ(fused->size_x(), 50);
+  EXPECT_NEAR(fused->ValueAt(kElevation, {2.01, 1.01}), 0.11f, 1e-6);  // median(0,.01,.5)+.1
+  EXPECT_NEAR(fused->ValueAt(kElevation, {1.6, 1.3}), 0.1f, 1e-6);     // median(0, .01, -.02)
+  EXPECT_FLOAT_EQ(fused->ValueAt(kCount, {1.6, 1.3}), 3.0f);
+}
+
+TEST(RoomFusion, PlacesSubmapsWithTheirNodesHeadingAndSkipsUncertainCells) {
+  core::GridMap a = ConstantSubmap(kNaN);
+  a.layer(kElevation)(40, 25) = 0.2f;  // 0.31 m ahead of the node along its x.
+  a.layer(kElevation)(10, 25) = 0.7f;
+  a.layer(kVariance)(10, 25) = 1.0f;  // Too uncertain to count.
+  const core::SE3 node(
+      Eigen::Quaterniond(Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitZ())),
+      {0, 0, 0});
+  auto fused = FuseSubmaps({{&a, node}});
+  ASSERT_TRUE(fused.ok()) << fused.status().ToString();
+  EXPECT_EQ(fused->CountKnown(kElevation), 1);
+  EXPECT_NEAR(fused->ValueAt(kElevation, {-0.01, 0.31}), 0.2f, 1e-6);  // Node x = world y.
+  // Two submaps disagreeing: the upper middle value, a measured height.
+  const core::GridMap low = ConstantSubmap(0.0f);
+  const core::GridMap high = ConstantSubmap(0.16f);
+  auto pair = FuseSubmaps({{&low, {}}, {&high, {}}});
+  ASSERT_TRUE(pair.ok());
+  EXPECT_FLOAT_EQ(pair->ValueAt(kElevation, {0.0, 0.0}), 0.16f);
+  EXPECT_FALSE(FuseSubmaps({}).ok());
+  const core::GridMap empty = ConstantSubmap(kNaN);
+  EXPECT_FALSE(FuseSubmaps({{&empty, {}}}).ok());
+}
+
+}  // namespace
+}  // namespace exo::pipeline::terrain
