@@ -134,6 +134,9 @@ struct VersionRequest {
   // The whole content of the new version (e.g. after pose-graph optimisation). When absent, the
   // version is its parent's content plus the session's keyframes at their odometry poses.
   std::optional<VersionContent> content;
+  // When `content` is absent: the rooms this session adds (naming its own keyframes only), on
+  // top of the parent's rooms; their room ids are shifted past the parent's largest.
+  std::vector<RoomData> rooms;
 };
 
 // Not thread-safe unless an implementation says so. A session is written by one caller.

@@ -125,6 +125,46 @@ TEST_F(SqliteMapStoreTest, SecondSessionStacksOnLatestVersionAndSharesBlobs) {
   EXPECT_EQ(CountRows("blobs"), 2);
 }
 
+TEST_F(SqliteMapStoreTest, SessionRoomsStackOnTheParentsWithShiftedIds) {
+  auto store = Open();
+  core::GridMap terrain(0.02, 3, 2, {1.0, 2.0});
+  terrain.AddLayer("elevation", 0.25f);
+  const auto room = [&](int32_t id, std::string label, int64_t session, int32_t seq) {
+    return core::RoomData{id, std::move(label), 0, {{session, seq}}, terrain};
+  };
+  auto s1 = store->BeginSession("home", {});
+  ASSERT_TRUE(Add(store.get(), *s1, {Keyframe(0, 0.0), Keyframe(1, 1.0)}).ok());
+  core::VersionRequest r1;
+  r1.rooms = {room(0, "kitchen", *s1, 0), room(1, "corridor", *s1, 1)};
+  auto v1 = store->CommitSession(*s1, r1);
+  ASSERT_TRUE(v1.ok()) << v1.status().ToString();
+
+  auto s2 = store->BeginSession("home", {});
+  ASSERT_TRUE(Add(store.get(), *s2, {Keyframe(0, 2.0)}).ok());
+  core::VersionRequest bad;
+  bad.rooms = {room(0, "bedroom", *s1, 0)};  // Another session's keyframe.
+  auto refused = store->CommitSession(*s2, bad);
+  EXPECT_FALSE(refused.ok());
+  EXPECT_NE(refused.status().message().find("not in the version"), std::string::npos)
+      << refused.status().ToString();
+  core::VersionRequest r2;
+  r2.rooms = {room(0, "bedroom", *s2, 0)};
+  auto v2 = store->CommitSession(*s2, r2);
+  ASSERT_TRUE(v2.ok()) << v2.status().ToString();
+
+  const int64_t map_id = store->FindMap("home")->id;
+  auto rooms = store->ListRooms(map_id, *v2);
+  ASSERT_TRUE(rooms.ok());
+  ASSERT_EQ(rooms->size(), 3u);
+  EXPECT_EQ((*rooms)[2].room_id, 2);
+  EXPECT_EQ((*rooms)[2].label, "bedroom");
+  ASSERT_TRUE((*rooms)[2].terrain.has_value());
+  auto grid = store->GetRoomTerrain(map_id, *v2, 2);
+  ASSERT_TRUE(grid.ok()) << grid.status().ToString();
+  EXPECT_FLOAT_EQ(grid->ValueAt("elevation", {1.03, 2.01}), 0.25f);
+  EXPECT_EQ(store->ListRooms(map_id, *v1)->size(), 2u);  // The parent is unchanged.
+}
+
 TEST_F(SqliteMapStoreTest, FailedChunkChangesNothing) {
   auto store = Open();
   auto session = store->BeginSession("home", {});

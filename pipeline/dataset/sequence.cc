@@ -207,6 +207,24 @@ StatusOr<core::RgbdFrame> LoadRgbdFrame(const SensorStream& stream, size_t index
   return frame;
 }
 
+StatusOr<cv::Mat> LoadDepthImage(const SensorStream& stream, size_t index) {
+  if (stream.sensor.kind != SensorKind::kRgbd) {
+    return InvalidArgumentError("stream '" + stream.sensor.name + "' is a " +
+                                SensorKindName(stream.sensor.kind) + " stream, not RGB-D");
+  }
+  EXO_RETURN_IF_ERROR(CheckFrameIndex(stream, index));
+  const FrameRecord& record = stream.frames[index];
+  EXO_ASSIGN_OR_RETURN(cv::Mat depth, DecodeImage(record.depth_path));
+  if (depth.type() != CV_16UC1) {
+    return InvalidArgumentError(record.depth_path +
+                                ": depth image must be 16-bit single-channel PNG, got " +
+                                DescribeType(depth.type()));
+  }
+  EXO_RETURN_IF_ERROR(
+      CheckSizeMatchesIntrinsics(depth, record.depth_path, stream.sensor.intrinsics));
+  return depth;
+}
+
 StatusOr<cv::Mat> LoadGreyImage(const SensorStream& stream, size_t index) {
   if (stream.sensor.kind == SensorKind::kImu) {
     return InvalidArgumentError("stream '" + stream.sensor.name + "' is an IMU stream");

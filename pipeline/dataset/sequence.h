@@ -164,6 +164,10 @@ StatusOr<Sequence> OpenExosenseSequence(const std::string& dir,
 // image sizes disagree with each other or with the intrinsics.
 StatusOr<core::RgbdFrame> LoadRgbdFrame(const SensorStream& stream, size_t index);
 
+// Decodes only the depth of frame `index` of an RGB-D stream (CV_16UC1), checked as LoadRgbdFrame
+// checks it. For terrain mapping, which needs no colour.
+StatusOr<cv::Mat> LoadDepthImage(const SensorStream& stream, size_t index);
+
 // Decodes frame `index` of a camera stream as 8-bit grey (CV_8UC1).
 StatusOr<cv::Mat> LoadGreyImage(const SensorStream& stream, size_t index);
 

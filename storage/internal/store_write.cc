@@ -2,6 +2,7 @@
 // validates its input first, then runs as one BEGIN IMMEDIATE transaction on the writer
 // connection, so a failure leaves the store exactly as it was.
 #include <cmath>
+#include <functional>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -271,6 +272,28 @@ std::string GridInfoJson(const core::GridMap& grid) {
   return j.dump();
 }
 
+// Room ids unique, labels 1-64 characters, keyframes in the version, terrain grids encodable.
+Status ValidateRooms(const std::vector<core::RoomData>& rooms,
+                     const std::function<bool(const core::KeyframeRef&)>& in_version) {
+  std::set<int32_t> room_ids;
+  for (const core::RoomData& room : rooms) {
+    const std::string where = "room " + std::to_string(room.room_id);
+    if (!room_ids.insert(room.room_id).second) {
+      return InvalidArgumentError(where + " appears twice");
+    }
+    if (room.label.empty() || room.label.size() > 64) {
+      return InvalidArgumentError(where + ": label must be 1-64 characters");
+    }
+    for (const core::KeyframeRef& ref : room.keyframes) {
+      if (!in_version(ref)) {
+        return InvalidArgumentError(where + " holds a keyframe that is not in the version");
+      }
+    }
+    if (room.terrain) EXO_RETURN_IF_ERROR(ValidateGrid(*room.terrain).WithContext(where));
+  }
+  return Status::Ok();
+}
+
 Status ValidateContent(const core::VersionContent& content) {
   std::set<core::KeyframeRef> keyframes;
   for (const auto& pose : content.poses) {
@@ -296,21 +319,43 @@ Status ValidateContent(const core::VersionContent& content) {
       return InvalidArgumentError("graph edge pose or information is not finite");
     }
   }
-  std::set<int32_t> room_ids;
-  for (const core::RoomData& room : content.rooms) {
-    const std::string where = "room " + std::to_string(room.room_id);
-    if (!room_ids.insert(room.room_id).second) {
-      return InvalidArgumentError(where + " appears twice");
+  return ValidateRooms(content.rooms, in_version);
+}
+
+// Inserts `rooms` into version `version_id`, their ids shifted by `id_offset`, terrain blobs
+// content-addressed.
+Status InsertRooms(Connection* db, int64_t version_id, const std::vector<core::RoomData>& rooms,
+                   int32_t id_offset, KeyframeResolver* resolver) {
+  EXO_ASSIGN_OR_RETURN(BlobWriter blobs, BlobWriter::Create(db));
+  EXO_ASSIGN_OR_RETURN(Statement room_keyframe,
+                       db->Prepare("INSERT INTO version_room_keyframes (version_id, room_id, "
+                                   "keyframe_id) VALUES (?, ?, ?)"));
+  for (const core::RoomData& room : rooms) {
+    std::string terrain_hash;
+    std::string terrain_info;
+    if (room.terrain) {
+      const core::Blob blob = EncodeGrid(*room.terrain);
+      terrain_hash = Sha256Hex(blob.bytes);
+      terrain_info = GridInfoJson(*room.terrain);
+      EXO_RETURN_IF_ERROR(blobs.Put(terrain_hash, blob.codec, blob.bytes));
     }
-    if (room.label.empty() || room.label.size() > 64) {
-      return InvalidArgumentError(where + ": label must be 1-64 characters");
-    }
+    EXO_ASSIGN_OR_RETURN(Statement insert_room,
+                         db->Prepare("INSERT INTO version_rooms (version_id, room_id, label, "
+                                     "floor, terrain_blob, terrain_info) VALUES (?, ?, ?, ?, ?, "
+                                     "?)"));
+    insert_room.Bind(1, version_id)
+        .Bind(2, room.room_id + id_offset)
+        .Bind(3, room.label)
+        .Bind(4, room.floor);
+    BindOptionalText(insert_room, 5, terrain_hash);
+    BindOptionalText(insert_room, 6, terrain_info);
+    EXO_RETURN_IF_ERROR(insert_room.Run());
     for (const core::KeyframeRef& ref : room.keyframes) {
-      if (!in_version(ref)) {
-        return InvalidArgumentError(where + " holds a keyframe that is not in the version");
-      }
+      EXO_ASSIGN_OR_RETURN(int64_t keyframe_id, resolver->Resolve(ref));
+      room_keyframe.Reset();
+      room_keyframe.Bind(1, version_id).Bind(2, room.room_id + id_offset).Bind(3, keyframe_id);
+      EXO_RETURN_IF_ERROR(room_keyframe.Run());
     }
-    if (room.terrain) EXO_RETURN_IF_ERROR(ValidateGrid(*room.terrain).WithContext(where));
   }
   return Status::Ok();
 }
@@ -528,34 +573,7 @@ StatusOr<int64_t> SqliteMapStore::InsertVersion(
     edge.BindBlob(13, EncodeInformation(e.information));
     EXO_RETURN_IF_ERROR(edge.Run());
   }
-  EXO_ASSIGN_OR_RETURN(BlobWriter blobs, BlobWriter::Create(db));
-  EXO_ASSIGN_OR_RETURN(Statement room_keyframe,
-                       db->Prepare("INSERT INTO version_room_keyframes (version_id, room_id, "
-                                   "keyframe_id) VALUES (?, ?, ?)"));
-  for (const core::RoomData& room : content.rooms) {
-    std::string terrain_hash;
-    std::string terrain_info;
-    if (room.terrain) {
-      const core::Blob blob = EncodeGrid(*room.terrain);
-      terrain_hash = Sha256Hex(blob.bytes);
-      terrain_info = GridInfoJson(*room.terrain);
-      EXO_RETURN_IF_ERROR(blobs.Put(terrain_hash, blob.codec, blob.bytes));
-    }
-    EXO_ASSIGN_OR_RETURN(Statement insert_room,
-                         db->Prepare("INSERT INTO version_rooms (version_id, room_id, label, "
-                                     "floor, terrain_blob, terrain_info) VALUES (?, ?, ?, ?, ?, "
-                                     "?)"));
-    insert_room.Bind(1, version_id).Bind(2, room.room_id).Bind(3, room.label).Bind(4, room.floor);
-    BindOptionalText(insert_room, 5, terrain_hash);
-    BindOptionalText(insert_room, 6, terrain_info);
-    EXO_RETURN_IF_ERROR(insert_room.Run());
-    for (const core::KeyframeRef& ref : room.keyframes) {
-      EXO_ASSIGN_OR_RETURN(int64_t keyframe_id, resolver.Resolve(ref));
-      room_keyframe.Reset();
-      room_keyframe.Bind(1, version_id).Bind(2, room.room_id).Bind(3, keyframe_id);
-      EXO_RETURN_IF_ERROR(room_keyframe.Run());
-    }
-  }
+  EXO_RETURN_IF_ERROR(InsertRooms(db, version_id, content.rooms, 0, &resolver));
   EXO_RETURN_IF_ERROR(
       InsertAudit(db, {.action = "version.write",
                        .map_id = map_id,
@@ -571,6 +589,12 @@ StatusOr<int64_t> SqliteMapStore::CommitSession(int64_t session_id,
                                                 const core::VersionRequest& request) {
   EXO_RETURN_IF_ERROR(ValidateJson(request.parameters_json, "version parameters"));
   if (request.content) EXO_RETURN_IF_ERROR(ValidateContent(*request.content));
+  if (request.content && !request.rooms.empty()) {
+    return InvalidArgumentError("a version request with content carries its rooms there");
+  }
+  EXO_RETURN_IF_ERROR(ValidateRooms(request.rooms, [session_id](const core::KeyframeRef& ref) {
+                        return ref.session_id == session_id;
+                      }).WithContext("session rooms"));
   EXO_ASSIGN_OR_RETURN(WriteAccess access, AcquireWriter());
   Connection* db = access.db();
   EXO_ASSIGN_OR_RETURN(Transaction transaction, Transaction::Begin(db));
@@ -633,6 +657,17 @@ StatusOr<int64_t> SqliteMapStore::CommitSession(int64_t session_id,
         db->Run("INSERT INTO version_keyframes SELECT ?, id, tx, ty, tz, qx, qy, qz, qw FROM "
                 "keyframes WHERE session_id = ?",
                 version_id, session_id));
+    if (!request.rooms.empty()) {
+      // The session's rooms after the parent's: ids continue from the largest.
+      EXO_ASSIGN_OR_RETURN(Statement max_room,
+                           db->Prepare("SELECT COALESCE(MAX(room_id) + 1, 0) FROM version_rooms "
+                                       "WHERE version_id = ?"));
+      max_room.Bind(1, version_id);
+      EXO_ASSIGN_OR_RETURN(bool row, max_room.Step());
+      const int32_t offset = row ? static_cast<int32_t>(max_room.ColumnInt(0)) : 0;
+      EXO_ASSIGN_OR_RETURN(KeyframeResolver resolver, KeyframeResolver::Create(db, map_id));
+      EXO_RETURN_IF_ERROR(InsertRooms(db, version_id, request.rooms, offset, &resolver));
+    }
   }
   EXO_RETURN_IF_ERROR(InsertAudit(
       db, {.action = "session.commit",
