@@ -19,6 +19,7 @@ exo_library(exo_pipeline
     terrain/depth_projector.cc
     terrain/elevation_map.cc
     terrain/room_fusion.cc
+    terrain/terrain_mapper.cc
     terrain/traversability.cc
   PUBLIC_DEPS exo_core
   PRIVATE_DEPS opencv_imgcodecs opencv_imgproc opencv_video nlohmann_json::nlohmann_json Ceres::ceres)

@@ -1,5 +1,11 @@
 #include "pipeline/offline_mapper.h"
 
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <sstream>
+
 #include <nlohmann/json.hpp>
 
 #include "core/json_forms.h"
@@ -72,13 +78,113 @@ StatusOr<core::KeyframeData> MakeKeyframe(const SensorStream& stream, size_t ind
   return kf;
 }
 
+// The room sample nearest in time to t (samples sorted by time).
+const RoomLabelSample* NearestLabel(const std::vector<RoomLabelSample>& labels, double t) {
+  if (labels.empty()) return nullptr;
+  auto it = std::lower_bound(labels.begin(), labels.end(), t,
+                             [](const RoomLabelSample& s, double v) { return s.t_s < v; });
+  if (it == labels.end()) return &labels.back();
+  if (it != labels.begin() && t - std::prev(it)->t_s < it->t_s - t) --it;
+  return &*it;
+}
+
+struct MappedKeyframe {
+  double t_s;
+  core::SE3 T_world_body;
+  core::GridMap submap;  // Elevation only, invalid cells NaN; empty without terrain.
+};
+
+// Rooms from the keyframes' labels (a keyframe in no room joins the previous keyframe's room),
+// each with the median fusion of its keyframes' submaps.
+StatusOr<std::vector<core::RoomData>> MakeRooms(const std::vector<MappedKeyframe>& keyframes,
+                                                int64_t session_id,
+                                                const OfflineMapperOptions& options) {
+  struct Room {
+    std::string label;
+    int floor = 0;
+    std::vector<int32_t> seqs;
+  };
+  std::map<int, Room> rooms;  // By the labels' room index.
+  int current = options.room_labels.empty() ? 0 : -1;
+  for (size_t k = 0; k < keyframes.size(); ++k) {
+    const RoomLabelSample* label = NearestLabel(options.room_labels, keyframes[k].t_s);
+    if (label != nullptr && label->room >= 0) {
+      current = label->room;
+      rooms[current].label = label->label;
+      rooms[current].floor = label->floor;
+    }
+    if (current < 0) {  // Before the first labelled keyframe: the first room seen.
+      for (const RoomLabelSample& s : options.room_labels) {
+        if (s.room >= 0) {
+          current = s.room;
+          rooms[current].label = s.label;
+          rooms[current].floor = s.floor;
+          break;
+        }
+      }
+      if (current < 0) current = 0;
+    }
+    Room& room = rooms[current];
+    if (room.label.empty()) room.label = "unlabelled";
+    room.seqs.push_back(static_cast<int32_t>(k));
+  }
+  std::vector<core::RoomData> out;
+  for (const auto& [index, room] : rooms) {
+    core::RoomData data;
+    data.room_id = static_cast<int32_t>(out.size());
+    data.label = room.label;
+    data.floor = room.floor;
+    std::vector<terrain::PlacedSubmap> placed;
+    for (int32_t seq : room.seqs) {
+      data.keyframes.push_back({session_id, seq});
+      const MappedKeyframe& kf = keyframes[static_cast<size_t>(seq)];
+      if (kf.submap.size_x() > 0) placed.push_back({&kf.submap, kf.T_world_body});
+    }
+    if (!placed.empty()) {
+      StatusOr<core::GridMap> fused = terrain::FuseSubmaps(placed, options.room_fusion);
+      if (fused.ok()) {
+        data.terrain = std::move(fused).value();
+      } else if (fused.status().code() != StatusCode::kFailedPrecondition) {
+        return fused.status().WithContext("room '" + room.label + "'");
+      }  // No valid cell in any submap: the room has no terrain.
+    }
+    out.push_back(std::move(data));
+  }
+  return out;
+}
+
 }  // namespace
 
 Status OfflineMapperOptions::Validate() const {
   EXO_RETURN_IF_ERROR(keyframes.Validate());
   EXO_RETURN_IF_ERROR(images.Validate());
+  if (terrain) EXO_RETURN_IF_ERROR(terrain_mapper.Validate());
+  EXO_RETURN_IF_ERROR(room_fusion.Validate());
   if (keyframes_per_chunk == 0) return InvalidArgumentError("keyframes_per_chunk must be > 0");
   return Status::Ok();
+}
+
+StatusOr<std::vector<RoomLabelSample>> ReadRoomLabels(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return NotFoundError(path + ": cannot open room labels");
+  std::vector<RoomLabelSample> labels;
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream fields(line);
+    RoomLabelSample s;
+    if (!(fields >> s.t_s >> s.room >> s.label >> s.floor) || !std::isfinite(s.t_s) ||
+        s.label.size() > 64) {
+      return InvalidArgumentError(path + ":" + std::to_string(number) +
+                                  ": expected 't room_index room_type floor'");
+    }
+    if (!labels.empty() && !(s.t_s > labels.back().t_s)) {
+      return InvalidArgumentError(path + ":" + std::to_string(number) +
+                                  ": timestamps must increase");
+    }
+    labels.push_back(std::move(s));
+  }
+  return labels;
 }
 
 StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::string& map_name,
@@ -141,22 +247,44 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
     (void)sink->AbortSession(result.session_id);  // Best effort; the original error matters.
     return status;
   };
+  std::optional<terrain::TerrainMapper> terrain_mapper;
+  if (options.terrain) {
+    StatusOr<terrain::TerrainMapper> created =
+        terrain::TerrainMapper::Create(sequence, poses, options.terrain_mapper);
+    if (!created.ok()) return fail(created.status().WithContext("terrain"));
+    terrain_mapper.emplace(std::move(created).value());
+  }
+  std::vector<MappedKeyframe> mapped;
   core::SessionChunk chunk;
   for (size_t k = 0; k < result.keyframe_frames.size(); ++k) {
     const size_t frame_index = result.keyframe_frames[k];
     StatusOr<core::KeyframeData> kf = MakeKeyframe(*stream, frame_index, static_cast<int32_t>(k),
                                                    keyframe_poses[k], options.images);
     if (!kf.ok()) return fail(kf.status().WithContext("frame " + std::to_string(frame_index)));
+    MappedKeyframe m{kf->timestamp_s, keyframe_poses[k], {}};
+    if (terrain_mapper) {
+      // The submap holds every depth frame of every stream up to the keyframe's time.
+      if (Status s = terrain_mapper->AdvanceTo(kf->timestamp_s); !s.ok()) return fail(s);
+      core::SubmapData submap{static_cast<int32_t>(k), terrain_mapper->Submap(keyframe_poses[k])};
+      m.submap = terrain::ValidElevation(submap.grid, options.room_fusion.max_variance_m2);
+      chunk.submaps.push_back(std::move(submap));
+    }
+    mapped.push_back(std::move(m));
     if (chunk.keyframes.empty()) chunk.chunk_id = "keyframes-" + std::to_string(k);
     chunk.keyframes.push_back(std::move(kf).value());
     if (chunk.keyframes.size() == options.keyframes_per_chunk ||
         k + 1 == result.keyframe_frames.size()) {
       if (Status s = sink->AppendChunk(result.session_id, chunk); !s.ok()) return fail(s);
       chunk.keyframes.clear();
+      chunk.submaps.clear();
     }
     if (options.progress) options.progress(frame_index + 1, result.frames);
   }
   if (options.progress) options.progress(result.frames, result.frames);
+  if (terrain_mapper) result.terrain = terrain_mapper->stats();
+  StatusOr<std::vector<core::RoomData>> rooms = MakeRooms(mapped, result.session_id, options);
+  if (!rooms.ok()) return fail(rooms.status());
+  result.rooms = rooms->size();
 
   core::VersionRequest request;
   request.description = "session " + std::to_string(result.session_id) + " from " + sequence.root;
@@ -167,8 +295,13 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
                      {"keyframe_turn", keyframes.up_world ? "heading" : "rotation"},
                      {"jpeg_quality", options.images.jpeg_quality},
                      {"depth_downsample", options.images.depth_downsample},
-                     {"depth_step_sigmas", options.images.depth_step_sigmas}}
+                     {"depth_step_sigmas", options.images.depth_step_sigmas},
+                     {"terrain", options.terrain},
+                     {"terrain_resolution_m", options.terrain_mapper.map.resolution_m},
+                     {"submap_length_m", options.terrain_mapper.submap_length_m},
+                     {"room_source", options.room_labels.empty() ? "none" : "labels"}}
           .dump();
+  request.rooms = std::move(rooms).value();
   StatusOr<int64_t> version = sink->CommitSession(result.session_id, request);
   if (!version.ok()) return fail(version.status());
   result.version_id = *version;

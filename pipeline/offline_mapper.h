@@ -15,8 +15,22 @@
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/keyframe_encoder.h"
 #include "pipeline/keyframe_selector.h"
+#include "pipeline/terrain/room_fusion.h"
+#include "pipeline/terrain/terrain_mapper.h"
 
 namespace exo::pipeline {
+
+// The room the body is in at a time, as the simulator's groundtruth/rooms_per_frame.txt records
+// it ("t room_index room_type floor"; room -1 = none). Until the room labeller exists (pose-graph
+// issue) this is how a mapped sequence gets rooms.
+struct RoomLabelSample {
+  double t_s = 0.0;
+  int room = -1;
+  std::string label;
+  int floor = 0;
+};
+// Reads such a file; errors name the file and line.
+StatusOr<std::vector<RoomLabelSample>> ReadRoomLabels(const std::string& path);
 
 struct OfflineMapperOptions {
   // Body poses, interpolated to the frame times. Empty = the dataset's groundtruth.txt. Else the
@@ -33,6 +47,14 @@ struct OfflineMapperOptions {
   ImageEncoderOptions images;
   std::string rgbd_sensor;  // Stream to map. Default: empty = the first RGB-D stream.
   std::string device = "dataset";
+  // Terrain: each keyframe's submap from the depth of all RGB-D streams, and each room's fused
+  // terrain (paper eq. 1) in the version. Default: on.
+  bool terrain = true;
+  terrain::TerrainMapperOptions terrain_mapper;
+  terrain::RoomFusionOptions room_fusion;
+  // Rooms of the keyframes: each keyframe takes the sample nearest in time. Empty = all
+  // keyframes in one room labelled "unlabelled" on floor 0.
+  std::vector<RoomLabelSample> room_labels;
   size_t keyframes_per_chunk = 16;  // Keyframes per atomic chunk. Default: 16.
   // Called after each frame with (frames done, total frames); may be empty.
   std::function<void(size_t, size_t)> progress;
@@ -47,6 +69,8 @@ struct OfflineMapResult {
   size_t frames_without_pose = 0;       // Outside the groundtruth's time span or in a gap: skipped.
   std::vector<size_t> keyframe_frames;  // Stream indices of the frames that became keyframes.
   std::vector<std::string> warnings;    // The sequence's plus the mapper's.
+  size_t rooms = 0;                     // Rooms written, with fused terrain where any.
+  terrain::TerrainStats terrain;
 };
 
 // Maps `sequence` into map `map_name` of `sink`. On failure after the session began, the session is

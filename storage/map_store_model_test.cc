@@ -145,8 +145,9 @@ TEST_P(MapStoreModelTest, EveryPayloadRoundTrips) {
   EXPECT_EQ(submap->size_y(), 9);
   EXPECT_DOUBLE_EQ(submap->origin_m().y(), -0.1);
   EXPECT_TRUE(std::isnan(submap->layer("elevation")(0, 0)));  // Unknown stays unknown.
-  EXPECT_FLOAT_EQ(submap->layer("elevation")(1, 2), 0.2f);
-  EXPECT_FLOAT_EQ(submap->layer("variance")(3, 3), 1e-4f);
+  // Submaps are stored quantised (payload_codec.h, grid-q16-v3): 1 mm heights, 0.55% variances.
+  EXPECT_NEAR(submap->layer("elevation")(1, 2), 0.2f, 0.0005f);
+  EXPECT_NEAR(submap->layer("variance")(3, 3), 1e-4f, 0.0055f * 1e-4f);
 
   auto imu = store_->GetSessionImu(*session);
   ASSERT_TRUE(imu.ok());

@@ -24,6 +24,8 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
   int jpeg_quality = options.images.jpeg_quality;
   double depth_step = options.images.depth_step_sigmas;
   bool skip_missing = false, json = false, quiet = false;
+  std::string terrain = "on", rooms = "auto";
+  double submap_length = options.terrain_mapper.submap_length_m;
 
   FlagSet flags(
       "map",
@@ -52,6 +54,14 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
   flags.AddDouble("depth-step", &depth_step,
                   "stored depth quantisation step in sigmas of the sensor's depth noise; 0 = "
                   "lossless 16-bit PNG");
+  flags.AddString("terrain", &terrain,
+                  "on: each keyframe's terrain submap from the depth of all RGB-D streams and "
+                  "each room's fused terrain; off: none");
+  flags.AddDouble("submap-length", &submap_length, "side of each keyframe's terrain submap [m]");
+  flags.AddString("rooms", &rooms,
+                  "room labels over time: auto (the simulator's groundtruth/rooms_per_frame.txt "
+                  "when the dataset has it, else one room), none (one room), or a file of lines "
+                  "'t room_index room_type floor'");
   flags.AddBool("skip-missing-frames", &skip_missing,
                 "skip frames whose files are missing (reported) instead of failing");
   flags.AddBool("json", &json, "print the result as JSON");
@@ -99,6 +109,24 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
     }
     options.poses = *std::move(external);
     options.pose_source = "external:" + poses;
+  }
+  if (terrain != "on" && terrain != "off") {
+    err << "exosense map: --terrain must be on or off, got '" << terrain << "'\n";
+    return 2;
+  }
+  options.terrain = terrain == "on";
+  options.terrain_mapper.submap_length_m = submap_length;
+  const std::string rooms_file =
+      rooms == "auto"
+          ? (std::filesystem::path(dataset) / "groundtruth" / "rooms_per_frame.txt").string()
+          : rooms;
+  if (rooms != "none" && (rooms != "auto" || std::filesystem::exists(rooms_file))) {
+    StatusOr<std::vector<pipeline::RoomLabelSample>> labels = pipeline::ReadRoomLabels(rooms_file);
+    if (!labels.ok()) {
+      err << "exosense map: --rooms: " << labels.status().message() << "\n";
+      return 2;
+    }
+    options.room_labels = *std::move(labels);
   }
   options.rgbd_sensor = rgbd_sensor;
   options.keyframes.min_distance_m = keyframe_distance_m;
@@ -167,14 +195,22 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
                           {"frames_without_pose", result->frames_without_pose},
                           {"keyframes", result->keyframe_frames.size()},
                           {"keyframe_frames", result->keyframe_frames},
+                          {"rooms", result->rooms},
+                          {"terrain",
+                           {{"depth_frames", result->terrain.frames},
+                            {"depth_frames_without_pose", result->terrain.frames_without_pose},
+                            {"measurements", result->terrain.measurements},
+                            {"decode_s", result->terrain.decode_s},
+                            {"integrate_s", result->terrain.integrate_s}}},
                           {"warnings", result->warnings}}
                .dump(2)
         << "\n";
   } else {
     for (const std::string& warning : result->warnings) err << "warning: " << warning << "\n";
     out << "mapped " << result->frames << " frames -> " << result->keyframe_frames.size()
-        << " keyframes into map '" << map_name << "' (id " << map_id << "), session "
-        << result->session_id << ", version " << result->version_id << " in " << db << "\n";
+        << " keyframes (" << result->rooms << " rooms) into map '" << map_name << "' (id " << map_id
+        << "), session " << result->session_id << ", version " << result->version_id << " in " << db
+        << "\n";
   }
   return 0;
 }

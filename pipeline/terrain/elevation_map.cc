@@ -71,7 +71,7 @@ void ElevationMap::MoveTo(const Eigen::Vector2d& center_xy) {
   start_y_ = new_y;
 }
 
-size_t ElevationMap::AddScan(const std::vector<HeightMeasurement>& measurements) {
+size_t ElevationMap::AddScan(const std::vector<HeightMeasurement>& measurements, float ceiling_z) {
   ++scan_;
   const double inv_res = 1.0 / options_.resolution_m;
   const float threshold2 =
@@ -87,7 +87,7 @@ size_t ElevationMap::AddScan(const std::vector<HeightMeasurement>& measurements)
     ++used;
     Cell& c = cells_[static_cast<size_t>(Wrap(gx)) * n_ + Wrap(gy)];
     const float var_z = std::clamp(m.variance, min_var, max_var);
-    if (c.scan == 0) {
+    if (c.scan == 0 || c.height > ceiling_z) {
       c = Cell{m.z, var_z, scan_};
       continue;
     }
@@ -147,7 +147,8 @@ core::GridMap ElevationMap::Snapshot() const {
   return grid;
 }
 
-core::GridMap ElevationMap::Submap(const core::SE3& T_map_node, double length_m) const {
+core::GridMap ElevationMap::Submap(const core::SE3& T_map_node, double length_m,
+                                   double max_above_node_m) const {
   const double res = options_.resolution_m;
   const int side = std::max(1, static_cast<int>(std::lround(length_m / res)));
   core::GridMap grid(res, side, side, Eigen::Vector2d::Constant(-0.5 * side * res));
@@ -162,7 +163,7 @@ core::GridMap ElevationMap::Submap(const core::SE3& T_map_node, double length_m)
   for (int i = 0; i < side; ++i) {
     for (int j = 0; j < side; ++j) {
       const Cell* c = Find(t + R * grid.CellCenter({i, j}));
-      if (c == nullptr) continue;
+      if (c == nullptr || c->height - z0 > max_above_node_m) continue;
       h(i, j) = c->height - z0;
       v(i, j) = c->variance;
     }

@@ -20,6 +20,7 @@
 #define EXO_PIPELINE_TERRAIN_ELEVATION_MAP_H_
 
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include <Eigen/Core>
@@ -65,7 +66,10 @@ class ElevationMap {
   void MoveTo(const Eigen::Vector2d& center_xy);
 
   // Fuses one scan: measurements outside the window are skipped. Returns how many were used.
-  size_t AddScan(const std::vector<HeightMeasurement>& measurements);
+  // Cells higher than `ceiling_z` hold what the sensor can no longer see as terrain (an upper
+  // floor walked on before coming down the stairs): any measurement replaces them.
+  size_t AddScan(const std::vector<HeightMeasurement>& measurements,
+                 float ceiling_z = std::numeric_limits<float>::infinity());
 
   // Height and variance of the cell holding (x, y); NaN when unknown or outside the window.
   float HeightAt(const Eigen::Vector2d& xy) const;
@@ -76,8 +80,10 @@ class ElevationMap {
 
   // The local map around a node: a square of side `length_m` centred on the node, in the node's
   // gravity-aligned frame (origin at the node, z up, the node's heading; see GravityAligned),
-  // heights relative to the node. Each cell takes the window cell under its centre.
-  core::GridMap Submap(const core::SE3& T_map_node, double length_m) const;
+  // heights relative to the node. Each cell takes the window cell under its centre; cells more
+  // than `max_above_node_m` above the node are left out (another floor).
+  core::GridMap Submap(const core::SE3& T_map_node, double length_m,
+                       double max_above_node_m = std::numeric_limits<double>::infinity()) const;
 
   void Clear();
 

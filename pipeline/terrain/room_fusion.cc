@@ -33,6 +33,24 @@ Status RoomFusionOptions::Validate() const {
   return Status::Ok();
 }
 
+core::GridMap ValidElevation(const core::GridMap& submap, double max_variance_m2) {
+  core::GridMap out(submap.resolution_m(), submap.size_x(), submap.size_y(), submap.origin_m());
+  if (!submap.HasLayer(kElevation)) {
+    out.AddLayer(kElevation);
+    return out;
+  }
+  core::GridMap::Layer h = submap.layer(kElevation);
+  if (submap.HasLayer(kVariance)) {
+    const core::GridMap::Layer& v = submap.layer(kVariance);
+    const float max_var = static_cast<float>(max_variance_m2);
+    for (Eigen::Index k = 0; k < h.size(); ++k) {
+      if (v.data()[k] > max_var) h.data()[k] = std::numeric_limits<float>::quiet_NaN();
+    }
+  }
+  (void)out.SetLayer(kElevation, std::move(h));
+  return out;
+}
+
 StatusOr<core::GridMap> FuseSubmaps(const std::vector<PlacedSubmap>& submaps,
                                     const RoomFusionOptions& options) {
   EXO_RETURN_IF_ERROR(options.Validate());

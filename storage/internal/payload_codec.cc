@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <vector>
 
 namespace exo::storage::internal {
@@ -16,6 +17,7 @@ static_assert(std::endian::native == std::endian::little,
 
 constexpr char kGridMagic[4] = {'E', 'X', 'G', '1'};
 constexpr char kGridMagicV2[4] = {'E', 'X', 'G', '2'};
+constexpr char kGridMagicV3[4] = {'E', 'X', 'G', '3'};
 constexpr size_t kMaxLayers = 64;
 constexpr size_t kMaxLayerName = 64;
 
@@ -118,14 +120,67 @@ std::string Deflate(const unsigned char* raw, size_t size, int level, int strate
   return packed;
 }
 
+// v3 layer encodings.
+enum LayerKind : uint8_t { kFloat = 0, kLinear = 1, kLog2 = 2 };
+constexpr int16_t kUnknownQ = std::numeric_limits<int16_t>::min();  // NaN.
+constexpr float kElevationStep = 0.001f;                            // [m]
+constexpr float kLog2Step = 1.0f / 64.0f;
+
+// Quantises a layer as `kind` with `step`, or returns false when a value does not fit.
+bool Quantise(const core::GridMap::Layer& layer, LayerKind kind, float step,
+              std::vector<int16_t>* q) {
+  q->resize(static_cast<size_t>(layer.size()));
+  for (Eigen::Index k = 0; k < layer.size(); ++k) {
+    const float v = layer.data()[k];
+    if (std::isnan(v)) {
+      (*q)[k] = kUnknownQ;
+      continue;
+    }
+    if (kind == kLog2 && !(v > 0.0f)) return false;
+    const float x = std::round((kind == kLog2 ? std::log2(v) : v) / step);
+    if (!(std::abs(x) <= 32767.0f)) return false;  // Also catches infinities.
+    (*q)[k] = static_cast<int16_t>(x);
+  }
+  return true;
+}
+
+// Differences along memory order (wrapping), then low and high byte planes.
+std::vector<unsigned char> DeltaPlanes(const std::vector<int16_t>& q) {
+  const size_t n = q.size();
+  std::vector<unsigned char> planes(2 * n);
+  uint16_t prev = 0;
+  for (size_t k = 0; k < n; ++k) {
+    const uint16_t v = static_cast<uint16_t>(q[k]);
+    const uint16_t d = static_cast<uint16_t>(v - prev);
+    prev = v;
+    planes[k] = static_cast<unsigned char>(d & 0xff);
+    planes[n + k] = static_cast<unsigned char>(d >> 8);
+  }
+  return planes;
+}
+
+void Dequantise(const unsigned char* planes, size_t n, LayerKind kind, float step, float* out) {
+  uint16_t prev = 0;
+  for (size_t k = 0; k < n; ++k) {
+    prev = static_cast<uint16_t>(prev + (planes[k] | (planes[n + k] << 8)));
+    const int16_t v = static_cast<int16_t>(prev);
+    if (v == kUnknownQ) {
+      out[k] = std::numeric_limits<float>::quiet_NaN();
+    } else {
+      out[k] = kind == kLog2 ? std::exp2(v * step) : v * step;
+    }
+  }
+}
+
 }  // namespace
 
 core::Blob EncodeGrid(const core::GridMap& grid, GridCodec codec) {
-  const bool shuffled = codec == GridCodec::kShuffled;
+  const bool quantised = codec == GridCodec::kQuantised;
+  const bool shuffled = codec == GridCodec::kShuffled || quantised;
   core::Blob blob;
-  blob.codec = shuffled ? kGridCodec : kGridCodecV1;
+  blob.codec = quantised ? kGridCodecQuantised : shuffled ? kGridCodec : kGridCodecV1;
   std::string& out = blob.bytes;
-  out.append(shuffled ? kGridMagicV2 : kGridMagic, sizeof(kGridMagic));
+  out.append(quantised ? kGridMagicV3 : shuffled ? kGridMagicV2 : kGridMagic, sizeof(kGridMagic));
   Put(&out, grid.resolution_m());
   Put(&out, static_cast<int32_t>(grid.size_x()));
   Put(&out, static_cast<int32_t>(grid.size_y()));
@@ -139,7 +194,21 @@ core::Blob EncodeGrid(const core::GridMap& grid, GridCodec codec) {
     const core::GridMap::Layer& layer = grid.layer(name);
     const size_t n = static_cast<size_t>(layer.size());
     std::string packed;
-    if (shuffled) {
+    if (quantised) {
+      LayerKind kind = name == "elevation" ? kLinear : name == "variance" ? kLog2 : kFloat;
+      const float step = kind == kLinear ? kElevationStep : kLog2Step;
+      std::vector<int16_t> q;
+      if (kind != kFloat && !Quantise(layer, kind, step, &q)) kind = kFloat;
+      Put(&out, static_cast<uint8_t>(kind));
+      if (kind != kFloat) {
+        Put(&out, step);
+        const std::vector<unsigned char> planes = DeltaPlanes(q);
+        packed = Deflate(planes.data(), planes.size(), 6, Z_DEFAULT_STRATEGY);
+      }
+    }
+    if (!packed.empty()) {
+      // Quantised above.
+    } else if (shuffled) {
       std::vector<unsigned char> planes(4 * n);
       Shuffle(layer.data(), n, planes.data());
       packed = Deflate(planes.data(), planes.size(), 1, Z_RLE);
@@ -158,7 +227,8 @@ StatusOr<core::GridMap> DecodeGrid(std::string_view bytes) {
   Reader in(bytes);
   std::string_view magic;
   if (!in.GetBytes(sizeof(kGridMagic), &magic)) return Corrupt("grid", "bad magic");
-  const bool shuffled = magic == std::string_view(kGridMagicV2, sizeof(kGridMagicV2));
+  const bool quantised = magic == std::string_view(kGridMagicV3, sizeof(kGridMagicV3));
+  const bool shuffled = quantised || magic == std::string_view(kGridMagicV2, sizeof(kGridMagicV2));
   if (!shuffled && magic != std::string_view(kGridMagic, sizeof(kGridMagic))) {
     return Corrupt("grid", "bad magic");
   }
@@ -182,11 +252,30 @@ StatusOr<core::GridMap> DecodeGrid(std::string_view bytes) {
     std::string_view name;
     uint32_t packed_size = 0;
     std::string_view packed;
+    uint8_t kind = kFloat;
+    float step = 0.0f;
     if (!in.Get(&name_size) || name_size > kMaxLayerName || !in.GetBytes(name_size, &name) ||
+        (quantised && !in.Get(&kind)) || (kind != kFloat && !in.Get(&step)) ||
         !in.Get(&packed_size) || !in.GetBytes(packed_size, &packed)) {
       return Corrupt("grid", "truncated layer " + std::to_string(i));
     }
+    if (kind > kLog2 || (kind != kFloat && !(step > 0.0f && std::isfinite(step)))) {
+      return Corrupt("grid", "layer '" + std::string(name) + "' has an unknown encoding");
+    }
     core::GridMap::Layer layer(size_x, size_y);
+    if (kind != kFloat) {
+      const size_t n = static_cast<size_t>(size_x) * static_cast<size_t>(size_y);
+      std::vector<unsigned char> planes(2 * n);
+      uLongf unpacked_size = static_cast<uLongf>(planes.size());
+      const int rc = uncompress(planes.data(), &unpacked_size,
+                                reinterpret_cast<const Bytef*>(packed.data()), packed.size());
+      if (rc != Z_OK || unpacked_size != planes.size()) {
+        return Corrupt("grid", "layer '" + std::string(name) + "' does not decompress");
+      }
+      Dequantise(planes.data(), n, static_cast<LayerKind>(kind), step, layer.data());
+      EXO_RETURN_IF_ERROR(grid->SetLayer(std::string(name), std::move(layer)));
+      continue;
+    }
     std::vector<unsigned char> planes(shuffled ? raw_size : 0);
     Bytef* target = shuffled ? planes.data() : reinterpret_cast<Bytef*>(layer.data());
     uLongf unpacked_size = raw_size;

@@ -23,15 +23,22 @@ namespace exo::storage::internal {
 // run-length matching: 5x faster to encode than v1 (zlib level 6 on raw floats) at about the
 // same size (BENCHMARKS.md "Map store"). Decoding reads both.
 inline constexpr char kGridCodec[] = "grid-f32-shuffle-v2";
+// Terrain grids quantised where exactness buys nothing: a layer named "elevation" in 1 mm steps
+// (error <= 0.5 mm, a tenth of the terrain target), "variance" in steps of 1/64 of its log2
+// (relative error <= 0.55%), both as int16 differences along the grid's columns, byte-planed and
+// deflated; any other layer, or one whose values exceed the int16 range, as in v2. A 4 m submap
+// shrinks ~4x (BENCHMARKS.md "Terrain").
+inline constexpr char kGridCodecQuantised[] = "grid-q16-v3";
 inline constexpr char kGridCodecV1[] = "grid-f32-zlib-v1";
 inline constexpr char kImuCodec[] = "imu-f64-v1";
 // Largest grid side the store accepts [cells]: 4096 cells = 82 m at 2 cm.
 inline constexpr int kMaxGridCells = 4096;
 
-// All layers of `grid` with its geometry, as kGridCodec (default) or kGridCodecV1.
-enum class GridCodec { kShuffled, kV1 };
+// All layers of `grid` with its geometry, as kGridCodec (default), kGridCodecV1 or
+// kGridCodecQuantised.
+enum class GridCodec { kShuffled, kV1, kQuantised };
 core::Blob EncodeGrid(const core::GridMap& grid, GridCodec codec = GridCodec::kShuffled);
-// Either codec; the bytes name which.
+// Any of the codecs; the bytes name which.
 StatusOr<core::GridMap> DecodeGrid(std::string_view bytes);
 // Checks what EncodeGrid needs: positive finite resolution, sides 1..kMaxGridCells, finite
 // origin, 1-64 layers with names of 1-64 printable characters.

@@ -3,6 +3,8 @@
 #include <cstring>
 #include <random>
 
+#include <cmath>
+
 #include <gtest/gtest.h>
 
 namespace exo::storage::internal {
@@ -63,6 +65,51 @@ TEST(PayloadCodecTest, V1GridsStillDecode) {
 }
 
 // Bytes from disk may be anything: every truncation and random damage decodes or fails cleanly.
+TEST(PayloadCodecTest, QuantisedGridsKeepHeightsToHalfAMillimetre) {
+  core::GridMap grid(0.02, 40, 30, Eigen::Vector2d(-0.4, -0.3));
+  grid.AddLayer("elevation");
+  grid.AddLayer("variance");
+  grid.AddLayer("count", 3.0f);
+  for (int i = 0; i < 40; ++i) {
+    for (int j = 0; j < 30; ++j) {
+      if ((i + j) % 7 == 0) continue;  // Unknown cells stay unknown.
+      grid.layer("elevation")(i, j) = 0.16f * (i > 20) + 0.0003f * j - 0.5f;
+      grid.layer("variance")(i, j) = 1e-6f * (1 + i);
+    }
+  }
+  const core::Blob blob = EncodeGrid(grid, GridCodec::kQuantised);
+  EXPECT_EQ(blob.codec, kGridCodecQuantised);
+  EXPECT_LT(blob.bytes.size(), EncodeGrid(grid).bytes.size());
+  auto decoded = DecodeGrid(blob.bytes);
+  ASSERT_TRUE(decoded.ok()) << decoded.status().ToString();
+  for (int i = 0; i < 40; ++i) {
+    for (int j = 0; j < 30; ++j) {
+      const float h = grid.layer("elevation")(i, j);
+      const float d = decoded->layer("elevation")(i, j);
+      if (std::isnan(h)) {
+        EXPECT_TRUE(std::isnan(d) && std::isnan(decoded->layer("variance")(i, j)));
+        continue;
+      }
+      EXPECT_NEAR(d, h, 0.0005f + 1e-6f);
+      const float v = grid.layer("variance")(i, j);
+      EXPECT_NEAR(decoded->layer("variance")(i, j), v, 0.0055f * v);
+    }
+  }
+  EXPECT_EQ(decoded->layer("count"), grid.layer("count"));  // Other layers: exact.
+  // Heights beyond the int16 range of 1 mm steps (+-32.7 m) fall back to exact floats.
+  grid.layer("elevation")(1, 1) = 100.0f;
+  auto far = DecodeGrid(EncodeGrid(grid, GridCodec::kQuantised).bytes);
+  ASSERT_TRUE(far.ok());
+  const auto& a = far->layer("elevation").array();
+  const auto& b = grid.layer("elevation").array();
+  EXPECT_TRUE((a == b || (a.isNaN() && b.isNaN())).all());
+  // Damaged bytes: DataLoss, never a crash.
+  for (size_t n = 0; n < blob.bytes.size(); n += 17) {
+    EXPECT_EQ(DecodeGrid(std::string_view(blob.bytes).substr(0, n)).status().code(),
+              StatusCode::kDataLoss);
+  }
+}
+
 TEST(PayloadCodecTest, DamagedGridsFailWithDataLossNeverCrash) {
   const std::string bytes = EncodeGrid(SampleGrid()).bytes;
   for (size_t n = 0; n < bytes.size(); ++n) {

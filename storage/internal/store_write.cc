@@ -178,7 +178,7 @@ PreparedChunk PrepareChunk(const core::SessionChunk& chunk) {
     prepared.keyframes.push_back(std::move(k));
   }
   for (const core::SubmapData& submap : chunk.submaps) {
-    core::Blob blob = EncodeGrid(submap.grid);
+    core::Blob blob = EncodeGrid(submap.grid, GridCodec::kQuantised);
     prepared.submap_hashes.push_back(Sha256Hex(blob.bytes));
     canonical.push_back({"submap", submap.keyframe_seq, prepared.submap_hashes.back()});
     prepared.submaps.emplace_back(submap.keyframe_seq, std::move(blob));
@@ -334,7 +334,7 @@ Status InsertRooms(Connection* db, int64_t version_id, const std::vector<core::R
     std::string terrain_hash;
     std::string terrain_info;
     if (room.terrain) {
-      const core::Blob blob = EncodeGrid(*room.terrain);
+      const core::Blob blob = EncodeGrid(*room.terrain, GridCodec::kQuantised);
       terrain_hash = Sha256Hex(blob.bytes);
       terrain_info = GridInfoJson(*room.terrain);
       EXO_RETURN_IF_ERROR(blobs.Put(terrain_hash, blob.codec, blob.bytes));
