@@ -9,3 +9,10 @@ add_executable(exo_store_whatif store_size_whatif.cc)
 set_target_properties(exo_store_whatif PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 target_link_libraries(exo_store_whatif PRIVATE exo_pipeline exo_storage nlohmann_json::nlohmann_json opencv_imgproc)
 exo_warnings(exo_store_whatif)
+
+# Terrain speed targets (issue 6): depth integration, room fusion, traversability.
+add_executable(exo_terrain_bench terrain_bench.cc)
+set_target_properties(exo_terrain_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+target_link_libraries(exo_terrain_bench PRIVATE exo_pipeline benchmark::benchmark opencv_core)
+target_compile_definitions(exo_terrain_bench PRIVATE EXO_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+exo_warnings(exo_terrain_bench)

@@ -62,26 +62,37 @@ StatusOr<core::GridMap> FuseSubmaps(const std::vector<PlacedSubmap>& submaps,
   }
   const double res =
       options.resolution_m > 0 ? options.resolution_m : submaps.front().submap->resolution_m();
-  const float max_var = static_cast<float>(options.max_variance_m2);
-  const auto valid = [&](const core::GridMap& g, int i, int j) {
-    const float h = g.layer(kElevation)(i, j);
-    if (!std::isfinite(h)) return false;
-    if (!g.HasLayer(kVariance)) return true;
-    const float v = g.layer(kVariance)(i, j);
-    return !(v > max_var);  // NaN variance: accepted (no variance known).
+  // Each submap's layers, read in place; a cell is valid when its height is known and its
+  // variance (when the submap has one) within the bound.
+  struct View {
+    const float* h;
+    const float* v;  // May be null.
+    int rows;
+    float At(int i, int j, float max_var) const {
+      const size_t k = static_cast<size_t>(j) * rows + i;
+      return v != nullptr && v[k] > max_var ? std::numeric_limits<float>::quiet_NaN() : h[k];
+    }
   };
+  const float max_var = static_cast<float>(options.max_variance_m2);
+  std::vector<View> views;
+  for (const PlacedSubmap& s : submaps) {
+    const core::GridMap& g = *s.submap;
+    views.push_back({g.layer(kElevation).data(),
+                     g.HasLayer(kVariance) ? g.layer(kVariance).data() : nullptr, g.size_x()});
+  }
 
   // Extent: the placed corners of each submap's valid cells.
   Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
   Eigen::Vector2d hi = -lo;
   std::vector<Placement> placements;
   std::vector<Eigen::Vector4i> valid_box;  // i0, j0, i1, j1 (inclusive); i0 > i1 when none.
-  for (const PlacedSubmap& s : submaps) {
+  for (size_t k = 0; k < submaps.size(); ++k) {
+    const PlacedSubmap& s = submaps[k];
     const core::GridMap& g = *s.submap;
     Eigen::Vector4i box(g.size_x(), g.size_y(), -1, -1);
     for (int i = 0; i < g.size_x(); ++i) {
       for (int j = 0; j < g.size_y(); ++j) {
-        if (!valid(g, i, j)) continue;
+        if (std::isnan(views[k].At(i, j, max_var))) continue;
         box = Eigen::Vector4i(std::min(box[0], i), std::min(box[1], j), std::max(box[2], i),
                               std::max(box[3], j));
       }
@@ -106,13 +117,8 @@ StatusOr<core::GridMap> FuseSubmaps(const std::vector<PlacedSubmap>& submaps,
   EXO_ASSIGN_OR_RETURN(core::GridMap fused,
                        core::GridMap::Create(res, std::max(nx, 1), std::max(ny, 1), origin));
 
-  // Every (fused cell, height) sample: each fused cell inside a submap's placed valid box looks
-  // up the submap cell under its centre.
-  struct Sample {
-    uint32_t cell;
-    float height;
-  };
-  std::vector<Sample> samples;
+  // The placed valid box of each submap in fused cells [i0, i1] x [j0, j1].
+  std::vector<Eigen::Vector4i> cover(submaps.size(), Eigen::Vector4i(1, 1, 0, 0));
   for (size_t k = 0; k < submaps.size(); ++k) {
     const core::GridMap& g = *submaps[k].submap;
     const Eigen::Vector4i& box = valid_box[k];
@@ -128,47 +134,95 @@ StatusOr<core::GridMap> FuseSubmaps(const std::vector<PlacedSubmap>& submaps,
       blo = blo.cwiseMin(w);
       bhi = bhi.cwiseMax(w);
     }
-    const int i0 = std::max(0, static_cast<int>(std::floor((blo.x() - origin.x()) / res)));
-    const int i1 = std::min(fused.size_x() - 1, static_cast<int>((bhi.x() - origin.x()) / res));
-    const int j0 = std::max(0, static_cast<int>(std::floor((blo.y() - origin.y()) / res)));
-    const int j1 = std::min(fused.size_y() - 1, static_cast<int>((bhi.y() - origin.y()) / res));
-    const core::GridMap::Layer& h = g.layer(kElevation);
-    const Eigen::Matrix2d Rt = p.R.transpose();
-    const float z0 = static_cast<float>(p.z);
-    for (int i = i0; i <= i1; ++i) {
-      for (int j = j0; j <= j1; ++j) {
-        const Eigen::Vector2d local = Rt * (fused.CellCenter({i, j}) - p.t) - g.origin_m();
-        const int si = static_cast<int>(std::floor(local.x() / r));
-        const int sj = static_cast<int>(std::floor(local.y() / r));
-        if (si < box[0] || si > box[2] || sj < box[1] || sj > box[3] || !valid(g, si, sj)) continue;
-        samples.push_back({static_cast<uint32_t>(j * fused.size_x() + i), h(si, sj) + z0});
-      }
-    }
+    cover[k] = Eigen::Vector4i(
+        std::max(0, static_cast<int>(std::floor((blo.x() - origin.x()) / res))),
+        std::max(0, static_cast<int>(std::floor((blo.y() - origin.y()) / res))),
+        std::min(fused.size_x() - 1, static_cast<int>((bhi.x() - origin.x()) / res)),
+        std::min(fused.size_y() - 1, static_cast<int>((bhi.y() - origin.y()) / res)));
   }
 
-  // Counting sort by cell, then the median of each cell's run.
-  const size_t cells = static_cast<size_t>(fused.size_x()) * fused.size_y();
-  std::vector<uint32_t> start(cells + 1, 0);
-  for (const Sample& s : samples) ++start[s.cell + 1];
-  for (size_t c = 0; c < cells; ++c) start[c + 1] += start[c];
-  std::vector<float> heights(samples.size());
-  {
-    std::vector<uint32_t> next(start.begin(), start.end() - 1);
-    for (const Sample& s : samples) heights[next[s.cell]++] = s.height;
-  }
+  // Tile by tile (so that the samples of a tile stay in cache and no buffer grows with the
+  // room): every (cell, height) sample of the submaps covering the tile, each fused cell looking
+  // up the submap cell under its centre; then a counting sort by cell and each cell's median.
   fused.AddLayer(kElevation);
   fused.AddLayer(kCount, 0.0f);
   core::GridMap::Layer& out = fused.layer(kElevation);
   core::GridMap::Layer& count = fused.layer(kCount);
-  for (size_t c = 0; c < cells; ++c) {
-    const uint32_t n = start[c + 1] - start[c];
-    const int i = static_cast<int>(c % fused.size_x());
-    const int j = static_cast<int>(c / fused.size_x());
-    count(i, j) = static_cast<float>(n);
-    if (n < static_cast<uint32_t>(options.min_count)) continue;
-    float* run = heights.data() + start[c];
-    std::nth_element(run, run + n / 2, run + n);
-    out(i, j) = run[n / 2];
+  constexpr int kTile = 64;
+  struct Sample {
+    uint16_t cell;  // (i - ti) + kTile * (j - tj).
+    float height;
+  };
+  std::vector<Sample> samples;
+  std::vector<float> heights;
+  std::vector<uint32_t> start(kTile * kTile + 1);
+  for (int ti = 0; ti < fused.size_x(); ti += kTile) {
+    for (int tj = 0; tj < fused.size_y(); tj += kTile) {
+      const int ti1 = std::min(fused.size_x(), ti + kTile) - 1;
+      const int tj1 = std::min(fused.size_y(), tj + kTile) - 1;
+      samples.clear();
+      for (size_t k = 0; k < submaps.size(); ++k) {
+        const Eigen::Vector4i& c = cover[k];
+        const int i0 = std::max(ti, c[0]), i1 = std::min(ti1, c[2]);
+        const int j0 = std::max(tj, c[1]), j1 = std::min(tj1, c[3]);
+        if (i0 > i1 || j0 > j1) continue;
+        const core::GridMap& g = *submaps[k].submap;
+        const Eigen::Vector4i& box = valid_box[k];
+        const Placement& p = placements[k];
+        const double r = g.resolution_m();
+        const View& h = views[k];
+        // Submap cell coordinates of fused cell centres: affine in (i, j), stepped along j.
+        const Eigen::Matrix2d A = p.R.transpose() / r;
+        const Eigen::Vector2d step_j = A * Eigen::Vector2d(0, res);
+        const float z0 = static_cast<float>(p.z);
+        for (int i = i0; i <= i1; ++i) {
+          const Eigen::Vector2d base = A * (fused.CellCenter({i, j0}) - p.t) - g.origin_m() / r;
+          // The j range whose submap coordinates fall inside the valid box: the row's line
+          // clipped against the box on each axis (then bounds-checked, for rounding).
+          double lo_j = 0, hi_j = j1 - j0;
+          for (int axis = 0; axis < 2; ++axis) {
+            const double lo_box = box[axis], hi_box = box[axis + 2] + 1.0;
+            if (std::abs(step_j[axis]) < 1e-12) {
+              if (base[axis] < lo_box || base[axis] >= hi_box) hi_j = -1;
+              continue;
+            }
+            double a0 = (lo_box - base[axis]) / step_j[axis];
+            double a1 = (hi_box - base[axis]) / step_j[axis];
+            if (a0 > a1) std::swap(a0, a1);
+            lo_j = std::max(lo_j, std::floor(a0));
+            hi_j = std::min(hi_j, std::ceil(a1));
+          }
+          if (lo_j > hi_j) continue;
+          Eigen::Vector2d local = base + lo_j * step_j;
+          for (int j = j0 + static_cast<int>(lo_j); j <= j0 + static_cast<int>(hi_j);
+               ++j, local += step_j) {
+            const int si = static_cast<int>(std::floor(local.x()));
+            const int sj = static_cast<int>(std::floor(local.y()));
+            if (si < box[0] || si > box[2] || sj < box[1] || sj > box[3]) continue;
+            const float height = h.At(si, sj, max_var);
+            if (std::isnan(height)) continue;
+            samples.push_back({static_cast<uint16_t>((i - ti) + kTile * (j - tj)), height + z0});
+          }
+        }
+      }
+      std::fill(start.begin(), start.end(), 0u);
+      for (const Sample& smp : samples) ++start[smp.cell + 1u];
+      for (int c = 0; c < kTile * kTile; ++c) start[c + 1] += start[c];
+      heights.resize(samples.size());
+      for (const Sample& smp : samples) heights[start[smp.cell]++] = smp.height;
+      // start[c] now ends cell c's run; cell c begins where cell c - 1 ends.
+      for (int c = 0; c < kTile * kTile; ++c) {
+        const int i = ti + c % kTile, j = tj + c / kTile;
+        if (i > ti1 || j > tj1) continue;
+        const uint32_t begin = c == 0 ? 0u : start[c - 1];
+        const uint32_t n = start[c] - begin;
+        count(i, j) = static_cast<float>(n);
+        if (n == 0 || n < static_cast<uint32_t>(options.min_count)) continue;
+        float* run = heights.data() + begin;
+        std::nth_element(run, run + n / 2, run + n);
+        out(i, j) = run[n / 2];
+      }
+    }
   }
   return fused;
 }

@@ -1,0 +1,156 @@
+// Terrain speed targets (issue 6), one core:
+//  - integrating one 640x480 depth frame (7-Scenes RedKitchen, real Kinect depth) <= 3 ms;
+//  - fusing a 10 m x 10 m room at 2 cm from its submaps (100 submaps of 4 m) <= 100 ms;
+//  - traversability of that room for new s*/h* <= 30 ms (normals baseline beside it).
+// Run: build/bench/exo_terrain_bench (see BENCHMARKS.md, "Terrain (issue 6)").
+#include <cmath>
+#include <cstdlib>
+#include <random>
+
+#include <benchmark/benchmark.h>
+#include <opencv2/core/mat.hpp>
+
+#include "pipeline/dataset/sequence.h"
+#include "pipeline/terrain/depth_projector.h"
+#include "pipeline/terrain/elevation_map.h"
+#include "pipeline/terrain/room_fusion.h"
+#include "pipeline/terrain/traversability.h"
+
+namespace exo {
+namespace {
+
+using pipeline::terrain::kElevation;
+using pipeline::terrain::kVariance;
+
+struct DepthFrame {
+  cv::Mat depth;
+  pipeline::SensorInfo sensor;
+  core::SE3 T_world_camera;
+};
+
+const DepthFrame& RedKitchenFrame() {
+  static const DepthFrame frame = [] {
+    pipeline::SequenceOptions options;
+    options.tum_depth_scale_m = 1e-3;
+    auto seq = pipeline::OpenSequence(EXO_SHARED_DATA_DIR "/7scenes-redkitchen", options);
+    if (!seq.ok()) {
+      std::fprintf(stderr, "%s\n", seq.status().ToString().c_str());
+      std::exit(1);
+    }
+    const pipeline::SensorStream& s = seq->streams.front();
+    DepthFrame f;
+    f.depth = pipeline::LoadDepthImage(s, 0).value();
+    f.sensor = s.sensor;
+    f.T_world_camera = core::InterpolatePose(seq->groundtruth, s.frames[0].timestamp_s).value();
+    return f;
+  }();
+  return frame;
+}
+
+void BM_TerrainIntegrateDepthFrame(benchmark::State& state) {
+  const DepthFrame& f = RedKitchenFrame();
+  auto projector = pipeline::terrain::DepthProjector::Create(
+      f.sensor.intrinsics, f.sensor.depth_scale_m, f.sensor.depth_noise,
+      {.pixel_stride = static_cast<int>(state.range(0))});
+  pipeline::terrain::ElevationMap map;
+  map.MoveTo(f.T_world_camera.translation().head<2>());
+  std::vector<pipeline::terrain::HeightMeasurement> points;
+  size_t used = 0;
+  for (auto _ : state) {
+    (void)projector->Project(f.depth, f.T_world_camera, &points);
+    used = map.AddScan(points);
+    benchmark::DoNotOptimize(used);
+  }
+  state.counters["points"] = static_cast<double>(used);
+}
+BENCHMARK(BM_TerrainIntegrateDepthFrame)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
+
+// A 10 m x 10 m room with a 16 cm step, walked in a lawnmower pattern with a keyframe every
+// 0.3 m (100 keyframes), each with a full 4 m x 4 m submap (noise 3 mm).
+struct Room {
+  std::vector<core::GridMap> submaps;
+  std::vector<core::SE3> poses;
+};
+
+const Room& SyntheticRoom() {
+  static const Room room = [] {
+    Room r;
+    std::mt19937 rng(7);
+    std::normal_distribution<float> noise(0.0f, 0.003f);
+    for (int k = 0; k < 100; ++k) {
+      const int lane = k / 25;
+      const double along = 0.3 * (k % 25) + 1.4;
+      const double x = lane % 2 ? 10.0 - along : along, y = 1.25 + 2.5 * lane;
+      const double yaw = (lane % 2 ? M_PI : 0.0) + 0.3 * std::sin(k);
+      const core::SE3 pose(Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ())),
+                           {x, y, 0.5});
+      core::GridMap g(0.02, 200, 200, {-2.0, -2.0});
+      g.AddLayer(kElevation);
+      g.AddLayer(kVariance, 1e-5f);
+      for (int i = 0; i < 200; ++i) {
+        for (int j = 0; j < 200; ++j) {
+          const Eigen::Vector3d w =
+              pose * Eigen::Vector3d(g.CellCenter({i, j}).x(), g.CellCenter({i, j}).y(), 0.0);
+          g.layer(kElevation)(i, j) = (w.x() > 5.0 ? 0.16f : 0.0f) - 0.5f + noise(rng);
+        }
+      }
+      r.submaps.push_back(std::move(g));
+      r.poses.push_back(pose);
+    }
+    return r;
+  }();
+  return room;
+}
+
+void BM_TerrainFuseRoom(benchmark::State& state) {
+  const Room& room = SyntheticRoom();
+  std::vector<pipeline::terrain::PlacedSubmap> placed;
+  for (size_t k = 0; k < room.submaps.size(); ++k)
+    placed.push_back({&room.submaps[k], room.poses[k]});
+  int known = 0;
+  for (auto _ : state) {
+    auto fused = pipeline::terrain::FuseSubmaps(placed);
+    known = fused->CountKnown(kElevation);
+    benchmark::DoNotOptimize(known);
+  }
+  state.counters["cells"] = known;
+}
+BENCHMARK(BM_TerrainFuseRoom)->Unit(benchmark::kMillisecond);
+
+const core::GridMap& FusedRoom() {
+  static const core::GridMap fused = [] {
+    const Room& room = SyntheticRoom();
+    std::vector<pipeline::terrain::PlacedSubmap> placed;
+    for (size_t k = 0; k < room.submaps.size(); ++k) {
+      placed.push_back({&room.submaps[k], room.poses[k]});
+    }
+    return pipeline::terrain::FuseSubmaps(placed).value();
+  }();
+  return fused;
+}
+
+void BM_TerrainStepTraversability(benchmark::State& state) {
+  const core::GridMap& room = FusedRoom();
+  const double stride = state.range(0) / 100.0;
+  for (auto _ : state) {
+    auto t =
+        pipeline::terrain::StepTraversability(room, {.stride_m = stride, .step_height_m = 0.2});
+    benchmark::DoNotOptimize(t->layer(pipeline::terrain::kTraversability).data());
+  }
+  state.counters["cells"] = room.size_x() * room.size_y();
+}
+BENCHMARK(BM_TerrainStepTraversability)->Arg(20)->Arg(40)->Unit(benchmark::kMillisecond);
+
+void BM_TerrainNormalsTraversability(benchmark::State& state) {
+  const core::GridMap& room = FusedRoom();
+  for (auto _ : state) {
+    auto t = pipeline::terrain::NormalsTraversability(room);
+    benchmark::DoNotOptimize(t->layer(pipeline::terrain::kTraversability).data());
+  }
+}
+BENCHMARK(BM_TerrainNormalsTraversability)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace exo
+
+BENCHMARK_MAIN();
