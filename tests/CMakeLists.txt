@@ -10,7 +10,7 @@ exo_test(integration_test
 
 exo_test(sim_integration_test
   SOURCES sim_map_test.cc
-  DEPS exo_pipeline nlohmann_json::nlohmann_json)
+  DEPS exo_pipeline exo_storage nlohmann_json::nlohmann_json opencv_imgcodecs)
 add_dependencies(sim_integration_test exosense)
 
 # Map store reliability (issue 4): crash loop, fault injection, byte flips, concurrent readers.

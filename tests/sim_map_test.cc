@@ -5,10 +5,12 @@
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "core/trajectory.h"
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/keyframe_selector.h"
+#include "storage/map_store.h"
 #include "tests/subprocess.h"
 
 namespace exo {
@@ -57,6 +59,57 @@ TEST(SimMapTest, SimulatedSequenceIsReadAndMapped) {
   ASSERT_EQ(mapped.exit_code, 0);
   const nlohmann::json result = nlohmann::json::parse(mapped.out);
   EXPECT_EQ(result["frames"].get<int>(), 46);
+
+  // Terrain: every keyframe has a submap and the room (the simulator labels the walk's room)
+  // has fused terrain that matches the exact height field where both know the floor.
+  EXPECT_EQ(result["rooms"].get<int>(), 1);
+  EXPECT_GT(result["terrain"]["depth_frames"].get<int>(), 80);  // Both RGB-D streams, 15 Hz.
+  {
+    auto store = storage::OpenSqliteMapStore(db);
+    ASSERT_TRUE(store.ok());
+    const int64_t map_id = (*store)->FindMap("flat")->id;
+    auto rooms = (*store)->ListRooms(map_id, std::nullopt);
+    ASSERT_TRUE(rooms.ok());
+    ASSERT_EQ(rooms->size(), 1u);
+    EXPECT_EQ((*rooms)[0].label, "living_room");
+    auto keyframes = (*store)->ListKeyframes(map_id, std::nullopt);
+    ASSERT_TRUE(keyframes.ok());
+    for (const storage::KeyframeRecord& k : *keyframes) EXPECT_TRUE(k.has_submap);
+    auto terrain = (*store)->GetRoomTerrain(map_id, std::nullopt, (*rooms)[0].room_id);
+    ASSERT_TRUE(terrain.ok()) << terrain.status().ToString();
+    const cv::Mat gt = cv::imread(seq + "/groundtruth/floor0_elevation.tiff", cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(gt.type(), CV_32FC1);  // 1 cm cells, row = x index, origin (0, 0) (floor0.json).
+    double sum = 0;
+    int floor_cells = 0, wrong = 0;
+    for (int i = 0; i < terrain->size_x(); ++i) {
+      for (int j = 0; j < terrain->size_y(); ++j) {
+        const float h = terrain->layer("elevation")(i, j);
+        const Eigen::Vector2d c = terrain->CellCenter({i, j});
+        const int gi = static_cast<int>(c.x() / 0.01), gj = static_cast<int>(c.y() / 0.01);
+        if (!std::isfinite(h) || gi < 5 || gj < 5 || gi + 5 >= gt.rows || gj + 5 >= gt.cols) {
+          continue;
+        }
+        // Floor cells only, 5 cm clear of furniture and walls: a cell at a wall's foot holds the
+        // wall's top (the 2.5D map keeps the top surface), and depth noise moves wall points up
+        // to ~3 sigma_xy (DepthProjectorOptions::max_horizontal_sigma_m, 1 cm) off the wall.
+        bool floor = true;
+        for (int di = -5; di <= 5; ++di) {
+          for (int dj = -5; dj <= 5; ++dj) floor = floor && gt.at<float>(gi + di, gj + dj) == 0.0f;
+        }
+        if (!floor) continue;
+        ++floor_cells;
+        sum += std::abs(h);
+        if (std::abs(h) > 0.03) ++wrong;
+      }
+    }
+    // 3 s of walking sees a few square metres of floor (measured: ~4 m^2); the mean error with
+    // ground-truth poses is well under the 5 mm (measured 0.18 mm mean, none over 3 cm).
+    EXPECT_GT(floor_cells, 2500);
+    std::printf("terrain vs ground truth, floor: %d cells, mean |error| %.2f mm, %d over 3 cm\n",
+                floor_cells, 1000 * sum / floor_cells, wrong);
+    EXPECT_LT(sum / floor_cells, 0.005);
+    EXPECT_LT(wrong, floor_cells / 100);
+  }
 
   // The simulator's world is z-up, so keyframes count heading changes, not the thigh's swing:
   // the same count as the selector's on the ground truth at the frame times, and fewer than

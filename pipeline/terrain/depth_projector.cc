@@ -14,6 +14,9 @@ Status DepthProjectorOptions::Validate() const {
     return InvalidArgumentError("pixel stride must be 1..64");
   }
   if (!(lateral_px >= 0)) return InvalidArgumentError("lateral noise must be >= 0");
+  if (!(max_horizontal_sigma_m > 0)) {
+    return InvalidArgumentError("max horizontal sigma must be > 0");
+  }
   return Status::Ok();
 }
 
@@ -70,6 +73,8 @@ Status DepthProjector::Project(const cv::Mat& depth, const core::SE3& T_map_came
   const float r20 = R(2, 0), r21 = R(2, 1), r22 = R(2, 2);
   const float lateral2 = lateral * lateral * (r20 * r20 + r21 * r21);
   const int stride = options_.pixel_stride;
+  const float max_xy2 =
+      static_cast<float>(options_.max_horizontal_sigma_m * options_.max_horizontal_sigma_m);
   out->reserve(static_cast<size_t>(width_ / stride + 1) * (height_ / stride + 1));
   for (int v = 0; v < height_; v += stride) {
     const uint16_t* row = depth.ptr<uint16_t>(v);
@@ -85,6 +90,8 @@ Status DepthProjector::Project(const cv::Mat& depth, const core::SE3& T_map_came
       const float sigma = a + b * z * z;
       // Axial noise moves the point along its ray (x, y, 1) * dz; lateral noise across it.
       const float along = r20 * rx[u] + r21 * ry[u] + r22;
+      const float ray2 = rx[u] * rx[u] + ry[u] * ry[u] + 1.0f;
+      if (sigma * sigma * (ray2 - along * along) > max_xy2) continue;
       const float variance = sigma * sigma * along * along + lateral2 * z * z;
       out->push_back({R(0, 0) * px + R(0, 1) * py + R(0, 2) * z + t.x(),
                       R(1, 0) * px + R(1, 1) * py + R(1, 2) * z + t.y(), wz, variance});

@@ -24,6 +24,11 @@ struct DepthProjectorOptions {
   double max_range_m = 3.0;  // Beyond ~3 m the D435i's sigma exceeds 2 cm ([DS] ideal range).
   int pixel_stride = 1;      // Use every n-th pixel in each direction. Default: all.
   double lateral_px = 0.5;   // Lateral (across the ray) noise [px].
+  // Points whose horizontal position is this uncertain are skipped [m]: axial noise along a
+  // near-horizontal ray moves a wall's points into the floor cells in front of it, where the
+  // higher point wins (measured on flat-small: walls bled 10-20 cm into the floor at 3 m range).
+  // Default: half a 2 cm cell.
+  double max_horizontal_sigma_m = 0.01;
   // Points higher than this above the sensor are not terrain (ceilings, lamps) [m].
   double max_height_above_sensor_m = 1.5;
   Status Validate() const;
