@@ -2,6 +2,7 @@ exo_library(exo_core
   SOURCES
     camera_model.cc
     grid_map.cc
+    grid_mesh.cc
     internal/equidistant_camera.cc
     internal/pinhole_radtan_camera.cc
     json_forms.cc
@@ -15,6 +16,7 @@ exo_test(core_test
   SOURCES
     camera_model_test.cc
     grid_map_test.cc
+    grid_mesh_test.cc
     json_forms_test.cc
     se3_test.cc
     status_test.cc
