@@ -6,8 +6,11 @@ exo_library(exo_eval
   SOURCES
     association.cc
     ate.cc
+    point_index.cc
     rpe.cc
+    terrain_eval.cc
     trajectory_plot.cc
+    yaw_alignment.cc
   PUBLIC_DEPS exo_core
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs)
 
@@ -15,5 +18,6 @@ exo_test(eval_test
   SOURCES
     ate_test.cc
     rpe_test.cc
+    terrain_eval_test.cc
     trajectory_plot_test.cc
   DEPS exo_eval opencv_imgcodecs)
