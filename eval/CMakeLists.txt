@@ -1,7 +1,7 @@
-# DESIGN.md lists eval as depending on core only. The trajectory plot (trajectory_plot.cc) also
-# needs OpenCV imgproc (drawing) and imgcodecs (PNG encoding); core already pulls in opencv_core,
-# so these two are linked PRIVATE as an implementation detail and no OpenCV type appears in eval's
-# headers.
+# DESIGN.md lists eval as depending on core only. The trajectory plot (trajectory_plot.cc) and the
+# terrain renders (terrain_render.cc) also need OpenCV imgproc (drawing) and imgcodecs (PNG
+# encoding); core already pulls in opencv_core, so these two are linked PRIVATE as an
+# implementation detail and no OpenCV type appears in eval's headers.
 exo_library(exo_eval
   SOURCES
     association.cc
@@ -9,6 +9,7 @@ exo_library(exo_eval
     point_index.cc
     rpe.cc
     terrain_eval.cc
+    terrain_render.cc
     trajectory_plot.cc
     yaw_alignment.cc
   PUBLIC_DEPS exo_core
@@ -19,5 +20,6 @@ exo_test(eval_test
     ate_test.cc
     rpe_test.cc
     terrain_eval_test.cc
+    terrain_render_test.cc
     trajectory_plot_test.cc
   DEPS exo_eval opencv_imgcodecs)
