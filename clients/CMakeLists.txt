@@ -3,6 +3,7 @@ exo_library(exo_clients
     cli/commands.cc
     cli/db_command.cc
     cli/eval_command.cc
+    cli/eval_terrain_command.cc
     cli/flags.cc
     cli/map_command.cc
     cli/odometry_command.cc
@@ -20,5 +21,6 @@ exo_test(clients_test
   SOURCES
     cli/db_command_test.cc
     cli/eval_command_test.cc
+    cli/eval_terrain_command_test.cc
     cli/flags_test.cc
-  DEPS exo_clients exo_storage nlohmann_json::nlohmann_json)
+  DEPS exo_clients exo_storage exo_sim nlohmann_json::nlohmann_json)

@@ -26,7 +26,8 @@ const std::vector<Command>& Commands() {
       {"serve", "serve a map store over HTTP", &RunServeCommand},
       {"db", "check, back up, garbage-collect or measure a map store", &RunDbCommand},
       {"sim", "simulate a session in a synthetic home, with ground truth", &RunSimCommand},
-      {"eval", "ATE and RPE of an estimated trajectory against ground truth", &RunEvalCommand},
+      {"eval", "accuracy against ground truth: odometry (ATE, RPE), terrain, traversability",
+       &RunEvalCommand},
   };
   return commands;
 }

@@ -29,7 +29,8 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
 // `exosense sim`: simulate a session in a synthetic home with exact ground truth.
 int RunSimCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 
-// `exosense eval`: accuracy against ground truth (ATE and RPE of an odometry estimate, plot).
+// `exosense eval`: accuracy against ground truth (ATE and RPE of an odometry estimate, plot; a
+// stored map's terrain and traversability against a simulated dataset).
 int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 
 // All subcommands, in the order `exosense --help` lists them.

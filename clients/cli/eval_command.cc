@@ -1,6 +1,8 @@
 // `exosense eval`: accuracy metrics against ground truth. `eval odometry` compares an estimated
 // trajectory with the ground truth: ATE after alignment, RPE at travelled distances (the paper's
-// "RPE at 1 m / 5 m") and optionally at time deltas, and a top-view plot.
+// "RPE at 1 m / 5 m") and optionally at time deltas, and a top-view plot. `eval terrain` and
+// `eval traversability` (eval_terrain_command.cc) judge a stored map's terrain against a simulated
+// dataset's ground truth.
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -10,6 +12,7 @@
 #include <utility>
 
 #include "clients/cli/commands.h"
+#include "clients/cli/eval_terrain_command.h"
 #include "clients/cli/flags.h"
 #include "core/trajectory.h"
 #include "eval/association.h"
@@ -23,7 +26,12 @@ namespace {
 constexpr char kUsage[] =
     "usage: exosense eval <operation> [flags]\n\n"
     "  odometry  ATE and RPE of an estimated trajectory against ground truth (TUM files),\n"
-    "            optionally with a top-view plot\n\n"
+    "            optionally with a top-view plot\n"
+    "  terrain   geometric error of a stored map's room terrain against a simulated dataset's\n"
+    "            ground-truth scan (mesh samples to nearest scan point), optional error map\n"
+    "  traversability\n"
+    "            precision, recall and F-score of the step-height and normals traversability\n"
+    "            against the simulator's labels for the same stride and step height\n\n"
     "`exosense eval <operation> --help` lists its flags.\n";
 
 constexpr char kOdometrySummary[] =
@@ -267,6 +275,8 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
   }
   const std::vector<std::string> rest(args.begin() + 1, args.end());
   if (args[0] == "odometry") return RunOdometry(rest, out, err);
+  if (args[0] == "terrain") return RunEvalTerrain(rest, out, err);
+  if (args[0] == "traversability") return RunEvalTraversability(rest, out, err);
   err << "exosense eval: unknown operation '" << args[0] << "'\n\n" << kUsage;
   return 2;
 }
