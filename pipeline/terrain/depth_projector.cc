@@ -62,7 +62,8 @@ Status DepthProjector::Project(const cv::Mat& depth, const core::SE3& T_map_came
   const Eigen::Matrix3f R = T_map_camera.RotationMatrix().cast<float>();
   const Eigen::Vector3f t = T_map_camera.translation().cast<float>();
   const float scale = static_cast<float>(depth_scale_m_);
-  const uint16_t min_d = static_cast<uint16_t>(std::ceil(options_.min_range_m / depth_scale_m_));
+  const uint16_t min_d =
+      static_cast<uint16_t>(std::min(std::ceil(options_.min_range_m / depth_scale_m_), 65535.0));
   const double max_units = std::floor(options_.max_range_m / depth_scale_m_);
   const uint16_t max_d = static_cast<uint16_t>(std::min(max_units, 65535.0));
   const float z_cut = t.z() + static_cast<float>(options_.max_height_above_sensor_m);

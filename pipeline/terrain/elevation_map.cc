@@ -81,6 +81,10 @@ size_t ElevationMap::AddScan(const std::vector<HeightMeasurement>& measurements,
   const float multi = static_cast<float>(options_.multi_height_noise_m2);
   size_t used = 0;
   for (const HeightMeasurement& m : measurements) {
+    if (!std::isfinite(m.x) || !std::isfinite(m.y) || !std::isfinite(m.z) ||
+        !(std::abs(m.x) < 1e6f && std::abs(m.y) < 1e6f)) {
+      continue;  // Not a measurement (and outside any window).
+    }
     const int64_t gx = static_cast<int64_t>(std::floor(m.x * inv_res));
     const int64_t gy = static_cast<int64_t>(std::floor(m.y * inv_res));
     if (!InWindow(gx, gy)) continue;
