@@ -4,6 +4,8 @@ exo_library(exo_clients
     cli/db_command.cc
     cli/eval_command.cc
     cli/eval_terrain_command.cc
+    cli/eval_terrain_context.cc
+    cli/eval_traversability_command.cc
     cli/flags.cc
     cli/map_command.cc
     cli/odometry_command.cc

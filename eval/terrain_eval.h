@@ -47,7 +47,9 @@ struct TerrainEvalOptions {
   // Samples farther than this from every ground-truth point count as this distance (and in
   // TerrainEvalResult::beyond_search): bounds the search time. Default: 0.5 m.
   double max_distance_m = 0.5;
-  bool error_grid = false;  // Also fill TerrainEvalResult::error_grid. Default: no.
+  // Also fill TerrainEvalResult::error_grid. Sparse: at 10,000 samples per m^2 a 2 cm cell gets
+  // 4 samples on average and e^-4 = 2% of the cells none (NaN). Default: no.
+  bool error_grid = false;
 
   // InvalidArgument naming the field for non-positive or non-finite values or
   // horizontal_max_deg > vertical_min_deg.

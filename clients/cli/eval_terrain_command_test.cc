@@ -187,6 +187,17 @@ TEST_F(EvalTerrainCommandTest, TerrainJsonAlignsFramesAndSplitsErrorsByFaceOrien
   EXPECT_LT(stairs["overall"]["all"]["count"].get<int>(), overall["all"]["count"].get<int>() / 2);
   EXPECT_GT(stairs["overall"]["vertical"]["count"].get<int>(), 0);
 
+  // A denser scan resampled from scene.json (1 cm on every face instead of surfaces.ply's 2 cm on
+  // tops and 5 cm on sides) lowers the floor that the scan spacing puts under the vertical error.
+  ASSERT_EQ(Run({"terrain", "--dataset", Dataset(), "--db", *db_, "--map", "lab", "--json",
+                 "--samples-per-m2", "2000", "--scan-spacing", "0.01"}),
+            0)
+      << err_.str();
+  const auto dense = nlohmann::json::parse(out_.str());
+  EXPECT_GT(dense["groundtruth_points"].get<int>(), 2 * j["groundtruth_points"].get<int>());
+  EXPECT_LT(dense["overall"]["vertical"]["mean_m"].get<double>(),
+            overall["vertical"]["mean_m"].get<double>() - 0.005);
+
   ASSERT_EQ(Run({"terrain", "--dataset", Dataset(), "--db", *db_, "--map", "lab",
                  "--samples-per-m2", "500"}),
             0);
@@ -244,6 +255,7 @@ TEST_F(EvalTerrainCommandTest, BadInputNamesTheProblem) {
   EXPECT_THAT(err_.str(), HasSubstr("--region"));
   EXPECT_EQ(Run(with({"traversability", "--dataset", Dataset(), "--stride", "-1"})), 2);
   EXPECT_EQ(Run(with({"terrain", "--dataset", Dataset(), "--version", "x"})), 2);
+  EXPECT_EQ(Run(with({"terrain", "--dataset", Dataset(), "--scan-spacing", "1"})), 2);
   EXPECT_EQ(Run({"terrain", "--dataset", Dataset()}), 2);  // Required flags.
 
   // A dataset without its scan.
