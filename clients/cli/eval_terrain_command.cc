@@ -62,17 +62,25 @@ void PrintTerrain(const std::string& head, const eval::TerrainEvalResult& r, std
       << StatsText(r.horizontal) << "\n  vertical    " << StatsText(r.vertical) << "\n";
 }
 
-// The mean of the finite error-grid values over all rooms, on one grid spanning them all at the
-// finest room resolution.
+// The mean of the finite error-grid values over all rooms, on one grid spanning the cells that
+// have samples, at the finest room resolution.
 core::GridMap MergeErrorGrids(const std::vector<core::GridMap>& grids) {
   double resolution = std::numeric_limits<double>::infinity();
   Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
   Eigen::Vector2d hi = -lo;
   for (const core::GridMap& g : grids) {
     resolution = std::min(resolution, g.resolution_m());
-    lo = lo.cwiseMin(g.origin_m());
-    hi = hi.cwiseMax(g.origin_m() + g.LengthM());
+    const core::GridMap::Layer& e = g.layer(eval::kErrorLayer);
+    for (int i = 0; i < g.size_x(); ++i) {
+      for (int j = 0; j < g.size_y(); ++j) {
+        if (!std::isfinite(e(i, j))) continue;
+        const Eigen::Vector2d corner = g.origin_m() + g.resolution_m() * Eigen::Vector2d(i, j);
+        lo = lo.cwiseMin(corner);
+        hi = hi.cwiseMax(corner + Eigen::Vector2d::Constant(g.resolution_m()));
+      }
+    }
   }
+  if (!lo.allFinite()) lo = hi = Eigen::Vector2d::Zero();  // No sample anywhere.
   const int nx = std::max(1, static_cast<int>(std::ceil((hi.x() - lo.x()) / resolution - 1e-6)));
   const int ny = std::max(1, static_cast<int>(std::ceil((hi.y() - lo.y()) / resolution - 1e-6)));
   core::GridMap merged(resolution, nx, ny, lo);

@@ -234,6 +234,18 @@ TEST_F(EvalTerrainCommandTest, TraversabilityJsonHasBothMethodsAtEveryThreshold)
             step[0]["recall"].get<double>());
 }
 
+TEST_F(EvalTerrainCommandTest, UsageListsBothOperationsAndTheirFlags) {
+  ASSERT_EQ(Run({"--help"}), 0);
+  EXPECT_THAT(out_.str(), HasSubstr("terrain"));
+  EXPECT_THAT(out_.str(), HasSubstr("traversability"));
+  ASSERT_EQ(Run({"terrain", "--help"}), 0);
+  EXPECT_THAT(out_.str(), HasSubstr("--error-map"));
+  EXPECT_THAT(out_.str(), HasSubstr("--region"));
+  ASSERT_EQ(Run({"traversability", "--help"}), 0);
+  EXPECT_THAT(out_.str(), HasSubstr("--stride"));
+  EXPECT_THAT(out_.str(), HasSubstr("--step"));
+}
+
 TEST_F(EvalTerrainCommandTest, BadInputNamesTheProblem) {
   const std::vector<std::string> base = {"--db", *db_, "--map", "lab"};
   auto with = [&](std::vector<std::string> args) {
