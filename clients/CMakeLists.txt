@@ -12,8 +12,9 @@ exo_library(exo_clients
     cli/progress.cc
     cli/serve_command.cc
     cli/sim_command.cc
+    cli/vocab_command.cc
   PUBLIC_DEPS exo_core
-  PRIVATE_DEPS exo_pipeline exo_storage exo_server exo_sim exo_eval nlohmann_json::nlohmann_json Threads::Threads)
+  PRIVATE_DEPS exo_pipeline exo_place exo_storage exo_server exo_sim exo_eval nlohmann_json::nlohmann_json Threads::Threads)
 
 add_executable(exosense cli/main.cc)
 target_link_libraries(exosense PRIVATE exo_clients)

@@ -55,3 +55,4 @@ exo_test(odometry_frontend_test ONE_PROCESS
 exo_test(terrain_test
   SOURCES terrain/terrain_test.cc
   DEPS exo_pipeline opencv_core)
+add_subdirectory(place)

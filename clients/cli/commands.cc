@@ -28,6 +28,7 @@ const std::vector<Command>& Commands() {
       {"sim", "simulate a session in a synthetic home, with ground truth", &RunSimCommand},
       {"eval", "accuracy against ground truth: odometry (ATE, RPE), terrain, traversability",
        &RunEvalCommand},
+      {"vocab", "train or describe the place-recognition vocabulary", &RunVocabCommand},
   };
   return commands;
 }

@@ -33,6 +33,9 @@ int RunSimCommand(const std::vector<std::string>& args, std::ostream& out, std::
 // stored map's terrain and traversability against a simulated dataset).
 int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 
+// `exosense vocab`: train the place-recognition vocabulary from image folders; describe one.
+int RunVocabCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
+
 // All subcommands, in the order `exosense --help` lists them.
 const std::vector<Command>& Commands();
 

@@ -1,0 +1,14 @@
+# Place recognition and relocalisation (paper III-C, III-F): ORB features, bag of binary words,
+# place database, PnP-verified relocaliser.
+exo_library(exo_place
+  SOURCES
+    features.cc
+    place_database.cc
+    relocaliser.cc
+    vocabulary.cc
+  PUBLIC_DEPS exo_core
+  PRIVATE_DEPS opencv_core opencv_features2d opencv_imgproc opencv_calib3d)
+
+exo_test(place_test
+  SOURCES place_test.cc
+  DEPS exo_place exo_pipeline opencv_core opencv_imgcodecs)

@@ -1,0 +1,453 @@
+#include "pipeline/place/relocaliser.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+namespace exo::pipeline::place {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double MsSince(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+bool FinitePose(const core::SE3& T) {
+  return T.translation().allFinite() && T.rotation().coeffs().allFinite() &&
+         std::abs(T.rotation().norm() - 1.0) < 1e-6;
+}
+
+struct Match {
+  uint32_t query;  // Query feature.
+  uint32_t map;    // Map keyframe feature.
+  int distance;
+};
+
+// A verified candidate.
+struct Verified {
+  size_t entry = 0;
+  double score = 0.0;
+  core::SE3 T_world_camera;
+  int matches = 0;
+  int inliers = 0;
+  double rms_px = 0.0;
+  double depth_agreement = -1.0;
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  std::string failure;  // Empty when it passed every gate.
+};
+
+// Residuals (pixels) of the world points against the query pixels for T_world_camera.
+bool Reproject(const core::CameraModel& camera, const core::SE3& T_world_camera,
+               const std::vector<Eigen::Vector3d>& p_world, const std::vector<Eigen::Vector2d>& uv,
+               Eigen::VectorXd* residuals) {
+  const core::SE3 T_camera_world = T_world_camera.Inverse();
+  residuals->resize(2 * static_cast<Eigen::Index>(p_world.size()));
+  for (size_t i = 0; i < p_world.size(); ++i) {
+    Eigen::Vector2d projected;
+    if (!camera.Project(T_camera_world * p_world[i], &projected)) return false;
+    residuals->segment<2>(2 * static_cast<Eigen::Index>(i)) = projected - uv[i];
+  }
+  return true;
+}
+
+// Covariance of a right perturbation of T_world_camera from the reprojection Jacobian of the
+// inliers (numerical, central differences) with 1 px noise per coordinate.
+Eigen::Matrix<double, 6, 6> FixCovariance(const core::CameraModel& camera,
+                                          const core::SE3& T_world_camera,
+                                          const std::vector<Eigen::Vector3d>& p_world,
+                                          const std::vector<Eigen::Vector2d>& uv) {
+  Eigen::MatrixXd J(2 * static_cast<Eigen::Index>(p_world.size()), 6);
+  constexpr double kStep = 1e-6;
+  for (int k = 0; k < 6; ++k) {
+    core::Vector6d delta = core::Vector6d::Zero();
+    delta[k] = kStep;
+    Eigen::VectorXd plus, minus;
+    if (!Reproject(camera, T_world_camera * core::SE3::Exp(delta), p_world, uv, &plus) ||
+        !Reproject(camera, T_world_camera * core::SE3::Exp(-delta), p_world, uv, &minus)) {
+      return Eigen::Matrix<double, 6, 6>::Identity() * 1e6;
+    }
+    J.col(k) = (plus - minus) / (2.0 * kStep);
+  }
+  const Eigen::Matrix<double, 6, 6> information = J.transpose() * J;
+  Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(information);
+  if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) {
+    return Eigen::Matrix<double, 6, 6>::Identity() * 1e6;
+  }
+  return ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+}
+
+}  // namespace
+
+Status RelocaliserOptions::Validate() const {
+  EXO_RETURN_IF_ERROR(features.Validate());
+  if (candidates < 1 || candidates > 100) {
+    return InvalidArgumentError("relocaliser: candidates must be in 1..100");
+  }
+  if (!(min_score_ratio >= 0.0 && min_score_ratio <= 1.0)) {
+    return InvalidArgumentError("relocaliser: min_score_ratio must be in [0, 1]");
+  }
+  if (direct_index_levels_up < 0 || direct_index_levels_up > 8) {
+    return InvalidArgumentError("relocaliser: direct_index_levels_up must be in 0..8");
+  }
+  if (max_descriptor_distance < 0 || max_descriptor_distance > 256) {
+    return InvalidArgumentError("relocaliser: max_descriptor_distance must be in 0..256");
+  }
+  if (!(ratio_test > 0.0 && ratio_test <= 1.0)) {
+    return InvalidArgumentError("relocaliser: ratio_test must be in (0, 1]");
+  }
+  if (min_matches < 4 || min_inliers < 4 || ransac_iterations < 1) {
+    return InvalidArgumentError(
+        "relocaliser: min_matches and min_inliers must be >= 4, ransac_iterations >= 1");
+  }
+  if (!(ransac_threshold_px > 0.0 && ransac_threshold_px < 100.0)) {
+    return InvalidArgumentError("relocaliser: ransac_threshold_px must be in (0, 100)");
+  }
+  for (double v : {min_inlier_ratio, min_depth_agreement, ambiguity_inlier_ratio}) {
+    if (!(v >= 0.0 && v <= 1.0)) {
+      return InvalidArgumentError("relocaliser: ratios and fractions must be in [0, 1]");
+    }
+  }
+  for (double v : {depth_tolerance_m, depth_tolerance_per_m, ambiguity_distance_m,
+                   ambiguity_angle_deg, prior_radius_m}) {
+    if (!(v > 0.0 && std::isfinite(v))) {
+      return InvalidArgumentError("relocaliser: tolerances and radii must be finite and > 0");
+    }
+  }
+  return Status::Ok();
+}
+
+std::vector<uint32_t> QuantiseFeatures(const Vocabulary& vocabulary,
+                                       const std::vector<Feature>& features) {
+  std::vector<uint32_t> words(features.size());
+  for (size_t i = 0; i < features.size(); ++i) words[i] = vocabulary.Transform(features[i].descriptor);
+  return words;
+}
+
+Relocaliser::Relocaliser(std::shared_ptr<const Vocabulary> vocabulary, RelocaliserOptions options)
+    : vocabulary_(std::move(vocabulary)), options_(std::move(options)) {}
+
+Status Relocaliser::AddKeyframe(MapKeyframe keyframe) {
+  if (!FinitePose(keyframe.T_world_camera)) {
+    return InvalidArgumentError("relocaliser: keyframe pose is not finite");
+  }
+  if (keyframe.words.size() != keyframe.features.size()) {
+    return InvalidArgumentError("relocaliser: " + std::to_string(keyframe.words.size()) +
+                                " words for " + std::to_string(keyframe.features.size()) +
+                                " features");
+  }
+  Entry entry;
+  for (uint32_t i = 0; i < keyframe.words.size(); ++i) {
+    if (keyframe.words[i] >= vocabulary_->word_count()) {
+      return InvalidArgumentError("relocaliser: word " + std::to_string(keyframe.words[i]) +
+                                  " is not in the vocabulary");
+    }
+    if (keyframe.features[i].has_point() && keyframe.features[i].p_cam.allFinite()) {
+      entry.by_node.emplace_back(
+          vocabulary_->AncestorNode(keyframe.words[i], options_.direct_index_levels_up), i);
+    }
+  }
+  std::sort(entry.by_node.begin(), entry.by_node.end());
+  database_.Add(MakeBowVector(*vocabulary_, keyframe.words));
+  entry.keyframe = std::move(keyframe);
+  keyframes_.push_back(std::move(entry));
+  return Status::Ok();
+}
+
+Status Relocaliser::AddStoredKeyframe(const core::KeyframeRef& ref,
+                                      const core::SE3& T_world_camera, const core::Blob& features,
+                                      const core::Blob& bow, std::string room) {
+  MapKeyframe kf;
+  kf.ref = ref;
+  kf.T_world_camera = T_world_camera;
+  kf.room = std::move(room);
+  EXO_ASSIGN_OR_RETURN(kf.features, DecodeFeatures(features));
+  StatusOr<std::vector<uint32_t>> words =
+      bow.empty() ? StatusOr<std::vector<uint32_t>>(FailedPreconditionError("no words"))
+                  : DecodeWords(bow, *vocabulary_);
+  if (words.ok() && words->size() == kf.features.size()) {
+    kf.words = std::move(*words);
+  } else if (words.ok() || words.status().code() == StatusCode::kFailedPrecondition) {
+    kf.words = QuantiseFeatures(*vocabulary_, kf.features);
+  } else {
+    return words.status();
+  }
+  return AddKeyframe(std::move(kf));
+}
+
+StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& query) const {
+  if (query.color == nullptr) return InvalidArgumentError("relocalise: no colour image");
+  EXO_RETURN_IF_ERROR(query.intrinsics.Validate());
+  if (query.prior_T_world_camera && !FinitePose(*query.prior_T_world_camera)) {
+    return InvalidArgumentError("relocalise: prior pose is not finite");
+  }
+  EXO_ASSIGN_OR_RETURN(std::unique_ptr<core::CameraModel> camera,
+                       core::CreateCameraModel(query.intrinsics));
+  RelocalisationResult result;
+  result.depth_agreement = -1.0;
+
+  auto t0 = Clock::now();
+  static const cv::Mat kNoDepth;
+  EXO_ASSIGN_OR_RETURN(std::vector<Feature> features,
+                       ExtractFeatures(*query.color, query.depth ? *query.depth : kNoDepth,
+                                       query.depth_scale_m, *camera, options_.features));
+  const std::vector<uint32_t> words = QuantiseFeatures(*vocabulary_, features);
+  result.query_features = static_cast<int>(features.size());
+  result.extract_ms = MsSince(t0);
+  if (features.size() < static_cast<size_t>(options_.min_matches)) {
+    result.reason = "too few features in the query (" + std::to_string(features.size()) +
+                    "): dark, covered or featureless image";
+    return result;
+  }
+  if (keyframes_.empty()) {
+    result.reason = "the map has no keyframes with features";
+    return result;
+  }
+
+  t0 = Clock::now();
+  const BowVector bow = MakeBowVector(*vocabulary_, words);
+  std::function<bool(size_t)> accept;
+  if (query.prior_T_world_camera || !query.room.empty()) {
+    accept = [&](size_t e) {
+      const MapKeyframe& kf = keyframes_[e].keyframe;
+      if (!query.room.empty() && kf.room != query.room) return false;
+      if (query.prior_T_world_camera &&
+          (kf.T_world_camera.translation() - query.prior_T_world_camera->translation()).norm() >
+              options_.prior_radius_m) {
+        return false;
+      }
+      return true;
+    };
+  }
+  const std::vector<PlaceDatabase::Candidate> candidates =
+      database_.Query(bow, options_.candidates, accept);
+  result.search_ms = MsSince(t0);
+  if (candidates.empty()) {
+    result.reason = "no similar place in the map";
+    return result;
+  }
+
+  t0 = Clock::now();
+  // Query features grouped by direct-index node.
+  std::vector<std::pair<uint32_t, uint32_t>> query_by_node(features.size());
+  for (uint32_t i = 0; i < features.size(); ++i) {
+    query_by_node[i] = {vocabulary_->AncestorNode(words[i], options_.direct_index_levels_up), i};
+  }
+  std::sort(query_by_node.begin(), query_by_node.end());
+  const double focal = 0.5 * (query.intrinsics.fx + query.intrinsics.fy);
+  std::vector<Eigen::Vector3d> query_bearing(features.size());
+  std::vector<uint8_t> query_ok(features.size(), 0);
+  for (size_t i = 0; i < features.size(); ++i) {
+    query_ok[i] = camera->Unproject(features[i].uv.cast<double>(), &query_bearing[i]) &&
+                  query_bearing[i].z() > 1e-6;
+  }
+
+  std::vector<Verified> verified;
+  int best_matches = 0;
+  for (const PlaceDatabase::Candidate& candidate : candidates) {
+    if (candidate.score < options_.min_score_ratio * candidates.front().score) break;
+    const Entry& entry = keyframes_[candidate.entry];
+    const MapKeyframe& kf = entry.keyframe;
+    // Nearest and second-nearest map feature of each query feature within its node.
+    std::vector<Match> matches;
+    size_t m = 0;
+    for (size_t q = 0; q < query_by_node.size();) {
+      const uint32_t node = query_by_node[q].first;
+      size_t q_end = q;
+      while (q_end < query_by_node.size() && query_by_node[q_end].first == node) ++q_end;
+      while (m < entry.by_node.size() && entry.by_node[m].first < node) ++m;
+      size_t m_end = m;
+      while (m_end < entry.by_node.size() && entry.by_node[m_end].first == node) ++m_end;
+      for (size_t a = q; a < q_end && m < m_end; ++a) {
+        const uint32_t qi = query_by_node[a].second;
+        if (!query_ok[qi]) continue;
+        int best = 257, second = 257;
+        uint32_t best_map = 0;
+        for (size_t b = m; b < m_end; ++b) {
+          const uint32_t mi = entry.by_node[b].second;
+          const int d = HammingDistance(features[qi].descriptor, kf.features[mi].descriptor);
+          if (d < best) {
+            second = best;
+            best = d;
+            best_map = mi;
+          } else if (d < second) {
+            second = d;
+          }
+        }
+        if (best <= options_.max_descriptor_distance &&
+            (second > 256 || best < options_.ratio_test * second)) {
+          matches.push_back({qi, best_map, best});
+        }
+      }
+      q = q_end;
+    }
+    // One query feature per map feature: the closest.
+    std::sort(matches.begin(), matches.end(), [](const Match& a, const Match& b) {
+      return a.map < b.map || (a.map == b.map && a.distance < b.distance);
+    });
+    matches.erase(std::unique(matches.begin(), matches.end(),
+                              [](const Match& a, const Match& b) { return a.map == b.map; }),
+                  matches.end());
+    best_matches = std::max(best_matches, static_cast<int>(matches.size()));
+    if (matches.size() < static_cast<size_t>(options_.min_matches)) continue;
+
+    Verified v;
+    v.entry = candidate.entry;
+    v.score = candidate.score;
+    v.matches = static_cast<int>(matches.size());
+    std::vector<cv::Point3d> object;
+    std::vector<cv::Point2d> image;
+    std::vector<Eigen::Vector3d> p_world;
+    std::vector<Eigen::Vector2d> uv;
+    for (const Match& match : matches) {
+      const Eigen::Vector3d p = kf.T_world_camera * kf.features[match.map].p_cam.cast<double>();
+      const Eigen::Vector3d& b = query_bearing[match.query];
+      object.emplace_back(p.x(), p.y(), p.z());
+      image.emplace_back(b.x() / b.z(), b.y() / b.z());
+      p_world.push_back(p);
+      uv.push_back(features[match.query].uv.cast<double>());
+    }
+    cv::Mat rvec, tvec;
+    std::vector<int> inliers;
+    const cv::Mat identity = cv::Mat::eye(3, 3, CV_64F);
+    bool solved = false;
+    try {
+      solved = cv::solvePnPRansac(object, image, identity, cv::noArray(), rvec, tvec, false,
+                                  options_.ransac_iterations,
+                                  static_cast<float>(options_.ransac_threshold_px / focal), 0.999,
+                                  inliers, cv::SOLVEPNP_AP3P);
+    } catch (const cv::Exception&) {
+      solved = false;  // Degenerate point sets (e.g. all collinear) throw inside OpenCV.
+    }
+    if (!solved || inliers.size() < 6) {
+      v.failure = "PnP found no consistent pose";
+      verified.push_back(v);
+      continue;
+    }
+    // Refine on the inliers, re-select inliers with the refined pose, refine again.
+    for (int round = 0; round < 2; ++round) {
+      std::vector<cv::Point3d> in_object;
+      std::vector<cv::Point2d> in_image;
+      for (int i : inliers) {
+        in_object.push_back(object[static_cast<size_t>(i)]);
+        in_image.push_back(image[static_cast<size_t>(i)]);
+      }
+      cv::solvePnPRefineLM(in_object, in_image, identity, cv::noArray(), rvec, tvec);
+      cv::Matx33d R;
+      cv::Rodrigues(rvec, R);
+      const Eigen::Matrix3d R_cw = (Eigen::Matrix3d() << R(0, 0), R(0, 1), R(0, 2), R(1, 0),
+                                    R(1, 1), R(1, 2), R(2, 0), R(2, 1), R(2, 2))
+                                       .finished();
+      const Eigen::Vector3d t_cw(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
+      v.T_world_camera = core::SE3(R_cw, t_cw).Inverse();
+      Eigen::VectorXd residuals;
+      inliers.clear();
+      const core::SE3 T_cw(R_cw, t_cw);
+      for (size_t i = 0; i < p_world.size(); ++i) {
+        Eigen::Vector2d projected;
+        if (camera->Project(T_cw * p_world[i], &projected) &&
+            (projected - uv[i]).norm() <= options_.ransac_threshold_px) {
+          inliers.push_back(static_cast<int>(i));
+        }
+      }
+      if (inliers.size() < 6) break;
+    }
+    v.inliers = static_cast<int>(inliers.size());
+    std::vector<Eigen::Vector3d> in_world;
+    std::vector<Eigen::Vector2d> in_uv;
+    int with_depth = 0, agreeing = 0;
+    const core::SE3 T_camera_world = v.T_world_camera.Inverse();
+    for (int i : inliers) {
+      in_world.push_back(p_world[static_cast<size_t>(i)]);
+      in_uv.push_back(uv[static_cast<size_t>(i)]);
+      const Feature& qf = features[matches[static_cast<size_t>(i)].query];
+      if (qf.has_point()) {
+        ++with_depth;
+        const double z_fix = (T_camera_world * p_world[static_cast<size_t>(i)]).z();
+        const double z = qf.p_cam.z();
+        if (std::abs(z_fix - z) <=
+            options_.depth_tolerance_m + options_.depth_tolerance_per_m * z) {
+          ++agreeing;
+        }
+      }
+    }
+    Eigen::VectorXd residuals;
+    if (!in_world.empty() && Reproject(*camera, v.T_world_camera, in_world, in_uv, &residuals)) {
+      v.rms_px = std::sqrt(residuals.squaredNorm() / static_cast<double>(in_world.size()));
+    }
+    v.depth_agreement = with_depth > 0 ? static_cast<double>(agreeing) / with_depth : -1.0;
+    if (v.inliers < options_.min_inliers) {
+      v.failure = "too few PnP inliers (" + std::to_string(v.inliers) + " < " +
+                  std::to_string(options_.min_inliers) + ")";
+    } else if (v.inliers < options_.min_inlier_ratio * v.matches) {
+      v.failure = "inlier ratio too low (" + std::to_string(v.inliers) + " of " +
+                  std::to_string(v.matches) + " matches)";
+    } else if (with_depth >= 10 && v.depth_agreement < options_.min_depth_agreement) {
+      v.failure = "the query's depth disagrees with the fix (" + std::to_string(agreeing) +
+                  " of " + std::to_string(with_depth) + " inliers agree)";
+    } else {
+      v.covariance = FixCovariance(*camera, v.T_world_camera, in_world, in_uv);
+    }
+    verified.push_back(v);
+  }
+  result.candidates_verified = static_cast<int>(verified.size());
+  result.verify_ms = MsSince(t0);
+
+  const Verified* best = nullptr;
+  for (const Verified& v : verified) {
+    if (v.failure.empty() && (best == nullptr || v.inliers > best->inliers)) best = &v;
+  }
+  if (best == nullptr) {
+    if (verified.empty()) {
+      result.reason = "too few descriptor matches with any candidate (best " +
+                      std::to_string(best_matches) + " < " + std::to_string(options_.min_matches) +
+                      ")";
+    } else {
+      const Verified* most = &verified.front();
+      for (const Verified& v : verified) {
+        if (v.inliers > most->inliers) most = &v;
+      }
+      result.reason = most->failure;
+      result.matches = most->matches;
+      result.inliers = most->inliers;
+    }
+    return result;
+  }
+  // Another well-supported candidate elsewhere: the place is ambiguous.
+  for (const Verified& v : verified) {
+    if (&v == best || !v.failure.empty() ||
+        v.inliers < options_.ambiguity_inlier_ratio * best->inliers) {
+      continue;
+    }
+    const core::SE3 d = best->T_world_camera.Inverse() * v.T_world_camera;
+    const double angle_deg =
+        Eigen::AngleAxisd(d.rotation()).angle() * 180.0 / M_PI;
+    if (d.translation().norm() > options_.ambiguity_distance_m ||
+        angle_deg > options_.ambiguity_angle_deg) {
+      result.reason = "ambiguous: two places fit (" + std::to_string(best->inliers) + " and " +
+                      std::to_string(v.inliers) + " inliers, " +
+                      std::to_string(d.translation().norm()) + " m apart)";
+      return result;
+    }
+  }
+  const MapKeyframe& kf = keyframes_[best->entry].keyframe;
+  result.localised = true;
+  result.T_world_camera = best->T_world_camera;
+  result.keyframe = kf.ref;
+  result.matches = best->matches;
+  result.inliers = best->inliers;
+  result.bow_score = best->score;
+  result.reprojection_rms_px = best->rms_px;
+  result.depth_agreement = best->depth_agreement;
+  result.covariance = best->covariance;
+  return result;
+}
+
+}  // namespace exo::pipeline::place
