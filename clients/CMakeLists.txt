@@ -10,6 +10,7 @@ exo_library(exo_clients
     cli/map_command.cc
     cli/odometry_command.cc
     cli/progress.cc
+    cli/relocalize_command.cc
     cli/serve_command.cc
     cli/sim_command.cc
     cli/vocab_command.cc

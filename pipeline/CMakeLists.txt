@@ -22,7 +22,7 @@ exo_library(exo_pipeline
     terrain/terrain_mapper.cc
     terrain/traversability.cc
   PUBLIC_DEPS exo_core
-  PRIVATE_DEPS opencv_imgcodecs opencv_imgproc opencv_video nlohmann_json::nlohmann_json Ceres::ceres)
+  PRIVATE_DEPS exo_place opencv_imgcodecs opencv_imgproc opencv_video nlohmann_json::nlohmann_json Ceres::ceres)
 
 exo_test(pipeline_test
   SOURCES

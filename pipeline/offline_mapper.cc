@@ -9,6 +9,8 @@
 #include <nlohmann/json.hpp>
 
 #include "core/json_forms.h"
+#include "pipeline/place/place_database.h"
+#include "pipeline/place/vocabulary.h"
 
 namespace exo::pipeline {
 namespace {
@@ -61,7 +63,8 @@ KeyframeSelectorOptions ResolveTurn(const Sequence& sequence, const OfflineMappe
 
 StatusOr<core::KeyframeData> MakeKeyframe(const SensorStream& stream, size_t index, int32_t seq,
                                           const core::SE3& T_world_body,
-                                          const ImageEncoderOptions& images) {
+                                          const OfflineMapperOptions& options) {
+  const ImageEncoderOptions& images = options.images;
   EXO_ASSIGN_OR_RETURN(core::RgbdFrame frame, LoadRgbdFrame(stream, index));
   core::KeyframeData kf;
   kf.seq = seq;
@@ -74,6 +77,16 @@ StatusOr<core::KeyframeData> MakeKeyframe(const SensorStream& stream, size_t ind
   if (!frame.depth.empty()) {
     EXO_ASSIGN_OR_RETURN(kf.depth, EncodeKeyframeDepth(frame.depth, frame.depth_scale_m,
                                                        stream.sensor.depth_noise, images));
+  }
+  if (options.vocabulary) {
+    EXO_ASSIGN_OR_RETURN(std::unique_ptr<core::CameraModel> camera,
+                         core::CreateCameraModel(frame.intrinsics));
+    EXO_ASSIGN_OR_RETURN(std::vector<place::Feature> features,
+                         place::ExtractFeatures(frame.color, frame.depth, frame.depth_scale_m,
+                                                *camera, options.features));
+    kf.bow = place::EncodeWords(*options.vocabulary,
+                                place::QuantiseFeatures(*options.vocabulary, features));
+    kf.features = place::EncodeFeatures(features);
   }
   return kf;
 }
@@ -160,6 +173,7 @@ Status OfflineMapperOptions::Validate() const {
   EXO_RETURN_IF_ERROR(images.Validate());
   if (terrain) EXO_RETURN_IF_ERROR(terrain_mapper.Validate());
   EXO_RETURN_IF_ERROR(room_fusion.Validate());
+  if (vocabulary) EXO_RETURN_IF_ERROR(features.Validate());
   if (keyframes_per_chunk == 0) return InvalidArgumentError("keyframes_per_chunk must be > 0");
   return Status::Ok();
 }
@@ -214,7 +228,15 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
   const KeyframeSelectorOptions keyframes = ResolveTurn(sequence, options);
   KeyframeSelector selector(keyframes);
   std::vector<core::SE3> keyframe_poses;
-  for (size_t i = 0; i < stream->frames.size(); ++i) {
+  const size_t end_frame = options.end_frame == 0
+                               ? stream->frames.size()
+                               : std::min(options.end_frame, stream->frames.size());
+  if (options.first_frame >= end_frame) {
+    return InvalidArgumentError("frames " + std::to_string(options.first_frame) + ":" +
+                                std::to_string(end_frame) + " select nothing of the stream's " +
+                                std::to_string(stream->frames.size()) + " frames");
+  }
+  for (size_t i = options.first_frame; i < end_frame; ++i) {
     StatusOr<core::SE3> T_world_body = core::InterpolatePose(poses, stream->frames[i].timestamp_s);
     if (!T_world_body.ok()) {
       ++result.frames_without_pose;
@@ -258,8 +280,8 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
   core::SessionChunk chunk;
   for (size_t k = 0; k < result.keyframe_frames.size(); ++k) {
     const size_t frame_index = result.keyframe_frames[k];
-    StatusOr<core::KeyframeData> kf = MakeKeyframe(*stream, frame_index, static_cast<int32_t>(k),
-                                                   keyframe_poses[k], options.images);
+    StatusOr<core::KeyframeData> kf =
+        MakeKeyframe(*stream, frame_index, static_cast<int32_t>(k), keyframe_poses[k], options);
     if (!kf.ok()) return fail(kf.status().WithContext("frame " + std::to_string(frame_index)));
     MappedKeyframe m{kf->timestamp_s, keyframe_poses[k], {}};
     if (terrain_mapper) {
@@ -294,6 +316,10 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
                      {"keyframe_min_angle_rad", options.keyframes.min_angle_rad},
                      {"keyframe_turn", keyframes.up_world ? "heading" : "rotation"},
                      {"jpeg_quality", options.images.jpeg_quality},
+                     {"place_features", options.vocabulary ? options.features.max_features : 0},
+                     {"vocabulary_id", options.vocabulary ? std::to_string(options.vocabulary->id())
+                                                          : std::string()},
+                     {"frames", {options.first_frame, end_frame}},
                      {"depth_downsample", options.images.depth_downsample},
                      {"depth_step_sigmas", options.images.depth_step_sigmas},
                      {"terrain", options.terrain},

@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -15,10 +16,14 @@
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/keyframe_encoder.h"
 #include "pipeline/keyframe_selector.h"
+#include "pipeline/place/features.h"
 #include "pipeline/terrain/room_fusion.h"
 #include "pipeline/terrain/terrain_mapper.h"
 
 namespace exo::pipeline {
+namespace place {
+class Vocabulary;
+}
 
 // The room the body is in at a time, as the simulator's groundtruth/rooms_per_frame.txt records
 // it ("t room_index room_type floor"; room -1 = none). Until the room labeller exists (pose-graph
@@ -55,6 +60,13 @@ struct OfflineMapperOptions {
   // Rooms of the keyframes: each keyframe takes the sample nearest in time. Empty = all
   // keyframes in one room labelled "unlabelled" on floor 0.
   std::vector<RoomLabelSample> room_labels;
+  // Place recognition: each keyframe's ORB features (3D from its depth) and their words in this
+  // vocabulary, so that the map can relocalise a device and close loops. Null = none stored.
+  std::shared_ptr<const place::Vocabulary> vocabulary;
+  place::FeatureOptions features;
+  // Frames [first_frame, end_frame) of the mapped stream; end_frame 0 = to the last frame.
+  size_t first_frame = 0;
+  size_t end_frame = 0;
   size_t keyframes_per_chunk = 16;  // Keyframes per atomic chunk. Default: 16.
   // Called after each frame with (frames done, total frames); may be empty.
   std::function<void(size_t, size_t)> progress;

@@ -1,6 +1,6 @@
 exo_library(exo_server
-  SOURCES map_server.cc
-  PUBLIC_DEPS exo_core exo_storage
+  SOURCES map_server.cc relocalisation_index.cc
+  PUBLIC_DEPS exo_core exo_storage exo_place
   PRIVATE_DEPS exo_api exo_pipeline PkgConfig::HTTPLIB Threads::Threads)
 
 exo_test(server_test

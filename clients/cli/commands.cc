@@ -28,6 +28,8 @@ const std::vector<Command>& Commands() {
       {"sim", "simulate a session in a synthetic home, with ground truth", &RunSimCommand},
       {"eval", "accuracy against ground truth: odometry (ATE, RPE), terrain, traversability",
        &RunEvalCommand},
+      {"relocalize", "relocalise a dataset's RGB-D frames against a stored map",
+       &RunRelocalizeCommand},
       {"vocab", "train or describe the place-recognition vocabulary", &RunVocabCommand},
   };
   return commands;

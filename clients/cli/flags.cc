@@ -126,4 +126,27 @@ std::string FlagSet::Usage() const {
   return out.str();
 }
 
+Status ParseFrameRange(const std::string& text, size_t* first, size_t* end) {
+  *first = 0;
+  *end = 0;
+  if (text.empty()) return Status::Ok();
+  const size_t colon = text.find(':');
+  auto number = [](const std::string& s, size_t* v) {
+    if (s.empty() || s.size() > 9 || s.find_first_not_of("0123456789") != std::string::npos) {
+      return false;
+    }
+    *v = std::stoul(s);
+    return true;
+  };
+  if (colon == std::string::npos || !number(text.substr(0, colon), first) ||
+      (colon + 1 < text.size() && !number(text.substr(colon + 1), end))) {
+    return InvalidArgumentError("--frames must be A:B or A: with frame numbers, got '" + text +
+                                "'");
+  }
+  if (*end != 0 && *end <= *first) {
+    return InvalidArgumentError("--frames " + text + " is empty (B must be greater than A)");
+  }
+  return Status::Ok();
+}
+
 }  // namespace exo::cli

@@ -46,6 +46,9 @@ class FlagSet {
   bool help_requested_ = false;
 };
 
+// "A:B" -> frames [A, B); "A:" -> from A to the end (end 0); "" -> everything.
+Status ParseFrameRange(const std::string& text, size_t* first, size_t* end);
+
 }  // namespace exo::cli
 
 #endif  // EXO_CLIENTS_CLI_FLAGS_H_

@@ -10,6 +10,7 @@
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/odometry/odometry.h"
 #include "pipeline/offline_mapper.h"
+#include "pipeline/place/vocabulary.h"
 #include "storage/map_store.h"
 
 namespace exo::cli {
@@ -24,7 +25,7 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
   int jpeg_quality = options.images.jpeg_quality;
   double depth_step = options.images.depth_step_sigmas;
   bool skip_missing = false, json = false, quiet = false;
-  std::string terrain = "on", rooms = "auto";
+  std::string terrain = "on", rooms = "auto", frames, vocabulary = "default";
   double submap_length = options.terrain_mapper.submap_length_m;
 
   FlagSet flags(
@@ -62,6 +63,10 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
                   "room labels over time: auto (the simulator's groundtruth/rooms_per_frame.txt "
                   "when the dataset has it, else one room), none (one room), or a file of lines "
                   "'t room_index room_type floor'");
+  flags.AddString("frames", &frames, "map only frames A:B of the RGB-D stream (A: = to the end)");
+  flags.AddString("vocabulary", &vocabulary,
+                  "place-recognition vocabulary for the keyframes' features: 'default' (the "
+                  "shipped one), a file, or 'none' (no features: the map cannot relocalise)");
   flags.AddBool("skip-missing-frames", &skip_missing,
                 "skip frames whose files are missing (reported) instead of failing");
   flags.AddBool("json", &json, "print the result as JSON");
@@ -127,6 +132,20 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
       return 2;
     }
     options.room_labels = *std::move(labels);
+  }
+  if (Status s = ParseFrameRange(frames, &options.first_frame, &options.end_frame); !s.ok()) {
+    err << "exosense map: " << s.message() << "\n";
+    return 2;
+  }
+  if (vocabulary != "none") {
+    const std::string path =
+        vocabulary == "default" ? pipeline::place::DefaultVocabularyPath() : vocabulary;
+    StatusOr<pipeline::place::Vocabulary> loaded = pipeline::place::Vocabulary::Load(path);
+    if (!loaded.ok()) {
+      err << "exosense map: --vocabulary: " << loaded.status().message() << "\n";
+      return 1;
+    }
+    options.vocabulary = std::make_shared<const pipeline::place::Vocabulary>(*std::move(loaded));
   }
   options.rgbd_sensor = rgbd_sensor;
   options.keyframes.min_distance_m = keyframe_distance_m;

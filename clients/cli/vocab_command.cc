@@ -64,9 +64,8 @@ int RunTrain(const std::vector<std::string>& args, std::ostream& out, std::ostre
     return 0;
   }
   if (Status s = options.Validate(); !s.ok() || every < 1 || max_features < 10) {
-    err << "exosense vocab train: " << (s.ok() ? "--every must be >= 1, --max-features >= 10"
-                                               : s.message())
-        << "\n";
+    err << "exosense vocab train: "
+        << (s.ok() ? "--every must be >= 1, --max-features >= 10" : s.message()) << "\n";
     return 2;
   }
   std::vector<fs::path> files;
@@ -89,8 +88,8 @@ int RunTrain(const std::vector<std::string>& args, std::ostream& out, std::ostre
   feature_options.max_features = max_features;
   std::vector<std::vector<pipeline::place::Descriptor>> images;
   size_t descriptors = 0, skipped = 0;
-  const auto progress = quiet ? std::function<void(size_t, size_t)>()
-                              : ProgressPrinter(err, "vocab train: features");
+  const auto progress =
+      quiet ? std::function<void(size_t, size_t)>() : ProgressPrinter(err, "vocab train: features");
   for (size_t i = 0; i < files.size(); ++i) {
     const cv::Mat image = cv::imread(files[i].string(), cv::IMREAD_UNCHANGED);
     if (progress) progress(i + 1, files.size());
@@ -103,9 +102,9 @@ int RunTrain(const std::vector<std::string>& args, std::ostream& out, std::ostre
         image.cols, image.rows, image.cols, image.cols, image.cols / 2.0, image.rows / 2.0);
     StatusOr<std::unique_ptr<core::CameraModel>> camera = core::CreateCameraModel(intrinsics);
     StatusOr<std::vector<pipeline::place::Feature>> features =
-        camera.ok() ? pipeline::place::ExtractFeatures(image, cv::Mat(), 1e-3, **camera,
-                                                       feature_options)
-                    : StatusOr<std::vector<pipeline::place::Feature>>(camera.status());
+        camera.ok()
+            ? pipeline::place::ExtractFeatures(image, cv::Mat(), 1e-3, **camera, feature_options)
+            : StatusOr<std::vector<pipeline::place::Feature>>(camera.status());
     if (!features.ok()) {
       err << "exosense vocab train: " << files[i].string() << ": " << features.status().message()
           << "\n";

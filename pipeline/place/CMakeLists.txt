@@ -8,6 +8,8 @@ exo_library(exo_place
     vocabulary.cc
   PUBLIC_DEPS exo_core
   PRIVATE_DEPS opencv_core opencv_features2d opencv_imgproc opencv_calib3d)
+target_compile_definitions(exo_place PRIVATE
+  EXO_DEFAULT_VOCABULARY="${PROJECT_SOURCE_DIR}/data/vocabulary/orb-k10l4.voc")
 
 exo_test(place_test
   SOURCES place_test.cc

@@ -113,10 +113,9 @@ StatusOr<std::vector<Feature>> ExtractFeatures(const cv::Mat& image, const cv::M
   } else {
     grey = image;
   }
-  cv::Ptr<cv::ORB> orb =
-      cv::ORB::create(options.max_features, static_cast<float>(options.scale_factor),
-                      options.pyramid_levels, 31, 0, 2, cv::ORB::HARRIS_SCORE, 31,
-                      options.fast_threshold);
+  cv::Ptr<cv::ORB> orb = cv::ORB::create(
+      options.max_features, static_cast<float>(options.scale_factor), options.pyramid_levels, 31, 0,
+      2, cv::ORB::HARRIS_SCORE, 31, options.fast_threshold);
   std::vector<cv::KeyPoint> keypoints;
   cv::Mat descriptors;
   orb->detectAndCompute(grey, cv::noArray(), keypoints, descriptors);

@@ -40,12 +40,12 @@ struct Feature {
 };
 
 struct FeatureOptions {
-  int max_features = 1000;     // Default: 1000, ORB-SLAM's budget for 640x480.
-  int pyramid_levels = 8;      // Default: 8.
-  double scale_factor = 1.2;   // Between pyramid levels. Default: 1.2.
-  int fast_threshold = 20;     // FAST corner threshold. Default: 20.
-  double min_depth_m = 0.2;    // Depth outside [min, max] counts as missing. Default 0.2 m.
-  double max_depth_m = 6.0;    // Default: 6 m (Kinect-class sensors are too noisy beyond).
+  int max_features = 1000;    // Default: 1000, ORB-SLAM's budget for 640x480.
+  int pyramid_levels = 8;     // Default: 8.
+  double scale_factor = 1.2;  // Between pyramid levels. Default: 1.2.
+  int fast_threshold = 20;    // FAST corner threshold. Default: 20.
+  double min_depth_m = 0.2;   // Depth outside [min, max] counts as missing. Default 0.2 m.
+  double max_depth_m = 6.0;   // Default: 6 m (Kinect-class sensors are too noisy beyond).
   // The depth of a feature is the median of the valid pixels in a 3x3 depth patch around it,
   // kept when they agree within this fraction of the depth (no point straddling an edge).
   double max_depth_spread = 0.05;

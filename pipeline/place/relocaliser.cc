@@ -124,13 +124,6 @@ Status RelocaliserOptions::Validate() const {
   return Status::Ok();
 }
 
-std::vector<uint32_t> QuantiseFeatures(const Vocabulary& vocabulary,
-                                       const std::vector<Feature>& features) {
-  std::vector<uint32_t> words(features.size());
-  for (size_t i = 0; i < features.size(); ++i) words[i] = vocabulary.Transform(features[i].descriptor);
-  return words;
-}
-
 Relocaliser::Relocaliser(std::shared_ptr<const Vocabulary> vocabulary, RelocaliserOptions options)
     : vocabulary_(std::move(vocabulary)), options_(std::move(options)) {}
 
@@ -161,9 +154,9 @@ Status Relocaliser::AddKeyframe(MapKeyframe keyframe) {
   return Status::Ok();
 }
 
-Status Relocaliser::AddStoredKeyframe(const core::KeyframeRef& ref,
-                                      const core::SE3& T_world_camera, const core::Blob& features,
-                                      const core::Blob& bow, std::string room) {
+Status Relocaliser::AddStoredKeyframe(const core::KeyframeRef& ref, const core::SE3& T_world_camera,
+                                      const core::Blob& features, const core::Blob& bow,
+                                      std::string room, bool* requantised) {
   MapKeyframe kf;
   kf.ref = ref;
   kf.T_world_camera = T_world_camera;
@@ -176,6 +169,7 @@ Status Relocaliser::AddStoredKeyframe(const core::KeyframeRef& ref,
     kf.words = std::move(*words);
   } else if (words.ok() || words.status().code() == StatusCode::kFailedPrecondition) {
     kf.words = QuantiseFeatures(*vocabulary_, kf.features);
+    if (requantised != nullptr) *requantised = true;
   } else {
     return words.status();
   }
@@ -296,7 +290,11 @@ StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& 
                               [](const Match& a, const Match& b) { return a.map == b.map; }),
                   matches.end());
     best_matches = std::max(best_matches, static_cast<int>(matches.size()));
-    if (matches.size() < static_cast<size_t>(options_.min_matches)) continue;
+    // Fewer pairs than the inliers a fix needs cannot pass: skip PnP.
+    if (matches.size() <
+        static_cast<size_t>(std::max(options_.min_matches, options_.min_inliers))) {
+      continue;
+    }
 
     Verified v;
     v.entry = candidate.entry;
@@ -390,8 +388,8 @@ StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& 
       v.failure = "inlier ratio too low (" + std::to_string(v.inliers) + " of " +
                   std::to_string(v.matches) + " matches)";
     } else if (with_depth >= 10 && v.depth_agreement < options_.min_depth_agreement) {
-      v.failure = "the query's depth disagrees with the fix (" + std::to_string(agreeing) +
-                  " of " + std::to_string(with_depth) + " inliers agree)";
+      v.failure = "the query's depth disagrees with the fix (" + std::to_string(agreeing) + " of " +
+                  std::to_string(with_depth) + " inliers agree)";
     } else {
       v.covariance = FixCovariance(*camera, v.T_world_camera, in_world, in_uv);
     }
@@ -407,8 +405,8 @@ StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& 
   if (best == nullptr) {
     if (verified.empty()) {
       result.reason = "too few descriptor matches with any candidate (best " +
-                      std::to_string(best_matches) + " < " + std::to_string(options_.min_matches) +
-                      ")";
+                      std::to_string(best_matches) + " < " +
+                      std::to_string(std::max(options_.min_matches, options_.min_inliers)) + ")";
     } else {
       const Verified* most = &verified.front();
       for (const Verified& v : verified) {
@@ -427,8 +425,7 @@ StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& 
       continue;
     }
     const core::SE3 d = best->T_world_camera.Inverse() * v.T_world_camera;
-    const double angle_deg =
-        Eigen::AngleAxisd(d.rotation()).angle() * 180.0 / M_PI;
+    const double angle_deg = Eigen::AngleAxisd(d.rotation()).angle() * 180.0 / M_PI;
     if (d.translation().norm() > options_.ambiguity_distance_m ||
         angle_deg > options_.ambiguity_angle_deg) {
       result.reason = "ambiguous: two places fit (" + std::to_string(best->inliers) + " and " +

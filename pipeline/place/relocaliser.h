@@ -39,7 +39,7 @@ struct RelocaliserOptions {
   int ransac_iterations = 300;       // Default: 300.
   double ransac_threshold_px = 3.0;  // Reprojection error of an inlier. Default: 3 px.
   // Gates of an accepted fix.
-  int min_inliers = 30;          // Default: 30.
+  int min_inliers = 30;           // Default: 30.
   double min_inlier_ratio = 0.3;  // Inliers / matches. Default: 0.3.
   // The query's depth at the inliers must agree with the fix: |z_fix - z_measured| <= a + b z for
   // at least this fraction of the inliers that have depth (when at least 10 do). Defaults:
@@ -103,9 +103,10 @@ class Relocaliser {
   // Validates the keyframe (finite pose, one word per feature, words in the vocabulary).
   Status AddKeyframe(MapKeyframe keyframe);
   // From stored payloads ("orb-v1" features, "bow-v1" words). Words of another vocabulary, or
-  // none, are recomputed from the descriptors.
+  // none, are recomputed from the descriptors (then *requantised is set when given).
   Status AddStoredKeyframe(const core::KeyframeRef& ref, const core::SE3& T_world_camera,
-                           const core::Blob& features, const core::Blob& bow, std::string room);
+                           const core::Blob& features, const core::Blob& bow, std::string room,
+                           bool* requantised = nullptr);
   size_t size() const { return keyframes_.size(); }
   const Vocabulary& vocabulary() const { return *vocabulary_; }
   const RelocaliserOptions& options() const { return options_; }
@@ -125,10 +126,6 @@ class Relocaliser {
   std::vector<Entry> keyframes_;
   PlaceDatabase database_;
 };
-
-// The words of `features` in `vocabulary`.
-std::vector<uint32_t> QuantiseFeatures(const Vocabulary& vocabulary,
-                                       const std::vector<Feature>& features);
 
 }  // namespace exo::pipeline::place
 

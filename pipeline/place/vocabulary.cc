@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <deque>
 #include <fstream>
@@ -219,7 +220,8 @@ StatusOr<Vocabulary> Vocabulary::Train(const std::vector<std::vector<Descriptor>
   const double n_images = static_cast<double>(std::max<size_t>(images.size(), 1));
   vocabulary.idf_.resize(vocabulary.word_count());
   for (size_t w = 0; w < containing.size(); ++w) {
-    vocabulary.idf_[w] = static_cast<float>(std::log(n_images / std::max<uint32_t>(containing[w], 1)));
+    vocabulary.idf_[w] =
+        static_cast<float>(std::log(n_images / std::max<uint32_t>(containing[w], 1)));
   }
   vocabulary.Finish();
   return vocabulary;
@@ -313,14 +315,14 @@ StatusOr<Vocabulary> Vocabulary::Parse(std::string_view bytes) {
       return DataLossError("vocabulary: node " + std::to_string(i) + " has bad children");
     }
     for (uint32_t c = n.first_child; c < n.first_child + n.child_count; ++c) {
-      if (has_parent[c]++) return DataLossError("vocabulary: node " + std::to_string(c) +
-                                                " has two parents");
+      if (has_parent[c]++)
+        return DataLossError("vocabulary: node " + std::to_string(c) + " has two parents");
       v.nodes_[c].parent = i;
     }
   }
   for (uint32_t i = 1; i < node_count; ++i) {
-    if (!has_parent[i]) return DataLossError("vocabulary: node " + std::to_string(i) +
-                                             " is not in the tree");
+    if (!has_parent[i])
+      return DataLossError("vocabulary: node " + std::to_string(i) + " is not in the tree");
   }
   if (v.nodes_[0].child_count == 0) return DataLossError("vocabulary: the root has no children");
   if (bytes.size() != kHeader + node_count * kNodeBytes + leaves * 4 + 8) {
@@ -360,6 +362,20 @@ Status Vocabulary::Save(const std::string& path) const {
     return InternalError("vocabulary: cannot rename " + tmp + " to " + path);
   }
   return Status::Ok();
+}
+
+std::string DefaultVocabularyPath() {
+  const char* env = std::getenv("EXO_VOCABULARY");
+  return env != nullptr && env[0] != '\0' ? std::string(env) : std::string(EXO_DEFAULT_VOCABULARY);
+}
+
+std::vector<uint32_t> QuantiseFeatures(const Vocabulary& vocabulary,
+                                       const std::vector<Feature>& features) {
+  std::vector<uint32_t> words(features.size());
+  for (size_t i = 0; i < features.size(); ++i) {
+    words[i] = vocabulary.Transform(features[i].descriptor);
+  }
+  return words;
 }
 
 }  // namespace exo::pipeline::place

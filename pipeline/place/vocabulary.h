@@ -72,6 +72,14 @@ class Vocabulary {
   uint64_t id_ = 0;
 };
 
+// The vocabulary that ships with the project: $EXO_VOCABULARY when set, else
+// data/vocabulary/orb-k10l4.voc of the source tree the binary was built from.
+std::string DefaultVocabularyPath();
+
+// The words of `features` in `vocabulary`, one per feature.
+std::vector<uint32_t> QuantiseFeatures(const Vocabulary& vocabulary,
+                                       const std::vector<Feature>& features);
+
 }  // namespace exo::pipeline::place
 
 #endif  // EXO_PIPELINE_PLACE_VOCABULARY_H_
