@@ -6,3 +6,8 @@ exo_library(exo_server
 exo_test(server_test
   SOURCES map_server_test.cc
   DEPS exo_server exo_api PkgConfig::HTTPLIB)
+
+# Relocalisation against a map the mapper stored (7-Scenes RedKitchen): one map for all tests.
+exo_test(relocalisation_index_test ONE_PROCESS
+  SOURCES relocalisation_index_test.cc
+  DEPS exo_server exo_pipeline exo_place exo_storage opencv_core)
