@@ -149,4 +149,26 @@ Status ParseFrameRange(const std::string& text, size_t* first, size_t* end) {
   return Status::Ok();
 }
 
+StatusOr<core::CameraIntrinsics> ParseIntrinsics(const std::string& text) {
+  std::vector<double> values;
+  std::stringstream in(text);
+  for (std::string part; std::getline(in, part, ',');) {
+    double v = 0.0;
+    const auto [end, ec] = std::from_chars(part.data(), part.data() + part.size(), v);
+    if (ec != std::errc() || end != part.data() + part.size() || !std::isfinite(v)) {
+      return InvalidArgumentError("--intrinsics: '" + part + "' is not a number");
+    }
+    values.push_back(v);
+  }
+  if (values.size() != 4 && values.size() != 6) {
+    return InvalidArgumentError("--intrinsics must be fx,fy,cx,cy or fx,fy,cx,cy,width,height");
+  }
+  const int width = values.size() == 6 ? static_cast<int>(values[4]) : 640;
+  const int height = values.size() == 6 ? static_cast<int>(values[5]) : 480;
+  core::CameraIntrinsics intrinsics =
+      core::CameraIntrinsics::Pinhole(width, height, values[0], values[1], values[2], values[3]);
+  EXO_RETURN_IF_ERROR(intrinsics.Validate().WithContext("--intrinsics"));
+  return intrinsics;
+}
+
 }  // namespace exo::cli

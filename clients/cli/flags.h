@@ -8,6 +8,7 @@
 #include <variant>
 #include <vector>
 
+#include "core/camera_model.h"
 #include "core/status.h"
 
 namespace exo::cli {
@@ -48,6 +49,9 @@ class FlagSet {
 
 // "A:B" -> frames [A, B); "A:" -> from A to the end (end 0); "" -> everything.
 Status ParseFrameRange(const std::string& text, size_t* first, size_t* end);
+
+// "fx,fy,cx,cy[,width,height]" (default size 640x480) -> pinhole intrinsics without distortion.
+StatusOr<core::CameraIntrinsics> ParseIntrinsics(const std::string& text);
 
 }  // namespace exo::cli
 

@@ -18,6 +18,7 @@ namespace exo::cli {
 int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
   std::string dataset, db, map_name, poses = "odometry", rgbd_sensor;
   double depth_factor = 5000.0;
+  std::string intrinsics_flag;
   pipeline::OfflineMapperOptions options;
   double keyframe_distance_m = options.keyframes.min_distance_m;
   double keyframe_angle_deg = options.keyframes.min_angle_rad * 180.0 / M_PI;
@@ -41,6 +42,10 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
                   "TUM trajectory file of body poses (e.g. OpenVINS output), interpolated to the "
                   "frames");
   flags.AddString("rgbd-sensor", &rgbd_sensor, "RGB-D stream to map (default: the first)");
+  flags.AddString("intrinsics", &intrinsics_flag,
+                  "TUM layout: colour intrinsics fx,fy,cx,cy[,width,height] instead of the "
+                  "folder's camera-intrinsics.txt (7-Scenes: that file holds the depth camera's "
+                  "585; its colour camera is nearer 525)");
   flags.AddDouble("depth-factor", &depth_factor,
                   "TUM layout: depth units per metre (5000 TUM, 1000 7-Scenes)");
   flags.AddDouble("keyframe-distance", &keyframe_distance_m, "new keyframe after moving [m]");
@@ -159,6 +164,14 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
 
   pipeline::SequenceOptions sequence_options;
   sequence_options.tum_depth_scale_m = 1.0 / depth_factor;
+  if (!intrinsics_flag.empty()) {
+    StatusOr<core::CameraIntrinsics> intrinsics = ParseIntrinsics(intrinsics_flag);
+    if (!intrinsics.ok()) {
+      err << "exosense map: " << intrinsics.status().message() << "\n";
+      return 2;
+    }
+    sequence_options.tum_intrinsics = *intrinsics;
+  }
   sequence_options.skip_missing_frames = skip_missing;
   std::error_code ec;
   const std::string dataset_path = std::filesystem::absolute(dataset, ec).lexically_normal();

@@ -43,6 +43,7 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
   std::string db, map_name, dataset, frames, version = "latest", vocabulary_path = "default",
                                              rgbd_sensor;
   double depth_factor = 5000.0;
+  std::string intrinsics_flag;
   int every = 1;
   bool json = false, quiet = false;
   pipeline::place::RelocaliserOptions options;
@@ -64,6 +65,10 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
   flags.AddString("version", &version, "version id, or 'latest'");
   flags.AddString("vocabulary", &vocabulary_path, "vocabulary file, or 'default' (shipped)");
   flags.AddString("rgbd-sensor", &rgbd_sensor, "RGB-D stream to query (default: the first)");
+  flags.AddString("intrinsics", &intrinsics_flag,
+                  "TUM layout: colour intrinsics fx,fy,cx,cy[,width,height] instead of the "
+                  "folder's camera-intrinsics.txt (7-Scenes: that file holds the depth camera's "
+                  "585; its colour camera is nearer 525)");
   flags.AddDouble("depth-factor", &depth_factor,
                   "TUM layout: depth units per metre (5000 TUM, 1000 7-Scenes)");
   flags.AddInt("candidates", &candidates, "places verified per query");
@@ -139,6 +144,14 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
 
   pipeline::SequenceOptions sequence_options;
   sequence_options.tum_depth_scale_m = 1.0 / depth_factor;
+  if (!intrinsics_flag.empty()) {
+    StatusOr<core::CameraIntrinsics> intrinsics = ParseIntrinsics(intrinsics_flag);
+    if (!intrinsics.ok()) {
+      err << "exosense relocalize: " << intrinsics.status().message() << "\n";
+      return 2;
+    }
+    sequence_options.tum_intrinsics = *intrinsics;
+  }
   StatusOr<pipeline::Sequence> sequence = pipeline::OpenSequence(dataset, sequence_options);
   if (!sequence.ok()) {
     err << "exosense relocalize: " << sequence.status().message() << "\n";
