@@ -5,6 +5,8 @@ exo_library(exo_pipeline
     dataset/internal/text_index.cc
     dataset/sequence.cc
     dataset/tum_sequence.cc
+    graph/odometry_edges.cc
+    graph/pose_graph.cc
     keyframe_selector.cc
     keyframe_encoder.cc
     odometry/epipolar.cc
@@ -55,3 +57,8 @@ exo_test(odometry_frontend_test ONE_PROCESS
 exo_test(terrain_test
   SOURCES terrain/terrain_test.cc
   DEPS exo_pipeline opencv_core)
+
+# Pose graph (issue 7): hand-made graphs, runs in well under a second.
+exo_test(pose_graph_test
+  SOURCES graph/pose_graph_test.cc
+  DEPS exo_pipeline)
