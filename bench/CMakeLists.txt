@@ -16,3 +16,9 @@ set_target_properties(exo_terrain_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CM
 target_link_libraries(exo_terrain_bench PRIVATE exo_pipeline benchmark::benchmark opencv_core)
 target_compile_definitions(exo_terrain_bench PRIVATE EXO_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 exo_warnings(exo_terrain_bench)
+
+# Pose-graph optimisation (issue 7): 1,000- and 10,000-node chains with ~10% loop edges.
+add_executable(exo_graph_bench graph_bench.cc)
+set_target_properties(exo_graph_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+target_link_libraries(exo_graph_bench PRIVATE exo_pipeline benchmark::benchmark)
+exo_warnings(exo_graph_bench)
