@@ -27,6 +27,7 @@ struct Graph {
   std::vector<core::SE3> truth;
   std::vector<PoseGraphNode> nodes;
   std::vector<core::GraphEdge> edges;
+  std::vector<bool> wrong;  // Per edge.
   size_t wrong_loops = 0;
 };
 
@@ -53,6 +54,7 @@ Graph MakeGraph(int nodes, bool outliers) {
     g.nodes.push_back({{1, i}, g.nodes.back().T_world_body * T_true * core::SE3::Exp(noise)});
   }
   g.edges = pipeline::graph::MakeOdometryEdges(g.nodes, model).value();
+  g.wrong.assign(g.edges.size(), false);
   int loops = 0;
   for (int i = kNodesPerLap; i < nodes; i += 10) {
     const int j = i - kNodesPerLap;
@@ -61,7 +63,8 @@ Graph MakeGraph(int nodes, bool outliers) {
     e.from = {1, i};
     e.to = {1, j};
     e.T_from_to = g.truth[i].Inverse() * g.truth[j];
-    if (outliers && ++loops % 10 == 0) {
+    const bool wrong = outliers && ++loops % 10 == 0;
+    if (wrong) {
       e.T_from_to =
           core::SE3(Eigen::Quaterniond::Identity(), Eigen::Vector3d(2.0, 0, 0)) * e.T_from_to;
       ++g.wrong_loops;
@@ -69,6 +72,7 @@ Graph MakeGraph(int nodes, bool outliers) {
     e.information.setZero();
     e.information.diagonal() << 2500, 2500, 2500, 13000, 13000, 13000;  // 2 cm, 0.5 degrees.
     g.edges.push_back(e);
+    g.wrong.push_back(wrong);
   }
   return g;
 }
@@ -109,6 +113,11 @@ void BM_PoseGraphOptimize(benchmark::State& state) {
   state.counters["edges"] = static_cast<double>(g.edges.size());
   state.counters["wrong_loops"] = static_cast<double>(g.wrong_loops);
   state.counters["rejected"] = static_cast<double>(result.rejected_edges);
+  size_t rejected_correct = 0;
+  for (size_t k = 0; k < g.edges.size(); ++k) {
+    if (!result.edges[k].accepted && !g.wrong[k]) ++rejected_correct;
+  }
+  state.counters["rejected_correct"] = static_cast<double>(rejected_correct);
   state.counters["solves"] = result.solves;
   state.counters["lm_iterations"] = result.iterations;
   state.counters["ate_odometry_m"] = Ate(g, odometry);

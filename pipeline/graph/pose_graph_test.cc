@@ -324,6 +324,51 @@ TEST(PoseGraphTest, FixedNodesDoNotMove) {
   EXPECT_EQ(result->rejected_edges, 0u);
 }
 
+TEST(PoseGraphTest, WrongInterSessionEdgeIsRejected) {
+  // A prior map (fixed) and a new session joined by three inter-session edges, one of them 1.5 m
+  // off: it is rejected, the other two place the new session, which then matches them.
+  std::vector<PoseGraphNode> nodes;
+  for (int i = 0; i < 5; ++i) nodes.push_back({Ref(i, 1), Pose(0.3 * i, 0, 0, 0), true});
+  for (int i = 0; i < 5; ++i) nodes.push_back({Ref(i, 2), Pose(0.3 * i + 0.05, 0.02, 0, 0)});
+  auto edges = MakeOdometryEdges(nodes);
+  ASSERT_TRUE(edges.ok());
+  for (int i : {0, 2, 4}) {
+    const SE3 T = i == 2 ? Pose(1.5, 0, 0, 0) : SE3();
+    edges->push_back(Edge(EdgeKind::kInterSession, Ref(i, 1), Ref(i, 2), T, 0.02, 0.01));
+  }
+  auto result = OptimizePoseGraph(nodes, *edges);
+  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  const size_t n = edges->size();
+  EXPECT_TRUE(result->edges[n - 3].accepted);
+  EXPECT_FALSE(result->edges[n - 2].accepted);
+  EXPECT_TRUE(result->edges[n - 1].accepted);
+  // Session 2 lands on session 1: the two good edges agree exactly (zero offset) and the
+  // odometry is consistent with them, so the solution is exact up to the solver (1e-7 m).
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_LT(PositionDistance(result->poses[5 + i].T_world_body, nodes[i].T_world_body), 1e-7);
+  }
+}
+
+TEST(PoseGraphTest, QuaternionSignDoesNotMatter) {
+  // q and -q are one rotation: an edge given either way yields the same solution.
+  const SE3 measured = Pose(1, 0.5, 0, 2.5);
+  const SE3 negated(Eigen::Quaterniond(-measured.rotation().coeffs()), measured.translation());
+  const std::vector<PoseGraphNode> nodes = {{Ref(0), SE3()}, {Ref(1), Pose(1, 0, 0, -3.0)}};
+  auto a =
+      OptimizePoseGraph(nodes, {Edge(EdgeKind::kOdometry, Ref(0), Ref(1), measured, 0.01, 0.01)});
+  auto b =
+      OptimizePoseGraph(nodes, {Edge(EdgeKind::kOdometry, Ref(0), Ref(1), negated, 0.01, 0.01)});
+  ASSERT_TRUE(a.ok() && b.ok());
+  // Both converge to the measurement to solver precision (1e-7, as above); node 1 starts with
+  // its heading 0.78 rad the other way round, across the +-pi wrap.
+  for (const auto* r : {&*a, &*b}) {
+    EXPECT_LT(PositionDistance(r->poses[1].T_world_body, measured), 1e-7);
+    EXPECT_LT(
+        core::RotationAngle(r->poses[1].T_world_body.rotation().conjugate() * measured.rotation()),
+        1e-7);
+  }
+}
+
 TEST(PoseGraphTest, EachFreeComponentHasItsFirstNodeAsGauge) {
   // Two disconnected pairs and an isolated node, none fixed: each pair keeps its first node, the
   // isolated node keeps its pose.
