@@ -5,14 +5,16 @@
 // Residual of an edge from node a to node b, measured T_ab with information W (6x6, translation
 // then rotation, in the tangent space of T_ab, as core/map_sink.h defines it):
 //   E = T_ab^-1 * T_world_a^-1 * T_world_b,   r = [t(E); LogSO3(q(E))],   cost = r^T W r.
-// r is the SE3 logarithm of E to first order (its translation part V^-1(phi) t(E) differs from
-// t(E) by O(|phi| |t(E)|)); it stays smooth at large errors, where the exact log's V^-1 does not.
+// r is the SE3 logarithm of E to first order (the exact log's translation is V^-1(phi) t(E), which
+// differs from t(E) by O(|phi| |t(E)|)): simpler to differentiate, and equal to first order at a
+// solution, where the errors are small.
 // The chi-square of an edge is r^T W r at the solution, without the robust loss.
 //
 // Gauge: fixed nodes are held constant (e.g. a prior map's keyframes when a second session is
 // merged in). Every connected component of the graph (over the edges in use) that holds no fixed
-// node has its first node, in input order, held at its initial pose instead; with no fixed nodes
-// and a connected graph that is the first node.
+// node has its first node, in input order, held constant instead; with no fixed nodes and a
+// connected graph that is the first node, returned at its input pose. (When rejecting an edge
+// splits a component, the new part's first node is held where the previous solve put it.)
 //
 // Outlier rejection: after a solve, every loop and inter-session edge whose chi-square exceeds
 // `outlier_chi2_gate` is marked rejected, and the graph is solved again without those edges
@@ -50,7 +52,7 @@ struct PoseGraphOptions {
   // Chi-square above which a loop or inter-session edge is rejected. Default: the 99.9% quantile
   // for 6 dof (22.458). +infinity disables rejection.
   double outlier_chi2_gate = kChi2Quantile999Dof6;
-  // Solve-and-reject rounds after the first solve. Default: 3.
+  // Solve-and-reject rounds after the first solve. Default: 3. 0 = never reject.
   int max_rejection_rounds = 3;
   // Levenberg-Marquardt iterations per solve. Default: 100.
   int max_iterations = 100;
