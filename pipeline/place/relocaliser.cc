@@ -31,19 +31,6 @@ struct Match {
   int distance;
 };
 
-// A verified candidate.
-struct Verified {
-  size_t entry = 0;
-  double score = 0.0;
-  core::SE3 T_world_camera;
-  int matches = 0;
-  int inliers = 0;
-  double rms_px = 0.0;
-  double depth_agreement = -1.0;
-  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
-  std::string failure;  // Empty when it passed every gate.
-};
-
 // Residuals (pixels) of the world points against the query pixels for T_world_camera.
 bool Reproject(const core::CameraModel& camera, const core::SE3& T_world_camera,
                const std::vector<Eigen::Vector3d>& p_world, const std::vector<Eigen::Vector2d>& uv,
@@ -84,6 +71,60 @@ Eigen::Matrix<double, 6, 6> FixCovariance(const core::CameraModel& camera,
   return ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
 }
 
+core::SE3 FromRvecTvec(const cv::Mat& rvec, const cv::Mat& tvec) {
+  cv::Matx33d R;
+  cv::Rodrigues(rvec, R);
+  Eigen::Matrix3d R_cw;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) R_cw(r, c) = R(r, c);
+  }
+  return core::SE3(R_cw,
+                   Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
+}
+
+void ToRvecTvec(const core::SE3& T_camera_world, cv::Mat* rvec, cv::Mat* tvec) {
+  const Eigen::Matrix3d R = T_camera_world.RotationMatrix();
+  cv::Matx33d M;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) M(r, c) = R(r, c);
+  }
+  cv::Rodrigues(M, *rvec);
+  const Eigen::Vector3d& t = T_camera_world.translation();
+  *tvec = (cv::Mat_<double>(3, 1) << t.x(), t.y(), t.z());
+}
+
+// Levenberg-Marquardt refinement of a PnP pose (rvec, tvec: camera from world) on `inliers`,
+// re-selection of the inliers with the refined pose, and a second refinement. Returns the inliers
+// and sets the pose.
+std::vector<int> RefineFix(const core::CameraModel& camera, const std::vector<cv::Point3d>& object,
+                           const std::vector<cv::Point2d>& image,
+                           const std::vector<Eigen::Vector3d>& p_world,
+                           const std::vector<Eigen::Vector2d>& uv, double threshold_px,
+                           std::vector<int> inliers, cv::Mat rvec, cv::Mat tvec,
+                           core::SE3* T_world_camera) {
+  const cv::Mat identity = cv::Mat::eye(3, 3, CV_64F);
+  for (int round = 0; round < 2 && inliers.size() >= 6; ++round) {
+    std::vector<cv::Point3d> in_object;
+    std::vector<cv::Point2d> in_image;
+    for (int i : inliers) {
+      in_object.push_back(object[static_cast<size_t>(i)]);
+      in_image.push_back(image[static_cast<size_t>(i)]);
+    }
+    cv::solvePnPRefineLM(in_object, in_image, identity, cv::noArray(), rvec, tvec);
+    const core::SE3 T_cw = FromRvecTvec(rvec, tvec);
+    *T_world_camera = T_cw.Inverse();
+    inliers.clear();
+    for (size_t i = 0; i < p_world.size(); ++i) {
+      Eigen::Vector2d projected;
+      if (camera.Project(T_cw * p_world[i], &projected) &&
+          (projected - uv[i]).norm() <= threshold_px) {
+        inliers.push_back(static_cast<int>(i));
+      }
+    }
+  }
+  return inliers;
+}
+
 }  // namespace
 
 Status RelocaliserOptions::Validate() const {
@@ -115,8 +156,9 @@ Status RelocaliserOptions::Validate() const {
       return InvalidArgumentError("relocaliser: ratios and fractions must be in [0, 1]");
     }
   }
-  for (double v : {depth_tolerance_m, depth_tolerance_per_m, ambiguity_distance_m,
-                   ambiguity_angle_deg, prior_radius_m}) {
+  for (double v :
+       {depth_tolerance_m, depth_tolerance_per_m, ambiguity_distance_m, ambiguity_angle_deg,
+        prior_radius_m, skip_near_candidates_m, local_map_radius_m}) {
     if (!(v > 0.0 && std::isfinite(v))) {
       return InvalidArgumentError("relocaliser: tolerances and radii must be finite and > 0");
     }
@@ -174,6 +216,123 @@ Status Relocaliser::AddStoredKeyframe(const core::KeyframeRef& ref, const core::
     return words.status();
   }
   return AddKeyframe(std::move(kf));
+}
+
+// A verified candidate.
+struct Relocaliser::Verified {
+  size_t entry = 0;
+  double score = 0.0;
+  core::SE3 T_world_camera;
+  int matches = 0;
+  int inliers = 0;
+  double rms_px = 0.0;
+  double depth_agreement = -1.0;
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  std::string failure;  // Empty when it passed every gate.
+};
+
+void Relocaliser::RefineWithLocalMap(const core::CameraModel& camera,
+                                     const std::vector<Feature>& features,
+                                     const std::vector<Eigen::Vector3d>& bearings,
+                                     const std::vector<uint8_t>& bearing_ok, Verified* fix) const {
+  if (options_.local_map_keyframes == 0) return;
+  // The keyframes nearest the fix that look the same way.
+  const Eigen::Vector3d position = fix->T_world_camera.translation();
+  const Eigen::Vector3d axis = fix->T_world_camera.rotation() * Eigen::Vector3d::UnitZ();
+  std::vector<std::pair<double, size_t>> near;
+  for (size_t e = 0; e < keyframes_.size(); ++e) {
+    const core::SE3& T = keyframes_[e].keyframe.T_world_camera;
+    const double d = (T.translation() - position).norm();
+    if (d < options_.local_map_radius_m &&
+        (T.rotation() * Eigen::Vector3d::UnitZ()).dot(axis) > 0.5) {
+      near.emplace_back(d, e);
+    }
+  }
+  const size_t keep = std::min(near.size(), options_.local_map_keyframes);
+  std::partial_sort(near.begin(), near.begin() + static_cast<std::ptrdiff_t>(keep), near.end());
+  near.resize(keep);
+
+  // Query features in 16 px cells; each projected map point matches the nearest descriptor among
+  // the query features within the inlier threshold of it.
+  constexpr int kCell = 16;
+  const int cols = camera.width() / kCell + 1;
+  const int rows = camera.height() / kCell + 1;
+  std::vector<std::vector<uint32_t>> grid(static_cast<size_t>(cols * rows));
+  for (uint32_t i = 0; i < features.size(); ++i) {
+    if (!bearing_ok[i]) continue;
+    const int cx = std::clamp(static_cast<int>(features[i].uv.x()) / kCell, 0, cols - 1);
+    const int cy = std::clamp(static_cast<int>(features[i].uv.y()) / kCell, 0, rows - 1);
+    grid[static_cast<size_t>(cy * cols + cx)].push_back(i);
+  }
+  const double radius = options_.ransac_threshold_px;
+  std::vector<int> best_distance(features.size(), options_.max_descriptor_distance + 1);
+  std::vector<Eigen::Vector3d> best_point(features.size());
+  const core::SE3 T_camera_world = fix->T_world_camera.Inverse();
+  for (const auto& [distance, e] : near) {
+    const MapKeyframe& kf = keyframes_[e].keyframe;
+    for (const Feature& f : kf.features) {
+      if (!f.has_point()) continue;
+      const Eigen::Vector3d p_world = kf.T_world_camera * f.p_cam.cast<double>();
+      const Eigen::Vector3d p_cam = T_camera_world * p_world;
+      Eigen::Vector2d uv;
+      if (p_cam.z() < 0.1 || !camera.Project(p_cam, &uv) || !camera.IsInImage(uv)) continue;
+      const int cx = static_cast<int>(uv.x()) / kCell;
+      const int cy = static_cast<int>(uv.y()) / kCell;
+      for (int y = std::max(cy - 1, 0); y <= std::min(cy + 1, rows - 1); ++y) {
+        for (int x = std::max(cx - 1, 0); x <= std::min(cx + 1, cols - 1); ++x) {
+          for (uint32_t q : grid[static_cast<size_t>(y * cols + x)]) {
+            if ((features[q].uv.cast<double>() - uv).norm() > radius) continue;
+            const int d = HammingDistance(features[q].descriptor, f.descriptor);
+            if (d < best_distance[q]) {
+              best_distance[q] = d;
+              best_point[q] = p_world;
+            }
+          }
+        }
+      }
+    }
+  }
+  std::vector<cv::Point3d> object;
+  std::vector<cv::Point2d> image;
+  std::vector<Eigen::Vector3d> p_world;
+  std::vector<Eigen::Vector2d> uv;
+  std::vector<int> all;
+  for (size_t q = 0; q < features.size(); ++q) {
+    if (best_distance[q] > options_.max_descriptor_distance) continue;
+    const Eigen::Vector3d& p = best_point[q];
+    const Eigen::Vector3d& b = bearings[q];
+    all.push_back(static_cast<int>(object.size()));
+    object.emplace_back(p.x(), p.y(), p.z());
+    image.emplace_back(b.x() / b.z(), b.y() / b.z());
+    p_world.push_back(p);
+    uv.push_back(features[q].uv.cast<double>());
+  }
+  if (static_cast<int>(object.size()) <= fix->inliers) return;  // Nothing gained.
+  cv::Mat rvec, tvec;
+  ToRvecTvec(T_camera_world, &rvec, &tvec);
+  core::SE3 refined = fix->T_world_camera;
+  const std::vector<int> inliers = RefineFix(
+      camera, object, image, p_world, uv, options_.ransac_threshold_px, all, rvec, tvec, &refined);
+  if (static_cast<int>(inliers.size()) <= fix->inliers) return;
+  // Accept the refinement only when it stays near the verified fix (it starts there).
+  const core::SE3 d = fix->T_world_camera.Inverse() * refined;
+  if (d.translation().norm() > options_.ambiguity_distance_m ||
+      Eigen::AngleAxisd(d.rotation()).angle() * 180.0 / M_PI > options_.ambiguity_angle_deg) {
+    return;
+  }
+  std::vector<Eigen::Vector3d> in_world;
+  std::vector<Eigen::Vector2d> in_uv;
+  for (int i : inliers) {
+    in_world.push_back(p_world[static_cast<size_t>(i)]);
+    in_uv.push_back(uv[static_cast<size_t>(i)]);
+  }
+  Eigen::VectorXd residuals;
+  if (!Reproject(camera, refined, in_world, in_uv, &residuals)) return;
+  fix->T_world_camera = refined;
+  fix->matches = static_cast<int>(object.size());
+  fix->inliers = static_cast<int>(inliers.size());
+  fix->rms_px = std::sqrt(residuals.squaredNorm() / static_cast<double>(in_world.size()));
+  fix->covariance = FixCovariance(camera, refined, in_world, in_uv);
 }
 
 StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& query) const {
@@ -249,6 +408,15 @@ StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& 
     if (candidate.score < options_.min_score_ratio * candidates.front().score) break;
     const Entry& entry = keyframes_[candidate.entry];
     const MapKeyframe& kf = entry.keyframe;
+    // Once a fix is accepted, only candidates elsewhere can change the answer (by making it
+    // ambiguous); candidates near the fix are not verified.
+    const bool near_accepted =
+        std::any_of(verified.begin(), verified.end(), [&](const Verified& v) {
+          return v.failure.empty() &&
+                 (v.T_world_camera.translation() - kf.T_world_camera.translation()).norm() <
+                     options_.skip_near_candidates_m;
+        });
+    if (near_accepted) continue;
     // Nearest and second-nearest map feature of each query feature within its node.
     std::vector<Match> matches;
     size_t m = 0;
@@ -329,34 +497,8 @@ StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& 
       verified.push_back(v);
       continue;
     }
-    // Refine on the inliers, re-select inliers with the refined pose, refine again.
-    for (int round = 0; round < 2; ++round) {
-      std::vector<cv::Point3d> in_object;
-      std::vector<cv::Point2d> in_image;
-      for (int i : inliers) {
-        in_object.push_back(object[static_cast<size_t>(i)]);
-        in_image.push_back(image[static_cast<size_t>(i)]);
-      }
-      cv::solvePnPRefineLM(in_object, in_image, identity, cv::noArray(), rvec, tvec);
-      cv::Matx33d R;
-      cv::Rodrigues(rvec, R);
-      const Eigen::Matrix3d R_cw = (Eigen::Matrix3d() << R(0, 0), R(0, 1), R(0, 2), R(1, 0),
-                                    R(1, 1), R(1, 2), R(2, 0), R(2, 1), R(2, 2))
-                                       .finished();
-      const Eigen::Vector3d t_cw(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
-      v.T_world_camera = core::SE3(R_cw, t_cw).Inverse();
-      Eigen::VectorXd residuals;
-      inliers.clear();
-      const core::SE3 T_cw(R_cw, t_cw);
-      for (size_t i = 0; i < p_world.size(); ++i) {
-        Eigen::Vector2d projected;
-        if (camera->Project(T_cw * p_world[i], &projected) &&
-            (projected - uv[i]).norm() <= options_.ransac_threshold_px) {
-          inliers.push_back(static_cast<int>(i));
-        }
-      }
-      if (inliers.size() < 6) break;
-    }
+    inliers = RefineFix(*camera, object, image, p_world, uv, options_.ransac_threshold_px, inliers,
+                        rvec, tvec, &v.T_world_camera);
     v.inliers = static_cast<int>(inliers.size());
     std::vector<Eigen::Vector3d> in_world;
     std::vector<Eigen::Vector2d> in_uv;
@@ -434,16 +576,18 @@ StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& 
       return result;
     }
   }
+  Verified fix = *best;
+  RefineWithLocalMap(*camera, features, query_bearing, query_ok, &fix);
   const MapKeyframe& kf = keyframes_[best->entry].keyframe;
   result.localised = true;
-  result.T_world_camera = best->T_world_camera;
+  result.T_world_camera = fix.T_world_camera;
   result.keyframe = kf.ref;
-  result.matches = best->matches;
-  result.inliers = best->inliers;
-  result.bow_score = best->score;
-  result.reprojection_rms_px = best->rms_px;
-  result.depth_agreement = best->depth_agreement;
-  result.covariance = best->covariance;
+  result.matches = fix.matches;
+  result.inliers = fix.inliers;
+  result.bow_score = fix.score;
+  result.reprojection_rms_px = fix.rms_px;
+  result.depth_agreement = fix.depth_agreement;
+  result.covariance = fix.covariance;
   return result;
 }
 

@@ -52,6 +52,14 @@ struct RelocaliserOptions {
   double ambiguity_distance_m = 0.25;
   double ambiguity_angle_deg = 5.0;
   double ambiguity_inlier_ratio = 0.7;
+  // After a fix is accepted, candidates whose camera is within this distance of it are not
+  // verified (they can only confirm it). Default: 2 m.
+  double skip_near_candidates_m = 2.0;
+  // After a fix: the map points of up to this many keyframes within local_map_radius_m that look
+  // the same way are projected into the query, matched and added to the fix's refinement (more
+  // and better-spread points than one keyframe's). 0 = off. Defaults: 6, 2 m.
+  size_t local_map_keyframes = 6;
+  double local_map_radius_m = 2.0;
   // With a prior pose, only keyframes whose camera is within this distance are candidates.
   double prior_radius_m = 3.0;
 
@@ -121,6 +129,13 @@ class Relocaliser {
     // (direct-index node, feature index), sorted; only features with a 3D point.
     std::vector<std::pair<uint32_t, uint32_t>> by_node;
   };
+  struct Verified;
+  // Adds matches from the map points of the keyframes near the fix, projected with it, and
+  // refines the fix on all of them (ORB-SLAM's search in the local map).
+  void RefineWithLocalMap(const core::CameraModel& camera, const std::vector<Feature>& features,
+                          const std::vector<Eigen::Vector3d>& bearings,
+                          const std::vector<uint8_t>& bearing_ok, Verified* fix) const;
+
   std::shared_ptr<const Vocabulary> vocabulary_;
   RelocaliserOptions options_;
   std::vector<Entry> keyframes_;
