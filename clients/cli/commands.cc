@@ -30,6 +30,8 @@ const std::vector<Command>& Commands() {
        &RunEvalCommand},
       {"relocalize", "relocalise a dataset's RGB-D frames against a stored map",
        &RunRelocalizeCommand},
+      {"localize", "localisation mode: a sequence's fused trajectory in a stored map",
+       &RunLocalizeCommand},
       {"vocab", "train or describe the place-recognition vocabulary", &RunVocabCommand},
   };
   return commands;

@@ -37,6 +37,9 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
 int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out,
                          std::ostream& err);
 
+// `exosense localize`: localisation mode over a sequence against a stored map version.
+int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
+
 // `exosense vocab`: train the place-recognition vocabulary from image folders; describe one.
 int RunVocabCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 

@@ -1,13 +1,16 @@
-// `exosense relocalize`: relocalises every frame of a dataset's RGB-D stream against a stored map
-// version and prints, per frame, the camera pose in the map frame (TUM order) or why it was not
-// localised, with timing; when the dataset has ground truth, each fix's error and a summary
-// (fixes within 5 cm / 3 degrees, wrong fixes over 0.25 m / 5 degrees).
+// `exosense relocalize` and `exosense localize`: a dataset's RGB-D frames against a stored map
+// version. relocalize answers "where am I?" for each frame on its own (the camera pose in the map
+// frame, TUM order, or why it was not localised); localize runs localisation mode over the whole
+// sequence (pipeline/place/localiser.h: fixes gated by the odometry, odometry between them) and
+// writes the fused body trajectory. With the dataset's ground truth (in the map's world frame, as
+// when the map was made with --poses groundtruth) both report each fix's error.
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <iomanip>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <ostream>
@@ -18,6 +21,8 @@
 #include "clients/cli/progress.h"
 #include "core/trajectory.h"
 #include "pipeline/dataset/sequence.h"
+#include "pipeline/odometry/odometry.h"
+#include "pipeline/place/localiser.h"
 #include "pipeline/place/relocaliser.h"
 #include "pipeline/place/vocabulary.h"
 #include "server/relocalisation_index.h"
@@ -25,6 +30,8 @@
 
 namespace exo::cli {
 namespace {
+
+using pipeline::place::RelocalisationResult;
 
 double Median(std::vector<double> v) {
   if (v.empty()) return 0.0;
@@ -36,18 +43,169 @@ double AngleDeg(const Eigen::Quaterniond& q) {
   return 2.0 * std::atan2(q.vec().norm(), std::abs(q.w())) * 180.0 / M_PI;
 }
 
+// Flags both commands take.
+struct MapQueryFlags {
+  std::string db, map_name, dataset, frames, version = "latest", vocabulary = "default",
+                                             rgbd_sensor, intrinsics;
+  double depth_factor = 5000.0;
+  int every = 1;
+  int candidates = 5;
+  bool json = false, quiet = false;
+  pipeline::place::RelocaliserOptions options;
+
+  void Add(FlagSet* flags) {
+    flags->AddString("db", &db, "map store file", true);
+    flags->AddString("map", &map_name, "map name", true);
+    flags->AddString("dataset", &dataset, "dataset folder (TUM, EuRoC or exosense layout)", true);
+    flags->AddString("frames", &frames, "frames A:B of the RGB-D stream (A: = to the end)");
+    flags->AddInt("every", &every, "relocalise every n-th frame of the range");
+    flags->AddString("version", &version, "version id, or 'latest'");
+    flags->AddString("vocabulary", &vocabulary, "vocabulary file, or 'default' (shipped)");
+    flags->AddString("rgbd-sensor", &rgbd_sensor, "RGB-D stream to query (default: the first)");
+    flags->AddString("intrinsics", &intrinsics,
+                     "TUM layout: colour intrinsics fx,fy,cx,cy[,width,height] instead of the "
+                     "folder's camera-intrinsics.txt");
+    flags->AddDouble("depth-factor", &depth_factor,
+                     "TUM layout: depth units per metre (5000 TUM, 1000 7-Scenes)");
+    flags->AddInt("candidates", &candidates, "places verified per query");
+    flags->AddInt("min-inliers", &options.min_inliers, "PnP inliers of an accepted fix");
+    flags->AddBool("json", &json, "print the result as JSON");
+    flags->AddBool("quiet", &quiet, "no progress on stderr");
+  }
+};
+
+struct MapQuery {
+  std::unique_ptr<storage::MapStore> store;
+  std::unique_ptr<pipeline::place::Relocaliser> relocaliser;
+  server::RelocalisationIndexStats index;
+  pipeline::Sequence sequence;
+  const pipeline::SensorStream* stream = nullptr;
+  size_t first = 0, end = 0;
+};
+
+// Opens the store, the map's relocaliser and the dataset. Returns 0, or the exit code after
+// printing the error.
+int OpenMapQuery(const std::string& command, MapQueryFlags& f, std::ostream& err, MapQuery* q) {
+  const std::string prefix = "exosense " + command + ": ";
+  if (Status s = ParseFrameRange(f.frames, &q->first, &q->end); !s.ok()) {
+    err << prefix << s.message() << "\n";
+    return 2;
+  }
+  f.options.candidates = static_cast<size_t>(std::max(f.candidates, 0));
+  std::optional<int64_t> version_id;
+  if (f.version != "latest") {
+    try {
+      version_id = std::stoll(f.version);
+    } catch (const std::exception&) {
+      err << prefix << "--version must be a number or 'latest'\n";
+      return 2;
+    }
+  }
+  if (Status s = f.options.Validate(); !s.ok() || f.every < 1 || !(f.depth_factor > 0.0)) {
+    err << prefix << (s.ok() ? "--every must be >= 1 and --depth-factor > 0" : s.message()) << "\n";
+    return 2;
+  }
+  pipeline::SequenceOptions sequence_options;
+  sequence_options.tum_depth_scale_m = 1.0 / f.depth_factor;
+  if (!f.intrinsics.empty()) {
+    StatusOr<core::CameraIntrinsics> intrinsics = ParseIntrinsics(f.intrinsics);
+    if (!intrinsics.ok()) {
+      err << prefix << intrinsics.status().message() << "\n";
+      return 2;
+    }
+    sequence_options.tum_intrinsics = *intrinsics;
+  }
+
+  StatusOr<pipeline::place::Vocabulary> vocabulary = pipeline::place::Vocabulary::Load(
+      f.vocabulary == "default" ? pipeline::place::DefaultVocabularyPath() : f.vocabulary);
+  if (!vocabulary.ok()) {
+    err << prefix << "--vocabulary: " << vocabulary.status().message() << "\n";
+    return 1;
+  }
+  if (!std::filesystem::is_regular_file(f.db)) {
+    err << prefix << "map store '" << f.db << "' does not exist\n";
+    return 1;
+  }
+  storage::SqliteMapStoreOptions store_options;
+  store_options.read_only = true;
+  StatusOr<std::unique_ptr<storage::MapStore>> store =
+      storage::OpenSqliteMapStore(f.db, store_options);
+  if (!store.ok()) {
+    err << prefix << store.status().message() << "\n";
+    return 1;
+  }
+  q->store = std::move(*store);
+  StatusOr<storage::MapSummary> map = q->store->FindMap(f.map_name);
+  if (!map.ok()) {
+    err << prefix << "map '" << f.map_name << "': " << map.status().message() << "\n";
+    return 1;
+  }
+  StatusOr<std::unique_ptr<pipeline::place::Relocaliser>> relocaliser = server::LoadRelocaliser(
+      q->store.get(), map->id, version_id,
+      std::make_shared<const pipeline::place::Vocabulary>(*std::move(vocabulary)), f.options,
+      &q->index);
+  if (!relocaliser.ok()) {
+    err << prefix << relocaliser.status().message() << "\n";
+    return 1;
+  }
+  q->relocaliser = std::move(*relocaliser);
+  if (q->index.indexed == 0) {
+    err << prefix << "map '" << f.map_name << "' version " << q->index.version_id
+        << " has no keyframe features (mapped with --vocabulary none?)\n";
+    return 1;
+  }
+  StatusOr<pipeline::Sequence> sequence = pipeline::OpenSequence(f.dataset, sequence_options);
+  if (!sequence.ok()) {
+    err << prefix << sequence.status().message() << "\n";
+    return 1;
+  }
+  q->sequence = std::move(*sequence);
+  q->stream = f.rgbd_sensor.empty() ? q->sequence.FindFirst(pipeline::SensorKind::kRgbd)
+                                    : q->sequence.Find(f.rgbd_sensor);
+  if (q->stream == nullptr || q->stream->sensor.kind != pipeline::SensorKind::kRgbd ||
+      q->stream->frames.empty()) {
+    err << prefix << f.dataset << ": no RGB-D stream"
+        << (f.rgbd_sensor.empty() ? "" : " named '" + f.rgbd_sensor + "'") << " with frames\n";
+    return 1;
+  }
+  q->end = q->end == 0 ? q->stream->frames.size() : std::min(q->end, q->stream->frames.size());
+  if (q->first >= q->end) {
+    err << prefix << "--frames selects none of the stream's " << q->stream->frames.size()
+        << " frames\n";
+    return 2;
+  }
+  return 0;
+}
+
+// Relocalises frame i; *frame receives the decoded frame.
+StatusOr<RelocalisationResult> Relocalise(const MapQuery& q, size_t i, core::RgbdFrame* frame,
+                                          double* ms) {
+  EXO_ASSIGN_OR_RETURN(*frame, pipeline::LoadRgbdFrame(*q.stream, i));
+  pipeline::place::RelocalisationQuery query;
+  query.color = &frame->color;
+  query.depth = &frame->depth;
+  query.depth_scale_m = frame->depth_scale_m;
+  query.intrinsics = frame->intrinsics;
+  const auto t0 = std::chrono::steady_clock::now();
+  StatusOr<RelocalisationResult> r = q.relocaliser->Localise(query);
+  *ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  return r;
+}
+
+// The ground-truth pose of `sensor` (T_body_sensor; identity = the body) at t, when known.
+std::optional<core::SE3> GroundTruth(const pipeline::Sequence& sequence, double t,
+                                     const core::SE3& T_body_sensor) {
+  if (sequence.groundtruth.empty()) return std::nullopt;
+  StatusOr<core::SE3> body = core::InterpolatePose(sequence.groundtruth, t);
+  if (!body.ok()) return std::nullopt;
+  return *body * T_body_sensor;
+}
+
 }  // namespace
 
 int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out,
                          std::ostream& err) {
-  std::string db, map_name, dataset, frames, version = "latest", vocabulary_path = "default",
-                                             rgbd_sensor;
-  double depth_factor = 5000.0;
-  std::string intrinsics_flag;
-  int every = 1;
-  bool json = false, quiet = false;
-  pipeline::place::RelocaliserOptions options;
-  int candidates = static_cast<int>(options.candidates);
+  MapQueryFlags f;
   FlagSet flags(
       "relocalize",
       "Relocalises each frame of a dataset's RGB-D stream (colour + depth) against a stored map\n"
@@ -57,24 +215,7 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
       "with the dataset's ground truth (same world frame as the map), each fix's error.\n"
       "Exit codes: 0 ok (whether or not frames localised), 1 a file or map could not be read,\n"
       "2 bad flags.");
-  flags.AddString("db", &db, "map store file", true);
-  flags.AddString("map", &map_name, "map name", true);
-  flags.AddString("dataset", &dataset, "dataset folder (TUM, EuRoC or exosense layout)", true);
-  flags.AddString("frames", &frames, "frames A:B of the RGB-D stream (A: = to the end)");
-  flags.AddInt("every", &every, "query every n-th frame of the range");
-  flags.AddString("version", &version, "version id, or 'latest'");
-  flags.AddString("vocabulary", &vocabulary_path, "vocabulary file, or 'default' (shipped)");
-  flags.AddString("rgbd-sensor", &rgbd_sensor, "RGB-D stream to query (default: the first)");
-  flags.AddString("intrinsics", &intrinsics_flag,
-                  "TUM layout: colour intrinsics fx,fy,cx,cy[,width,height] instead of the "
-                  "folder's camera-intrinsics.txt (7-Scenes: that file holds the depth camera's "
-                  "585; its colour camera is nearer 525)");
-  flags.AddDouble("depth-factor", &depth_factor,
-                  "TUM layout: depth units per metre (5000 TUM, 1000 7-Scenes)");
-  flags.AddInt("candidates", &candidates, "places verified per query");
-  flags.AddInt("min-inliers", &options.min_inliers, "PnP inliers of an accepted fix");
-  flags.AddBool("json", &json, "print the result as JSON");
-  flags.AddBool("quiet", &quiet, "no progress on stderr");
+  f.Add(&flags);
   if (Status s = flags.Parse(args); !s.ok()) {
     err << "exosense relocalize: " << s.message() << "\n";
     return 2;
@@ -83,119 +224,21 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
     out << flags.Usage();
     return 0;
   }
-  size_t first = 0, end = 0;
-  if (Status s = ParseFrameRange(frames, &first, &end); !s.ok()) {
-    err << "exosense relocalize: " << s.message() << "\n";
-    return 2;
-  }
-  options.candidates = static_cast<size_t>(std::max(candidates, 0));
-  std::optional<int64_t> version_id;
-  if (version != "latest") {
-    try {
-      version_id = std::stoll(version);
-    } catch (const std::exception&) {
-      err << "exosense relocalize: --version must be a number or 'latest'\n";
-      return 2;
-    }
-  }
-  if (Status s = options.Validate(); !s.ok() || every < 1 || !(depth_factor > 0.0)) {
-    err << "exosense relocalize: "
-        << (s.ok() ? "--every must be >= 1 and --depth-factor > 0" : s.message()) << "\n";
-    return 2;
-  }
-
-  StatusOr<pipeline::place::Vocabulary> vocabulary = pipeline::place::Vocabulary::Load(
-      vocabulary_path == "default" ? pipeline::place::DefaultVocabularyPath() : vocabulary_path);
-  if (!vocabulary.ok()) {
-    err << "exosense relocalize: --vocabulary: " << vocabulary.status().message() << "\n";
-    return 1;
-  }
-  if (!std::filesystem::is_regular_file(db)) {
-    err << "exosense relocalize: map store '" << db << "' does not exist\n";
-    return 1;
-  }
-  storage::SqliteMapStoreOptions store_options;
-  store_options.read_only = true;
-  StatusOr<std::unique_ptr<storage::MapStore>> store =
-      storage::OpenSqliteMapStore(db, store_options);
-  if (!store.ok()) {
-    err << "exosense relocalize: " << store.status().message() << "\n";
-    return 1;
-  }
-  StatusOr<storage::MapSummary> map = (*store)->FindMap(map_name);
-  if (!map.ok()) {
-    err << "exosense relocalize: map '" << map_name << "': " << map.status().message() << "\n";
-    return 1;
-  }
-  server::RelocalisationIndexStats index_stats;
-  StatusOr<std::unique_ptr<pipeline::place::Relocaliser>> relocaliser = server::LoadRelocaliser(
-      store->get(), map->id, version_id,
-      std::make_shared<const pipeline::place::Vocabulary>(*std::move(vocabulary)), options,
-      &index_stats);
-  if (!relocaliser.ok()) {
-    err << "exosense relocalize: " << relocaliser.status().message() << "\n";
-    return 1;
-  }
-  if (index_stats.indexed == 0) {
-    err << "exosense relocalize: map '" << map_name << "' version " << index_stats.version_id
-        << " has no keyframe features (mapped with --vocabulary none?)\n";
-    return 1;
-  }
-
-  pipeline::SequenceOptions sequence_options;
-  sequence_options.tum_depth_scale_m = 1.0 / depth_factor;
-  if (!intrinsics_flag.empty()) {
-    StatusOr<core::CameraIntrinsics> intrinsics = ParseIntrinsics(intrinsics_flag);
-    if (!intrinsics.ok()) {
-      err << "exosense relocalize: " << intrinsics.status().message() << "\n";
-      return 2;
-    }
-    sequence_options.tum_intrinsics = *intrinsics;
-  }
-  StatusOr<pipeline::Sequence> sequence = pipeline::OpenSequence(dataset, sequence_options);
-  if (!sequence.ok()) {
-    err << "exosense relocalize: " << sequence.status().message() << "\n";
-    return 1;
-  }
-  const pipeline::SensorStream* stream = rgbd_sensor.empty()
-                                             ? sequence->FindFirst(pipeline::SensorKind::kRgbd)
-                                             : sequence->Find(rgbd_sensor);
-  if (stream == nullptr || stream->sensor.kind != pipeline::SensorKind::kRgbd ||
-      stream->frames.empty()) {
-    err << "exosense relocalize: " << dataset << ": no RGB-D stream"
-        << (rgbd_sensor.empty() ? "" : " named '" + rgbd_sensor + "'") << " with frames\n";
-    return 1;
-  }
-  end = end == 0 ? stream->frames.size() : std::min(end, stream->frames.size());
-  if (first >= end) {
-    err << "exosense relocalize: --frames selects none of the stream's " << stream->frames.size()
-        << " frames\n";
-    return 2;
-  }
+  MapQuery q;
+  if (int code = OpenMapQuery("relocalize", f, err, &q); code != 0) return code;
 
   const auto progress =
-      quiet ? std::function<void(size_t, size_t)>() : ProgressPrinter(err, "relocalize");
+      f.quiet ? std::function<void(size_t, size_t)>() : ProgressPrinter(err, "relocalize");
   nlohmann::json per_frame = nlohmann::json::array();
   std::ostringstream text;
   text << std::fixed;
   size_t queried = 0, localised = 0, with_gt = 0, within = 0, wrong = 0;
   std::vector<double> total_ms, position_errors;
-  for (size_t i = first; i < end; i += static_cast<size_t>(every)) {
-    if (progress) progress(i - first + 1, end - first);
-    StatusOr<core::RgbdFrame> frame = pipeline::LoadRgbdFrame(*stream, i);
-    if (!frame.ok()) {
-      err << "exosense relocalize: frame " << i << ": " << frame.status().message() << "\n";
-      return 1;
-    }
-    pipeline::place::RelocalisationQuery query;
-    query.color = &frame->color;
-    query.depth = &frame->depth;
-    query.depth_scale_m = frame->depth_scale_m;
-    query.intrinsics = frame->intrinsics;
-    const auto t0 = std::chrono::steady_clock::now();
-    StatusOr<pipeline::place::RelocalisationResult> r = (*relocaliser)->Localise(query);
-    const double ms =
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  for (size_t i = q.first; i < q.end; i += static_cast<size_t>(f.every)) {
+    if (progress) progress(i - q.first + 1, q.end - q.first);
+    core::RgbdFrame frame;
+    double ms = 0.0;
+    StatusOr<RelocalisationResult> r = Relocalise(q, i, &frame, &ms);
     if (!r.ok()) {
       err << "exosense relocalize: frame " << i << ": " << r.status().message() << "\n";
       return 1;
@@ -203,7 +246,7 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
     ++queried;
     total_ms.push_back(ms);
     nlohmann::json entry = {{"frame", i},
-                            {"t", frame->timestamp_s},
+                            {"t", frame.timestamp_s},
                             {"localised", r->localised},
                             {"ms", ms},
                             {"matches", r->matches},
@@ -212,31 +255,27 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
                             {"extract_ms", r->extract_ms},
                             {"search_ms", r->search_ms},
                             {"verify_ms", r->verify_ms}};
-    text << std::setprecision(6) << frame->timestamp_s << " frame " << i;
+    text << std::setprecision(6) << frame.timestamp_s << " frame " << i;
     if (r->localised) {
       ++localised;
       const core::SE3& T = r->T_world_camera;
-      const Eigen::Quaterniond& q = T.rotation();
-      entry["pose"] = {frame->timestamp_s,
+      const Eigen::Quaterniond& qr = T.rotation();
+      entry["pose"] = {frame.timestamp_s,
                        T.translation().x(),
                        T.translation().y(),
                        T.translation().z(),
-                       q.x(),
-                       q.y(),
-                       q.z(),
-                       q.w()};
+                       qr.x(),
+                       qr.y(),
+                       qr.z(),
+                       qr.w()};
       entry["keyframe"] = {{"session", r->keyframe.session_id}, {"seq", r->keyframe.seq}};
       entry["reprojection_rms_px"] = r->reprojection_rms_px;
       text << std::setprecision(4) << " " << T.translation().x() << " " << T.translation().y()
-           << " " << T.translation().z() << " " << q.x() << " " << q.y() << " " << q.z() << " "
-           << q.w() << " inliers " << r->inliers;
-      StatusOr<core::SE3> gt_body =
-          sequence->groundtruth.empty()
-              ? StatusOr<core::SE3>(NotFoundError("no ground truth"))
-              : core::InterpolatePose(sequence->groundtruth, frame->timestamp_s);
-      if (gt_body.ok()) {
-        const core::SE3 gt = *gt_body * stream->sensor.T_body_sensor;
-        const core::SE3 d = gt.Inverse() * T;
+           << " " << T.translation().z() << " " << qr.x() << " " << qr.y() << " " << qr.z() << " "
+           << qr.w() << " inliers " << r->inliers;
+      if (std::optional<core::SE3> gt =
+              GroundTruth(q.sequence, frame.timestamp_s, q.stream->sensor.T_body_sensor)) {
+        const core::SE3 d = gt->Inverse() * T;
         const double e_t = d.translation().norm();
         const double e_r = AngleDeg(d.rotation());
         ++with_gt;
@@ -254,10 +293,10 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
     text << std::setprecision(1) << " (" << ms << " ms)\n";
     per_frame.push_back(std::move(entry));
   }
-  nlohmann::json summary = {{"map", map_name},
-                            {"version", index_stats.version_id},
-                            {"keyframes_indexed", index_stats.indexed},
-                            {"index_load_ms", index_stats.load_ms},
+  nlohmann::json summary = {{"map", f.map_name},
+                            {"version", q.index.version_id},
+                            {"keyframes_indexed", q.index.indexed},
+                            {"index_load_ms", q.index.load_ms},
                             {"queried", queried},
                             {"localised", localised},
                             {"median_ms", Median(total_ms)}};
@@ -266,11 +305,176 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
     summary["wrong_over_25cm_5deg"] = wrong;
     summary["median_error_m"] = Median(position_errors);
   }
-  if (json) {
+  if (f.json) {
     out << nlohmann::json{{"summary", summary}, {"frames", per_frame}}.dump(1) << "\n";
   } else {
     out << text.str() << "summary: " << summary.dump() << "\n";
   }
+  return 0;
+}
+
+int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
+  MapQueryFlags f;
+  std::string output, poses = "odometry";
+  double mapped_radius_m = 1.0;
+  pipeline::place::LocaliserOptions localiser_options;
+  FlagSet flags(
+      "localize",
+      "Localisation mode over a whole sequence against a stored map version: every --every-th\n"
+      "RGB-D frame is relocalised, fixes are accepted when they agree with the odometry (the\n"
+      "first needs a second that agrees with it), and between fixes the odometry carries the\n"
+      "pose. Writes the fused body trajectory (TUM) for the frames after the first correction.\n"
+      "With ground truth in the map's frame: accepted fixes per metre walked in mapped areas\n"
+      "(within --mapped-radius of a map keyframe), wrong accepted fixes (> 0.25 m or 5 deg), and\n"
+      "the fused trajectory's error.");
+  f.Add(&flags);
+  flags.AddString("out", &output, "fused trajectory file to write (TUM)", true);
+  flags.AddString(
+      "poses", &poses,
+      "odometry: the visual-inertial odometry run on the dataset; groundtruth; or a TUM "
+      "file of body poses (e.g. OpenVINS output)");
+  flags.AddDouble("mapped-radius", &mapped_radius_m,
+                  "a place is mapped within this distance of a map keyframe [m]");
+  flags.AddDouble("tolerance", &localiser_options.tolerance_m,
+                  "a fix agrees with the odometry within this [m] plus 5% of the distance walked");
+  if (Status s = flags.Parse(args); !s.ok()) {
+    err << "exosense localize: " << s.message() << "\n";
+    return 2;
+  }
+  if (flags.help_requested()) {
+    out << flags.Usage();
+    return 0;
+  }
+  if (Status s = localiser_options.Validate(); !s.ok() || !(mapped_radius_m > 0.0)) {
+    err << "exosense localize: " << (s.ok() ? "--mapped-radius must be > 0" : s.message()) << "\n";
+    return 2;
+  }
+  MapQuery q;
+  if (int code = OpenMapQuery("localize", f, err, &q); code != 0) return code;
+
+  core::Trajectory odometry;
+  if (poses == "groundtruth") {
+    odometry = q.sequence.groundtruth;
+  } else if (poses == "odometry") {
+    pipeline::OdometryOptions options;
+    if (!f.quiet) options.progress = ProgressPrinter(err, "odometry");
+    StatusOr<pipeline::OdometryResult> estimated = pipeline::RunOdometry(q.sequence, options);
+    if (!estimated.ok()) {
+      err << "exosense localize: odometry: " << estimated.status().message() << "\n";
+      return 1;
+    }
+    odometry = std::move(estimated->trajectory);
+  } else {
+    StatusOr<core::Trajectory> external = core::ReadTumTrajectory(poses);
+    if (!external.ok()) {
+      err << "exosense localize: --poses: " << external.status().message() << "\n";
+      return 1;
+    }
+    odometry = *std::move(external);
+  }
+  if (odometry.empty()) {
+    err << "exosense localize: --poses " << poses << " gives no poses\n";
+    return 1;
+  }
+
+  std::vector<Eigen::Vector3d> map_positions;
+  for (size_t k = 0; k < q.relocaliser->size(); ++k) {
+    map_positions.push_back(q.relocaliser->keyframe(k).T_world_camera.translation());
+  }
+  auto mapped = [&](const Eigen::Vector3d& p) {
+    return std::any_of(map_positions.begin(), map_positions.end(),
+                       [&](const Eigen::Vector3d& m) { return (m - p).norm() <= mapped_radius_m; });
+  };
+
+  const core::SE3 T_sensor_body = q.stream->sensor.T_body_sensor.Inverse();
+  pipeline::place::Localiser localiser(localiser_options);
+  const auto progress =
+      f.quiet ? std::function<void(size_t, size_t)>() : ProgressPrinter(err, "localize");
+  core::Trajectory fused;
+  size_t frames = 0, offered = 0, accepted = 0, wrong = 0, rejected_by_odometry = 0;
+  size_t accepted_in_mapped = 0;
+  double walked_m = 0.0, walked_mapped_m = 0.0;
+  std::optional<Eigen::Vector3d> last_gt;
+  std::vector<double> fused_errors, fix_errors, ms_all;
+  std::map<std::string, size_t> reasons;
+  for (size_t i = q.first; i < q.end; i += static_cast<size_t>(f.every)) {
+    if (progress) progress(i - q.first + 1, q.end - q.first);
+    const double t = q.stream->frames[i].timestamp_s;
+    StatusOr<core::SE3> T_odom_body = core::InterpolatePose(odometry, t);
+    if (!T_odom_body.ok()) continue;  // Outside the odometry's span.
+    core::RgbdFrame frame;
+    double ms = 0.0;
+    StatusOr<RelocalisationResult> r = Relocalise(q, i, &frame, &ms);
+    if (!r.ok()) {
+      err << "exosense localize: frame " << i << ": " << r.status().message() << "\n";
+      return 1;
+    }
+    ++frames;
+    ms_all.push_back(ms);
+    std::optional<core::SE3> fix;
+    if (r->localised) {
+      fix = r->T_world_camera * T_sensor_body;
+      ++offered;
+    } else {
+      reasons[r->reason.substr(0, r->reason.find(" ("))]++;
+    }
+    const pipeline::place::LocaliserUpdate u = localiser.Step(*T_odom_body, fix);
+    if (u.fix_offered && !u.fix_accepted && u.rejection.rfind("disagrees", 0) == 0) {
+      ++rejected_by_odometry;
+    }
+    const std::optional<core::SE3> gt = GroundTruth(q.sequence, t, core::SE3());
+    const bool in_mapped = gt && mapped(gt->translation());
+    if (gt) {
+      if (last_gt) {
+        const double step = (gt->translation() - *last_gt).norm();
+        walked_m += step;
+        if (in_mapped) walked_mapped_m += step;
+      }
+      last_gt = gt->translation();
+    }
+    if (u.fix_accepted) {
+      ++accepted;
+      accepted_in_mapped += in_mapped ? 1 : 0;
+      if (gt) {
+        const core::SE3 d = gt->Inverse() * *fix;
+        fix_errors.push_back(d.translation().norm());
+        wrong += d.translation().norm() > 0.25 || AngleDeg(d.rotation()) > 5.0;
+      }
+    }
+    if (u.localised) {
+      fused.push_back({t, u.T_world_body});
+      if (gt) fused_errors.push_back((gt->translation() - u.T_world_body.translation()).norm());
+    }
+  }
+  if (Status s = core::WriteTumTrajectory(output, fused); !s.ok()) {
+    err << "exosense localize: " << s.message() << "\n";
+    return 1;
+  }
+  nlohmann::json summary = {{"map", f.map_name},
+                            {"version", q.index.version_id},
+                            {"keyframes_indexed", q.index.indexed},
+                            {"frames", frames},
+                            {"localised_frames", fused.size()},
+                            {"fixes_offered", offered},
+                            {"fixes_accepted", accepted},
+                            {"fixes_rejected_by_odometry", rejected_by_odometry},
+                            {"not_localised_reasons", reasons},
+                            {"median_ms", Median(ms_all)},
+                            {"out", output}};
+  if (!fused_errors.empty() || walked_m > 0.0) {
+    double sq = 0.0;
+    for (double e : fused_errors) sq += e * e;
+    summary["walked_m"] = walked_m;
+    summary["walked_mapped_m"] = walked_mapped_m;
+    summary["accepted_in_mapped"] = accepted_in_mapped;
+    summary["metres_per_accepted_fix_mapped"] =
+        accepted_in_mapped > 0 ? walked_mapped_m / static_cast<double>(accepted_in_mapped) : -1.0;
+    summary["wrong_accepted_fixes"] = wrong;
+    summary["median_fix_error_m"] = Median(fix_errors);
+    summary["fused_rmse_m"] =
+        fused_errors.empty() ? -1.0 : std::sqrt(sq / static_cast<double>(fused_errors.size()));
+  }
+  out << (f.json ? summary.dump(2) : summary.dump()) << "\n";
   return 0;
 }
 

@@ -3,6 +3,7 @@
 exo_library(exo_place
   SOURCES
     features.cc
+    localiser.cc
     place_database.cc
     relocaliser.cc
     vocabulary.cc

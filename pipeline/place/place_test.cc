@@ -12,6 +12,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "pipeline/place/features.h"
+#include "pipeline/place/localiser.h"
 #include "pipeline/place/place_database.h"
 #include "pipeline/place/relocaliser.h"
 #include "pipeline/place/vocabulary.h"
@@ -254,6 +255,64 @@ TEST(PlaceDatabaseTest, QueryRanksTheMostSimilarEntryFirstAndFilters) {
   ASSERT_EQ(filtered.size(), 1u);
   EXPECT_EQ(filtered[0].entry, 1u);
   EXPECT_EQ(db.Query(vec({1, 2, 3, 5}), 1).size(), 1u);
+}
+
+core::SE3 Pose(double x, double y, double yaw_deg) {
+  return core::SE3(Eigen::Quaterniond(Eigen::AngleAxisd(yaw_deg * M_PI / 180.0,
+                                                        Eigen::Vector3d::UnitZ())),
+                   Eigen::Vector3d(x, y, 0.0));
+}
+
+TEST(LocaliserTest, NeedsTwoAgreeingFixesThenGatesFixesByOdometry) {
+  // The odometry frame is the map frame moved by 2 m and turned 30 degrees.
+  const core::SE3 T_world_odom = Pose(2.0, -1.0, 30.0);
+  Localiser localiser;
+  auto odom = [](int i) { return Pose(0.1 * i, 0.0, 0.0); };  // 10 cm per step along x.
+  auto truth = [&](int i) { return T_world_odom * odom(i); };
+
+  LocaliserUpdate u = localiser.Step(odom(0), std::nullopt);
+  EXPECT_FALSE(u.localised);
+  u = localiser.Step(odom(1), truth(1));
+  EXPECT_FALSE(u.localised);  // One fix is not trusted on its own.
+  EXPECT_FALSE(u.fix_accepted);
+  u = localiser.Step(odom(2), truth(2));
+  ASSERT_TRUE(u.localised);
+  EXPECT_TRUE(u.fix_accepted);
+  EXPECT_TRUE(u.T_world_body.IsApprox(truth(2), 1e-9));
+
+  // Odometry only: the correction carries the pose forward.
+  u = localiser.Step(odom(5), std::nullopt);
+  EXPECT_TRUE(u.T_world_body.IsApprox(truth(5), 1e-9));
+  EXPECT_NEAR(u.distance_since_fix_m, 0.3, 1e-9);
+
+  // A fix 1 m off is rejected: the tolerance after 0.3 m is 0.10 + 0.05 x 0.3 = 0.115 m.
+  u = localiser.Step(odom(6), Pose(1.0, 0.0, 0.0) * truth(6));
+  EXPECT_TRUE(u.fix_offered);
+  EXPECT_FALSE(u.fix_accepted);
+  EXPECT_NE(u.rejection.find("disagrees"), std::string::npos);
+  EXPECT_TRUE(u.T_world_body.IsApprox(truth(6), 1e-9));
+  // A fix 5 cm off is within the tolerance and becomes the new correction.
+  const core::SE3 nudged = Pose(0.05, 0.0, 0.0) * truth(7);
+  u = localiser.Step(odom(7), nudged);
+  EXPECT_TRUE(u.fix_accepted);
+  EXPECT_TRUE(u.T_world_body.IsApprox(nudged, 1e-9));
+}
+
+TEST(LocaliserTest, ARunOfMutuallyConsistentFixesReplacesAWrongCorrection) {
+  Localiser localiser;
+  auto odom = [](int i) { return Pose(0.1 * i, 0.0, 0.0); };
+  const core::SE3 wrong = Pose(3.0, 0.0, 0.0);  // A wrong initial correction...
+  localiser.Step(odom(0), wrong * odom(0));
+  ASSERT_TRUE(localiser.Step(odom(1), wrong * odom(1)).localised);
+  // ...then the true one (identity) three times in a row (reinitialise_after = 3).
+  EXPECT_FALSE(localiser.Step(odom(2), odom(2)).fix_accepted);
+  EXPECT_FALSE(localiser.Step(odom(3), odom(3)).fix_accepted);
+  const LocaliserUpdate u = localiser.Step(odom(4), odom(4));
+  EXPECT_TRUE(u.fix_accepted);
+  EXPECT_TRUE(u.T_world_body.IsApprox(odom(4), 1e-9));
+  LocaliserOptions bad;
+  bad.tolerance_m = -1.0;
+  EXPECT_FALSE(bad.Validate().ok());
 }
 
 }  // namespace

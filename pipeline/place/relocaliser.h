@@ -116,6 +116,7 @@ class Relocaliser {
                            const core::Blob& features, const core::Blob& bow, std::string room,
                            bool* requantised = nullptr);
   size_t size() const { return keyframes_.size(); }
+  const MapKeyframe& keyframe(size_t i) const { return keyframes_[i].keyframe; }
   const Vocabulary& vocabulary() const { return *vocabulary_; }
   const RelocaliserOptions& options() const { return options_; }
 
