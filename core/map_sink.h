@@ -137,6 +137,12 @@ struct VersionRequest {
   // When `content` is absent: the rooms this session adds (naming its own keyframes only), on
   // top of the parent's rooms; their room ids are shifted past the parent's largest.
   std::vector<RoomData> rooms;
+  // When `content` is absent: optimised poses of this session's keyframes (e.g. after its pose
+  // graph closed loops) replacing their odometry poses; keyframes not named keep theirs.
+  std::vector<VersionContent::Pose> session_poses;
+  // When `content` is absent: graph edges the session adds after the parent's; each joins a
+  // keyframe of this session to one of this session or of the parent version.
+  std::vector<GraphEdge> edges;
 };
 
 // Not thread-safe unless an implementation says so. A session is written by one caller.

@@ -165,6 +165,55 @@ TEST_F(SqliteMapStoreTest, SessionRoomsStackOnTheParentsWithShiftedIds) {
   EXPECT_EQ(store->ListRooms(map_id, *v1)->size(), 2u);  // The parent is unchanged.
 }
 
+TEST_F(SqliteMapStoreTest, SessionPosesAndEdgesGoOnTopOfTheParent) {
+  auto store = Open();
+  const auto edge = [](core::EdgeKind kind, core::KeyframeRef from, core::KeyframeRef to) {
+    core::GraphEdge e;  // Identity pose and information.
+    e.kind = kind;
+    e.from = from;
+    e.to = to;
+    return e;
+  };
+  auto s1 = store->BeginSession("home", {});
+  ASSERT_TRUE(Add(store.get(), *s1, {Keyframe(0, 0.0), Keyframe(1, 1.0)}).ok());
+  core::VersionRequest r1;
+  r1.edges = {edge(core::EdgeKind::kOdometry, {*s1, 0}, {*s1, 1})};
+  auto v1 = store->CommitSession(*s1, r1);
+  ASSERT_TRUE(v1.ok()) << v1.status().ToString();
+
+  auto s2 = store->BeginSession("home", {});
+  ASSERT_TRUE(Add(store.get(), *s2, {Keyframe(0, 2.0), Keyframe(1, 3.0)}).ok());
+  core::VersionRequest bad;
+  bad.edges = {edge(core::EdgeKind::kLoop, {*s1, 0}, {*s1, 1})};  // Not this session.
+  EXPECT_EQ(store->CommitSession(*s2, bad).status().code(), StatusCode::kInvalidArgument);
+  bad.edges = {edge(core::EdgeKind::kLoop, {*s2, 0}, {*s2, 7})};  // No such keyframe.
+  EXPECT_EQ(store->CommitSession(*s2, bad).status().code(), StatusCode::kInvalidArgument);
+  bad.edges.clear();
+  bad.session_poses = {{{*s1, 0}, core::SE3()}};  // Another session's keyframe.
+  EXPECT_EQ(store->CommitSession(*s2, bad).status().code(), StatusCode::kInvalidArgument);
+
+  core::VersionRequest r2;
+  const core::SE3 moved(Eigen::Quaterniond::Identity(), Eigen::Vector3d(3.0, 0.5, 0.0));
+  r2.session_poses = {{{*s2, 1}, moved}};
+  r2.edges = {edge(core::EdgeKind::kOdometry, {*s2, 0}, {*s2, 1}),
+              edge(core::EdgeKind::kInterSession, {*s1, 1}, {*s2, 0})};
+  auto v2 = store->CommitSession(*s2, r2);
+  ASSERT_TRUE(v2.ok()) << v2.status().ToString();
+
+  const int64_t map_id = store->FindMap("home")->id;
+  auto edges = store->ListEdges(map_id, *v2);
+  ASSERT_TRUE(edges.ok());
+  ASSERT_EQ(edges->size(), 3u);  // The parent's edge, then the session's two.
+  EXPECT_EQ((*edges)[0].edge.from, (core::KeyframeRef{*s1, 0}));
+  EXPECT_EQ((*edges)[2].edge.kind, core::EdgeKind::kInterSession);
+  auto keyframes = store->ListKeyframes(map_id, *v2);
+  ASSERT_TRUE(keyframes.ok());
+  ASSERT_EQ(keyframes->size(), 4u);
+  EXPECT_TRUE((*keyframes)[3].T_world_body.IsApprox(moved, 1e-12));       // Optimised pose...
+  EXPECT_FALSE((*keyframes)[3].T_world_body_odom.IsApprox(moved, 1e-6));  // ...odometry kept.
+  EXPECT_EQ(store->ListEdges(map_id, *v1)->size(), 1u);  // The parent is unchanged.
+}
+
 TEST_F(SqliteMapStoreTest, FailedChunkChangesNothing) {
   auto store = Open();
   auto session = store->BeginSession("home", {});

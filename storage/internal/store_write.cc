@@ -322,6 +322,29 @@ Status ValidateContent(const core::VersionContent& content) {
   return ValidateRooms(content.rooms, in_version);
 }
 
+// Inserts `edges` into version `version_id` with ordinals from `first_ordinal`.
+Status InsertEdges(Connection* db, int64_t version_id, const std::vector<core::GraphEdge>& edges,
+                   int64_t first_ordinal, KeyframeResolver* resolver) {
+  EXO_ASSIGN_OR_RETURN(
+      Statement edge,
+      db->Prepare("INSERT INTO version_edges (version_id, ordinal, kind, from_keyframe, "
+                  "to_keyframe, tx, ty, tz, qx, qy, qz, qw, information) VALUES (?, ?, ?, ?, ?, "
+                  "?, ?, ?, ?, ?, ?, ?, ?)"));
+  for (size_t i = 0; i < edges.size(); ++i) {
+    const core::GraphEdge& e = edges[i];
+    EXO_ASSIGN_OR_RETURN(int64_t from, resolver->Resolve(e.from));
+    EXO_ASSIGN_OR_RETURN(int64_t to, resolver->Resolve(e.to));
+    edge.Reset();
+    edge.Bind(1, version_id).Bind(2, first_ordinal + static_cast<int64_t>(i));
+    edge.Bind(3, core::EdgeKindName(e.kind));
+    edge.Bind(4, from).Bind(5, to);
+    BindPose(edge, 6, e.T_from_to);
+    edge.BindBlob(13, EncodeInformation(e.information));
+    EXO_RETURN_IF_ERROR(edge.Run());
+  }
+  return Status::Ok();
+}
+
 // Inserts `rooms` into version `version_id`, their ids shifted by `id_offset`, terrain blobs
 // content-addressed.
 Status InsertRooms(Connection* db, int64_t version_id, const std::vector<core::RoomData>& rooms,
@@ -557,22 +580,7 @@ StatusOr<int64_t> SqliteMapStore::InsertVersion(
     BindPose(pose, 3, p.T_world_body);
     EXO_RETURN_IF_ERROR(pose.Run());
   }
-  EXO_ASSIGN_OR_RETURN(
-      Statement edge,
-      db->Prepare("INSERT INTO version_edges (version_id, ordinal, kind, from_keyframe, "
-                  "to_keyframe, tx, ty, tz, qx, qy, qz, qw, information) VALUES (?, ?, ?, ?, ?, "
-                  "?, ?, ?, ?, ?, ?, ?, ?)"));
-  for (size_t i = 0; i < content.edges.size(); ++i) {
-    const core::GraphEdge& e = content.edges[i];
-    EXO_ASSIGN_OR_RETURN(int64_t from, resolver.Resolve(e.from));
-    EXO_ASSIGN_OR_RETURN(int64_t to, resolver.Resolve(e.to));
-    edge.Reset();
-    edge.Bind(1, version_id).Bind(2, static_cast<int64_t>(i)).Bind(3, core::EdgeKindName(e.kind));
-    edge.Bind(4, from).Bind(5, to);
-    BindPose(edge, 6, e.T_from_to);
-    edge.BindBlob(13, EncodeInformation(e.information));
-    EXO_RETURN_IF_ERROR(edge.Run());
-  }
+  EXO_RETURN_IF_ERROR(InsertEdges(db, version_id, content.edges, 0, &resolver));
   EXO_RETURN_IF_ERROR(InsertRooms(db, version_id, content.rooms, 0, &resolver));
   EXO_RETURN_IF_ERROR(
       InsertAudit(db, {.action = "version.write",
@@ -589,8 +597,25 @@ StatusOr<int64_t> SqliteMapStore::CommitSession(int64_t session_id,
                                                 const core::VersionRequest& request) {
   EXO_RETURN_IF_ERROR(ValidateJson(request.parameters_json, "version parameters"));
   if (request.content) EXO_RETURN_IF_ERROR(ValidateContent(*request.content));
-  if (request.content && !request.rooms.empty()) {
-    return InvalidArgumentError("a version request with content carries its rooms there");
+  if (request.content &&
+      (!request.rooms.empty() || !request.session_poses.empty() || !request.edges.empty())) {
+    return InvalidArgumentError(
+        "a version request with content carries its rooms, poses and edges there");
+  }
+  for (const auto& pose : request.session_poses) {
+    if (pose.keyframe.session_id != session_id || !IsFinitePose(pose.T_world_body)) {
+      return InvalidArgumentError(
+          "session pose of keyframe (session " + std::to_string(pose.keyframe.session_id) +
+          ", seq " + std::to_string(pose.keyframe.seq) + ") is not finite or not of this session");
+    }
+  }
+  for (const core::GraphEdge& edge : request.edges) {
+    if (edge.from.session_id != session_id && edge.to.session_id != session_id) {
+      return InvalidArgumentError("a session's graph edge must join one of its keyframes");
+    }
+    if (!IsFinitePose(edge.T_from_to) || !edge.information.allFinite()) {
+      return InvalidArgumentError("graph edge pose or information is not finite");
+    }
   }
   EXO_RETURN_IF_ERROR(ValidateRooms(request.rooms, [session_id](const core::KeyframeRef& ref) {
                         return ref.session_id == session_id;
@@ -657,6 +682,44 @@ StatusOr<int64_t> SqliteMapStore::CommitSession(int64_t session_id,
         db->Run("INSERT INTO version_keyframes SELECT ?, id, tx, ty, tz, qx, qy, qz, qw FROM "
                 "keyframes WHERE session_id = ?",
                 version_id, session_id));
+    if (!request.session_poses.empty() || !request.edges.empty()) {
+      EXO_ASSIGN_OR_RETURN(KeyframeResolver resolver, KeyframeResolver::Create(db, map_id));
+      EXO_ASSIGN_OR_RETURN(Statement update,
+                           db->Prepare("UPDATE version_keyframes SET tx = ?, ty = ?, tz = ?, qx = "
+                                       "?, qy = ?, qz = ?, qw = ? WHERE version_id = ? AND "
+                                       "keyframe_id = ?"));
+      for (const auto& p : request.session_poses) {
+        EXO_ASSIGN_OR_RETURN(int64_t keyframe_id, resolver.Resolve(p.keyframe));
+        update.Reset();
+        BindPose(update, 1, p.T_world_body);
+        update.Bind(8, version_id).Bind(9, keyframe_id);
+        EXO_RETURN_IF_ERROR(update.Run());
+      }
+      // Edges must join keyframes of the new version (the parent's or this session's).
+      EXO_ASSIGN_OR_RETURN(Statement in_version,
+                           db->Prepare("SELECT 1 FROM version_keyframes WHERE version_id = ? AND "
+                                       "keyframe_id = ?"));
+      for (const core::GraphEdge& e : request.edges) {
+        for (const core::KeyframeRef& ref : {e.from, e.to}) {
+          EXO_ASSIGN_OR_RETURN(int64_t id, resolver.Resolve(ref));
+          in_version.Reset();
+          in_version.Bind(1, version_id).Bind(2, id);
+          EXO_ASSIGN_OR_RETURN(bool found, in_version.Step());
+          if (!found) {
+            return InvalidArgumentError("graph edge joins keyframe (session " +
+                                        std::to_string(ref.session_id) + ", seq " +
+                                        std::to_string(ref.seq) + ") that is not in the version");
+          }
+        }
+      }
+      EXO_ASSIGN_OR_RETURN(Statement max_ordinal,
+                           db->Prepare("SELECT COALESCE(MAX(ordinal) + 1, 0) FROM version_edges "
+                                       "WHERE version_id = ?"));
+      max_ordinal.Bind(1, version_id);
+      EXO_ASSIGN_OR_RETURN(bool row, max_ordinal.Step());
+      const int64_t first = row ? max_ordinal.ColumnInt(0) : 0;
+      EXO_RETURN_IF_ERROR(InsertEdges(db, version_id, request.edges, first, &resolver));
+    }
     if (!request.rooms.empty()) {
       // The session's rooms after the parent's: ids continue from the largest.
       EXO_ASSIGN_OR_RETURN(Statement max_room,
