@@ -5,6 +5,7 @@ exo_library(exo_pipeline
     dataset/internal/text_index.cc
     dataset/sequence.cc
     dataset/tum_sequence.cc
+    graph/loop_closer.cc
     graph/odometry_edges.cc
     graph/pose_graph.cc
     keyframe_selector.cc

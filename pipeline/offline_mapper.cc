@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/json_forms.h"
+#include "pipeline/graph/loop_closer.h"
 #include "pipeline/place/place_database.h"
 #include "pipeline/place/vocabulary.h"
 
@@ -63,7 +64,9 @@ KeyframeSelectorOptions ResolveTurn(const Sequence& sequence, const OfflineMappe
 
 StatusOr<core::KeyframeData> MakeKeyframe(const SensorStream& stream, size_t index, int32_t seq,
                                           const core::SE3& T_world_body,
-                                          const OfflineMapperOptions& options) {
+                                          const OfflineMapperOptions& options,
+                                          std::vector<place::Feature>* features_out,
+                                          std::vector<uint32_t>* words_out) {
   const ImageEncoderOptions& images = options.images;
   EXO_ASSIGN_OR_RETURN(core::RgbdFrame frame, LoadRgbdFrame(stream, index));
   core::KeyframeData kf;
@@ -84,9 +87,11 @@ StatusOr<core::KeyframeData> MakeKeyframe(const SensorStream& stream, size_t ind
     EXO_ASSIGN_OR_RETURN(std::vector<place::Feature> features,
                          place::ExtractFeatures(frame.color, frame.depth, frame.depth_scale_m,
                                                 *camera, options.features));
-    kf.bow = place::EncodeWords(*options.vocabulary,
-                                place::QuantiseFeatures(*options.vocabulary, features));
+    std::vector<uint32_t> words = place::QuantiseFeatures(*options.vocabulary, features);
+    kf.bow = place::EncodeWords(*options.vocabulary, words);
     kf.features = place::EncodeFeatures(features);
+    *features_out = std::move(features);
+    *words_out = std::move(words);
   }
   return kf;
 }
@@ -276,13 +281,25 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
     if (!created.ok()) return fail(created.status().WithContext("terrain"));
     terrain_mapper.emplace(std::move(created).value());
   }
+  std::optional<graph::LoopCloser> loop_closer;
+  if (options.loop_closure && options.vocabulary) {
+    loop_closer.emplace(options.vocabulary, options.loop_closure_options);
+  }
+  std::vector<place::Feature> features;
+  std::vector<uint32_t> words;
   std::vector<MappedKeyframe> mapped;
   core::SessionChunk chunk;
   for (size_t k = 0; k < result.keyframe_frames.size(); ++k) {
     const size_t frame_index = result.keyframe_frames[k];
-    StatusOr<core::KeyframeData> kf =
-        MakeKeyframe(*stream, frame_index, static_cast<int32_t>(k), keyframe_poses[k], options);
+    StatusOr<core::KeyframeData> kf = MakeKeyframe(*stream, frame_index, static_cast<int32_t>(k),
+                                                   keyframe_poses[k], options, &features, &words);
     if (!kf.ok()) return fail(kf.status().WithContext("frame " + std::to_string(frame_index)));
+    if (loop_closer) {
+      Status added = loop_closer->AddKeyframe({result.session_id, static_cast<int32_t>(k)},
+                                              keyframe_poses[k], kf->T_body_camera, kf->intrinsics,
+                                              std::move(features), std::move(words));
+      if (!added.ok()) return fail(added.WithContext("loop closure"));
+    }
     MappedKeyframe m{kf->timestamp_s, keyframe_poses[k], {}};
     if (terrain_mapper) {
       // The submap holds every depth frame of every stream up to the keyframe's time.
@@ -304,11 +321,26 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
   }
   if (options.progress) options.progress(result.frames, result.frames);
   if (terrain_mapper) result.terrain = terrain_mapper->stats();
+  std::optional<graph::LoopClosureResult> loops;
+  if (loop_closer) {
+    StatusOr<graph::LoopClosureResult> closed = loop_closer->Optimise();
+    if (!closed.ok()) return fail(closed.status().WithContext("pose graph"));
+    // The optimised poses move the keyframes and, with them, their submaps (elastic map).
+    for (size_t k = 0; k < mapped.size(); ++k)
+      mapped[k].T_world_body = closed->poses[k].T_world_body;
+    result.loops = {closed->loop_candidates, closed->loops_accepted, closed->loops_rejected,
+                    closed->relocalise_s, closed->optimise_s};
+    loops = std::move(closed).value();
+  }
   StatusOr<std::vector<core::RoomData>> rooms = MakeRooms(mapped, result.session_id, options);
   if (!rooms.ok()) return fail(rooms.status());
   result.rooms = rooms->size();
 
   core::VersionRequest request;
+  if (loops) {
+    request.session_poses = std::move(loops->poses);
+    request.edges = std::move(loops->edges);
+  }
   request.description = "session " + std::to_string(result.session_id) + " from " + sequence.root;
   request.parameters_json =
       nlohmann::json{{"pose_source", options.pose_source},
@@ -320,6 +352,7 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
                      {"vocabulary_id", options.vocabulary ? std::to_string(options.vocabulary->id())
                                                           : std::string()},
                      {"frames", {options.first_frame, end_frame}},
+                     {"loop_closure", loop_closer.has_value()},
                      {"depth_downsample", options.images.depth_downsample},
                      {"depth_step_sigmas", options.images.depth_step_sigmas},
                      {"terrain", options.terrain},

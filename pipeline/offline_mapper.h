@@ -14,6 +14,7 @@
 #include "core/status.h"
 #include "core/trajectory.h"
 #include "pipeline/dataset/sequence.h"
+#include "pipeline/graph/loop_closer.h"
 #include "pipeline/keyframe_encoder.h"
 #include "pipeline/keyframe_selector.h"
 #include "pipeline/place/features.h"
@@ -64,6 +65,12 @@ struct OfflineMapperOptions {
   // vocabulary, so that the map can relocalise a device and close loops. Null = none stored.
   std::shared_ptr<const place::Vocabulary> vocabulary;
   place::FeatureOptions features;
+  // Loop closure (needs the vocabulary): each keyframe relocalised against the session's earlier
+  // keyframes, verified fixes as loop edges, the pose graph optimised; the version keeps the
+  // optimised poses, the odometry and accepted loop edges, and room terrain fused at the
+  // optimised poses. Default: on.
+  bool loop_closure = true;
+  graph::LoopClosureOptions loop_closure_options;
   // Frames [first_frame, end_frame) of the mapped stream; end_frame 0 = to the last frame.
   size_t first_frame = 0;
   size_t end_frame = 0;
@@ -83,6 +90,14 @@ struct OfflineMapResult {
   std::vector<std::string> warnings;    // The sequence's plus the mapper's.
   size_t rooms = 0;                     // Rooms written, with fused terrain where any.
   terrain::TerrainStats terrain;
+  struct Loops {
+    size_t candidates = 0;  // Verified relocalisation fixes offered as loop edges.
+    size_t accepted = 0;
+    size_t rejected = 0;  // By the pose graph's chi-square gate.
+    double relocalise_s = 0.0;
+    double optimise_s = 0.0;
+  };
+  Loops loops;
 };
 
 // Maps `sequence` into map `map_name` of `sink`. On failure after the session began, the session is

@@ -26,7 +26,7 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
   int jpeg_quality = options.images.jpeg_quality;
   double depth_step = options.images.depth_step_sigmas;
   bool skip_missing = false, json = false, quiet = false;
-  std::string terrain = "on", rooms = "auto", frames, vocabulary = "default";
+  std::string terrain = "on", rooms = "auto", frames, vocabulary = "default", loop_closure = "on";
   double submap_length = options.terrain_mapper.submap_length_m;
 
   FlagSet flags(
@@ -72,6 +72,9 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
   flags.AddString("vocabulary", &vocabulary,
                   "place-recognition vocabulary for the keyframes' features: 'default' (the "
                   "shipped one), a file, or 'none' (no features: the map cannot relocalise)");
+  flags.AddString("loop-closure", &loop_closure,
+                  "on: close loops by relocalising each keyframe against the session's earlier "
+                  "ones and optimise the pose graph; off: keep the odometry poses");
   flags.AddBool("skip-missing-frames", &skip_missing,
                 "skip frames whose files are missing (reported) instead of failing");
   flags.AddBool("json", &json, "print the result as JSON");
@@ -152,6 +155,11 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
     }
     options.vocabulary = std::make_shared<const pipeline::place::Vocabulary>(*std::move(loaded));
   }
+  if (loop_closure != "on" && loop_closure != "off") {
+    err << "exosense map: --loop-closure must be on or off, got '" << loop_closure << "'\n";
+    return 2;
+  }
+  options.loop_closure = loop_closure == "on";
   options.rgbd_sensor = rgbd_sensor;
   options.keyframes.min_distance_m = keyframe_distance_m;
   options.keyframes.min_angle_rad = keyframe_angle_deg * M_PI / 180.0;
@@ -228,6 +236,12 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
                           {"keyframes", result->keyframe_frames.size()},
                           {"keyframe_frames", result->keyframe_frames},
                           {"rooms", result->rooms},
+                          {"loops",
+                           {{"candidates", result->loops.candidates},
+                            {"accepted", result->loops.accepted},
+                            {"rejected", result->loops.rejected},
+                            {"relocalise_s", result->loops.relocalise_s},
+                            {"optimise_s", result->loops.optimise_s}}},
                           {"terrain",
                            {{"depth_frames", result->terrain.frames},
                             {"depth_frames_without_pose", result->terrain.frames_without_pose},

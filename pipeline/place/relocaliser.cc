@@ -338,22 +338,44 @@ void Relocaliser::RefineWithLocalMap(const core::CameraModel& camera,
 StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& query) const {
   if (query.color == nullptr) return InvalidArgumentError("relocalise: no colour image");
   EXO_RETURN_IF_ERROR(query.intrinsics.Validate());
-  if (query.prior_T_world_camera && !FinitePose(*query.prior_T_world_camera)) {
-    return InvalidArgumentError("relocalise: prior pose is not finite");
-  }
   EXO_ASSIGN_OR_RETURN(std::unique_ptr<core::CameraModel> camera,
                        core::CreateCameraModel(query.intrinsics));
-  RelocalisationResult result;
-  result.depth_agreement = -1.0;
-
-  auto t0 = Clock::now();
+  const auto t0 = Clock::now();
   static const cv::Mat kNoDepth;
   EXO_ASSIGN_OR_RETURN(std::vector<Feature> features,
                        ExtractFeatures(*query.color, query.depth ? *query.depth : kNoDepth,
                                        query.depth_scale_m, *camera, options_.features));
   const std::vector<uint32_t> words = QuantiseFeatures(*vocabulary_, features);
+  const double extract_ms = MsSince(t0);
+  EXO_ASSIGN_OR_RETURN(
+      RelocalisationResult result,
+      LocaliseFeatures(features, words, query.intrinsics, query.prior_T_world_camera, query.room));
+  result.extract_ms = extract_ms;
+  return result;
+}
+
+StatusOr<RelocalisationResult> Relocaliser::LocaliseFeatures(
+    const std::vector<Feature>& features, const std::vector<uint32_t>& words,
+    const core::CameraIntrinsics& intrinsics, const std::optional<core::SE3>& prior_T_world_camera,
+    const std::string& room) const {
+  EXO_RETURN_IF_ERROR(intrinsics.Validate());
+  if (prior_T_world_camera && !FinitePose(*prior_T_world_camera)) {
+    return InvalidArgumentError("relocalise: prior pose is not finite");
+  }
+  if (words.size() != features.size()) {
+    return InvalidArgumentError("relocalise: one word per feature needed");
+  }
+  for (uint32_t w : words) {
+    if (w >= vocabulary_->word_count()) {
+      return InvalidArgumentError("relocalise: word " + std::to_string(w) +
+                                  " is not in the vocabulary");
+    }
+  }
+  EXO_ASSIGN_OR_RETURN(std::unique_ptr<core::CameraModel> camera,
+                       core::CreateCameraModel(intrinsics));
+  RelocalisationResult result;
+  result.depth_agreement = -1.0;
   result.query_features = static_cast<int>(features.size());
-  result.extract_ms = MsSince(t0);
   if (features.size() < static_cast<size_t>(options_.min_matches)) {
     result.reason = "too few features in the query (" + std::to_string(features.size()) +
                     "): dark, covered or featureless image";
@@ -364,15 +386,15 @@ StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& 
     return result;
   }
 
-  t0 = Clock::now();
+  auto t0 = Clock::now();
   const BowVector bow = MakeBowVector(*vocabulary_, words);
   std::function<bool(size_t)> accept;
-  if (query.prior_T_world_camera || !query.room.empty()) {
+  if (prior_T_world_camera || !room.empty()) {
     accept = [&](size_t e) {
       const MapKeyframe& kf = keyframes_[e].keyframe;
-      if (!query.room.empty() && kf.room != query.room) return false;
-      if (query.prior_T_world_camera &&
-          (kf.T_world_camera.translation() - query.prior_T_world_camera->translation()).norm() >
+      if (!room.empty() && kf.room != room) return false;
+      if (prior_T_world_camera &&
+          (kf.T_world_camera.translation() - prior_T_world_camera->translation()).norm() >
               options_.prior_radius_m) {
         return false;
       }
@@ -394,7 +416,7 @@ StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& 
     query_by_node[i] = {vocabulary_->AncestorNode(words[i], options_.direct_index_levels_up), i};
   }
   std::sort(query_by_node.begin(), query_by_node.end());
-  const double focal = 0.5 * (query.intrinsics.fx + query.intrinsics.fy);
+  const double focal = 0.5 * (intrinsics.fx + intrinsics.fy);
   std::vector<Eigen::Vector3d> query_bearing(features.size());
   std::vector<uint8_t> query_ok(features.size(), 0);
   for (size_t i = 0; i < features.size(); ++i) {

@@ -123,6 +123,13 @@ class Relocaliser {
   // Thread-safe (const). Errors only for malformed input; a frame that cannot be localised is an
   // OK result with localised = false and the reason.
   StatusOr<RelocalisationResult> Localise(const RelocalisationQuery& query) const;
+  // The same from features already extracted (with their 3D points in the camera frame) and
+  // their words: e.g. a keyframe of the map being built, for loop closure.
+  StatusOr<RelocalisationResult> LocaliseFeatures(
+      const std::vector<Feature>& features, const std::vector<uint32_t>& words,
+      const core::CameraIntrinsics& intrinsics,
+      const std::optional<core::SE3>& prior_T_world_camera = std::nullopt,
+      const std::string& room = {}) const;
 
  private:
   struct Entry {

@@ -1,0 +1,108 @@
+#include "pipeline/graph/loop_closer.h"
+
+#include <chrono>
+#include <cmath>
+
+namespace exo::pipeline::graph {
+
+Status LoopClosureOptions::Validate() const {
+  if (min_keyframe_gap < 1) return InvalidArgumentError("loop closure: min_keyframe_gap >= 1");
+  if (!(min_sigma_m > 0.0 && std::isfinite(min_sigma_m) && min_sigma_deg > 0.0 &&
+        std::isfinite(min_sigma_deg))) {
+    return InvalidArgumentError("loop closure: minimum sigmas must be finite and > 0");
+  }
+  EXO_RETURN_IF_ERROR(relocaliser.Validate());
+  return graph.Validate();
+}
+
+LoopCloser::LoopCloser(std::shared_ptr<const place::Vocabulary> vocabulary,
+                       LoopClosureOptions options)
+    : options_(std::move(options)), relocaliser_(std::move(vocabulary), options_.relocaliser) {}
+
+Status LoopCloser::AddKeyframe(const core::KeyframeRef& ref, const core::SE3& T_world_body,
+                               const core::SE3& T_body_camera,
+                               const core::CameraIntrinsics& intrinsics,
+                               std::vector<place::Feature> features, std::vector<uint32_t> words) {
+  const auto t0 = std::chrono::steady_clock::now();
+  // Keyframes far enough back enter the relocaliser, at their odometry poses.
+  const size_t gap = static_cast<size_t>(options_.min_keyframe_gap);
+  while (indexed_ + gap <= keyframes_.size()) {
+    EXO_RETURN_IF_ERROR(relocaliser_.AddKeyframe(std::move(keyframes_[indexed_].place)));
+    ++indexed_;
+  }
+  if (indexed_ > 0) {
+    EXO_ASSIGN_OR_RETURN(place::RelocalisationResult fix,
+                         relocaliser_.LocaliseFeatures(features, words, intrinsics));
+    if (fix.localised) {
+      // The fix is relative to the local map around the matched keyframe: the edge joins them.
+      const Keyframe* matched = nullptr;
+      for (const Keyframe& kf : keyframes_) {
+        if (kf.ref == fix.keyframe) matched = &kf;
+      }
+      if (matched != nullptr) {
+        const core::SE3 T_world_body_fix = fix.T_world_camera * T_body_camera.Inverse();
+        core::GraphEdge loop;
+        loop.kind = core::EdgeKind::kLoop;
+        loop.from = matched->ref;
+        loop.to = ref;
+        loop.T_from_to = matched->T_world_body.Inverse() * T_world_body_fix;
+        // Diagonal information from the fix's covariance (camera frame, about the same as the
+        // body's for a small lever arm), floored.
+        loop.information.setZero();
+        const double min_rot = options_.min_sigma_deg * M_PI / 180.0;
+        for (int i = 0; i < 6; ++i) {
+          const double floor = i < 3 ? options_.min_sigma_m : min_rot;
+          const double var = std::max(fix.covariance(i, i), floor * floor);
+          loop.information(i, i) = 1.0 / var;
+        }
+        loops_.push_back(loop);
+      }
+    }
+  }
+  Keyframe kf;
+  kf.ref = ref;
+  kf.T_world_body = T_world_body;
+  kf.T_body_camera = T_body_camera;
+  kf.place.ref = ref;
+  kf.place.T_world_camera = T_world_body * T_body_camera;
+  kf.place.features = std::move(features);
+  kf.place.words = std::move(words);
+  keyframes_.push_back(std::move(kf));
+  relocalise_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return Status::Ok();
+}
+
+StatusOr<LoopClosureResult> LoopCloser::Optimise() const {
+  LoopClosureResult result;
+  result.relocalise_s = relocalise_s_;
+  std::vector<PoseGraphNode> nodes;
+  nodes.reserve(keyframes_.size());
+  for (const Keyframe& kf : keyframes_) nodes.push_back({kf.ref, kf.T_world_body, false});
+  EXO_ASSIGN_OR_RETURN(std::vector<core::GraphEdge> edges,
+                       MakeOdometryEdges(nodes, options_.odometry));
+  const size_t odometry_edges = edges.size();
+  edges.insert(edges.end(), loops_.begin(), loops_.end());
+  result.loop_candidates = loops_.size();
+  if (loops_.empty() || nodes.size() < 2) {
+    for (const PoseGraphNode& n : nodes) result.poses.push_back({n.keyframe, n.T_world_body});
+    result.edges = std::move(edges);
+    return result;
+  }
+  EXO_ASSIGN_OR_RETURN(PoseGraphResult solved, OptimizePoseGraph(nodes, edges, options_.graph));
+  result.poses = std::move(solved.poses);
+  result.optimise_s = solved.solve_time_s;
+  for (size_t i = 0; i < edges.size(); ++i) {
+    if (i >= odometry_edges) {
+      if (solved.edges[i].accepted) {
+        ++result.loops_accepted;
+      } else {
+        ++result.loops_rejected;
+        continue;
+      }
+    }
+    result.edges.push_back(edges[i]);
+  }
+  return result;
+}
+
+}  // namespace exo::pipeline::graph
