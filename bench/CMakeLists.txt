@@ -22,3 +22,10 @@ add_executable(exo_graph_bench graph_bench.cc)
 set_target_properties(exo_graph_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 target_link_libraries(exo_graph_bench PRIVATE exo_pipeline benchmark::benchmark)
 exo_warnings(exo_graph_bench)
+
+# Relocalisation latency (issue 7): one 7-Scenes query against maps of 1,000 to 10,000 keyframes.
+add_executable(exo_reloc_bench reloc_bench.cc)
+set_target_properties(exo_reloc_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+target_link_libraries(exo_reloc_bench PRIVATE exo_pipeline exo_place benchmark::benchmark opencv_core)
+target_compile_definitions(exo_reloc_bench PRIVATE EXO_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+exo_warnings(exo_reloc_bench)

@@ -18,9 +18,9 @@
 namespace exo::pipeline::graph {
 
 struct LoopClosureOptions {
-  // A keyframe is a loop candidate for keyframes at least this many keyframes later. Default: 30
-  // (9 m of walking at 0.3 m spacing: nearer ones are the odometry's business).
-  int min_keyframe_gap = 30;
+  // A keyframe is a loop candidate for keyframes at least this many keyframes later. Default: 10
+  // (3 m of walking at 0.3 m spacing: nearer ones are the odometry's business).
+  int min_keyframe_gap = 10;
   // Loop edges: the fix's covariance, floored at these standard deviations (the fix is relative
   // to a drifting local map, and 7-Scenes fixes are within 1-4 cm and 2 degrees). Defaults: 2 cm,
   // 1 degree.
