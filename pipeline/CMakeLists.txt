@@ -56,3 +56,4 @@ exo_test(terrain_test
   SOURCES terrain/terrain_test.cc
   DEPS exo_pipeline opencv_core)
 add_subdirectory(place)
+add_subdirectory(rooms)
