@@ -132,7 +132,7 @@ TEST(PrototypeRoomLabelerTest, BadInputsAreErrors) {
   EXPECT_FALSE((*labeler)->AddDescriptor({1.0f, 2.0f}, "kitchen").ok());
   ASSERT_TRUE((*labeler)->AddExample(grey, "kitchen").ok());
   EXPECT_FALSE((*labeler)->LabelImage(cv::Mat()).ok());
-  EXPECT_FALSE(PrototypeRoomLabeler::Create({.k = 0}).ok());
+  EXPECT_FALSE(PrototypeRoomLabeler::Create({.smoothing = 0.0f}).ok());
   EXPECT_FALSE(PrototypeRoomLabeler::Create({.reject_similarity = 1.0f}).ok());
 }
 

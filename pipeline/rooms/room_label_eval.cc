@@ -4,7 +4,10 @@
 // is the nearest sample of groundtruth/rooms_per_frame.txt.
 //
 //   exo_room_label_eval --train SIM_DIR_A [--per-type N] --test SIM_DIR_B [--test ...]
-//                       [--prototypes-out FILE]
+//                       [--prototypes-out FILE] [--montage PREFIX] [--model histogram|nearest]
+//                       [--texture-weight W] [--smoothing S] [--logit-scale L] [--reject R]
+//                       [--lead M]   (RoomSegmentationOptions::view_lead_m)
+// --montage writes PREFIXprototypes.png and PREFIXerrors<i>.png (misclassified test keyframes).
 // Prototypes: N keyframes per room type of the training session, evenly spread over that type's
 // keyframes in time. Test keyframes that were training keyframes are skipped. Prints raw accuracy
 // (top label), accuracy after SegmentRooms smoothing, per type, and the rooms found.
@@ -19,6 +22,7 @@
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/keyframe_selector.h"
@@ -28,6 +32,24 @@
 
 namespace exo::pipeline::rooms {
 namespace {
+
+// Thumbnails in rows of 8, each captioned, as one PNG (for looking at prototypes and errors).
+void WriteMontage(const std::string& path,
+                  const std::vector<std::pair<cv::Mat, std::string>>& tiles) {
+  if (path.empty() || tiles.empty()) return;
+  const int w = 160, h = 200, per_row = 8;
+  const int rows = (static_cast<int>(tiles.size()) + per_row - 1) / per_row;
+  cv::Mat canvas(rows * h, per_row * w, CV_8UC3, cv::Scalar::all(0));
+  for (size_t i = 0; i < tiles.size(); ++i) {
+    cv::Mat tile;
+    cv::resize(tiles[i].first, tile, cv::Size(w, h - 20), 0, 0, cv::INTER_AREA);
+    const int x = static_cast<int>(i % per_row) * w, y = static_cast<int>(i / per_row) * h;
+    tile.copyTo(canvas(cv::Rect(x, y, w, h - 20)));
+    cv::putText(canvas, tiles[i].second, {x + 2, y + h - 6}, cv::FONT_HERSHEY_SIMPLEX, 0.35,
+                cv::Scalar::all(255), 1);
+  }
+  cv::imwrite(path, canvas);
+}
 
 struct Keyframe {
   std::string dir;
@@ -65,9 +87,11 @@ StatusOr<std::vector<Keyframe>> SelectSessionKeyframes(const std::string& dir) {
 }
 
 int Run(int argc, char** argv) {
-  std::string train_dir, prototypes_out;
+  std::string train_dir, prototypes_out, montage_prefix;
   std::vector<std::string> test_dirs;
   int per_type = 3;
+  PrototypeLabelerOptions options;
+  RoomSegmentationOptions segmentation;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     auto value = [&]() -> std::string { return i + 1 < argc ? argv[++i] : ""; };
@@ -77,6 +101,21 @@ int Run(int argc, char** argv) {
       test_dirs.push_back(value());
     } else if (arg == "--per-type") {
       per_type = std::atoi(value().c_str());
+    } else if (arg == "--model") {
+      const std::string model = value();
+      if (model == "nearest") options.model = PrototypeLabelerOptions::Model::kNearestPrototype;
+    } else if (arg == "--texture-weight") {
+      options.texture_weight = std::stof(value());
+    } else if (arg == "--smoothing") {
+      options.smoothing = std::stof(value());
+    } else if (arg == "--logit-scale") {
+      options.logit_scale = std::stof(value());
+    } else if (arg == "--reject") {
+      options.reject_similarity = std::stof(value());
+    } else if (arg == "--lead") {
+      segmentation.view_lead_m = std::stod(value());
+    } else if (arg == "--montage") {
+      montage_prefix = value();
     } else if (arg == "--prototypes-out") {
       prototypes_out = value();
     } else {
@@ -94,13 +133,17 @@ int Run(int argc, char** argv) {
     std::cerr << train.status().ToString() << "\n";
     return 1;
   }
-  auto labeler = PrototypeRoomLabeler::Create({});
-  if (!labeler.ok()) return 1;
+  auto labeler = PrototypeRoomLabeler::Create(options);
+  if (!labeler.ok()) {
+    std::cerr << labeler.status().ToString() << "\n";
+    return 1;
+  }
   std::map<std::string, std::vector<const Keyframe*>> by_type;
   for (const Keyframe& kf : *train) {
     if (!kf.label.empty()) by_type[kf.label].push_back(&kf);
   }
   std::set<std::pair<std::string, size_t>> used;
+  std::vector<std::pair<cv::Mat, std::string>> prototype_tiles;
   for (const auto& [label, kfs] : by_type) {
     const int n = std::min<int>(per_type, static_cast<int>(kfs.size()));
     for (int j = 0; j < n; ++j) {
@@ -112,12 +155,14 @@ int Run(int argc, char** argv) {
         return 1;
       }
       used.insert({kf->dir, kf->frame});
+      prototype_tiles.push_back({image, label + " " + std::to_string(kf->frame)});
       std::printf("prototype %-12s frame %zu t=%.2f\n", label.c_str(), kf->frame, kf->t_s);
     }
   }
   std::printf("train %s: %zu keyframes, %zu room types, %zu prototypes\n", train_dir.c_str(),
               train->size(), by_type.size(), (*labeler)->prototypes());
   if (!prototypes_out.empty()) std::ofstream(prototypes_out) << (*labeler)->ToJson();
+  if (!montage_prefix.empty()) WriteMontage(montage_prefix + "prototypes.png", prototype_tiles);
 
   for (const std::string& dir : test_dirs) {
     StatusOr<std::vector<Keyframe>> test = SelectSessionKeyframes(dir);
@@ -130,6 +175,7 @@ int Run(int argc, char** argv) {
     std::map<std::string, std::pair<int, int>> per_label;  // correct, total
     std::map<std::pair<std::string, std::string>, int> confusion;
     int correct = 0, rejected = 0, outside = 0;
+    std::vector<std::pair<cv::Mat, std::string>> error_tiles;
     double seconds = 0.0;
     for (const Keyframe& kf : *test) {
       if (used.count({kf.dir, kf.frame})) continue;
@@ -158,10 +204,17 @@ int Run(int argc, char** argv) {
       correct += ok;
       per_label[kf.label].first += ok;
       ++per_label[kf.label].second;
-      if (!ok) ++confusion[{kf.label, result->rejected ? "(rejected)" : top}];
+      if (!ok) {
+        ++confusion[{kf.label, result->rejected ? "(rejected)" : top}];
+        error_tiles.push_back({image, std::to_string(kf.frame) + " " + kf.label + ">" + top});
+      }
     }
     const int labelled = static_cast<int>(evaluated.size()) - outside;
-    StatusOr<RoomSegmentation> rooms = SegmentRooms(room_keyframes, {});
+    if (!montage_prefix.empty()) {
+      WriteMontage(montage_prefix + "errors" + std::to_string(&dir - test_dirs.data()) + ".png",
+                   error_tiles);
+    }
+    StatusOr<RoomSegmentation> rooms = SegmentRooms(room_keyframes, segmentation);
     if (!rooms.ok()) {
       std::cerr << rooms.status().ToString() << "\n";
       return 1;

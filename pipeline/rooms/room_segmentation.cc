@@ -72,6 +72,9 @@ Status RoomSegmentationOptions::Validate() const {
   if (!positive(max_step_m) || !positive(join_distance_m)) {
     return InvalidArgumentError("max_step_m and join_distance_m must be > 0");
   }
+  if (!std::isfinite(view_lead_m) || view_lead_m < 0.0) {
+    return InvalidArgumentError("view_lead_m must be finite and >= 0");
+  }
   return Status::Ok();
 }
 
@@ -123,6 +126,17 @@ StatusOr<RoomSegmentation> SegmentRooms(const std::vector<RoomKeyframe>& keyfram
     out.floors[k] = keyframes[k].floor.value_or(nearest);
   }
 
+  // Whose image is each keyframe's evidence: the keyframe view_lead_m behind it on the path.
+  std::vector<double> path_m(n, 0.0);
+  for (size_t k = 1; k < n; ++k) {
+    path_m[k] = path_m[k - 1] + (keyframes[k].p_world - keyframes[k - 1].p_world).norm();
+  }
+  std::vector<size_t> evidence(n, 0);
+  for (size_t k = 0, j = 0; k < n; ++k) {
+    while (j + 1 <= k && path_m[j + 1] <= path_m[k] - options.view_lead_m) ++j;
+    evidence[k] = j;
+  }
+
   // Emissions and smoothing.
   const double log_min = std::log(options.min_probability);
   std::vector<std::vector<double>> emission(n, std::vector<double>(S, 0.0));
@@ -133,11 +147,12 @@ StatusOr<RoomSegmentation> SegmentRooms(const std::vector<RoomKeyframe>& keyfram
       e[static_cast<size_t>(stairs)] = 0.0;
       continue;
     }
-    if (keyframes[k].labels.empty()) continue;  // No evidence: all states alike.
+    const std::vector<core::LabelScore>& labels = keyframes[evidence[k]].labels;
+    if (labels.empty()) continue;  // No evidence: all states alike.
     double total = 0.0;
-    for (const core::LabelScore& s : keyframes[k].labels) total += s.score;
+    for (const core::LabelScore& s : labels) total += s.score;
     std::vector<double> p(S, 0.0);
-    for (const core::LabelScore& s : keyframes[k].labels) {
+    for (const core::LabelScore& s : labels) {
       p[static_cast<size_t>(state_of[s.label])] += total > 0.0 ? s.score / total : 1.0 / S;
     }
     for (size_t s = 0; s < S; ++s) e[s] = std::log(std::max(p[s], options.min_probability));

@@ -3,10 +3,12 @@
 //  1. floors: a keyframe's floor is given, or comes from its height: level round((z - z0) / h)
 //     with h = floor_height_m and z0 the lowest keyframe (or floor0_z_m). A keyframe further than
 //     stairs_tolerance_m from its level is between floors: on the stairs, whatever its image says;
-//  2. labels smoothed over time: Viterbi on an HMM whose states are the room classes, emissions
-//     the keyframes' label distributions (floored at min_probability) and a per-keyframe switch
-//     probability, so a blip of a few keyframes does not make a room; runs shorter than
-//     min_segment_keyframes left after that join a neighbour on the same floor;
+//  2. labels smoothed over time (each keyframe's evidence optionally taken from the image of the
+//     keyframe view_lead_m behind it on the path, since a forward camera looks ahead): Viterbi on
+//     an HMM whose states are the room classes, emissions the keyframes' label distributions
+//     (floored at min_probability) and a per-keyframe switch probability, so a blip of a few
+//     keyframes does not make a room; runs shorter than min_segment_keyframes left after that join
+//     a neighbour on the same floor;
 //  3. segments: runs of one label on one floor (a stairs run spans floors), also cut where
 //     consecutive keyframes are more than max_step_m apart (a gap in the data);
 //  4. rooms: segments of one label on one floor whose keyframes come within join_distance_m of
@@ -50,8 +52,13 @@ struct RoomSegmentationOptions {
   int min_segment_keyframes = 3;  // Shorter runs join a neighbour. Default: 3.
   double max_step_m = 2.5;        // Gap between consecutive keyframes that cuts a segment.
   double join_distance_m = 1.0;   // Segments this close (horizontally) are one room.
-  // Heights and distances finite and > 0 (tolerance < floor_height_m / 2), probabilities in (0, 1),
-  // stairs label non-empty, min_segment_keyframes >= 1.
+  // How far ahead of the body a keyframe's image looks, along the walked path [m]: a forward
+  // camera shows the next room before the body is in it (at doors, a view of the next room is
+  // the rule). A keyframe's label evidence is then the image of the keyframe this far behind it
+  // on the path (the first keyframes use the first image). Default: 0 = its own image.
+  double view_lead_m = 0.0;
+  // Heights and distances finite and > 0 (tolerance < floor_height_m / 2; view lead >= 0),
+  // probabilities in (0, 1), stairs label non-empty, min_segment_keyframes >= 1.
   Status Validate() const;
 };
 
