@@ -11,9 +11,12 @@
 namespace exo::pipeline::rooms {
 namespace {
 
-// Colour words: 8-bit Lab (a*, b* offset by 128). Texture words: orientation x magnitude + flat.
-constexpr int kLightBins = 6, kBins_a = 16, kBins_b = 20;
-constexpr float kMin_a = -36.0f, kMin_b = -36.0f, kStep = 4.5f;
+// Colour words: 8-bit Lab (a*, b* offset by 128), 8 lightness x 24 a* x 30 b* bins of 3 units.
+// Texture words: orientation x magnitude + flat. (Measured on home-2floor, BENCHMARKS.md: 4.5- and
+// 9-unit bins, and separate words for the top/middle/bottom third of the image, were worse.)
+constexpr int kLightBins = 8;
+constexpr float kMin_a = -36.0f, kMin_b = -36.0f, kStep = 3.0f;
+constexpr int kBins_a = 24, kBins_b = 30;
 constexpr int kColourWords = kLightBins * kBins_a * kBins_b;
 constexpr int kOrientations = 8, kMagnitudes = 3;
 constexpr int kTextureWords = kOrientations * kMagnitudes + 1;

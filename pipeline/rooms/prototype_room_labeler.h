@@ -2,10 +2,11 @@
 // keyframes labelled by hand (a clinician tags a handful of keyframes per room type once).
 //
 // A keyframe's appearance descriptor ("lab-words-v1") is two normalised histograms of pixel
-// "words": colour words (CIE Lab: 6 lightness x 16 a* x 20 b* bins of 4.5 units, bilinear in
+// "words": colour words (CIE Lab: 8 lightness x 24 a* x 30 b* bins of 3 units, bilinear in
 // a*b*; the walls and floors of rooms differ by small shifts of low-saturation colours, beige
-// against cream, that hue/saturation bins lump together) and texture words (8 gradient orientations
-// x 3 magnitudes, plus "flat": tiles, planks, posters). Each prototype is one labelled descriptor.
+// against cream, that hue/saturation bins lump together; 5785 values in all) and texture words (8
+// gradient orientations x 3 magnitudes, plus "flat": tiles, planks, posters). Each prototype is one
+// labelled descriptor.
 //
 // Labelling (Model::kClassHistogram, the default): each class's word distribution P_c(w) is the
 // mean of its prototypes' histograms, smoothed towards uniform; p(c | w) follows with equal

@@ -3,14 +3,15 @@
 // truth at the colour frames' times, heading about the sequence's up axis); their true room type
 // is the nearest sample of groundtruth/rooms_per_frame.txt.
 //
-//   exo_room_label_eval --train SIM_DIR_A [--per-type N] --test SIM_DIR_B [--test ...]
+//   exo_room_label_eval --train SIM_DIR_A [--per-type N | --per-room N] --test SIM_DIR_B ...
 //                       [--prototypes-out FILE] [--montage PREFIX] [--model histogram|nearest]
 //                       [--texture-weight W] [--smoothing S] [--logit-scale L] [--reject R]
 //                       [--lead M]   (RoomSegmentationOptions::view_lead_m)
 // --montage writes PREFIXprototypes.png and PREFIXerrors<i>.png (misclassified test keyframes).
-// Prototypes: N keyframes per room type of the training session, evenly spread over that type's
-// keyframes in time. Test keyframes that were training keyframes are skipped. Prints raw accuracy
-// (top label), accuracy after SegmentRooms smoothing, per type, and the rooms found.
+// Prototypes: N keyframes per room type (--per-type N) or per room (--per-room N: hall and
+// upper hall each) of the training session, evenly spread over its keyframes in time. Test
+// keyframes that were training keyframes are skipped. Prints raw accuracy (top label), accuracy
+// after SegmentRooms smoothing, per type, and the rooms found.
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -90,6 +91,7 @@ int Run(int argc, char** argv) {
   std::string train_dir, prototypes_out, montage_prefix;
   std::vector<std::string> test_dirs;
   int per_type = 3;
+  bool per_room = false;  // N per ground-truth room (instance) rather than per room type.
   PrototypeLabelerOptions options;
   RoomSegmentationOptions segmentation;
   for (int i = 1; i < argc; ++i) {
@@ -112,6 +114,11 @@ int Run(int argc, char** argv) {
       options.logit_scale = std::stof(value());
     } else if (arg == "--reject") {
       options.reject_similarity = std::stof(value());
+    } else if (arg == "--per-room") {
+      per_type = std::atoi(value().c_str());
+      per_room = true;
+    } else if (arg == "--switch") {
+      segmentation.switch_probability = std::stod(value());
     } else if (arg == "--lead") {
       segmentation.view_lead_m = std::stod(value());
     } else if (arg == "--montage") {
@@ -138,13 +145,15 @@ int Run(int argc, char** argv) {
     std::cerr << labeler.status().ToString() << "\n";
     return 1;
   }
-  std::map<std::string, std::vector<const Keyframe*>> by_type;
+  std::map<std::string, std::vector<const Keyframe*>> by_type;  // Or by room: "type#index".
   for (const Keyframe& kf : *train) {
-    if (!kf.label.empty()) by_type[kf.label].push_back(&kf);
+    if (kf.label.empty()) continue;
+    by_type[per_room ? kf.label + "#" + std::to_string(kf.room) : kf.label].push_back(&kf);
   }
   std::set<std::pair<std::string, size_t>> used;
   std::vector<std::pair<cv::Mat, std::string>> prototype_tiles;
-  for (const auto& [label, kfs] : by_type) {
+  for (const auto& [key, kfs] : by_type) {
+    const std::string label = key.substr(0, key.find('#'));
     const int n = std::min<int>(per_type, static_cast<int>(kfs.size()));
     for (int j = 0; j < n; ++j) {
       // Evenly spread: the middle of each of n equal parts.
@@ -159,8 +168,9 @@ int Run(int argc, char** argv) {
       std::printf("prototype %-12s frame %zu t=%.2f\n", label.c_str(), kf->frame, kf->t_s);
     }
   }
-  std::printf("train %s: %zu keyframes, %zu room types, %zu prototypes\n", train_dir.c_str(),
-              train->size(), by_type.size(), (*labeler)->prototypes());
+  std::printf("train %s: %zu keyframes, %zu room %s, %zu prototypes\n", train_dir.c_str(),
+              train->size(), by_type.size(), per_room ? "instances" : "types",
+              (*labeler)->prototypes());
   if (!prototypes_out.empty()) std::ofstream(prototypes_out) << (*labeler)->ToJson();
   if (!montage_prefix.empty()) WriteMontage(montage_prefix + "prototypes.png", prototype_tiles);
 

@@ -143,6 +143,24 @@ TEST(RoomSegmentationTest, GivenFloorsOverrideHeights) {
   EXPECT_EQ(rooms->rooms[1].floor, 2);
 }
 
+TEST(RoomSegmentationTest, ViewLeadPutsTheDoorWhereTheBodyPassesIt) {
+  // A forward camera sees the kitchen 3 keyframes (0.9 m) before the body is in it.
+  Walk walk;
+  walk.Go(P(0, 0), P(1.8, 0), 7, "corridor").Go(P(2.1, 0), P(5.7, 0), 13, "kitchen");
+  RoomSegmentationOptions options;
+  auto own = SegmentRooms(walk.keyframes(), options);
+  ASSERT_TRUE(own.ok());
+  ASSERT_EQ(own->rooms.size(), 2u);
+  EXPECT_EQ(own->rooms[1].keyframes.size(), 13u);
+  options.view_lead_m = 0.85;
+  auto lead = SegmentRooms(walk.keyframes(), options);
+  ASSERT_TRUE(lead.ok()) << lead.status().ToString();
+  ASSERT_EQ(lead->rooms.size(), 2u);
+  EXPECT_EQ(lead->rooms[0].keyframes.size(), 10u);
+  EXPECT_EQ(lead->rooms[1].label, "kitchen");
+  EXPECT_EQ(lead->rooms[1].keyframes.front().seq, 10);
+}
+
 TEST(RoomSegmentationTest, BadInputsAreErrors) {
   EXPECT_TRUE(SegmentRooms({}, {}).ok());
   EXPECT_TRUE(SegmentRooms({}, {})->rooms.empty());
@@ -162,6 +180,9 @@ TEST(RoomSegmentationTest, BadInputsAreErrors) {
   EXPECT_FALSE(SegmentRooms(walk.keyframes(), options).ok());
   options = {};
   options.stairs_tolerance_m = 2.0;
+  EXPECT_FALSE(SegmentRooms(walk.keyframes(), options).ok());
+  options = {};
+  options.view_lead_m = -1.0;
   EXPECT_FALSE(SegmentRooms(walk.keyframes(), options).ok());
 }
 
