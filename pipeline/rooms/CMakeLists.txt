@@ -25,5 +25,5 @@ exo_test(rooms_test
 # Accuracy of the built-in labeller on a simulated home (BENCHMARKS.md "Rooms (issue 7)").
 add_executable(exo_room_label_eval room_label_eval.cc)
 set_target_properties(exo_room_label_eval PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
-target_link_libraries(exo_room_label_eval PRIVATE exo_rooms exo_pipeline opencv_core opencv_imgcodecs)
+target_link_libraries(exo_room_label_eval PRIVATE exo_rooms exo_pipeline exo_place opencv_core opencv_imgcodecs)
 exo_warnings(exo_room_label_eval)

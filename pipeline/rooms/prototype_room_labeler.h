@@ -43,8 +43,8 @@ struct PrototypeLabelerOptions {
   // that a class 0.1 nats per pixel better takes 7 times the probability.
   float logit_scale = 20.0f;
   // No prototype at least this similar (Bhattacharyya coefficient, weighted over colour and
-  // texture): rejected, uniform labels. Default: 0.3 (an unrelated view: ~0.1; the same room
-  // type from another place: 0.5-0.9); 0 = never.
+  // texture): rejected, uniform labels. Default: 0.3 (no home-2floor keyframe was rejected in
+  // BENCHMARKS.md's runs; a uniformly red image is); 0 = never.
   float reject_similarity = 0.3f;
   // Weights >= 0, smoothing in (0, 1], logit scale > 0, reject similarity in [0, 1).
   Status Validate() const;

@@ -7,6 +7,7 @@
 //                       [--prototypes-out FILE] [--montage PREFIX] [--model histogram|nearest]
 //                       [--texture-weight W] [--smoothing S] [--logit-scale L] [--reject R]
 //                       [--lead M]   (RoomSegmentationOptions::view_lead_m)
+//                       [--bow-weight W]  (experiment: + W x best ORB BoW score per class)
 // --montage writes PREFIXprototypes.png and PREFIXerrors<i>.png (misclassified test keyframes).
 // Prototypes: N keyframes per room type (--per-type N) or per room (--per-room N: hall and
 // upper hall each) of the training session, evenly spread over its keyframes in time. Test
@@ -17,6 +18,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <set>
 #include <string>
 #include <vector>
@@ -28,6 +30,9 @@
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/keyframe_selector.h"
 #include "pipeline/offline_mapper.h"
+#include "pipeline/place/features.h"
+#include "pipeline/place/place_database.h"
+#include "pipeline/place/vocabulary.h"
 #include "pipeline/rooms/prototype_room_labeler.h"
 #include "pipeline/rooms/room_segmentation.h"
 
@@ -60,7 +65,18 @@ struct Keyframe {
   std::string label;  // Ground truth; "" = in no room.
   int room = -1;      // Ground-truth room index.
   std::string path;
+  core::CameraIntrinsics intrinsics;
 };
+
+// Experiment (--bow-weight): ORB bag-of-words of a keyframe's image, no depth.
+StatusOr<place::BowVector> ImageBow(const place::Vocabulary& vocabulary, const cv::Mat& image,
+                                    const core::CameraIntrinsics& intrinsics) {
+  EXO_ASSIGN_OR_RETURN(std::unique_ptr<core::CameraModel> camera,
+                       core::CreateCameraModel(intrinsics));
+  EXO_ASSIGN_OR_RETURN(std::vector<place::Feature> features,
+                       place::ExtractFeatures(image, cv::Mat(), 1e-3, *camera, {}));
+  return place::MakeBowVector(vocabulary, place::QuantiseFeatures(vocabulary, features));
+}
 
 StatusOr<std::vector<Keyframe>> SelectSessionKeyframes(const std::string& dir) {
   EXO_ASSIGN_OR_RETURN(Sequence sequence, OpenSequence(dir));
@@ -82,7 +98,7 @@ StatusOr<std::vector<Keyframe>> SelectSessionKeyframes(const std::string& dir) {
     if (it == truth.end()) --it;
     if (it != truth.begin() && t - std::prev(it)->t_s < it->t_s - t) --it;
     out.push_back({dir, i, t, T_world_body->translation(), it->room >= 0 ? it->label : "", it->room,
-                   stream->frames[i].image_path});
+                   stream->frames[i].image_path, stream->sensor.intrinsics});
   }
   return out;
 }
@@ -91,7 +107,8 @@ int Run(int argc, char** argv) {
   std::string train_dir, prototypes_out, montage_prefix;
   std::vector<std::string> test_dirs;
   int per_type = 3;
-  bool per_room = false;  // N per ground-truth room (instance) rather than per room type.
+  bool per_room = false;
+  double bow_weight = 0.0;  // N per ground-truth room (instance) rather than per room type.
   PrototypeLabelerOptions options;
   RoomSegmentationOptions segmentation;
   for (int i = 1; i < argc; ++i) {
@@ -119,6 +136,8 @@ int Run(int argc, char** argv) {
       per_room = true;
     } else if (arg == "--switch") {
       segmentation.switch_probability = std::stod(value());
+    } else if (arg == "--bow-weight") {
+      bow_weight = std::stod(value());
     } else if (arg == "--lead") {
       segmentation.view_lead_m = std::stod(value());
     } else if (arg == "--montage") {
@@ -150,6 +169,16 @@ int Run(int argc, char** argv) {
     if (kf.label.empty()) continue;
     by_type[per_room ? kf.label + "#" + std::to_string(kf.room) : kf.label].push_back(&kf);
   }
+  std::optional<place::Vocabulary> vocabulary;
+  std::vector<std::pair<std::string, place::BowVector>> bow_prototypes;
+  if (bow_weight > 0.0) {
+    StatusOr<place::Vocabulary> loaded = place::Vocabulary::Load(place::DefaultVocabularyPath());
+    if (!loaded.ok()) {
+      std::cerr << loaded.status().ToString() << "\n";
+      return 1;
+    }
+    vocabulary.emplace(std::move(loaded).value());
+  }
   std::set<std::pair<std::string, size_t>> used;
   std::vector<std::pair<cv::Mat, std::string>> prototype_tiles;
   for (const auto& [key, kfs] : by_type) {
@@ -165,6 +194,14 @@ int Run(int argc, char** argv) {
       }
       used.insert({kf->dir, kf->frame});
       prototype_tiles.push_back({image, label + " " + std::to_string(kf->frame)});
+      if (vocabulary) {
+        StatusOr<place::BowVector> bow = ImageBow(*vocabulary, image, kf->intrinsics);
+        if (!bow.ok()) {
+          std::cerr << bow.status().ToString() << "\n";
+          return 1;
+        }
+        bow_prototypes.push_back({label, std::move(bow).value()});
+      }
       std::printf("prototype %-12s frame %zu t=%.2f\n", label.c_str(), kf->frame, kf->t_s);
     }
   }
@@ -196,6 +233,26 @@ int Run(int argc, char** argv) {
       if (!result.ok()) {
         std::cerr << kf.path << ": " << result.status().ToString() << "\n";
         return 1;
+      }
+      if (vocabulary) {
+        // Logit of a class: log of its colour probability + bow_weight x the best BoW score of
+        // its prototypes.
+        StatusOr<place::BowVector> bow = ImageBow(*vocabulary, image, kf.intrinsics);
+        if (!bow.ok()) {
+          std::cerr << bow.status().ToString() << "\n";
+          return 1;
+        }
+        std::map<std::string, double> best;
+        for (const auto& [label, proto] : bow_prototypes) {
+          best[label] = std::max(best[label], place::BowScore(*bow, proto));
+        }
+        std::vector<std::string> labels;
+        std::vector<double> logits;
+        for (const core::LabelScore& s : result->labels) {
+          labels.push_back(s.label);
+          logits.push_back(std::log(std::max(1e-9f, s.score)) + bow_weight * best[s.label]);
+        }
+        result->labels = SoftmaxScores(labels, logits);
       }
       RoomKeyframe rk;
       rk.ref = {1, static_cast<int32_t>(room_keyframes.size())};

@@ -78,6 +78,15 @@ Status RoomSegmentationOptions::Validate() const {
   return Status::Ok();
 }
 
+RoomKeyframe MakeRoomKeyframe(const core::KeyframeData& keyframe, int64_t session_id) {
+  RoomKeyframe out;
+  out.ref = {session_id, keyframe.seq};
+  out.timestamp_s = keyframe.timestamp_s;
+  out.p_world = keyframe.T_world_body.translation();
+  out.labels = keyframe.room_labels;
+  return out;
+}
+
 StatusOr<RoomSegmentation> SegmentRooms(const std::vector<RoomKeyframe>& keyframes,
                                         const RoomSegmentationOptions& options) {
   EXO_RETURN_IF_ERROR(options.Validate());

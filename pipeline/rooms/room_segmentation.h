@@ -70,6 +70,10 @@ struct RoomSegmentation {
   std::vector<int> floors;            // Floor per input keyframe (stairs: its nearest level).
 };
 
+// A keyframe as SegmentRooms sees it: ref {session_id, seq}, time, the body position of
+// T_world_body and room_labels. Floor unknown (from the height).
+RoomKeyframe MakeRoomKeyframe(const core::KeyframeData& keyframe, int64_t session_id);
+
 // Fails on decreasing timestamps, non-finite positions or labels without a class; an empty input
 // gives no rooms. Every keyframe ends up in exactly one room.
 StatusOr<RoomSegmentation> SegmentRooms(const std::vector<RoomKeyframe>& keyframes,

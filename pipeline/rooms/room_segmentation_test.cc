@@ -161,6 +161,20 @@ TEST(RoomSegmentationTest, ViewLeadPutsTheDoorWhereTheBodyPassesIt) {
   EXPECT_EQ(lead->rooms[1].keyframes.front().seq, 10);
 }
 
+TEST(RoomSegmentationTest, MakesRoomKeyframesFromStoredKeyframes) {
+  core::KeyframeData kf;
+  kf.seq = 4;
+  kf.timestamp_s = 2.5;
+  kf.T_world_body = core::SE3(Eigen::Quaterniond::Identity(), Eigen::Vector3d(1, 2, 3.3));
+  kf.room_labels = {{"office", 0.9f}, {"corridor", 0.1f}};
+  const RoomKeyframe rk = MakeRoomKeyframe(kf, 7);
+  EXPECT_EQ(rk.ref, (core::KeyframeRef{7, 4}));
+  EXPECT_EQ(rk.timestamp_s, 2.5);
+  EXPECT_EQ(rk.p_world, Eigen::Vector3d(1, 2, 3.3));
+  EXPECT_FALSE(rk.floor.has_value());
+  ASSERT_EQ(rk.labels.size(), 2u);
+}
+
 TEST(RoomSegmentationTest, BadInputsAreErrors) {
   EXPECT_TRUE(SegmentRooms({}, {}).ok());
   EXPECT_TRUE(SegmentRooms({}, {})->rooms.empty());
