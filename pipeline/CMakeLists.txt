@@ -65,3 +65,4 @@ exo_test(pose_graph_test
   DEPS exo_pipeline)
 
 add_subdirectory(place)
+add_subdirectory(rooms)
