@@ -27,4 +27,5 @@ exo_test(clients_test
     cli/eval_command_test.cc
     cli/eval_terrain_command_test.cc
     cli/flags_test.cc
+    cli/relocalize_command_test.cc
   DEPS exo_clients exo_storage exo_sim nlohmann_json::nlohmann_json)

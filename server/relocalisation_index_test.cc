@@ -36,6 +36,10 @@ class RelocalisationIndexTest : public ::testing::Test {
     fs::create_directories(*dir_);
     pipeline::SequenceOptions so;
     so.tum_depth_scale_m = 1e-3;
+    // The folder's camera-intrinsics.txt holds the depth camera's 585 px; the colour camera's
+    // focal length is nearer 525 px (with 585, fixes of frames 922-945 are 3-4.5 degrees off,
+    // with 525 all within 2; BENCHMARKS.md "Relocalisation").
+    so.tum_intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 525, 525, 320, 240);
     StatusOr<pipeline::Sequence> sequence = pipeline::OpenSequence(kKitchen, so);
     ASSERT_TRUE(sequence.ok()) << sequence.status().message();
     sequence_ = new pipeline::Sequence(std::move(*sequence));
@@ -120,11 +124,10 @@ TEST_F(RelocalisationIndexTest, RevisitedPlaceIsLocalisedNearGroundTruth) {
     const RelocalisationResult result = Query(*r, frame);
     ASSERT_TRUE(result.localised) << frame << ": " << result.reason;
     const core::SE3 d = GroundTruth(frame).Inverse() * result.T_world_camera;
-    // Issue 7's 7-Scenes target: within 5 cm and 3 degrees for 90% of the revisiting frames;
-    // measured here 1-3 cm and 1-3.5 degrees (BENCHMARKS.md), so one frame may be at 3.5 deg:
-    // 5 cm / 5 degrees is the wrong-fix bound, never crossed.
+    // Issue 7's 7-Scenes target: within 5 cm and 3 degrees (measured: all of frames 922-966
+    // within 4.1 cm and 1.9 degrees, BENCHMARKS.md "Relocalisation").
     EXPECT_LT(d.translation().norm(), 0.05) << frame;
-    EXPECT_LT(AngleDeg(d.rotation()), 5.0) << frame;
+    EXPECT_LT(AngleDeg(d.rotation()), 3.0) << frame;
     EXPECT_GE(result.inliers, 30);
     EXPECT_TRUE(result.covariance.allFinite());
     EXPECT_GT(result.covariance.diagonal().minCoeff(), 0.0);

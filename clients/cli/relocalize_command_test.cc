@@ -1,0 +1,174 @@
+// `exosense relocalize`, `localize` and `vocab` through their command functions, on a map the
+// test makes with `exosense map` from 7-Scenes RedKitchen (real SQLite file, real images).
+#include <unistd.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include <gtest/gtest.h>
+
+#include "clients/cli/commands.h"
+#include "core/trajectory.h"
+
+namespace exo::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::string kKitchen = std::string(EXO_SHARED_DATA_DIR) + "/7scenes-redkitchen";
+const std::vector<std::string> kKitchenFlags = {"--depth-factor", "1000", "--intrinsics",
+                                                "525,525,320,240", "--quiet"};
+
+class RelocalizeCommandTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(fs::temp_directory_path() / ("exo_reloc_cli_" + std::to_string(getpid())));
+    fs::remove_all(*dir_);
+    fs::create_directories(*dir_);
+    std::ostringstream out, err;
+    std::vector<std::string> args = {"--dataset", kKitchen,  "--db",      Db(),
+                                     "--map",     "kitchen", "--poses",   "groundtruth",
+                                     "--frames",  "0:300",   "--terrain", "off"};
+    args.insert(args.end(), kKitchenFlags.begin(), kKitchenFlags.end());
+    ASSERT_EQ(RunMapCommand(args, out, err), 0) << err.str();
+    args = {"--dataset",   kKitchen,   "--db",  Db(),        "--map", "plain",        "--poses",
+            "groundtruth", "--frames", "0:100", "--terrain", "off",   "--vocabulary", "none"};
+    args.insert(args.end(), kKitchenFlags.begin(), kKitchenFlags.end());
+    ASSERT_EQ(RunMapCommand(args, out, err), 0) << err.str();
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*dir_);
+    delete dir_;
+  }
+  static std::string Db() { return (*dir_ / "map.db").string(); }
+
+  int Run(int (*command)(const std::vector<std::string>&, std::ostream&, std::ostream&),
+          std::vector<std::string> args, bool kitchen_flags = true) {
+    if (kitchen_flags) args.insert(args.end(), kKitchenFlags.begin(), kKitchenFlags.end());
+    out_.str("");
+    err_.str("");
+    return command(args, out_, err_);
+  }
+
+  static fs::path* dir_;
+  std::ostringstream out_, err_;
+};
+
+fs::path* RelocalizeCommandTest::dir_ = nullptr;
+
+TEST_F(RelocalizeCommandTest, RelocalizesMappedFramesNearGroundTruthAndRefusesOthers) {
+  ASSERT_EQ(Run(&RunRelocalizeCommand, {"--db", Db(), "--map", "kitchen", "--dataset", kKitchen,
+                                        "--frames", "100:1000", "--every", "100", "--json"}),
+            0)
+      << err_.str();
+  const auto j = nlohmann::json::parse(out_.str());
+  const auto& frames = j["frames"];
+  ASSERT_EQ(frames.size(), 9u);  // 100, 200, ..., 900.
+  int refused = 0;
+  for (const auto& f : frames) {
+    const size_t frame = f["frame"];
+    if (frame <= 200) {
+      // Inside the mapped range: localised within the 5 cm / 3 degrees.
+      ASSERT_TRUE(f["localised"].get<bool>()) << frame << ": " << f.dump();
+      EXPECT_LT(f["error_m"].get<double>(), 0.05) << frame;
+      EXPECT_LT(f["error_deg"].get<double>(), 3.0) << frame;
+      EXPECT_EQ(f["pose"].size(), 8u);  // TUM order: t tx ty tz qx qy qz qw.
+    } else if (f["localised"].get<bool>()) {
+      // Later frames see parts of the kitchen frames 0-300 saw only partly (600 is fixed): a fix
+      // there must still be right.
+      EXPECT_LT(f["error_m"].get<double>(), 0.10) << frame;
+    } else {
+      ++refused;
+      EXPECT_FALSE(f.at("reason").get<std::string>().empty()) << frame;
+    }
+  }
+  // Frames 500-800 mostly see places frames 0-300 did not (measured: 600 alone is fixed).
+  EXPECT_GE(refused, 4);
+  EXPECT_EQ(j["summary"]["wrong_over_25cm_5deg"], 0);
+  EXPECT_EQ(j["summary"]["queried"], 9);
+
+  // Text output: one line per frame and a summary.
+  ASSERT_EQ(Run(&RunRelocalizeCommand,
+                {"--db", Db(), "--map", "kitchen", "--dataset", kKitchen, "--frames", "100:101"}),
+            0);
+  EXPECT_NE(out_.str().find("frame 100 "), std::string::npos) << out_.str();
+  EXPECT_NE(out_.str().find("summary: "), std::string::npos);
+}
+
+TEST_F(RelocalizeCommandTest, LocalizeWritesTheFusedTrajectoryWithoutWrongFixes) {
+  const std::string traj = (*dir_ / "loc.txt").string();
+  ASSERT_EQ(Run(&RunLocalizeCommand,
+                {"--db", Db(), "--map", "kitchen", "--dataset", kKitchen, "--frames", "0:400",
+                 "--every", "20", "--poses", "groundtruth", "--out", traj, "--json"}),
+            0)
+      << err_.str();
+  const auto j = nlohmann::json::parse(out_.str());
+  EXPECT_EQ(j["frames"], 20);
+  EXPECT_GE(j["fixes_accepted"].get<int>(), 5);  // Frames 0-300 are mapped.
+  EXPECT_EQ(j["wrong_accepted_fixes"], 0);
+  EXPECT_LT(j["fused_rmse_m"].get<double>(), 0.05);
+  StatusOr<core::Trajectory> written = core::ReadTumTrajectory(traj);
+  ASSERT_TRUE(written.ok()) << written.status().message();
+  EXPECT_EQ(written->size(), j["localised_frames"].get<size_t>());
+}
+
+TEST_F(RelocalizeCommandTest, BadInputGetsClearErrors) {
+  EXPECT_EQ(Run(&RunRelocalizeCommand,
+                {"--db", (*dir_ / "none.db").string(), "--map", "kitchen", "--dataset", kKitchen}),
+            1);
+  EXPECT_NE(err_.str().find("does not exist"), std::string::npos) << err_.str();
+  EXPECT_EQ(Run(&RunRelocalizeCommand,
+                {"--db", Db(), "--map", "kitchen", "--dataset", kKitchen, "--frames", "9:3"}),
+            2);
+  EXPECT_NE(err_.str().find("--frames"), std::string::npos) << err_.str();
+  EXPECT_EQ(Run(&RunRelocalizeCommand, {"--db", Db(), "--map", "nosuch", "--dataset", kKitchen}),
+            1);
+  EXPECT_EQ(Run(&RunRelocalizeCommand, {"--db", Db(), "--map", "plain", "--dataset", kKitchen}), 1);
+  EXPECT_NE(err_.str().find("no keyframe features"), std::string::npos) << err_.str();
+  EXPECT_EQ(Run(&RunRelocalizeCommand,
+                {"--db", Db(), "--map", "kitchen", "--dataset", kKitchen, "--intrinsics",
+                 "525,x,320,240"},
+                /*kitchen_flags=*/false),
+            2);
+  EXPECT_NE(err_.str().find("not a number"), std::string::npos) << err_.str();
+  EXPECT_EQ(Run(&RunLocalizeCommand,
+                {"--db", Db(), "--map", "kitchen", "--dataset", kKitchen, "--out",
+                 (*dir_ / "x.txt").string(), "--poses", (*dir_ / "missing.txt").string()}),
+            1);
+}
+
+TEST_F(RelocalizeCommandTest, VocabTrainAndInfo) {
+  const fs::path images = *dir_ / "images";
+  fs::create_directories(images);
+  for (int i = 0; i < 6; ++i) {
+    char name[64];
+    std::snprintf(name, sizeof(name), "frame-%06d.color.jpg", i * 50);
+    fs::copy_file(fs::path(kKitchen) / "rgb" / name, images / name);
+  }
+  const std::string voc = (*dir_ / "small.voc").string();
+  ASSERT_EQ(Run(&RunVocabCommand,
+                {"train", "--images", images.string(), "--out", voc, "--levels", "2", "--json",
+                 "--quiet"},
+                false),
+            0)
+      << err_.str();
+  const auto trained = nlohmann::json::parse(out_.str());
+  EXPECT_EQ(trained["images"], 6);
+  EXPECT_GT(trained["words"].get<int>(), 10);
+  EXPECT_LE(trained["words"].get<int>(), 100);  // k^L = 10^2.
+  ASSERT_EQ(Run(&RunVocabCommand, {"info", "--vocabulary", voc}, false), 0) << err_.str();
+  EXPECT_EQ(nlohmann::json::parse(out_.str())["words"], trained["words"]);
+
+  const fs::path empty = *dir_ / "empty";
+  fs::create_directories(empty);
+  EXPECT_EQ(Run(&RunVocabCommand,
+                {"train", "--images", empty.string(), "--out", voc + "2", "--quiet"}, false),
+            1);
+  EXPECT_NE(err_.str().find("too few"), std::string::npos) << err_.str();
+  EXPECT_EQ(Run(&RunVocabCommand, {"info", "--vocabulary", Db()}, false), 1);  // Not one.
+  EXPECT_EQ(Run(&RunVocabCommand, {"frobnicate"}, false), 2);
+}
+
+}  // namespace
+}  // namespace exo::cli
