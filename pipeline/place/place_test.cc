@@ -258,9 +258,9 @@ TEST(PlaceDatabaseTest, QueryRanksTheMostSimilarEntryFirstAndFilters) {
 }
 
 core::SE3 Pose(double x, double y, double yaw_deg) {
-  return core::SE3(Eigen::Quaterniond(Eigen::AngleAxisd(yaw_deg * M_PI / 180.0,
-                                                        Eigen::Vector3d::UnitZ())),
-                   Eigen::Vector3d(x, y, 0.0));
+  return core::SE3(
+      Eigen::Quaterniond(Eigen::AngleAxisd(yaw_deg * M_PI / 180.0, Eigen::Vector3d::UnitZ())),
+      Eigen::Vector3d(x, y, 0.0));
 }
 
 TEST(LocaliserTest, NeedsTwoAgreeingFixesThenGatesFixesByOdometry) {

@@ -24,6 +24,8 @@ double NowUnixSeconds();
 void BindPose(Statement& stmt, int first, const core::SE3& T);  // tx ty tz qx qy qz qw
 core::SE3 ColumnPose(const Statement& stmt, int first);
 bool IsFinitePose(const core::SE3& T);
+// InvalidArgument naming `what` unless `text` is valid JSON.
+Status ValidateJson(const std::string& text, const std::string& what);
 
 // A read snapshot: all statements between construction and destruction see one committed state.
 class ReadSnapshot {
