@@ -92,7 +92,7 @@ void BM_Relocalise(benchmark::State& state) {
   const Data& d = LoadData();
   const std::unique_ptr<Relocaliser> map = MakeMap(static_cast<size_t>(state.range(0)));
   size_t q = 0, localised = 0, queries = 0;
-  double extract = 0.0, search = 0.0, verify = 0.0;
+  double extract = 0.0, search = 0.0, verify = 0.0, refine = 0.0;
   for (auto _ : state) {
     const core::RgbdFrame& frame = d.queries[q++ % d.queries.size()];
     RelocalisationQuery query;
@@ -107,11 +107,13 @@ void BM_Relocalise(benchmark::State& state) {
     extract += r->extract_ms;
     search += r->search_ms;
     verify += r->verify_ms;
+    refine += r->refine_ms;
   }
   state.counters["localised_true"] = static_cast<double>(localised) / queries;
   state.counters["extract_ms"] = extract / queries;
   state.counters["search_ms"] = search / queries;
   state.counters["verify_ms"] = verify / queries;
+  state.counters["refine_ms"] = refine / queries;
 }
 BENCHMARK(BM_Relocalise)
     ->Arg(1000)

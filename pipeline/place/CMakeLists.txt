@@ -9,6 +9,12 @@ exo_library(exo_place
     vocabulary.cc
   PUBLIC_DEPS exo_core
   PRIVATE_DEPS opencv_core opencv_features2d opencv_imgproc opencv_calib3d)
+# Hamming distances are most of the work (vocabulary descent, matching): without -mpopcnt GCC
+# calls libgcc's software popcount (29% of a relocalisation in perf). Every x86-64 CPU since
+# 2008 (Nehalem, K10) has POPCNT.
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  target_compile_options(exo_place PRIVATE -mpopcnt)
+endif()
 target_compile_definitions(exo_place PRIVATE
   EXO_DEFAULT_VOCABULARY="${PROJECT_SOURCE_DIR}/data/vocabulary/orb-k10l4.voc")
 

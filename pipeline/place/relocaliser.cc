@@ -599,7 +599,9 @@ StatusOr<RelocalisationResult> Relocaliser::LocaliseFeatures(
     }
   }
   Verified fix = *best;
+  const auto t_refine = Clock::now();
   RefineWithLocalMap(*camera, features, query_bearing, query_ok, &fix);
+  result.refine_ms = MsSince(t_refine);
   const MapKeyframe& kf = keyframes_[best->entry].keyframe;
   result.localised = true;
   result.T_world_camera = fix.T_world_camera;

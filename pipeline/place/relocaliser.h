@@ -57,8 +57,8 @@ struct RelocaliserOptions {
   double skip_near_candidates_m = 2.0;
   // After a fix: the map points of up to this many keyframes within local_map_radius_m that look
   // the same way are projected into the query, matched and added to the fix's refinement (more
-  // and better-spread points than one keyframe's). 0 = off. Defaults: 6, 2 m.
-  size_t local_map_keyframes = 6;
+  // and better-spread points than one keyframe's). 0 = off. Defaults: 3, 2 m.
+  size_t local_map_keyframes = 3;
   double local_map_radius_m = 2.0;
   // With a prior pose, only keyframes whose camera is within this distance are candidates.
   double prior_radius_m = 3.0;
@@ -102,6 +102,7 @@ struct RelocalisationResult {
   double extract_ms = 0.0;  // ORB extraction and quantisation.
   double search_ms = 0.0;   // Database query.
   double verify_ms = 0.0;   // Matching, PnP, gates.
+  double refine_ms = 0.0;   // Refinement of an accepted fix on the local map.
 };
 
 class Relocaliser {
