@@ -35,6 +35,7 @@ std::vector<std::string> SplitComma(const std::string& text) {
 int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
   std::string dataset, output, cameras, frame;
   double depth_factor = 5000.0;
+  std::string intrinsics_flag;
   int max_features = 150;
   int every = 1;
   pipeline::WindowEstimatorOptions estimator;
@@ -48,6 +49,10 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
   flags.AddString("out", &output, "trajectory file to write (TUM: t tx ty tz qx qy qz qw)", true);
   flags.AddString("cameras", &cameras, "comma-separated camera streams to use (default: all)");
   flags.AddString("frame", &frame, "write this sensor's poses instead of the body's");
+  flags.AddString("intrinsics", &intrinsics_flag,
+                  "TUM layout: colour intrinsics fx,fy,cx,cy[,width,height] instead of the "
+                  "folder's camera-intrinsics.txt (7-Scenes: that file holds the depth camera's "
+                  "585; its colour camera is nearer 525)");
   flags.AddDouble("depth-factor", &depth_factor,
                   "TUM layout: depth units per metre (5000 TUM, 1000 7-Scenes)");
   flags.AddInt("max-features", &max_features, "features tracked per camera");
@@ -83,6 +88,14 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
   estimator.keyframe_angle_rad = keyframe_angle_deg * M_PI / 180.0;
   pipeline::SequenceOptions sequence_options;
   sequence_options.tum_depth_scale_m = 1.0 / depth_factor;
+  if (!intrinsics_flag.empty()) {
+    StatusOr<core::CameraIntrinsics> intrinsics = ParseIntrinsics(intrinsics_flag);
+    if (!intrinsics.ok()) {
+      err << "exosense odometry: " << intrinsics.status().message() << "\n";
+      return 2;
+    }
+    sequence_options.tum_intrinsics = *intrinsics;
+  }
   StatusOr<pipeline::Sequence> sequence = pipeline::OpenSequence(dataset, sequence_options);
   if (!sequence.ok()) {
     err << "exosense odometry: " << sequence.status().message() << "\n";

@@ -2,6 +2,7 @@
 // of images, and describes a vocabulary file.
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -29,7 +30,8 @@ std::vector<fs::path> FindImages(const fs::path& root, std::error_code* error) {
        it.increment(*error)) {
     if (!it->is_regular_file()) continue;
     std::string ext = it->path().extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+    std::transform(ext.begin(), ext.end(), ext.begin(),
+                   [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
     if (ext == ".png" || ext == ".jpg" || ext == ".jpeg") images.push_back(it->path());
   }
   std::sort(images.begin(), images.end());
