@@ -90,6 +90,10 @@ Eigen::Matrix3d RightJacobianSO3(const Eigen::Vector3d& phi) {
   return Eigen::Matrix3d::Identity() - a * K + b * K * K;
 }
 
+bool IsFinite(const SE3& T) {
+  return T.translation().allFinite() && T.rotation().coeffs().allFinite();
+}
+
 double RotationAngle(const Eigen::Quaterniond& q) {
   return 2.0 * std::atan2(q.vec().norm(), std::abs(q.w()));
 }

@@ -60,6 +60,10 @@ class SE3 {
   Eigen::Vector3d translation_;
 };
 
+// True when the translation and the rotation's coefficients are all finite (an SE3 keeps its
+// quaternion normalised, so finite coefficients are a valid rotation).
+bool IsFinite(const SE3& T);
+
 }  // namespace exo::core
 
 #endif  // EXO_CORE_SE3_H_

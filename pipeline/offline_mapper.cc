@@ -321,26 +321,23 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
   }
   if (options.progress) options.progress(result.frames, result.frames);
   if (terrain_mapper) result.terrain = terrain_mapper->stats();
-  std::optional<graph::LoopClosureResult> loops;
+  core::VersionRequest request;
   if (loop_closer) {
     StatusOr<graph::LoopClosureResult> closed = loop_closer->Optimise();
     if (!closed.ok()) return fail(closed.status().WithContext("pose graph"));
     // The optimised poses move the keyframes and, with them, their submaps (elastic map).
-    for (size_t k = 0; k < mapped.size(); ++k)
+    for (size_t k = 0; k < mapped.size(); ++k) {
       mapped[k].T_world_body = closed->poses[k].T_world_body;
+    }
     result.loops = {closed->loop_candidates, closed->loops_accepted, closed->loops_rejected,
                     closed->relocalise_s, closed->optimise_s};
-    loops = std::move(closed).value();
+    request.session_poses = std::move(closed->poses);
+    request.edges = std::move(closed->edges);
   }
   StatusOr<std::vector<core::RoomData>> rooms = MakeRooms(mapped, result.session_id, options);
   if (!rooms.ok()) return fail(rooms.status());
   result.rooms = rooms->size();
 
-  core::VersionRequest request;
-  if (loops) {
-    request.session_poses = std::move(loops->poses);
-    request.edges = std::move(loops->edges);
-  }
   request.description = "session " + std::to_string(result.session_id) + " from " + sequence.root;
   request.parameters_json =
       nlohmann::json{{"pose_source", options.pose_source},

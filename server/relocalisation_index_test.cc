@@ -24,9 +24,7 @@ using pipeline::place::RelocalisationResult;
 
 const std::string kKitchen = std::string(EXO_SHARED_DATA_DIR) + "/7scenes-redkitchen";
 
-double AngleDeg(const Eigen::Quaterniond& q) {
-  return 2.0 * std::atan2(q.vec().norm(), std::abs(q.w())) * 180.0 / M_PI;
-}
+double AngleDeg(const Eigen::Quaterniond& q) { return core::RotationAngle(q) * 180.0 / M_PI; }
 
 class RelocalisationIndexTest : public ::testing::Test {
  protected:

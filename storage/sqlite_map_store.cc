@@ -34,10 +34,6 @@ core::SE3 ColumnPose(const Statement& stmt, int first) {
   return core::SE3(q, t);
 }
 
-bool IsFinitePose(const core::SE3& T) {
-  return T.translation().allFinite() && T.rotation().coeffs().allFinite();
-}
-
 ReadSnapshot::ReadSnapshot(Connection* connection) : connection_(connection) {
   began_ = connection_->Exec("BEGIN").ok();
 }

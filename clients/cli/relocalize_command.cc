@@ -39,9 +39,7 @@ double Median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
-double AngleDeg(const Eigen::Quaterniond& q) {
-  return 2.0 * std::atan2(q.vec().norm(), std::abs(q.w())) * 180.0 / M_PI;
-}
+double AngleDeg(const Eigen::Quaterniond& q) { return core::RotationAngle(q) * 180.0 / M_PI; }
 
 // Flags both commands take.
 struct MapQueryFlags {

@@ -87,10 +87,6 @@ std::string EdgeName(size_t index, const core::GraphEdge& edge) {
          RefName(edge.from) + " -> " + RefName(edge.to) + ")";
 }
 
-bool IsFinite(const core::SE3& T) {
-  return T.translation().allFinite() && T.rotation().coeffs().allFinite();
-}
-
 bool IsRobustKind(core::EdgeKind kind) { return kind != core::EdgeKind::kOdometry; }
 
 // S = L^T for W = L L^T, after checking W is finite, symmetric and positive definite.
@@ -126,7 +122,8 @@ StatusOr<std::vector<IndexedEdge>> ValidateGraph(const std::vector<PoseGraphNode
   for (size_t i = 0; i < nodes.size(); ++i) {
     const std::string name =
         "pose graph: node " + std::to_string(i) + " (" + RefName(nodes[i].keyframe) + ")";
-    if (!IsFinite(nodes[i].T_world_body)) return InvalidArgumentError(name + ": pose not finite");
+    if (!core::IsFinite(nodes[i].T_world_body))
+      return InvalidArgumentError(name + ": pose not finite");
     if (!index_of.emplace(nodes[i].keyframe, i).second) {
       return InvalidArgumentError(name + ": keyframe already a node (node " +
                                   std::to_string(index_of[nodes[i].keyframe]) + ")");
@@ -144,7 +141,7 @@ StatusOr<std::vector<IndexedEdge>> ValidateGraph(const std::vector<PoseGraphNode
     if (from->second == to->second) {
       return InvalidArgumentError(EdgeName(k, edge) + ": joins a node to itself");
     }
-    if (!IsFinite(edge.T_from_to)) {
+    if (!core::IsFinite(edge.T_from_to)) {
       return InvalidArgumentError(EdgeName(k, edge) + ": measurement not finite");
     }
     EXO_ASSIGN_OR_RETURN(Matrix6d sqrt_information, SqrtInformation(k, edge));

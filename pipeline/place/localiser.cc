@@ -2,8 +2,6 @@
 
 #include <cmath>
 
-#include <Eigen/Geometry>
-
 namespace exo::pipeline::place {
 
 Status LocaliserOptions::Validate() const {
@@ -23,7 +21,7 @@ bool Localiser::Agree(const core::SE3& a, const core::SE3& b, double distance_m,
   const core::SE3 pb = b * *last_odom_;
   const core::SE3 d = pa.Inverse() * pb;
   *d_m = d.translation().norm();
-  *d_deg = Eigen::AngleAxisd(d.rotation()).angle() * 180.0 / M_PI;
+  *d_deg = core::RotationAngle(d.rotation()) * 180.0 / M_PI;
   return *d_m <= options_.tolerance_m + options_.tolerance_per_m * distance_m &&
          *d_deg <= options_.tolerance_deg + options_.tolerance_deg_per_m * distance_m;
 }

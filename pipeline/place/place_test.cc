@@ -66,7 +66,9 @@ TEST(FeaturesTest, EncodeDecodeRoundTripsWithinTheCodecsResolution) {
     EXPECT_LE((a.uv - b.uv).cwiseAbs().maxCoeff(), 1.0f / 16.0f);  // 1/8 px steps.
     EXPECT_EQ(a.octave, b.octave);
     EXPECT_EQ(a.has_point(), b.has_point());
-    if (a.has_point()) EXPECT_LE((a.p_cam - b.p_cam).cwiseAbs().maxCoeff(), 0.0005f);  // 1 mm.
+    if (a.has_point()) {
+      EXPECT_LE((a.p_cam - b.p_cam).cwiseAbs().maxCoeff(), 0.0005f);  // 1 mm steps.
+    }
     EXPECT_EQ(a.descriptor, b.descriptor);
   }
 }

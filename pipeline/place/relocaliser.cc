@@ -20,11 +20,6 @@ double MsSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-bool FinitePose(const core::SE3& T) {
-  return T.translation().allFinite() && T.rotation().coeffs().allFinite() &&
-         std::abs(T.rotation().norm() - 1.0) < 1e-6;
-}
-
 struct Match {
   uint32_t query;  // Query feature.
   uint32_t map;    // Map keyframe feature.
@@ -170,7 +165,7 @@ Relocaliser::Relocaliser(std::shared_ptr<const Vocabulary> vocabulary, Relocalis
     : vocabulary_(std::move(vocabulary)), options_(std::move(options)) {}
 
 Status Relocaliser::AddKeyframe(MapKeyframe keyframe) {
-  if (!FinitePose(keyframe.T_world_camera)) {
+  if (!core::IsFinite(keyframe.T_world_camera)) {
     return InvalidArgumentError("relocaliser: keyframe pose is not finite");
   }
   if (keyframe.words.size() != keyframe.features.size()) {
@@ -204,16 +199,17 @@ Status Relocaliser::AddStoredKeyframe(const core::KeyframeRef& ref, const core::
   kf.T_world_camera = T_world_camera;
   kf.room = std::move(room);
   EXO_ASSIGN_OR_RETURN(kf.features, DecodeFeatures(features));
-  StatusOr<std::vector<uint32_t>> words =
-      bow.empty() ? StatusOr<std::vector<uint32_t>>(FailedPreconditionError("no words"))
-                  : DecodeWords(bow, *vocabulary_);
-  if (words.ok() && words->size() == kf.features.size()) {
-    kf.words = std::move(*words);
-  } else if (words.ok() || words.status().code() == StatusCode::kFailedPrecondition) {
+  if (!bow.empty()) {
+    StatusOr<std::vector<uint32_t>> words = DecodeWords(bow, *vocabulary_);
+    if (words.ok() && words->size() == kf.features.size()) {
+      kf.words = std::move(*words);
+    } else if (!words.ok() && words.status().code() != StatusCode::kFailedPrecondition) {
+      return words.status();  // Damaged, not merely of another vocabulary.
+    }
+  }
+  if (kf.words.size() != kf.features.size()) {
     kf.words = QuantiseFeatures(*vocabulary_, kf.features);
     if (requantised != nullptr) *requantised = true;
-  } else {
-    return words.status();
   }
   return AddKeyframe(std::move(kf));
 }
@@ -317,7 +313,7 @@ void Relocaliser::RefineWithLocalMap(const core::CameraModel& camera,
   // Accept the refinement only when it stays near the verified fix (it starts there).
   const core::SE3 d = fix->T_world_camera.Inverse() * refined;
   if (d.translation().norm() > options_.ambiguity_distance_m ||
-      Eigen::AngleAxisd(d.rotation()).angle() * 180.0 / M_PI > options_.ambiguity_angle_deg) {
+      core::RotationAngle(d.rotation()) * 180.0 / M_PI > options_.ambiguity_angle_deg) {
     return;
   }
   std::vector<Eigen::Vector3d> in_world;
@@ -349,7 +345,7 @@ StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& 
   const double extract_ms = MsSince(t0);
   EXO_ASSIGN_OR_RETURN(
       RelocalisationResult result,
-      LocaliseFeatures(features, words, query.intrinsics, query.prior_T_world_camera, query.room));
+      LocaliseWith(*camera, features, words, query.prior_T_world_camera, query.room));
   result.extract_ms = extract_ms;
   return result;
 }
@@ -359,9 +355,6 @@ StatusOr<RelocalisationResult> Relocaliser::LocaliseFeatures(
     const core::CameraIntrinsics& intrinsics, const std::optional<core::SE3>& prior_T_world_camera,
     const std::string& room) const {
   EXO_RETURN_IF_ERROR(intrinsics.Validate());
-  if (prior_T_world_camera && !FinitePose(*prior_T_world_camera)) {
-    return InvalidArgumentError("relocalise: prior pose is not finite");
-  }
   if (words.size() != features.size()) {
     return InvalidArgumentError("relocalise: one word per feature needed");
   }
@@ -373,6 +366,18 @@ StatusOr<RelocalisationResult> Relocaliser::LocaliseFeatures(
   }
   EXO_ASSIGN_OR_RETURN(std::unique_ptr<core::CameraModel> camera,
                        core::CreateCameraModel(intrinsics));
+  return LocaliseWith(*camera, features, words, prior_T_world_camera, room);
+}
+
+StatusOr<RelocalisationResult> Relocaliser::LocaliseWith(
+    const core::CameraModel& camera_model, const std::vector<Feature>& features,
+    const std::vector<uint32_t>& words, const std::optional<core::SE3>& prior_T_world_camera,
+    const std::string& room) const {
+  if (prior_T_world_camera && !core::IsFinite(*prior_T_world_camera)) {
+    return InvalidArgumentError("relocalise: prior pose is not finite");
+  }
+  const core::CameraModel* camera = &camera_model;
+  const core::CameraIntrinsics& intrinsics = camera_model.intrinsics();
   RelocalisationResult result;
   result.depth_agreement = -1.0;
   result.query_features = static_cast<int>(features.size());
@@ -589,7 +594,7 @@ StatusOr<RelocalisationResult> Relocaliser::LocaliseFeatures(
       continue;
     }
     const core::SE3 d = best->T_world_camera.Inverse() * v.T_world_camera;
-    const double angle_deg = Eigen::AngleAxisd(d.rotation()).angle() * 180.0 / M_PI;
+    const double angle_deg = core::RotationAngle(d.rotation()) * 180.0 / M_PI;
     if (d.translation().norm() > options_.ambiguity_distance_m ||
         angle_deg > options_.ambiguity_angle_deg) {
       result.reason = "ambiguous: two places fit (" + std::to_string(best->inliers) + " and " +

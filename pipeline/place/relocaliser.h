@@ -139,6 +139,12 @@ class Relocaliser {
     std::vector<std::pair<uint32_t, uint32_t>> by_node;
   };
   struct Verified;
+  // Localise / LocaliseFeatures after their input checks, with the query's camera model.
+  StatusOr<RelocalisationResult> LocaliseWith(const core::CameraModel& camera,
+                                              const std::vector<Feature>& features,
+                                              const std::vector<uint32_t>& words,
+                                              const std::optional<core::SE3>& prior_T_world_camera,
+                                              const std::string& room) const;
   // Adds matches from the map points of the keyframes near the fix, projected with it, and
   // refines the fix on all of them (ORB-SLAM's search in the local map).
   void RefineWithLocalMap(const core::CameraModel& camera, const std::vector<Feature>& features,

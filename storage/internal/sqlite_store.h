@@ -23,7 +23,6 @@ inline constexpr int64_t kApplicationId = 0x45584F53;
 double NowUnixSeconds();
 void BindPose(Statement& stmt, int first, const core::SE3& T);  // tx ty tz qx qy qz qw
 core::SE3 ColumnPose(const Statement& stmt, int first);
-bool IsFinitePose(const core::SE3& T);
 // InvalidArgument naming `what` unless `text` is valid JSON.
 Status ValidateJson(const std::string& text, const std::string& what);
 

@@ -52,7 +52,7 @@ Status ValidateKeyframe(const core::KeyframeData& kf) {
   const std::string where = "keyframe seq " + std::to_string(kf.seq);
   if (kf.seq < 0) return InvalidArgumentError(where + ": seq must be >= 0");
   if (!std::isfinite(kf.timestamp_s)) return InvalidArgumentError(where + ": timestamp not finite");
-  if (!IsFinitePose(kf.T_world_body) || !IsFinitePose(kf.T_body_camera)) {
+  if (!core::IsFinite(kf.T_world_body) || !core::IsFinite(kf.T_body_camera)) {
     return InvalidArgumentError(where + ": pose is not finite");
   }
   EXO_RETURN_IF_ERROR(kf.intrinsics.Validate().WithContext(where));
@@ -292,7 +292,7 @@ Status ValidateRooms(const std::vector<core::RoomData>& rooms,
 Status ValidateContent(const core::VersionContent& content) {
   std::set<core::KeyframeRef> keyframes;
   for (const auto& pose : content.poses) {
-    if (!IsFinitePose(pose.T_world_body)) {
+    if (!core::IsFinite(pose.T_world_body)) {
       return InvalidArgumentError("version pose of keyframe (session " +
                                   std::to_string(pose.keyframe.session_id) + ", seq " +
                                   std::to_string(pose.keyframe.seq) + ") is not finite");
@@ -310,7 +310,7 @@ Status ValidateContent(const core::VersionContent& content) {
     if (!in_version(edge.from) || !in_version(edge.to)) {
       return InvalidArgumentError("graph edge joins a keyframe that is not in the version");
     }
-    if (!IsFinitePose(edge.T_from_to) || !edge.information.allFinite()) {
+    if (!core::IsFinite(edge.T_from_to) || !edge.information.allFinite()) {
       return InvalidArgumentError("graph edge pose or information is not finite");
     }
   }
@@ -603,7 +603,7 @@ StatusOr<int64_t> SqliteMapStore::CommitSession(int64_t session_id,
         "a version request with content carries its rooms, poses and edges there");
   }
   for (const auto& pose : request.session_poses) {
-    if (pose.keyframe.session_id != session_id || !IsFinitePose(pose.T_world_body)) {
+    if (pose.keyframe.session_id != session_id || !core::IsFinite(pose.T_world_body)) {
       return InvalidArgumentError(
           "session pose of keyframe (session " + std::to_string(pose.keyframe.session_id) +
           ", seq " + std::to_string(pose.keyframe.seq) + ") is not finite or not of this session");
@@ -613,7 +613,7 @@ StatusOr<int64_t> SqliteMapStore::CommitSession(int64_t session_id,
     if (edge.from.session_id != session_id && edge.to.session_id != session_id) {
       return InvalidArgumentError("a session's graph edge must join one of its keyframes");
     }
-    if (!IsFinitePose(edge.T_from_to) || !edge.information.allFinite()) {
+    if (!core::IsFinite(edge.T_from_to) || !edge.information.allFinite()) {
       return InvalidArgumentError("graph edge pose or information is not finite");
     }
   }
