@@ -210,11 +210,10 @@ void TraversabilityEvalResult::Append(const TraversabilityEvalResult& other) {
                                            : 0.0;
 }
 
-StatusOr<TraversabilityEvalResult> EvaluateTraversability(
-    const core::GridMap& prediction, const std::string& pred_layer,
-    const core::GridMap& groundtruth, const std::string& gt_layer, const YawTransform& T_gt_pred,
-    const RegionXy& region, const TraversabilityEvalOptions& options) {
-  EXO_RETURN_IF_ERROR(options.Validate());
+namespace {
+
+Status CheckLayers(const core::GridMap& prediction, const std::string& pred_layer,
+                   const core::GridMap& groundtruth, const std::string& gt_layer) {
   if (!prediction.HasLayer(pred_layer)) {
     return InvalidArgumentError("traversability evaluation: the prediction has no layer '" +
                                 pred_layer + "'");
@@ -223,8 +222,16 @@ StatusOr<TraversabilityEvalResult> EvaluateTraversability(
     return InvalidArgumentError("traversability evaluation: the ground truth has no layer '" +
                                 gt_layer + "'");
   }
-  TraversabilityEvalResult result;
-  for (double t : options.thresholds) result.thresholds.push_back({.threshold = t});
+  return Status::Ok();
+}
+
+// Calls labelled(i, j, t, traversable) for every known predicted cell in the region with a
+// ground-truth label at its centre, and unlabelled() for the known ones without.
+template <typename Labelled, typename Unlabelled>
+void ForEachPredictedCell(const core::GridMap& prediction, const std::string& pred_layer,
+                          const core::GridMap& groundtruth, const std::string& gt_layer,
+                          const YawTransform& T_gt_pred, const RegionXy& region,
+                          Labelled&& labelled, Unlabelled&& unlabelled) {
   const core::GridMap::Layer& pred = prediction.layer(pred_layer);
   for (int i = 0; i < prediction.size_x(); ++i) {
     for (int j = 0; j < prediction.size_y(); ++j) {
@@ -233,21 +240,38 @@ StatusOr<TraversabilityEvalResult> EvaluateTraversability(
       const Eigen::Vector2d xy_gt = T_gt_pred.ApplyXy(prediction.CellCenter({i, j}));
       if (region && !region(xy_gt)) continue;
       const float label = groundtruth.ValueAt(gt_layer, xy_gt);
-      if (!std::isfinite(label)) {
-        ++result.unlabelled_cells;
-        continue;
-      }
-      ++result.evaluated_cells;
-      const bool traversable = label >= 0.5f;
-      for (ClassificationAtThreshold& c : result.thresholds) {
-        const bool predicted = t > c.threshold;
-        if (predicted && traversable) ++c.true_positive;
-        if (predicted && !traversable) ++c.false_positive;
-        if (!predicted && traversable) ++c.false_negative;
-        if (!predicted && !traversable) ++c.true_negative;
+      if (std::isfinite(label)) {
+        labelled(i, j, t, label >= 0.5f);
+      } else {
+        unlabelled();
       }
     }
   }
+}
+
+}  // namespace
+
+StatusOr<TraversabilityEvalResult> EvaluateTraversability(
+    const core::GridMap& prediction, const std::string& pred_layer,
+    const core::GridMap& groundtruth, const std::string& gt_layer, const YawTransform& T_gt_pred,
+    const RegionXy& region, const TraversabilityEvalOptions& options) {
+  EXO_RETURN_IF_ERROR(options.Validate());
+  EXO_RETURN_IF_ERROR(CheckLayers(prediction, pred_layer, groundtruth, gt_layer));
+  TraversabilityEvalResult result;
+  for (double t : options.thresholds) result.thresholds.push_back({.threshold = t});
+  ForEachPredictedCell(
+      prediction, pred_layer, groundtruth, gt_layer, T_gt_pred, region,
+      [&](int, int, float t, bool traversable) {
+        ++result.evaluated_cells;
+        for (ClassificationAtThreshold& c : result.thresholds) {
+          const bool predicted = t > c.threshold;
+          if (predicted && traversable) ++c.true_positive;
+          if (predicted && !traversable) ++c.false_positive;
+          if (!predicted && traversable) ++c.false_negative;
+          if (!predicted && !traversable) ++c.true_negative;
+        }
+      },
+      [&] { ++result.unlabelled_cells; });
   for (ClassificationAtThreshold& c : result.thresholds) Ratios(&c);
 
   const Coverage coverage =
@@ -256,6 +280,32 @@ StatusOr<TraversabilityEvalResult> EvaluateTraversability(
   result.covered_cells = coverage.covered_cells;
   result.coverage = coverage.fraction;
   return result;
+}
+
+StatusOr<core::GridMap> TraversabilityOutcomeMap(const core::GridMap& prediction,
+                                                 const std::string& pred_layer,
+                                                 const core::GridMap& groundtruth,
+                                                 const std::string& gt_layer,
+                                                 const YawTransform& T_gt_pred, double threshold,
+                                                 const RegionXy& region) {
+  EXO_RETURN_IF_ERROR(TraversabilityEvalOptions{.thresholds = {threshold}}.Validate());
+  EXO_RETURN_IF_ERROR(CheckLayers(prediction, pred_layer, groundtruth, gt_layer));
+  core::GridMap outcome(prediction.resolution_m(), prediction.size_x(), prediction.size_y(),
+                        prediction.origin_m());
+  outcome.AddLayer(kOutcomeLayer);
+  core::GridMap::Layer& out = outcome.layer(kOutcomeLayer);
+  ForEachPredictedCell(
+      prediction, pred_layer, groundtruth, gt_layer, T_gt_pred, region,
+      [&](int i, int j, float t, bool traversable) {
+        const bool predicted = t > threshold;
+        const CellOutcome o = predicted ? (traversable ? CellOutcome::kTruePositive
+                                                       : CellOutcome::kFalsePositive)
+                                        : (traversable ? CellOutcome::kFalseNegative
+                                                       : CellOutcome::kTrueNegative);
+        out(i, j) = static_cast<float>(o);
+      },
+      [] {});
+  return outcome;
 }
 
 Coverage ComputeCoverage(const std::vector<const core::GridMap*>& predictions,

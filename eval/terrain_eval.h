@@ -132,6 +132,21 @@ StatusOr<TraversabilityEvalResult> EvaluateTraversability(
     const core::GridMap& groundtruth, const std::string& gt_layer, const YawTransform& T_gt_pred,
     const RegionXy& region = {}, const TraversabilityEvalOptions& options = {});
 
+// Per-cell outcome of the classification at one threshold, for error maps (values of
+// kOutcomeLayer; traversable is the positive class).
+enum class CellOutcome { kTrueNegative = 0, kFalsePositive = 1, kFalseNegative = 2, kTruePositive = 3 };
+inline constexpr char kOutcomeLayer[] = "outcome";
+
+// A grid of `prediction`'s geometry with the single layer kOutcomeLayer: the CellOutcome (as a
+// float) at `threshold` of every cell EvaluateTraversability would count, NaN elsewhere.
+// InvalidArgument for a missing layer or a threshold outside [0, 1).
+StatusOr<core::GridMap> TraversabilityOutcomeMap(const core::GridMap& prediction,
+                                                 const std::string& pred_layer,
+                                                 const core::GridMap& groundtruth,
+                                                 const std::string& gt_layer,
+                                                 const YawTransform& T_gt_pred, double threshold,
+                                                 const RegionXy& region = {});
+
 struct Coverage {
   size_t groundtruth_surface_cells = 0;  // Ground-truth cells with a label, centre in the region.
   size_t covered_cells = 0;  // Of those, the ones whose centre is known in some prediction.

@@ -81,6 +81,8 @@ std::string DefaultLabel(TerrainColouring colouring, const std::string& layer) {
       return layer + " [m]";
     case TerrainColouring::kTraversability:
       return layer + " [0..1]";
+    case TerrainColouring::kOutcome:
+      return layer;
   }
   return layer;
 }
@@ -90,6 +92,11 @@ std::string DefaultLabel(TerrainColouring colouring, const std::string& layer) {
 Rgb TerrainColour(TerrainColouring colouring, double normalised) {
   if (std::isnan(normalised)) return kUnknownCellRgb;
   const double v = std::clamp(normalised, 0.0, 1.0);
+  if (colouring == TerrainColouring::kOutcome) {
+    static constexpr Rgb kOutcomes[] = {kUntraversableRgb, kFalsePositiveRgb, kFalseNegativeRgb,
+                                        kTraversableRgb};
+    return kOutcomes[std::lround(v * 3)];
+  }
   if (colouring == TerrainColouring::kTraversability) {
     return v < 0.5 ? Mix(kUntraversableRgb, kTraversabilityMidRgb, 2 * v)
                    : Mix(kTraversabilityMidRgb, kTraversableRgb, 2 * v - 1);
@@ -147,8 +154,9 @@ StatusOr<std::string> RenderGridPng(const core::GridMap& grid, const std::string
   const core::GridMap::Layer& values = grid.layer(layer);
 
   // Colour range.
-  double lo = 0.0, hi = 1.0;
-  if (options.colouring != TerrainColouring::kTraversability) {
+  double lo = 0.0, hi = options.colouring == TerrainColouring::kOutcome ? 3.0 : 1.0;
+  if (options.colouring == TerrainColouring::kElevation ||
+      options.colouring == TerrainColouring::kError) {
     double finite_min = std::numeric_limits<double>::infinity(), finite_max = -finite_min;
     for (int i = 0; i < grid.size_x(); ++i) {
       for (int j = 0; j < grid.size_y(); ++j) {
@@ -182,17 +190,29 @@ StatusOr<std::string> RenderGridPng(const core::GridMap& grid, const std::string
   if (options.legend) {
     const int left = layout.map_left_px + map_w + kLegendGapPx;
     const int top = layout.map_top_px;
-    const int bottom = top + std::max(map_h, kMinBarHeightPx) - 1;
-    for (int row = top; row <= bottom; ++row) {
-      const double fraction = static_cast<double>(bottom - row) / std::max(1, bottom - top);
-      cv::line(image, {left, row}, {left + kBarWidthPx - 1, row},
-               ToScalar(TerrainColour(options.colouring, fraction)), 1);
-    }
-    cv::rectangle(image, {left - 1, top - 1}, {left + kBarWidthPx, bottom + 1}, kFrameColour, 1);
-    for (double fraction : {0.0, 0.5, 1.0}) {
-      const int row = bottom - static_cast<int>(std::lround(fraction * (bottom - top)));
-      cv::line(image, {left + kBarWidthPx, row}, {left + kBarWidthPx + 4, row}, kFrameColour, 1);
-      PutText(image, Format(lo + fraction * (hi - lo)), {left + kBarWidthPx + 7, row + 4});
+    if (options.colouring == TerrainColouring::kOutcome) {  // Four swatches.
+      static constexpr const char* kNames[] = {"true neg.", "false pos.", "false neg.",
+                                               "true pos."};
+      for (int k = 0; k < 4; ++k) {
+        const int row = top + k * 20;
+        cv::rectangle(image, {left, row}, {left + kBarWidthPx - 1, row + 13},
+                      ToScalar(TerrainColour(options.colouring, k / 3.0)), cv::FILLED);
+        cv::rectangle(image, {left - 1, row - 1}, {left + kBarWidthPx, row + 14}, kFrameColour, 1);
+        PutText(image, kNames[k], {left + kBarWidthPx + 5, row + 11});
+      }
+    } else {  // Colour bar with min, middle and max.
+      const int bottom = top + std::max(map_h, kMinBarHeightPx) - 1;
+      for (int row = top; row <= bottom; ++row) {
+        const double fraction = static_cast<double>(bottom - row) / std::max(1, bottom - top);
+        cv::line(image, {left, row}, {left + kBarWidthPx - 1, row},
+                 ToScalar(TerrainColour(options.colouring, fraction)), 1);
+      }
+      cv::rectangle(image, {left - 1, top - 1}, {left + kBarWidthPx, bottom + 1}, kFrameColour, 1);
+      for (double fraction : {0.0, 0.5, 1.0}) {
+        const int row = bottom - static_cast<int>(std::lround(fraction * (bottom - top)));
+        cv::line(image, {left + kBarWidthPx, row}, {left + kBarWidthPx + 4, row}, kFrameColour, 1);
+        PutText(image, Format(lo + fraction * (hi - lo)), {left + kBarWidthPx + 7, row + 4});
+      }
     }
     const std::string label =
         options.label.empty() ? DefaultLabel(options.colouring, layer) : options.label;

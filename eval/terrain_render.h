@@ -6,7 +6,10 @@
 //   elevation       viridis (perceptually uniform) from min to max height [m];
 //   traversability  the paper's red (RGB 192, 26, 38) at 0 through light yellow (255, 255, 191)
 //                   at 0.5 to blue (49, 54, 149) at 1, linearly in RGB (fixed range 0..1);
-//   error           inferno from 0 to e_max [m] (dark = small).
+//   error           inferno from 0 to e_max [m] (dark = small);
+//   outcome         a traversability classification (eval::CellOutcome 0..3: true negative red,
+//                   false positive orange, false negative light blue, true positive blue), with
+//                   a legend of four swatches instead of a colour bar.
 // Values outside the range are clamped. Rendering uses OpenCV; no OpenCV type in this header.
 #ifndef EXO_EVAL_TERRAIN_RENDER_H_
 #define EXO_EVAL_TERRAIN_RENDER_H_
@@ -22,20 +25,24 @@
 
 namespace exo::eval {
 
-enum class TerrainColouring { kElevation, kTraversability, kError };
+enum class TerrainColouring { kElevation, kTraversability, kError, kOutcome };
 
 inline constexpr Rgb kUnknownCellRgb{211, 211, 211};
 inline constexpr Rgb kUntraversableRgb{192, 26, 38};
 inline constexpr Rgb kTraversabilityMidRgb{255, 255, 191};
 inline constexpr Rgb kTraversableRgb{49, 54, 149};
+inline constexpr Rgb kFalsePositiveRgb{255, 150, 0};   // Called traversable, is not: dangerous.
+inline constexpr Rgb kFalseNegativeRgb{140, 200, 255};  // Traversable, called not: lost space.
 
-// Colour of a value normalised to [0, 1] (clamped; NaN gives kUnknownCellRgb) in a colouring.
+// Colour of a value normalised to [0, 1] (clamped; NaN gives kUnknownCellRgb) in a colouring;
+// for kOutcome the value is the outcome / 3.
 Rgb TerrainColour(TerrainColouring colouring, double normalised);
 
 struct TerrainRenderOptions {
   TerrainColouring colouring = TerrainColouring::kElevation;
   // Colour range of elevation and error. Unset: elevation uses the finite minimum and maximum of
-  // the layer, error uses 0 and the finite maximum; traversability is always 0..1. A degenerate
+  // the layer, error uses 0 and the finite maximum; traversability is always 0..1 and outcome
+  // 0..3. A degenerate
   // range (max <= min) is widened to min + 1 mm. Default: automatic.
   std::optional<double> min_value, max_value;
   int pixels_per_cell = 4;  // Side of a cell's square [px], 1..64. Default: 4.

@@ -62,43 +62,6 @@ void PrintTerrain(const std::string& head, const eval::TerrainEvalResult& r, std
       << StatsText(r.horizontal) << "\n  vertical    " << StatsText(r.vertical) << "\n";
 }
 
-// The mean of the finite error-grid values over all rooms, on one grid spanning the cells that
-// have samples, at the finest room resolution.
-core::GridMap MergeErrorGrids(const std::vector<core::GridMap>& grids) {
-  double resolution = std::numeric_limits<double>::infinity();
-  Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
-  Eigen::Vector2d hi = -lo;
-  for (const core::GridMap& g : grids) {
-    resolution = std::min(resolution, g.resolution_m());
-    const core::GridMap::Layer& e = g.layer(eval::kErrorLayer);
-    for (int i = 0; i < g.size_x(); ++i) {
-      for (int j = 0; j < g.size_y(); ++j) {
-        if (!std::isfinite(e(i, j))) continue;
-        const Eigen::Vector2d corner = g.origin_m() + g.resolution_m() * Eigen::Vector2d(i, j);
-        lo = lo.cwiseMin(corner);
-        hi = hi.cwiseMax(corner + Eigen::Vector2d::Constant(g.resolution_m()));
-      }
-    }
-  }
-  if (!lo.allFinite()) lo = hi = Eigen::Vector2d::Zero();  // No sample anywhere.
-  const int nx = std::max(1, static_cast<int>(std::ceil((hi.x() - lo.x()) / resolution - 1e-6)));
-  const int ny = std::max(1, static_cast<int>(std::ceil((hi.y() - lo.y()) / resolution - 1e-6)));
-  core::GridMap merged(resolution, nx, ny, lo);
-  merged.AddLayer(eval::kErrorLayer);
-  core::GridMap::Layer& out = merged.layer(eval::kErrorLayer);
-  for (int i = 0; i < nx; ++i) {
-    for (int j = 0; j < ny; ++j) {
-      double sum = 0;
-      int n = 0;
-      for (const core::GridMap& g : grids) {
-        const float v = g.ValueAt(eval::kErrorLayer, merged.CellCenter({i, j}));
-        if (std::isfinite(v)) sum += v, ++n;
-      }
-      if (n > 0) out(i, j) = static_cast<float>(sum / n);
-    }
-  }
-  return merged;
-}
 
 }  // namespace
 
@@ -192,7 +155,7 @@ int RunEvalTerrain(const std::vector<std::string>& args, std::ostream& out, std:
   }
 
   if (!error_map.empty()) {
-    const core::GridMap merged = MergeErrorGrids(error_grids);
+    const core::GridMap merged = MergeRoomGrids(error_grids, eval::kErrorLayer, RoomMerge::kMean);
     eval::TerrainRenderOptions render;
     render.colouring = eval::TerrainColouring::kError;
     render.min_value = 0.0;

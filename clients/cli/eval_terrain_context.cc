@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <numbers>
 #include <optional>
 #include <ostream>
@@ -240,6 +241,45 @@ void PrintAlignment(const TerrainEvalContext& c, std::ostream& out) {
       << " deg, translation (" << FormatFixed(T.translation_m.x(), 3) << ", "
       << FormatFixed(T.translation_m.y(), 3) << ", " << FormatFixed(T.translation_m.z(), 3)
       << ") m, RMSE " << FormatFixed(c.alignment.rmse_m, 4) << " m\n";
+}
+
+core::GridMap MergeRoomGrids(const std::vector<core::GridMap>& grids, const std::string& layer,
+                             RoomMerge rule) {
+  double resolution = std::numeric_limits<double>::infinity();
+  Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector2d hi = -lo;
+  for (const core::GridMap& g : grids) {
+    resolution = std::min(resolution, g.resolution_m());
+    const core::GridMap::Layer& e = g.layer(layer);
+    for (int i = 0; i < g.size_x(); ++i) {
+      for (int j = 0; j < g.size_y(); ++j) {
+        if (!std::isfinite(e(i, j))) continue;
+        const Eigen::Vector2d corner = g.origin_m() + g.resolution_m() * Eigen::Vector2d(i, j);
+        lo = lo.cwiseMin(corner);
+        hi = hi.cwiseMax(corner + Eigen::Vector2d::Constant(g.resolution_m()));
+      }
+    }
+  }
+  if (!lo.allFinite()) lo = hi = Eigen::Vector2d::Zero();  // No sample anywhere.
+  const int nx = std::max(1, static_cast<int>(std::ceil((hi.x() - lo.x()) / resolution - 1e-6)));
+  const int ny = std::max(1, static_cast<int>(std::ceil((hi.y() - lo.y()) / resolution - 1e-6)));
+  core::GridMap merged(resolution, nx, ny, lo);
+  merged.AddLayer(layer);
+  core::GridMap::Layer& out = merged.layer(layer);
+  for (int i = 0; i < nx; ++i) {
+    for (int j = 0; j < ny; ++j) {
+      double sum = 0;
+      int n = 0;
+      for (const core::GridMap& g : grids) {
+        const float v = g.ValueAt(layer, merged.CellCenter({i, j}));
+        if (!std::isfinite(v)) continue;
+        sum += v, ++n;
+        if (rule == RoomMerge::kFirst) break;
+      }
+      if (n > 0) out(i, j) = static_cast<float>(sum / n);
+    }
+  }
+  return merged;
 }
 
 }  // namespace exo::cli

@@ -73,6 +73,13 @@ nlohmann::json AlignmentJson(const TerrainEvalContext& c);
 nlohmann::json RoomJson(const storage::RoomRecord& room);
 void PrintAlignment(const TerrainEvalContext& c, std::ostream& out);
 
+// One grid, at the finest room resolution, spanning the finite cells of `layer` over all rooms'
+// grids; each cell the mean of the rooms' finite values (kMean) or the first room's (kFirst, for
+// categories).
+enum class RoomMerge { kMean, kFirst };
+core::GridMap MergeRoomGrids(const std::vector<core::GridMap>& grids, const std::string& layer,
+                             RoomMerge rule);
+
 }  // namespace exo::cli
 
 #endif  // EXO_CLIENTS_CLI_EVAL_TERRAIN_CONTEXT_H_

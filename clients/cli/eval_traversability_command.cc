@@ -1,6 +1,7 @@
 // `exosense eval traversability`: the step-height and normals traversability of a stored map
 // version's room terrain against the simulator's labels for the same patient (paper Exp E; frames
 // and regions: eval_terrain_context.h).
+#include <algorithm>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <ostream>
@@ -11,6 +12,7 @@
 #include "clients/cli/flags.h"
 #include "core/grid_map.h"
 #include "eval/terrain_eval.h"
+#include "eval/terrain_render.h"
 #include "pipeline/terrain/traversability.h"
 #include "sim/ground_truth.h"
 #include "sim/scene.h"
@@ -21,14 +23,17 @@ namespace {
 using Json = nlohmann::json;
 
 constexpr char kTraversabilitySummary[] =
-    "Traversability classification of a map version's room terrain (paper Exp E): both the\n"
-    "step-height method (eq. 2-3, stride --stride, step height --step) and the surface-normals\n"
-    "baseline are computed on each room's elevation grid and compared with ground-truth labels\n"
+    "Traversability classification of a map version's room terrain (paper Exp E): the\n"
+    "step-height method (eq. 2, stride --stride, step height --step) scored as the probability\n"
+    "that the largest step is within h* ('step', ours) and as the paper's eq. 3 margin\n"
+    "('step_margin'), and the surface-normals baseline ('normals'), are computed on each room's elevation grid and compared with ground-truth labels\n"
     "recomputed from the dataset's scene.json for the same patient (step height h* = --step, edge\n"
     "radius = --stride): a cell is predicted traversable iff t > threshold, for thresholds\n"
     "0.1 .. 0.9; traversable is the positive class. Reports precision, recall, F-score and counts\n"
     "per threshold and method, and coverage (fraction of the ground-truth surface cells of the\n"
-    "evaluated floors in the region with a known prediction).\n"
+    "evaluated floors in the region with a known prediction). --outcome-map writes a top-view PNG\n"
+    "of the step-height method's per-cell outcome (true/false positive/negative) at\n"
+    "--outcome-threshold.\n"
     "Exit codes: 0 ok, 1 a file, map or room could not be read or evaluated, 2 bad flags.";
 
 Json ClassificationJson(const eval::TraversabilityEvalResult& r) {
@@ -68,16 +73,24 @@ int RunEvalTraversability(const std::vector<std::string>& args, std::ostream& ou
   TerrainEvalFlags common;
   pipeline::terrain::StepTraversabilityOptions step;
   double gt_resolution_m = 0.01;
+  std::string outcome_map;
+  double outcome_threshold = 0.5;
   FlagSet flags("eval traversability", kTraversabilitySummary);
   AddTerrainEvalFlags(flags, &common);
   flags.AddDouble("stride", &step.stride_m, "s*: stride, neighbourhood radius [m]");
   flags.AddDouble("step", &step.step_height_m, "h*: step height the patient can take [m]");
   flags.AddDouble("gt-resolution", &gt_resolution_m, "ground-truth label grid resolution [m]");
+  flags.AddString("outcome-map", &outcome_map,
+                  "write a PNG of the step method's per-cell outcome (top view)");
+  flags.AddDouble("outcome-threshold", &outcome_threshold, "threshold of --outcome-map, [0, 1)");
   Status parsed = flags.Parse(args);
   if (parsed.ok()) parsed = CheckTerrainEvalFlags(common);
   if (parsed.ok()) parsed = step.Validate();
   if (parsed.ok() && !(gt_resolution_m >= 0.002 && gt_resolution_m <= 0.2)) {
     parsed = InvalidArgumentError("--gt-resolution must be in [0.002, 0.2] m");
+  }
+  if (parsed.ok() && !(outcome_threshold >= 0 && outcome_threshold < 1)) {
+    parsed = InvalidArgumentError("--outcome-threshold must be in [0, 1)");
   }
   if (!parsed.ok()) {
     err << "exosense eval traversability: " << parsed.message() << "\n";
@@ -122,17 +135,24 @@ int RunEvalTraversability(const std::vector<std::string>& args, std::ostream& ou
     std::vector<eval::TraversabilityEvalResult> rooms;
     eval::TraversabilityEvalResult overall;
   };
-  std::vector<Method> methods(2);
+  // [0]: ours (step height, probability score); [1]: the paper's eq. 3 on the same h_max.
+  std::vector<Method> methods(3);
   methods[0].name = "step";
-  methods[1].name = "normals";
+  methods[1].name = "step_margin";
+  methods[2].name = "normals";
+  pipeline::terrain::StepTraversabilityOptions margin = step;
+  step.score = pipeline::terrain::StepScore::kProbability;
+  margin.score = pipeline::terrain::StepScore::kMargin;
   for (const RoomTerrain& room : c.rooms) {
     StatusOr<core::GridMap> by_step = pipeline::terrain::StepTraversability(room.grid, step);
+    StatusOr<core::GridMap> by_margin = pipeline::terrain::StepTraversability(room.grid, margin);
     StatusOr<core::GridMap> by_normals = pipeline::terrain::NormalsTraversability(room.grid);
-    for (const Status& s : {by_step.status(), by_normals.status()}) {
+    for (const Status& s : {by_step.status(), by_margin.status(), by_normals.status()}) {
       if (!s.ok()) return fail(s.WithContext("room " + std::to_string(room.record.room_id)));
     }
     methods[0].predictions.push_back(std::move(*by_step));
-    methods[1].predictions.push_back(std::move(*by_normals));
+    methods[1].predictions.push_back(std::move(*by_margin));
+    methods[2].predictions.push_back(std::move(*by_normals));
   }
   for (Method& method : methods) {
     for (size_t r = 0; r < c.rooms.size(); ++r) {
@@ -172,6 +192,27 @@ int RunEvalTraversability(const std::vector<std::string>& args, std::ostream& ou
         " rooms lies on a ground-truth surface in region '" + common.region + "'"));
   }
 
+  if (!outcome_map.empty()) {
+    std::vector<core::GridMap> outcomes;
+    for (size_t r = 0; r < c.rooms.size(); ++r) {
+      StatusOr<core::GridMap> o = eval::TraversabilityOutcomeMap(
+          methods[0].predictions[r], pipeline::terrain::kTraversability,
+          labels.at(c.rooms[r].record.floor), sim::kTraversableLayer, T_gt_map, outcome_threshold,
+          c.region);
+      if (!o.ok()) return fail(o.status());
+      outcomes.push_back(std::move(*o));
+    }
+    const core::GridMap merged = MergeRoomGrids(outcomes, eval::kOutcomeLayer, RoomMerge::kFirst);
+    eval::TerrainRenderOptions render;
+    render.colouring = eval::TerrainColouring::kOutcome;
+    render.pixels_per_cell =
+        std::clamp(1200 / std::max({merged.size_x(), merged.size_y(), 1}), 1, 8);
+    render.label = "step method at t > " + FormatFixed(outcome_threshold, 2);
+    if (Status s = eval::WriteGridPng(outcome_map, merged, eval::kOutcomeLayer, render); !s.ok()) {
+      return fail(s.WithContext("--outcome-map"));
+    }
+  }
+
   if (common.json) {
     Json j{{"dataset", common.dataset},
            {"db", common.db},
@@ -181,6 +222,7 @@ int RunEvalTraversability(const std::vector<std::string>& args, std::ostream& ou
            {"stride_m", step.stride_m},
            {"step_height_m", step.step_height_m},
            {"groundtruth_resolution_m", gt_resolution_m},
+           {"outcome_map", outcome_map.empty() ? Json() : Json(outcome_map)},
            {"alignment", AlignmentJson(c)},
            {"methods", Json::object()}};
     for (const Method& method : methods) {

@@ -42,7 +42,7 @@ TEST(StepTraversability, StepOfExactlyStepHeight) {
   // A step of h* = 0.2 m at x = 0.5 m: eq. 2 gives h_max = h* for cells within s* = 0.2 m of the
   // edge (t = 0) and 0 beyond (t = 1).
   auto t = StepTraversability(MakeGrid([](double x, double) { return x < 0.5 ? 0.0 : 0.2; }),
-                              {.stride_m = 0.2, .step_height_m = 0.2});
+                              {.stride_m = 0.2, .step_height_m = 0.2, .score = StepScore::kMargin});
   ASSERT_TRUE(t.ok());
   const auto& tr = t->layer(kTraversability);
   // Cell i has its centre at 0.01 + 0.02 i; the edge lies between cells 24 and 25.
@@ -54,8 +54,11 @@ TEST(StepTraversability, StepOfExactlyStepHeight) {
   EXPECT_NEAR(t->layer(kStepHeight)(24, 25), 0.2f, 1e-6);
 }
 
+constexpr StepTraversabilityOptions kMargin{.score = StepScore::kMargin};
+
 TEST(StepTraversability, HalfStepGivesHalfScore) {
-  auto t = StepTraversability(MakeGrid([](double x, double) { return x < 0.5 ? 0.0 : 0.1; }));
+  auto t = StepTraversability(MakeGrid([](double x, double) { return x < 0.5 ? 0.0 : 0.1; }),
+                              kMargin);
   ASSERT_TRUE(t.ok());
   EXPECT_NEAR(t->layer(kTraversability)(24, 25), 0.5f, 1e-6);  // eq. 3: 1 - 0.1 / 0.2.
 }
@@ -63,14 +66,38 @@ TEST(StepTraversability, HalfStepGivesHalfScore) {
 TEST(StepTraversability, RampScoresItsRiseOverTheStride) {
   // Slope 0.25: within s* = 0.2 m the largest difference is 0.25 * 0.2 = 0.05 m (along x, at a
   // lattice point exactly s* away), so t = 1 - 0.05 / 0.2 = 0.75 away from the borders.
-  auto t = StepTraversability(MakeGrid([](double x, double) { return 0.25 * x; }));
+  auto t = StepTraversability(MakeGrid([](double x, double) { return 0.25 * x; }), kMargin);
   ASSERT_TRUE(t.ok());
   EXPECT_NEAR(t->layer(kTraversability)(25, 25), 0.75f, 1e-5);
   // A tighter stride sees less of the ramp.
   auto short_stride = StepTraversability(MakeGrid([](double x, double) { return 0.25 * x; }),
-                                         {.stride_m = 0.1, .step_height_m = 0.2});
+                                         {.stride_m = 0.1, .step_height_m = 0.2,
+                                          .score = StepScore::kMargin});
   ASSERT_TRUE(short_stride.ok());
   EXPECT_NEAR(short_stride->layer(kTraversability)(25, 25), 0.875f, 1e-5);
+}
+
+TEST(StepTraversability, ProbabilityIsOneHalfAtExactlyTheStepHeight) {
+  // Phi((h* - h_max) / sigma), sigma = 1 cm: h_max = h* gives 0.5; a 16 cm riser (4 sigma below
+  // h* = 20 cm) is climbable, 0.99997; a 24 cm one is not, 3e-5; a 19 cm one 0.841 (Phi(1)).
+  const auto score_beside = [](double rise) {
+    auto t = StepTraversability(
+        MakeGrid([rise](double x, double) { return x < 0.5 ? 0.0 : rise; }));
+    EXPECT_TRUE(t.ok());
+    return t->layer(kTraversability)(24, 25);  // 1 cm from the edge.
+  };
+  EXPECT_NEAR(score_beside(0.20), 0.5f, 1e-4);
+  EXPECT_NEAR(score_beside(0.16), 0.99997f, 1e-5);
+  EXPECT_NEAR(score_beside(0.24), 3.2e-5f, 1e-5);
+  EXPECT_NEAR(score_beside(0.19), 0.8413f, 1e-3);
+  // sigma scales the transition: at 2 cm, 19 cm is half a sigma below h*: Phi(0.5) = 0.691.
+  auto wide = StepTraversability(MakeGrid([](double x, double) { return x < 0.5 ? 0.0 : 0.19; }),
+                                 {.height_sigma_m = 0.02});
+  ASSERT_TRUE(wide.ok());
+  EXPECT_NEAR(wide->layer(kTraversability)(24, 25), 0.6915f, 1e-3);
+  EXPECT_EQ(ParseStepScore("margin").value(), StepScore::kMargin);
+  EXPECT_STREQ(StepScoreName(ParseStepScore("probability").value()), "probability");
+  EXPECT_FALSE(ParseStepScore("median").ok());
 }
 
 TEST(StepTraversability, WallIsUntraversableAndUnknownStaysUnknown) {
@@ -102,6 +129,9 @@ TEST(StepTraversability, RejectsBadInput) {
                    .ok());
   EXPECT_FALSE(
       StepTraversability(MakeGrid([](double, double) { return 0.0; }), {}, "missing").ok());
+  EXPECT_FALSE(StepTraversability(MakeGrid([](double, double) { return 0.0; }),
+                                  {.height_sigma_m = 0.0})
+                   .ok());
 }
 
 TEST(NormalsTraversability, SlopeAgainstCriticalSlope) {

@@ -49,7 +49,21 @@ Status StepTraversabilityOptions::Validate() const {
     return InvalidArgumentError("step height must be in (0, 2] m, got " +
                                 std::to_string(step_height_m));
   }
+  if (!(height_sigma_m > 0.0 && height_sigma_m <= 1.0)) {
+    return InvalidArgumentError("height sigma must be in (0, 1] m, got " +
+                                std::to_string(height_sigma_m));
+  }
   return Status::Ok();
+}
+
+const char* StepScoreName(StepScore score) {
+  return score == StepScore::kMargin ? "margin" : "probability";
+}
+
+StatusOr<StepScore> ParseStepScore(const std::string& name) {
+  if (name == "probability") return StepScore::kProbability;
+  if (name == "margin") return StepScore::kMargin;
+  return InvalidArgumentError("unknown step score '" + name + "' (probability or margin)");
 }
 
 Status NormalsTraversabilityOptions::Validate() const {
@@ -94,13 +108,18 @@ StatusOr<core::GridMap> StepTraversability(const core::GridMap& grid,
 
   core::GridMap::Layer& t = out.layer(kTraversability);
   core::GridMap::Layer& step = out.layer(kStepHeight);
-  const float inv_h = static_cast<float>(1.0 / options.step_height_m);
+  const float h_star = static_cast<float>(options.step_height_m);
+  const float inv_h = 1.0f / h_star;
+  // Phi(x) = erfc(-x / sqrt(2)) / 2.
+  const float inv_sigma_sqrt2 = static_cast<float>(1.0 / (options.height_sigma_m * std::sqrt(2.0)));
   for (Eigen::Index k = 0; k < heights.size(); ++k) {
     const float h = heights.data()[k];
     if (!std::isfinite(h)) continue;  // NaN stays.
     const float h_max = std::max(high.data()[k] - h, h - low.data()[k]);
     step.data()[k] = h_max;
-    t.data()[k] = 1.0f - std::min(h_max * inv_h, 1.0f);
+    t.data()[k] = options.score == StepScore::kMargin
+                      ? 1.0f - std::min(h_max * inv_h, 1.0f)
+                      : 0.5f * std::erfc((h_max - h_star) * inv_sigma_sqrt2);
   }
   return out;
 }
