@@ -21,6 +21,7 @@ exo_library(exo_pipeline
     offline_mapper.cc
     terrain/depth_projector.cc
     terrain/elevation_map.cc
+    terrain/reachability.cc
     terrain/room_fusion.cc
     terrain/terrain_mapper.cc
     terrain/traversability.cc

@@ -159,6 +159,7 @@ StatusOr<TerrainEvalContext> LoadTerrainEvalContext(const TerrainEvalFlags& f) {
   EXO_ASSIGN_OR_RETURN(c.session_id, ChooseSession(**store, keyframes, f, c.version_id));
   core::Trajectory estimate;
   for (const storage::KeyframeRecord& k : keyframes) {
+    c.walked.push_back(k.T_world_body.translation());
     if (k.session_id == c.session_id) estimate.push_back({k.timestamp_s, k.T_world_body});
   }
   std::sort(estimate.begin(), estimate.end(),

@@ -56,6 +56,7 @@ struct TerrainEvalContext {
   int64_t map_id = 0, version_id = 0, session_id = 0;
   eval::YawAlignment alignment;  // T_target_source = T_gt_map.
   size_t keyframes = 0;          // Of the aligned session.
+  std::vector<Eigen::Vector3d> walked;  // Positions of all the version's keyframes (map frame).
   std::vector<RoomTerrain> rooms;
   eval::RegionXy region;  // In the ground-truth frame; empty = everywhere.
 };

@@ -13,6 +13,7 @@
 #include "core/grid_map.h"
 #include "eval/terrain_eval.h"
 #include "eval/terrain_render.h"
+#include "pipeline/terrain/reachability.h"
 #include "pipeline/terrain/traversability.h"
 #include "sim/ground_truth.h"
 #include "sim/scene.h"
@@ -25,7 +26,8 @@ using Json = nlohmann::json;
 constexpr char kTraversabilitySummary[] =
     "Traversability classification of a map version's room terrain (paper Exp E): the\n"
     "step-height method (eq. 2, stride --stride, step height --step) scored as the probability\n"
-    "that the largest step is within h* ('step', ours) and as the paper's eq. 3 margin\n"
+    "that the largest step is within h*, with islands unreachable from the walked keyframes\n"
+    "removed ('step', ours), and as the paper's eq. 3 margin\n"
     "('step_margin'), and the surface-normals baseline ('normals'), are computed on each room's elevation grid and compared with ground-truth labels\n"
     "recomputed from the dataset's scene.json for the same patient (step height h* = --step, edge\n"
     "radius = --stride): a cell is predicted traversable iff t > threshold, for thresholds\n"
@@ -150,6 +152,11 @@ int RunEvalTraversability(const std::vector<std::string>& args, std::ostream& ou
     for (const Status& s : {by_step.status(), by_margin.status(), by_normals.status()}) {
       if (!s.ok()) return fail(s.WithContext("room " + std::to_string(room.record.room_id)));
     }
+    // Ours also drops steppable islands nobody can get onto (table tops).
+    by_step->AddLayer(pipeline::terrain::kElevation);
+    by_step->layer(pipeline::terrain::kElevation) = room.grid.layer(pipeline::terrain::kElevation);
+    StatusOr<size_t> zeroed = pipeline::terrain::ZeroUnreachable(&*by_step, c.walked);
+    if (!zeroed.ok()) return fail(zeroed.status());
     methods[0].predictions.push_back(std::move(*by_step));
     methods[1].predictions.push_back(std::move(*by_margin));
     methods[2].predictions.push_back(std::move(*by_normals));
