@@ -1,5 +1,6 @@
 // Terrain speed targets (issue 6), one core:
-//  - integrating one 640x480 depth frame (7-Scenes RedKitchen, real Kinect depth) <= 3 ms;
+//  - integrating one 640x480 depth frame (7-Scenes RedKitchen, real Kinect depth, seen from a
+//    camera 0.8 m up looking 30 degrees down) <= 3 ms, with and without free-space rays;
 //  - fusing a 10 m x 10 m room at 2 cm from its submaps (100 submaps of 4 m) <= 100 ms;
 //  - traversability of that room for new s*/h* <= 30 ms (normals baseline beside it).
 // Run: build/bench/exo_terrain_bench (see BENCHMARKS.md, "Terrain (issue 6)").
@@ -41,7 +42,15 @@ const DepthFrame& RedKitchenFrame() {
     DepthFrame f;
     f.depth = pipeline::LoadDepthImage(s, 0).value();
     f.sensor = s.sensor;
-    f.T_world_camera = core::InterpolatePose(seq->groundtruth, s.frames[0].timestamp_s).value();
+    // 7-Scenes' world frame is not gravity-aligned; the depth is placed as the exoskeleton's
+    // camera would see it: 0.8 m up, looking 30 degrees down in a z-up world (columns: camera
+    // x right, y down, z forward in the world).
+    const double a = 30.0 * M_PI / 180.0;
+    Eigen::Matrix3d R;
+    R.col(0) = Eigen::Vector3d(0, -1, 0);
+    R.col(1) = Eigen::Vector3d(-std::sin(a), 0, -std::cos(a));
+    R.col(2) = Eigen::Vector3d(std::cos(a), 0, -std::sin(a));
+    f.T_world_camera = core::SE3(Eigen::Quaterniond(R), {0, 0, 0.8});
     return f;
   }();
   return frame;
@@ -55,15 +64,31 @@ void BM_TerrainIntegrateDepthFrame(benchmark::State& state) {
   pipeline::terrain::ElevationMap map;
   map.MoveTo(f.T_world_camera.translation().head<2>());
   std::vector<pipeline::terrain::HeightMeasurement> points;
-  size_t used = 0;
+  std::vector<Eigen::Vector3f> free_space;
+  const bool carve = state.range(1) != 0;  // Free-space rays too, as the mapper does.
+  size_t used = 0, carved = 0;
+  bool first = true;
   for (auto _ : state) {
-    (void)projector->Project(f.depth, f.T_world_camera, &points);
+    (void)projector->Project(f.depth, f.T_world_camera, &points, carve ? &free_space : nullptr);
     used = map.AddScan(points);
+    if (carve) {
+      const size_t updated =
+          map.AddFreeSpace(f.T_world_camera.translation().cast<float>(), free_space);
+      if (first) carved = updated;  // Later frames find the same bounds already set.
+      first = false;
+    }
     benchmark::DoNotOptimize(used);
   }
   state.counters["points"] = static_cast<double>(used);
+  state.counters["rays"] = static_cast<double>(free_space.size());
+  state.counters["cells_carved"] = static_cast<double>(carved);
 }
-BENCHMARK(BM_TerrainIntegrateDepthFrame)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
+// Args: pixel stride, free-space rays (0/1).
+BENCHMARK(BM_TerrainIntegrateDepthFrame)
+    ->Args({1, 0})
+    ->Args({1, 1})
+    ->Args({2, 1})
+    ->Unit(benchmark::kMillisecond);
 
 // A 10 m x 10 m room with a 16 cm step, walked in a lawnmower pattern with a keyframe every
 // 0.3 m (100 keyframes), each with a full 4 m x 4 m submap (noise 3 mm).
@@ -102,11 +127,18 @@ const Room& SyntheticRoom() {
   return room;
 }
 
+// Arg 1: the submaps as the mapper keeps them for fusion (FusionInput: elevation with uncertain
+// cells already NaN, computed once per submap when it is made); 0: raw, variance checked here.
 void BM_TerrainFuseRoom(benchmark::State& state) {
   const Room& room = SyntheticRoom();
+  std::vector<core::GridMap> inputs;
+  for (const core::GridMap& g : room.submaps) {
+    inputs.push_back(
+        pipeline::terrain::FusionInput(g, pipeline::terrain::RoomFusionOptions{}.max_variance_m2));
+  }
+  const std::vector<core::GridMap>& used = state.range(0) ? inputs : room.submaps;
   std::vector<pipeline::terrain::PlacedSubmap> placed;
-  for (size_t k = 0; k < room.submaps.size(); ++k)
-    placed.push_back({&room.submaps[k], room.poses[k]});
+  for (size_t k = 0; k < used.size(); ++k) placed.push_back({&used[k], room.poses[k]});
   int known = 0;
   for (auto _ : state) {
     auto fused = pipeline::terrain::FuseSubmaps(placed);
@@ -115,7 +147,7 @@ void BM_TerrainFuseRoom(benchmark::State& state) {
   }
   state.counters["cells"] = known;
 }
-BENCHMARK(BM_TerrainFuseRoom)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_TerrainFuseRoom)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 const core::GridMap& FusedRoom() {
   static const core::GridMap fused = [] {

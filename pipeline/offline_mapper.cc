@@ -305,7 +305,7 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
       // The submap holds every depth frame of every stream up to the keyframe's time.
       if (Status s = terrain_mapper->AdvanceTo(kf->timestamp_s); !s.ok()) return fail(s);
       core::SubmapData submap{static_cast<int32_t>(k), terrain_mapper->Submap(keyframe_poses[k])};
-      m.submap = terrain::ValidElevation(submap.grid, options.room_fusion.max_variance_m2);
+      m.submap = terrain::FusionInput(submap.grid, options.room_fusion.max_variance_m2);
       chunk.submaps.push_back(std::move(submap));
     }
     mapped.push_back(std::move(m));

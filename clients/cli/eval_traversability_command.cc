@@ -28,7 +28,8 @@ constexpr char kTraversabilitySummary[] =
     "step-height method (eq. 2, stride --stride, step height --step) scored as the probability\n"
     "that the largest step is within h*, with islands unreachable from the walked keyframes\n"
     "removed ('step', ours), and as the paper's eq. 3 margin\n"
-    "('step_margin'), and the surface-normals baseline ('normals'), are computed on each room's elevation grid and compared with ground-truth labels\n"
+    "('step_margin'), and the surface-normals baseline ('normals'), are computed on each room's "
+    "elevation grid and compared with ground-truth labels\n"
     "recomputed from the dataset's scene.json for the same patient (step height h* = --step, edge\n"
     "radius = --stride): a cell is predicted traversable iff t > threshold, for thresholds\n"
     "0.1 .. 0.9; traversable is the positive class. Reports precision, recall, F-score and counts\n"
@@ -153,9 +154,7 @@ int RunEvalTraversability(const std::vector<std::string>& args, std::ostream& ou
       if (!s.ok()) return fail(s.WithContext("room " + std::to_string(room.record.room_id)));
     }
     // Ours also drops steppable islands nobody can get onto (table tops).
-    by_step->AddLayer(pipeline::terrain::kElevation);
-    by_step->layer(pipeline::terrain::kElevation) = room.grid.layer(pipeline::terrain::kElevation);
-    StatusOr<size_t> zeroed = pipeline::terrain::ZeroUnreachable(&*by_step, c.walked);
+    StatusOr<size_t> zeroed = pipeline::terrain::ZeroUnreachable(room.grid, &*by_step, c.walked);
     if (!zeroed.ok()) return fail(zeroed.status());
     methods[0].predictions.push_back(std::move(*by_step));
     methods[1].predictions.push_back(std::move(*by_margin));

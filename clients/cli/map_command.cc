@@ -26,7 +26,7 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
   int jpeg_quality = options.images.jpeg_quality;
   double depth_step = options.images.depth_step_sigmas;
   bool skip_missing = false, json = false, quiet = false;
-  std::string terrain = "on", rooms = "auto", frames, vocabulary = "default", loop_closure = "on";
+  std::string terrain = "on", rooms = "auto", frames, vocabulary = "default", loop_closure = "auto";
   double submap_length = options.terrain_mapper.submap_length_m;
 
   FlagSet flags(
@@ -74,7 +74,9 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
                   "shipped one), a file, or 'none' (no features: the map cannot relocalise)");
   flags.AddString("loop-closure", &loop_closure,
                   "on: close loops by relocalising each keyframe against the session's earlier "
-                  "ones and optimise the pose graph; off: keep the odometry poses");
+                  "ones and optimise the pose graph; off: keep the poses as given; auto: on "
+                  "unless --poses groundtruth (exact poses, which noisy loop edges could only "
+                  "bend)");
   flags.AddBool("skip-missing-frames", &skip_missing,
                 "skip frames whose files are missing (reported) instead of failing");
   flags.AddBool("json", &json, "print the result as JSON");
@@ -155,11 +157,11 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
     }
     options.vocabulary = std::make_shared<const pipeline::place::Vocabulary>(*std::move(loaded));
   }
-  if (loop_closure != "on" && loop_closure != "off") {
-    err << "exosense map: --loop-closure must be on or off, got '" << loop_closure << "'\n";
+  if (loop_closure != "on" && loop_closure != "off" && loop_closure != "auto") {
+    err << "exosense map: --loop-closure must be on, off or auto, got '" << loop_closure << "'\n";
     return 2;
   }
-  options.loop_closure = loop_closure == "on";
+  options.loop_closure = loop_closure == "on" || (loop_closure == "auto" && poses != "groundtruth");
   options.rgbd_sensor = rgbd_sensor;
   options.keyframes.min_distance_m = keyframe_distance_m;
   options.keyframes.min_angle_rad = keyframe_angle_deg * M_PI / 180.0;

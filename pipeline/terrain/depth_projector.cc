@@ -17,6 +17,12 @@ Status DepthProjectorOptions::Validate() const {
   if (!(max_horizontal_sigma_m > 0)) {
     return InvalidArgumentError("max horizontal sigma must be > 0");
   }
+  if (free_space_stride < 0 || free_space_stride > 64) {
+    return InvalidArgumentError("free-space stride must be 0..64");
+  }
+  if (!(free_space_margin_m >= 0 && free_space_margin_m <= 1)) {
+    return InvalidArgumentError("free-space margin must be in [0, 1] m");
+  }
   return Status::Ok();
 }
 
@@ -51,8 +57,10 @@ StatusOr<DepthProjector> DepthProjector::Create(const core::CameraIntrinsics& in
 }
 
 Status DepthProjector::Project(const cv::Mat& depth, const core::SE3& T_map_camera,
-                               std::vector<HeightMeasurement>* out) const {
+                               std::vector<HeightMeasurement>* out,
+                               std::vector<Eigen::Vector3f>* free_space_ends) const {
   out->clear();
+  if (free_space_ends != nullptr) free_space_ends->clear();
   if (depth.type() != CV_16UC1) return InvalidArgumentError("depth must be 16-bit single-channel");
   if (depth.cols != width_ || depth.rows != height_) {
     return InvalidArgumentError("depth is " + std::to_string(depth.cols) + "x" +
@@ -77,6 +85,27 @@ Status DepthProjector::Project(const cv::Mat& depth, const core::SE3& T_map_came
   const float max_xy2 =
       static_cast<float>(options_.max_horizontal_sigma_m * options_.max_horizontal_sigma_m);
   out->reserve(static_cast<size_t>(width_ / stride + 1) * (height_ / stride + 1));
+  if (free_space_ends != nullptr && options_.free_space_stride > 0) {
+    const int fs = options_.free_space_stride;
+    const float margin = static_cast<float>(options_.free_space_margin_m);
+    for (int v = fs / 2; v < height_; v += fs) {
+      const uint16_t* row = depth.ptr<uint16_t>(v);
+      const float* rx = &ray_x_[static_cast<size_t>(v) * width_];
+      const float* ry = &ray_y_[static_cast<size_t>(v) * width_];
+      for (int u = fs / 2; u < width_; u += fs) {
+        const uint16_t d = row[u];
+        if (d < min_d || d > max_d || std::isnan(rx[u])) continue;
+        const float z = d * scale;
+        const float sigma = a + b * z * z;
+        // The ray (x, y, 1) has length sqrt(ray2) per unit depth: pull back by the margin.
+        const float length = z * std::sqrt(rx[u] * rx[u] + ry[u] * ry[u] + 1.0f);
+        const float keep = 1.0f - (3.0f * sigma + margin) / length;
+        if (!(keep > 0.0f)) continue;
+        const Eigen::Vector3f p_camera(rx[u] * z * keep, ry[u] * z * keep, z * keep);
+        free_space_ends->push_back(R * p_camera + t);
+      }
+    }
+  }
   for (int v = 0; v < height_; v += stride) {
     const uint16_t* row = depth.ptr<uint16_t>(v);
     const float* rx = &ray_x_[static_cast<size_t>(v) * width_];

@@ -31,6 +31,12 @@ struct DepthProjectorOptions {
   double max_horizontal_sigma_m = 0.01;
   // Points higher than this above the sensor are not terrain (ceilings, lamps) [m].
   double max_height_above_sensor_m = 1.5;
+  // Free-space rays (ElevationMap::AddFreeSpace) from every n-th pixel in each direction, of
+  // every in-range depth (the horizontal-sigma filter does not apply: a ray's path is certain
+  // where its end is not); 0 = none. Each end is pulled back along its ray by 3 axial sigmas
+  // plus `free_space_margin_m`, so that noise cannot carve below the surface it hit.
+  int free_space_stride = 12;
+  double free_space_margin_m = 0.04;
   Status Validate() const;
 };
 
@@ -42,9 +48,12 @@ class DepthProjector {
                                          const DepthProjectorOptions& options = {});
 
   // Appends the measurements of a CV_16UC1 depth image seen from T_map_camera to `out` (which is
-  // cleared first). Fails when the image's type or size disagree with the intrinsics.
+  // cleared first), and, when given, the free-space ray ends to `free_space_ends` (cleared first;
+  // the rays start at the camera's centre). Fails when the image's type or size disagree with
+  // the intrinsics.
   Status Project(const cv::Mat& depth, const core::SE3& T_map_camera,
-                 std::vector<HeightMeasurement>* out) const;
+                 std::vector<HeightMeasurement>* out,
+                 std::vector<Eigen::Vector3f>* free_space_ends = nullptr) const;
 
  private:
   DepthProjector() = default;

@@ -114,12 +114,72 @@ size_t ElevationMap::AddScan(const std::vector<HeightMeasurement>& measurements,
   return used;
 }
 
-const ElevationMap::Cell* ElevationMap::Find(const Eigen::Vector2d& xy) const {
+size_t ElevationMap::AddFreeSpace(const Eigen::Vector3f& origin,
+                                  const std::vector<Eigen::Vector3f>& ends) {
+  if (!origin.allFinite() || !(origin.head<2>().cwiseAbs().maxCoeff() < 1e6f)) return 0;
+  const double inv_res = 1.0 / options_.resolution_m;
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  size_t updated = 0;
+  for (const Eigen::Vector3f& end : ends) {
+    if (!end.allFinite() || !(end.head<2>().cwiseAbs().maxCoeff() < 1e6f)) continue;
+    const double dz = end.z() - origin.z();
+    if (!(dz < 0)) continue;
+    // Amanatides-Woo traversal in cell units; t runs from 0 (origin) to 1 (end).
+    const double x = origin.x() * inv_res, y = origin.y() * inv_res;
+    const double dx = (end.x() - origin.x()) * inv_res, dy = (end.y() - origin.y()) * inv_res;
+    int64_t gx = static_cast<int64_t>(std::floor(x)), gy = static_cast<int64_t>(std::floor(y));
+    const int64_t ex = static_cast<int64_t>(std::floor(end.x() * inv_res));
+    const int64_t ey = static_cast<int64_t>(std::floor(end.y() * inv_res));
+    const int sx = dx > 0 ? 1 : -1, sy = dy > 0 ? 1 : -1;
+    double t_x = dx != 0 ? ((gx + (dx > 0)) - x) / dx : kInf;
+    double t_y = dy != 0 ? ((gy + (dy > 0)) - y) / dy : kInf;
+    const double step_x = dx != 0 ? 1.0 / std::abs(dx) : kInf;
+    const double step_y = dy != 0 ? 1.0 / std::abs(dy) : kInf;
+    if (!InWindow(gx, gy)) continue;  // The sensor outside its own window: nothing to bound.
+    // Buffer indices follow the global ones incrementally; the ray stops where it leaves the
+    // window (it cannot come back: the window is convex).
+    int wx = Wrap(gx), wy = Wrap(gy);
+    int64_t left_x = sx > 0 ? start_x_ + n_ - gx : gx - start_x_;  // Steps until outside.
+    int64_t left_y = sy > 0 ? start_y_ + n_ - gy : gy - start_y_;
+    const float z0 = origin.z(), slope = static_cast<float>(dz);
+    while (gx != ex || gy != ey) {
+      const double t_exit = std::min(t_x, t_y);
+      if (!(t_exit < 1.0)) break;
+      // The ray descends, so its lowest height over the cell is where it leaves it.
+      const float low = z0 + static_cast<float>(t_exit) * slope;
+      float& bound = cells_[static_cast<size_t>(wx) * n_ + wy].bound;
+      if (!(bound <= low)) {
+        bound = low;
+        ++updated;
+      }
+      if (t_x < t_y) {
+        gx += sx;
+        t_x += step_x;
+        wx += sx;
+        wx = wx == n_ ? 0 : wx < 0 ? n_ - 1 : wx;
+        if (--left_x == 0) break;
+      } else {
+        gy += sy;
+        t_y += step_y;
+        wy += sy;
+        wy = wy == n_ ? 0 : wy < 0 ? n_ - 1 : wy;
+        if (--left_y == 0) break;
+      }
+    }
+  }
+  return updated;
+}
+
+const ElevationMap::Cell* ElevationMap::Slot(const Eigen::Vector2d& xy) const {
   const int64_t gx = GlobalIndex(xy.x());
   const int64_t gy = GlobalIndex(xy.y());
   if (!InWindow(gx, gy)) return nullptr;
-  const Cell& c = cells_[static_cast<size_t>(Wrap(gx)) * n_ + Wrap(gy)];
-  return c.scan == 0 ? nullptr : &c;
+  return &cells_[static_cast<size_t>(Wrap(gx)) * n_ + Wrap(gy)];
+}
+
+const ElevationMap::Cell* ElevationMap::Find(const Eigen::Vector2d& xy) const {
+  const Cell* c = Slot(xy);
+  return c == nullptr || c->scan == 0 ? nullptr : c;
 }
 
 float ElevationMap::HeightAt(const Eigen::Vector2d& xy) const {
@@ -132,18 +192,28 @@ float ElevationMap::VarianceAt(const Eigen::Vector2d& xy) const {
   return c ? c->variance : kNaN;
 }
 
+float ElevationMap::HeightBoundAt(const Eigen::Vector2d& xy) const {
+  const Cell* c = Slot(xy);
+  return c ? c->bound : kNaN;
+}
+
 core::GridMap ElevationMap::Snapshot() const {
   const double res = options_.resolution_m;
   core::GridMap grid(res, n_, n_, Eigen::Vector2d(start_x_ * res, start_y_ * res));
   grid.AddLayer(kElevation);
   grid.AddLayer(kVariance);
+  grid.AddLayer(kHeightBound);
   core::GridMap::Layer& h = grid.layer(kElevation);
   core::GridMap::Layer& v = grid.layer(kVariance);
+  core::GridMap::Layer& b = grid.layer(kHeightBound);
   for (int i = 0; i < n_; ++i) {
     const Cell* row = &cells_[static_cast<size_t>(Wrap(start_x_ + i)) * n_];
     for (int j = 0; j < n_; ++j) {
       const Cell& c = row[Wrap(start_y_ + j)];
-      if (c.scan == 0) continue;
+      if (c.scan == 0) {
+        b(i, j) = c.bound;
+        continue;
+      }
       h(i, j) = c.height;
       v(i, j) = c.variance;
     }
@@ -158,16 +228,23 @@ core::GridMap ElevationMap::Submap(const core::SE3& T_map_node, double length_m,
   core::GridMap grid(res, side, side, Eigen::Vector2d::Constant(-0.5 * side * res));
   grid.AddLayer(kElevation);
   grid.AddLayer(kVariance);
+  grid.AddLayer(kHeightBound);
   core::GridMap::Layer& h = grid.layer(kElevation);
   core::GridMap::Layer& v = grid.layer(kVariance);
+  core::GridMap::Layer& b = grid.layer(kHeightBound);
   const core::SE3 T = GravityAligned(T_map_node);
   const Eigen::Matrix2d R = T.RotationMatrix().topLeftCorner<2, 2>();
   const Eigen::Vector2d t = T.translation().head<2>();
   const float z0 = static_cast<float>(T.translation().z());
   for (int i = 0; i < side; ++i) {
     for (int j = 0; j < side; ++j) {
-      const Cell* c = Find(t + R * grid.CellCenter({i, j}));
-      if (c == nullptr || c->height - z0 > max_above_node_m) continue;
+      const Cell* c = Slot(t + R * grid.CellCenter({i, j}));
+      if (c == nullptr) continue;
+      if (c->scan == 0) {
+        b(i, j) = c->bound - z0;  // NaN stays NaN.
+        continue;
+      }
+      if (c->height - z0 > max_above_node_m) continue;
       h(i, j) = c->height - z0;
       v(i, j) = c->variance;
     }

@@ -16,6 +16,12 @@
 //    loses confidence, so repeated lower measurements take over once they agree with it — a
 //    removed obstacle fades out instead of staying forever or flickering).
 // Variances are kept within [min_variance, max_variance].
+//
+// Free space (AddFreeSpace): a depth ray from the camera to what it hit passed above every cell it
+// crossed on the way, so the surface there lies below the ray. Each cell keeps the lowest such
+// height; for cells never measured it is the only knowledge there is, and it is what tells the
+// floor in the shadow of a platform's edge from a continuation of the platform (Snapshot and
+// Submap give it as layer kHeightBound on unknown cells).
 #ifndef EXO_PIPELINE_TERRAIN_ELEVATION_MAP_H_
 #define EXO_PIPELINE_TERRAIN_ELEVATION_MAP_H_
 
@@ -71,17 +77,25 @@ class ElevationMap {
   size_t AddScan(const std::vector<HeightMeasurement>& measurements,
                  float ceiling_z = std::numeric_limits<float>::infinity());
 
+  // Records the free space of rays from `origin` to `ends` (map frame): every cell a ray crosses
+  // before the cell of its end gets an upper bound on its height, the ray's lowest height over
+  // the cell. Rays that rise are skipped (they bound nothing near the ground). Ends should be
+  // pulled back by their noise (DepthProjector does). Returns the cells updated.
+  size_t AddFreeSpace(const Eigen::Vector3f& origin, const std::vector<Eigen::Vector3f>& ends);
+
   // Height and variance of the cell holding (x, y); NaN when unknown or outside the window.
   float HeightAt(const Eigen::Vector2d& xy) const;
   float VarianceAt(const Eigen::Vector2d& xy) const;
+  // The free-space bound of the cell holding (x, y), known or not; NaN when none.
+  float HeightBoundAt(const Eigen::Vector2d& xy) const;
 
-  // The whole window as a grid in the map frame (layers "elevation", "variance").
+  // The whole window as a grid in the map frame (layers kElevation, kVariance, kHeightBound).
   core::GridMap Snapshot() const;
 
   // The local map around a node: a square of side `length_m` centred on the node, in the node's
   // gravity-aligned frame (origin at the node, z up, the node's heading; see GravityAligned),
-  // heights relative to the node. Each cell takes the window cell under its centre; cells more
-  // than `max_above_node_m` above the node are left out (another floor).
+  // heights relative to the node, layers as Snapshot. Each cell takes the window cell under its
+  // centre; cells more than `max_above_node_m` above the node are left out (another floor).
   core::GridMap Submap(const core::SE3& T_map_node, double length_m,
                        double max_above_node_m = std::numeric_limits<double>::infinity()) const;
 
@@ -92,6 +106,7 @@ class ElevationMap {
     float height;
     float variance;
     uint32_t scan;  // Scan that last wrote the cell; 0 = unknown.
+    float bound = std::numeric_limits<float>::quiet_NaN();  // Free-space upper bound [m].
   };
   // Global cell index of a coordinate.
   int64_t GlobalIndex(double v) const;
@@ -100,6 +115,9 @@ class ElevationMap {
   bool InWindow(int64_t gx, int64_t gy) const {
     return gx >= start_x_ && gx < start_x_ + n_ && gy >= start_y_ && gy < start_y_ + n_;
   }
+  // The cell holding xy in the window, known or not; nullptr outside.
+  const Cell* Slot(const Eigen::Vector2d& xy) const;
+  // Slot, but nullptr for an unknown cell.
   const Cell* Find(const Eigen::Vector2d& xy) const;
 
   ElevationMapOptions options_;

@@ -16,8 +16,9 @@ Status ReachabilityOptions::Validate() const {
   if (!(seed_radius_m >= 0.0 && seed_radius_m <= 5.0)) {
     return InvalidArgumentError("seed radius must be in [0, 5] m");
   }
-  if (!std::isfinite(max_seed_above_m)) {
-    return InvalidArgumentError("max seed height must be finite");
+  if (!std::isfinite(max_seed_above_m) || !std::isfinite(max_seed_below_m) ||
+      max_seed_below_m + max_seed_above_m < 0) {
+    return InvalidArgumentError("the seed height band must be finite and not empty");
   }
   if (!(max_gap_m >= 0.0 && max_gap_m <= 10.0)) {
     return InvalidArgumentError("max gap must be in [0, 10] m");
@@ -29,17 +30,26 @@ Status ReachabilityOptions::Validate() const {
 }
 
 StatusOr<core::GridMap> Reachability(const core::GridMap& terrain,
+                                     const core::GridMap& traversability,
                                      const std::vector<Eigen::Vector3d>& walked_positions,
                                      const ReachabilityOptions& options) {
   EXO_RETURN_IF_ERROR(options.Validate());
-  for (const char* layer : {kElevation, kTraversability}) {
-    if (!terrain.HasLayer(layer)) {
-      return InvalidArgumentError(std::string("reachability: the grid has no layer '") + layer +
-                                  "'");
-    }
+  if (!terrain.HasLayer(kElevation)) {
+    return InvalidArgumentError("reachability: the terrain has no layer 'elevation'");
+  }
+  if (!traversability.HasLayer(kTraversability)) {
+    return InvalidArgumentError("reachability: no layer 'traversability'");
+  }
+  if (terrain.size_x() != traversability.size_x() || terrain.size_y() != traversability.size_y() ||
+      terrain.resolution_m() != traversability.resolution_m() ||
+      terrain.origin_m() != traversability.origin_m()) {
+    return InvalidArgumentError(
+        "reachability: terrain and traversability grids differ in geometry");
   }
   const core::GridMap::Layer& h = terrain.layer(kElevation);
-  const core::GridMap::Layer& t = terrain.layer(kTraversability);
+  const core::GridMap::Layer& t = traversability.layer(kTraversability);
+  const core::GridMap::Layer* bound =
+      terrain.HasLayer(kHeightBound) ? &terrain.layer(kHeightBound) : nullptr;
   const int nx = terrain.size_x(), ny = terrain.size_y();
   const auto steppable = [&](int i, int j) {
     return std::isfinite(h(i, j)) && t(i, j) > options.threshold;
@@ -78,14 +88,17 @@ StatusOr<core::GridMap> Reachability(const core::GridMap& terrain,
   const int r = static_cast<int>(std::ceil(options.seed_radius_m / res));
   for (const Eigen::Vector3d& p : walked_positions) {
     if (!p.allFinite()) continue;
-    // The nearest steppable cell within the radius, not above the position.
+    // The nearest steppable cell within the radius and the height band.
     const Eigen::Vector2d g = (p.head<2>() - terrain.origin_m()) / res;
     const int ci = static_cast<int>(std::floor(g.x())), cj = static_cast<int>(std::floor(g.y()));
     double best = std::numeric_limits<double>::infinity();
     Eigen::Vector2i seed(-1, -1);
     for (int i = std::max(0, ci - r); i <= std::min(nx - 1, ci + r); ++i) {
       for (int j = std::max(0, cj - r); j <= std::min(ny - 1, cj + r); ++j) {
-        if (!steppable(i, j) || h(i, j) > p.z() + options.max_seed_above_m) continue;
+        if (!steppable(i, j) || h(i, j) > p.z() + options.max_seed_above_m ||
+            h(i, j) < p.z() - options.max_seed_below_m) {
+          continue;
+        }
         const double d2 = (terrain.CellCenter({i, j}) - p.head<2>()).squaredNorm();
         if (d2 <= options.seed_radius_m * options.seed_radius_m && d2 < best) {
           best = d2;
@@ -109,6 +122,8 @@ StatusOr<core::GridMap> Reachability(const core::GridMap& terrain,
           continue;
         }
         if (v.steps_left == 0) continue;  // Unknown, and no bridge left.
+        // A free-space bound far below the entry height: a drop hides there.
+        if (bound != nullptr && (*bound)(i, j) < v.entry_height - h_star) continue;
         std::vector<Crossing>& seen = crossed[static_cast<size_t>(j) * nx + i];
         bool found = false, dominated = false;
         for (Crossing& c : seen) {
@@ -127,13 +142,13 @@ StatusOr<core::GridMap> Reachability(const core::GridMap& terrain,
   return out;
 }
 
-StatusOr<size_t> ZeroUnreachable(core::GridMap* terrain,
+StatusOr<size_t> ZeroUnreachable(const core::GridMap& terrain, core::GridMap* traversability,
                                  const std::vector<Eigen::Vector3d>& walked_positions,
                                  const ReachabilityOptions& options) {
   EXO_ASSIGN_OR_RETURN(const core::GridMap reach,
-                       Reachability(*terrain, walked_positions, options));
+                       Reachability(terrain, *traversability, walked_positions, options));
   const core::GridMap::Layer& r = reach.layer(kReachable);
-  core::GridMap::Layer& t = terrain->layer(kTraversability);
+  core::GridMap::Layer& t = traversability->layer(kTraversability);
   size_t zeroed = 0;
   for (Eigen::Index k = 0; k < t.size(); ++k) {
     if (r.data()[k] == 0.0f && t.data()[k] > options.threshold) {

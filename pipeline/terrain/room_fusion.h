@@ -29,13 +29,14 @@ struct RoomFusionOptions {
   Status Validate() const;
 };
 
-// The submap's elevation layer alone, NaN where a cell is not valid for fusion (variance above
-// `max_variance_m2`): what fusion needs of a submap, at half the memory.
-core::GridMap ValidElevation(const core::GridMap& submap, double max_variance_m2);
+// What fusion needs of a submap, at about half the memory: its elevation layer, NaN where a cell
+// is not valid for fusion (variance above `max_variance_m2`), and its kHeightBound layer if any.
+core::GridMap FusionInput(const core::GridMap& submap, double max_variance_m2);
 
 // Fuses the submaps into one grid in the map frame covering all their valid cells, with layers
 // kElevation (the median; for an even count the upper middle value, a measured height) and
-// kCount. The grid's origin lies on the resolution's lattice, so fused rooms of one map align.
+// kCount, and, when submaps have free-space bounds, kHeightBound (their median) on cells with no
+// height. The grid's origin lies on the resolution's lattice, so fused rooms of one map align.
 // Fails when there is no submap, a submap lacks kElevation, or no cell is valid.
 StatusOr<core::GridMap> FuseSubmaps(const std::vector<PlacedSubmap>& submaps,
                                     const RoomFusionOptions& options = {});

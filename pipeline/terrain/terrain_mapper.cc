@@ -79,12 +79,13 @@ Status TerrainMapper::AdvanceTo(double t_s) {
     start = std::chrono::steady_clock::now();
     const core::SE3 T_world_camera = *T_world_body * stream.sensor.T_body_sensor;
     EXO_RETURN_IF_ERROR(projectors_[f.stream]
-                            .Project(depth, T_world_camera, &scratch_)
+                            .Project(depth, T_world_camera, &scratch_, &free_space_scratch_)
                             .WithContext(stream.frames[f.index].depth_path));
     map_.MoveTo(T_world_body->translation().head<2>());
     const float ceiling = static_cast<float>(T_world_camera.translation().z() +
                                              options_.depth.max_height_above_sensor_m);
     stats_.measurements += map_.AddScan(scratch_, ceiling);
+    map_.AddFreeSpace(T_world_camera.translation().cast<float>(), free_space_scratch_);
     stats_.integrate_s += Seconds(start);
     ++stats_.frames;
   }

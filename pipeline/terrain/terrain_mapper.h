@@ -70,6 +70,7 @@ class TerrainMapper {
   std::vector<Frame> frames_;  // All depth frames, by time.
   size_t next_ = 0;
   std::vector<HeightMeasurement> scratch_;
+  std::vector<Eigen::Vector3f> free_space_scratch_;
   TerrainStats stats_;
 };
 

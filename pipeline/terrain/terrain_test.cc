@@ -9,6 +9,7 @@
 
 #include "pipeline/terrain/depth_projector.h"
 #include "pipeline/terrain/elevation_map.h"
+#include "pipeline/terrain/reachability.h"
 #include "pipeline/terrain/room_fusion.h"
 #include "pipeline/terrain/traversability.h"
 
@@ -57,8 +58,8 @@ TEST(StepTraversability, StepOfExactlyStepHeight) {
 constexpr StepTraversabilityOptions kMargin{.score = StepScore::kMargin};
 
 TEST(StepTraversability, HalfStepGivesHalfScore) {
-  auto t = StepTraversability(MakeGrid([](double x, double) { return x < 0.5 ? 0.0 : 0.1; }),
-                              kMargin);
+  auto t =
+      StepTraversability(MakeGrid([](double x, double) { return x < 0.5 ? 0.0 : 0.1; }), kMargin);
   ASSERT_TRUE(t.ok());
   EXPECT_NEAR(t->layer(kTraversability)(24, 25), 0.5f, 1e-6);  // eq. 3: 1 - 0.1 / 0.2.
 }
@@ -70,9 +71,9 @@ TEST(StepTraversability, RampScoresItsRiseOverTheStride) {
   ASSERT_TRUE(t.ok());
   EXPECT_NEAR(t->layer(kTraversability)(25, 25), 0.75f, 1e-5);
   // A tighter stride sees less of the ramp.
-  auto short_stride = StepTraversability(MakeGrid([](double x, double) { return 0.25 * x; }),
-                                         {.stride_m = 0.1, .step_height_m = 0.2,
-                                          .score = StepScore::kMargin});
+  auto short_stride =
+      StepTraversability(MakeGrid([](double x, double) { return 0.25 * x; }),
+                         {.stride_m = 0.1, .step_height_m = 0.2, .score = StepScore::kMargin});
   ASSERT_TRUE(short_stride.ok());
   EXPECT_NEAR(short_stride->layer(kTraversability)(25, 25), 0.875f, 1e-5);
 }
@@ -81,8 +82,8 @@ TEST(StepTraversability, ProbabilityIsOneHalfAtExactlyTheStepHeight) {
   // Phi((h* - h_max) / sigma), sigma = 1 cm: h_max = h* gives 0.5; a 16 cm riser (4 sigma below
   // h* = 20 cm) is climbable, 0.99997; a 24 cm one is not, 3e-5; a 19 cm one 0.841 (Phi(1)).
   const auto score_beside = [](double rise) {
-    auto t = StepTraversability(
-        MakeGrid([rise](double x, double) { return x < 0.5 ? 0.0 : rise; }));
+    auto t =
+        StepTraversability(MakeGrid([rise](double x, double) { return x < 0.5 ? 0.0 : rise; }));
     EXPECT_TRUE(t.ok());
     return t->layer(kTraversability)(24, 25);  // 1 cm from the edge.
   };
@@ -123,15 +124,52 @@ TEST(StepTraversability, UnknownNeighboursAreIgnoredNotZero) {
   EXPECT_EQ(t->CountKnown(kTraversability), 1);
 }
 
+// A platform 0.6 m high for x >= 0.5 m whose floor beyond (x < 0.5 m) nobody saw; rays passed
+// over that floor at `bound` (the free-space layer).
+core::GridMap PlatformBesideShadow(float bound) {
+  core::GridMap g = MakeGrid([](double x, double) { return x < 0.5 ? kNaN : 0.6; });
+  g.AddLayer(kHeightBound);
+  for (int i = 0; i < 25; ++i) {
+    for (int j = 0; j < 50; ++j) g.layer(kHeightBound)(i, j) = bound;
+  }
+  return g;
+}
+
+TEST(StepTraversability, EdgeBesideAShadowBelowItIsADropOfUnseenDepth) {
+  // Rays passed 10 cm below the platform's top: the floor there is at least 10 cm lower, depth
+  // unknown, so the edge (within s* = 0.2 m) scores 0 with h_max >= 0.1; further in is safe.
+  auto t = StepTraversability(PlatformBesideShadow(0.5f));
+  ASSERT_TRUE(t.ok());
+  EXPECT_FLOAT_EQ(t->layer(kTraversability)(25, 25), 0.0f);  // 1 cm from the edge.
+  EXPECT_FLOAT_EQ(t->layer(kTraversability)(34, 25), 0.0f);  // 0.19 m from the nearest bound.
+  EXPECT_NEAR(t->layer(kStepHeight)(25, 25), 0.1f, 1e-6);
+  EXPECT_FLOAT_EQ(t->layer(kTraversability)(36, 25), 1.0f);    // 0.22 m in.
+  EXPECT_TRUE(std::isnan(t->layer(kTraversability)(10, 25)));  // The shadow stays unknown.
+  // Within the margin (1 cm below the top: noise) or above the top (a wall's foot, rays passing
+  // beside the wall): no evidence of a drop, the unknown cells are ignored as before.
+  for (float bound : {0.59f, 1.2f}) {
+    auto same = StepTraversability(PlatformBesideShadow(bound));
+    ASSERT_TRUE(same.ok());
+    EXPECT_FLOAT_EQ(same->layer(kTraversability)(25, 25), 1.0f) << bound;
+  }
+  // Without the layer the shadow is just unknown.
+  core::GridMap plain = PlatformBesideShadow(0.5f);
+  plain = MakeGrid([](double x, double) { return x < 0.5 ? kNaN : 0.6; });
+  auto ignored = StepTraversability(plain);
+  ASSERT_TRUE(ignored.ok());
+  EXPECT_FLOAT_EQ(ignored->layer(kTraversability)(25, 25), 1.0f);
+  EXPECT_FALSE(StepTraversability(plain, {.shadow_margin_m = -0.01}).ok());
+}
+
 TEST(StepTraversability, RejectsBadInput) {
   EXPECT_FALSE(StepTraversability(MakeGrid([](double, double) { return 0.0; }),
                                   {.stride_m = 0.2, .step_height_m = 0.0})
                    .ok());
   EXPECT_FALSE(
       StepTraversability(MakeGrid([](double, double) { return 0.0; }), {}, "missing").ok());
-  EXPECT_FALSE(StepTraversability(MakeGrid([](double, double) { return 0.0; }),
-                                  {.height_sigma_m = 0.0})
-                   .ok());
+  EXPECT_FALSE(
+      StepTraversability(MakeGrid([](double, double) { return 0.0; }), {.height_sigma_m = 0.0})
+          .ok());
 }
 
 TEST(NormalsTraversability, SlopeAgainstCriticalSlope) {
@@ -232,6 +270,34 @@ TEST(ElevationMap, RollingWindowWrapsAroundWithoutLosingCellsThatStay) {
   EXPECT_EQ(map.Snapshot().CountKnown(kElevation), 0);
 }
 
+TEST(ElevationMap, FreeSpaceBoundsTheCellsARayCrossesBeforeItsEnd) {
+  ElevationMap map;  // 2 cm, 8 m, centred on the origin.
+  // A ray from 1 m up at x = 0.01 down to the floor at x = 1.01 (descending 1 m per m): each cell
+  // it crosses is bounded by the ray's height where it leaves the cell.
+  EXPECT_EQ(map.AddFreeSpace({0.01f, 0.01f, 1.0f}, {{1.01f, 0.01f, 0.0f}}), 50u);
+  EXPECT_NEAR(map.HeightBoundAt({0.01, 0.01}), 0.99f, 1e-5);  // Leaves at x = 0.02.
+  EXPECT_NEAR(map.HeightBoundAt({0.51, 0.01}), 0.49f, 1e-5);  // Leaves at x = 0.52.
+  EXPECT_NEAR(map.HeightBoundAt({0.99, 0.01}), 0.01f, 1e-5);  // The last cell before the end.
+  EXPECT_TRUE(std::isnan(map.HeightBoundAt({1.01, 0.01})));   // The end's own cell.
+  EXPECT_TRUE(std::isnan(map.HeightBoundAt({0.5, 0.2})));     // Off the ray.
+  // A higher ray over the same cells leaves the lower bound; a rising ray bounds nothing.
+  EXPECT_EQ(map.AddFreeSpace({0.01f, 0.01f, 2.0f}, {{1.01f, 0.01f, 1.5f}}), 0u);
+  EXPECT_EQ(map.AddFreeSpace({0.01f, 0.21f, 0.5f}, {{1.01f, 0.21f, 0.9f}}), 0u);
+  EXPECT_EQ(map.AddFreeSpace({0.01f, 0.21f, kNaN}, {{1.01f, 0.21f, 0.0f}}), 0u);
+  // Snapshots and submaps carry the bound on unknown cells only.
+  map.AddScan({{0.51f, 0.01f, 0.3f, 1e-4f}});
+  const core::GridMap snapshot = map.Snapshot();
+  EXPECT_TRUE(std::isnan(snapshot.ValueAt(kHeightBound, {0.51, 0.01})));
+  EXPECT_NEAR(snapshot.ValueAt(kHeightBound, {0.49, 0.01}), 0.51f, 1e-5);
+  const core::GridMap sub = map.Submap(core::SE3(Eigen::Quaterniond::Identity(), {0, 0, 0.2}), 4);
+  EXPECT_NEAR(sub.ValueAt(kHeightBound, {0.49, 0.01}), 0.31f, 1e-5);  // Relative to the node.
+  EXPECT_EQ(sub.CountKnown(kHeightBound), 49);
+  // Cells leaving the window forget their bounds.
+  map.MoveTo({10, 0});
+  map.MoveTo({0, 0});
+  EXPECT_TRUE(std::isnan(map.HeightBoundAt({0.51, 0.01})));
+}
+
 TEST(ElevationMap, SubmapIsInTheNodesGravityAlignedFrame) {
   ElevationMap map;  // 2 cm, 8 m.
   map.MoveTo({1, 2});
@@ -270,6 +336,17 @@ TEST(DepthProjector, FlatFloorSeenFromAboveHasItsHeightAndTheNoiseModelsVariance
   }
   // The pixel at the principal point lies under the camera.
   EXPECT_NEAR(points[24 * 64 + 32 - 1].x, 0.0f, 1e-6);
+  // Free-space ray ends every 12th pixel, each pulled back from the floor along its ray by
+  // 3 sigma + 4 cm (sigma of the depth, 1.2 m for every pixel here).
+  std::vector<Eigen::Vector3f> ends;
+  ASSERT_TRUE(projector->Project(depth, T_map_camera, &points, &ends).ok());
+  EXPECT_EQ(ends.size(), 5u * 4u);  // Pixels 6, 18, ... of 64 x 48.
+  const Eigen::Vector3f camera(0, 0, 1.2f);
+  for (const Eigen::Vector3f& e : ends) {
+    const float d = (e - camera).norm();
+    const float to_floor = 1.2f * d / (1.2f - e.z());  // Along the same ray.
+    ASSERT_NEAR(to_floor - d, 3 * sigma + 0.04, 1e-4);
+  }
   EXPECT_FALSE(projector->Project(cv::Mat(10, 10, CV_16UC1), T_map_camera, &points).ok());
 }
 
@@ -294,6 +371,82 @@ TEST(RoomFusion, MedianOfOverlappingHeightsRemovesAnOutlier) {
   EXPECT_NEAR(fused->ValueAt(kElevation, {2.01, 1.01}), 0.11f, 1e-6);  // median(0,.01,.5)+.1
   EXPECT_NEAR(fused->ValueAt(kElevation, {1.6, 1.3}), 0.1f, 1e-6);     // median(0, .01, -.02)
   EXPECT_FLOAT_EQ(fused->ValueAt(kCount, {1.6, 1.3}), 3.0f);
+}
+
+TEST(RoomFusion, FreeSpaceBoundsAreFusedWhereNoHeightIsKnown) {
+  core::GridMap a = ConstantSubmap(0.0f), b = ConstantSubmap(0.0f), c = ConstantSubmap(0.0f);
+  for (core::GridMap* g : {&a, &b, &c}) g->AddLayer(kHeightBound);
+  for (int j = 0; j < 50; ++j) {
+    for (int i = 0; i < 10; ++i) {  // x < -0.3: unknown in all three, bounded in each.
+      for (core::GridMap* g : {&a, &b, &c}) g->layer(kElevation)(i, j) = kNaN;
+      a.layer(kHeightBound)(i, j) = -0.3f;
+      b.layer(kHeightBound)(i, j) = -0.2f;
+      c.layer(kHeightBound)(i, j) = 0.4f;
+    }
+    a.layer(kHeightBound)(30, j) = -0.5f;  // Where another submap knows the height: dropped.
+  }
+  const core::SE3 at(Eigen::Quaterniond::Identity(), {0.0, 0.0, 1.0});
+  const std::vector<core::GridMap> inputs = {FusionInput(a, 4e-4), FusionInput(b, 4e-4),
+                                             FusionInput(c, 4e-4)};
+  auto fused = FuseSubmaps({{&inputs[0], at}, {&inputs[1], at}, {&inputs[2], at}});
+  ASSERT_TRUE(fused.ok()) << fused.status().ToString();
+  ASSERT_TRUE(fused->HasLayer(kHeightBound));
+  EXPECT_NEAR(fused->ValueAt(kHeightBound, {-0.45, 0.0}), 0.8f, 1e-6);  // median + node z.
+  EXPECT_TRUE(std::isnan(fused->ValueAt(kHeightBound, {0.11, 0.0})));
+  EXPECT_NEAR(fused->ValueAt(kElevation, {0.11, 0.0}), 1.0f, 1e-6);
+}
+
+TEST(Reachability, IslandsAreCutOffAndGapsBridgedOnlyWithoutADrop) {
+  // A 2 m square of floor at 0 with a gap of unknown cells at 0.40 <= x < 0.60 (a camera
+  // shadow), and a 0.75 m table top at 1.2 <= x, y whose edge is untraversable.
+  core::GridMap terrain = MakeGrid(
+      [](double x, double y) {
+        if (x >= 0.4 && x < 0.6) return kNaN;
+        return x >= 1.2 && y >= 1.2 ? 0.75f : 0.0f;
+      },
+      100);
+  auto t = StepTraversability(terrain);
+  ASSERT_TRUE(t.ok());
+  const std::vector<Eigen::Vector3d> walked = {{0.1, 0.1, 0.55}};  // Body 0.55 m above.
+  auto reach = Reachability(terrain, *t, walked);
+  ASSERT_TRUE(reach.ok()) << reach.status().ToString();
+  const auto& r = reach->layer(kReachable);
+  EXPECT_FLOAT_EQ(r(5, 5), 1.0f);     // Where the walker stood.
+  EXPECT_FLOAT_EQ(r(35, 5), 1.0f);    // Across the 0.2 m gap, same height.
+  EXPECT_FLOAT_EQ(r(85, 85), 0.0f);   // The table top: flat, traversable, not reachable.
+  EXPECT_TRUE(std::isnan(r(25, 5)));  // The gap itself stays unknown.
+  core::GridMap zeroed = *t;
+  auto n = ZeroUnreachable(terrain, &zeroed, walked);
+  ASSERT_TRUE(n.ok());
+  EXPECT_GT(*n, 0u);
+  EXPECT_FLOAT_EQ(zeroed.layer(kTraversability)(85, 85), 0.0f);
+  EXPECT_FLOAT_EQ(zeroed.layer(kTraversability)(35, 5), 1.0f);
+
+  // A gap wider than max_gap_m is not bridged; a free-space bound more than h* below the entry
+  // height (a drop hiding in the gap) blocks it too.
+  auto narrow = Reachability(terrain, *t, walked, {.max_gap_m = 0.1});
+  ASSERT_TRUE(narrow.ok());
+  EXPECT_FLOAT_EQ(narrow->layer(kReachable)(35, 5), 0.0f);
+  core::GridMap with_drop = terrain;
+  with_drop.AddLayer(kHeightBound);
+  for (int j = 0; j < 100; ++j) with_drop.layer(kHeightBound)(25, j) = -0.3f;
+  auto dropped = Reachability(with_drop, *t, walked);
+  ASSERT_TRUE(dropped.ok());
+  EXPECT_FLOAT_EQ(dropped->layer(kReachable)(35, 5), 0.0f);
+
+  // A walker on the table's level (body at 1.3 m) would seed it; one 1.5 m above the floor is
+  // outside the seed band and seeds nothing.
+  auto up = Reachability(terrain, *t, {{1.5, 1.5, 1.3}});
+  ASSERT_TRUE(up.ok());
+  EXPECT_FLOAT_EQ(up->layer(kReachable)(85, 85), 1.0f);
+  EXPECT_FLOAT_EQ(up->layer(kReachable)(5, 5), 0.0f);
+  auto high = Reachability(terrain, *t, {{0.1, 0.1, 1.5}});
+  ASSERT_TRUE(high.ok());
+  EXPECT_FLOAT_EQ(high->layer(kReachable)(5, 5), 0.0f);
+
+  EXPECT_FALSE(Reachability(terrain, terrain, walked).ok());  // No traversability layer.
+  EXPECT_FALSE(Reachability(terrain, *t, walked, {.threshold = 1.0}).ok());
+  EXPECT_FALSE(Reachability(MakeGrid([](double, double) { return 0.0; }), *t, walked).ok());
 }
 
 TEST(RoomFusion, PlacesSubmapsWithTheirNodesHeadingAndSkipsUncertainCells) {

@@ -49,6 +49,10 @@ Status StepTraversabilityOptions::Validate() const {
     return InvalidArgumentError("step height must be in (0, 2] m, got " +
                                 std::to_string(step_height_m));
   }
+  if (!(shadow_margin_m >= 0.0 && shadow_margin_m <= 1.0)) {
+    return InvalidArgumentError("shadow margin must be in [0, 1] m, got " +
+                                std::to_string(shadow_margin_m));
+  }
   if (!(height_sigma_m > 0.0 && height_sigma_m <= 1.0)) {
     return InvalidArgumentError("height sigma must be in (0, 1] m, got " +
                                 std::to_string(height_sigma_m));
@@ -105,6 +109,20 @@ StatusOr<core::GridMap> StepTraversability(const core::GridMap& grid,
   // (the neutral element) already means.
   cv::dilate(high_mat, high_mat, kernel);
   cv::erode(low_mat, low_mat, kernel);
+  // The lowest free-space bound of the unknown cells within the stride: a cell standing more
+  // than the shadow margin above it borders a drop whose depth nobody has seen.
+  core::GridMap::Layer shadow;
+  if (grid.HasLayer(kHeightBound)) {
+    shadow = grid.layer(kHeightBound);
+    for (Eigen::Index k = 0; k < shadow.size(); ++k) {
+      if (std::isfinite(heights.data()[k]) || !std::isfinite(shadow.data()[k])) {
+        shadow.data()[k] = kInf;
+      }
+    }
+    cv::Mat shadow_mat = AsMat(shadow);
+    cv::erode(shadow_mat, shadow_mat, kernel);
+  }
+  const float margin = static_cast<float>(options.shadow_margin_m);
 
   core::GridMap::Layer& t = out.layer(kTraversability);
   core::GridMap::Layer& step = out.layer(kStepHeight);
@@ -115,8 +133,14 @@ StatusOr<core::GridMap> StepTraversability(const core::GridMap& grid,
   for (Eigen::Index k = 0; k < heights.size(); ++k) {
     const float h = heights.data()[k];
     if (!std::isfinite(h)) continue;  // NaN stays.
-    const float h_max = std::max(high.data()[k] - h, h - low.data()[k]);
+    float h_max = std::max(high.data()[k] - h, h - low.data()[k]);
+    const bool beside_shadow = shadow.size() > 0 && shadow.data()[k] < h - margin;
+    if (beside_shadow) h_max = std::max(h_max, h - shadow.data()[k]);  // At least that deep.
     step.data()[k] = h_max;
+    if (beside_shadow) {
+      t.data()[k] = 0.0f;
+      continue;
+    }
     t.data()[k] = options.score == StepScore::kMargin
                       ? 1.0f - std::min(h_max * inv_h, 1.0f)
                       : 0.5f * std::erfc((h_max - h_star) * inv_sigma_sqrt2);

@@ -15,7 +15,11 @@
 // s* (stride) and h* (step height) are per-patient query parameters, never constants.
 // Normals baseline (after Wermelinger et al. 2016's slope term): the normal of a plane fitted to
 // the known cells within `normal_radius_m`, t_i = 1 - min(slope_i / critical_slope, 1).
-// Both give NaN where the cell's height is unknown; unknown neighbours are ignored.
+// Both give NaN where the cell's height is unknown; unknown neighbours are ignored, except by the
+// step-height method when the grid has free-space bounds (layer kHeightBound): a cell more than
+// `shadow_margin_m` above the bound of an unknown cell within s* stands beside a drop whose depth
+// was never seen (the floor in the shadow of a platform's edge), and scores 0; its kStepHeight
+// is then the drop's lower bound.
 #ifndef EXO_PIPELINE_TERRAIN_TRAVERSABILITY_H_
 #define EXO_PIPELINE_TERRAIN_TRAVERSABILITY_H_
 
@@ -26,8 +30,11 @@
 
 namespace exo::pipeline::terrain {
 
-inline constexpr char kElevation[] = "elevation";            // Height [m]; NaN = unknown.
-inline constexpr char kVariance[] = "variance";              // Height variance [m^2].
+inline constexpr char kElevation[] = "elevation";  // Height [m]; NaN = unknown.
+inline constexpr char kVariance[] = "variance";    // Height variance [m^2].
+// Where the height is unknown: an upper bound on it [m], the lowest height at which a depth ray
+// crossed the cell without hitting anything (the floor in the shadow beyond a drop lies lower).
+inline constexpr char kHeightBound[] = "height_bound";
 inline constexpr char kTraversability[] = "traversability";  // 0 (no) .. 1 (yes); NaN unknown.
 inline constexpr char kStepHeight[] = "step_height";         // h_max of eq. 2 [m].
 
@@ -38,6 +45,9 @@ struct StepTraversabilityOptions {
   double step_height_m = 0.20;  // h*: nominal step height [m]. Paper default 0.20 m.
   StepScore score = StepScore::kProbability;
   double height_sigma_m = 0.01;  // sigma of kProbability [m], in (0, 1]. Default 1 cm.
+  // Margin of the shadow rule [m], >= 0. Default 2 cm (lab-stairs: F 0.957 at 2 cm, 0.943 at
+  // 5 cm, 0.929 at 10 cm in a first, cruder form of the rule).
+  double shadow_margin_m = 0.02;
   Status Validate() const;
 };
 

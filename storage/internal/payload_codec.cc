@@ -195,7 +195,9 @@ core::Blob EncodeGrid(const core::GridMap& grid, GridCodec codec) {
     const size_t n = static_cast<size_t>(layer.size());
     std::string packed;
     if (quantised) {
-      LayerKind kind = name == "elevation" ? kLinear : name == "variance" ? kLog2 : kFloat;
+      LayerKind kind = name == "elevation" || name == "height_bound" ? kLinear
+                       : name == "variance"                          ? kLog2
+                                                                     : kFloat;
       const float step = kind == kLinear ? kElevationStep : kLog2Step;
       std::vector<int16_t> q;
       if (kind != kFloat && !Quantise(layer, kind, step, &q)) kind = kFloat;

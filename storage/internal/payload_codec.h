@@ -23,7 +23,8 @@ namespace exo::storage::internal {
 // run-length matching: 5x faster to encode than v1 (zlib level 6 on raw floats) at about the
 // same size (BENCHMARKS.md "Map store"). Decoding reads both.
 inline constexpr char kGridCodec[] = "grid-f32-shuffle-v2";
-// Terrain grids quantised where exactness buys nothing: a layer named "elevation" in 1 mm steps
+// Terrain grids quantised where exactness buys nothing: a layer named "elevation" or
+// "height_bound" in 1 mm steps
 // (error <= 0.5 mm, a tenth of the terrain target), "variance" in steps of 1/64 of its log2
 // (relative error <= 0.55%), both as int16 differences along the grid's columns, byte-planed and
 // deflated; any other layer, or one whose values exceed the int16 range, as in v2. A 4 m submap
