@@ -205,15 +205,21 @@ TEST_F(EvalTerrainCommandTest, TerrainJsonAlignsFramesAndSplitsErrorsByFaceOrien
   EXPECT_THAT(out_.str(), HasSubstr("all rooms:"));
 }
 
-TEST_F(EvalTerrainCommandTest, TraversabilityJsonHasBothMethodsAtEveryThreshold) {
+TEST_F(EvalTerrainCommandTest, TraversabilityJsonHasEveryMethodAtEveryThreshold) {
+  const std::string outcome_png = (*dir_ / "outcome.png").string();
   ASSERT_EQ(Run({"traversability", "--dataset", Dataset(), "--db", *db_, "--map", "lab", "--json",
-                 "--gt-resolution", "0.02"}),
+                 "--gt-resolution", "0.02", "--outcome-map", outcome_png}),
             0)
       << err_.str();
   const auto j = nlohmann::json::parse(out_.str());
   EXPECT_EQ(j["stride_m"], 0.2);
   EXPECT_EQ(j["step_height_m"], 0.2);
-  for (const char* method : {"step", "normals"}) {
+  EXPECT_EQ(j["outcome_map"], outcome_png);
+  std::ifstream png(outcome_png, std::ios::binary);
+  char magic[8] = {};
+  png.read(magic, 8);
+  EXPECT_EQ(std::string(magic + 1, 3), "PNG");
+  for (const char* method : {"step", "step_margin", "normals"}) {
     const auto& m = j["methods"][method];
     ASSERT_EQ(m["thresholds"].size(), 9u) << method;
     for (const auto& t : m["thresholds"]) {
@@ -226,9 +232,12 @@ TEST_F(EvalTerrainCommandTest, TraversabilityJsonHasBothMethodsAtEveryThreshold)
     ASSERT_EQ(m["rooms"].size(), 1u);
   }
   // With near-exact heights the step method reproduces the labels (16 cm rises < h* = 20 cm,
-  // walls > h* within s*) at low thresholds.
+  // walls > h* within s*) at every threshold; the paper's eq. 3 margin only at low ones: a tread
+  // beside a 16 cm riser scores 0.2 there.
   const auto& step = j["methods"]["step"]["thresholds"];
-  EXPECT_GT(step[0]["f_score"].get<double>(), 0.9);
+  const auto& margin = j["methods"]["step_margin"]["thresholds"];
+  for (size_t k = 0; k < 9; ++k) EXPECT_GT(step[k]["f_score"].get<double>(), 0.9) << k;
+  EXPECT_GT(step[4]["f_score"].get<double>(), margin[4]["f_score"].get<double>());
   // The normals baseline calls the 16 cm risers steep, so its recall is lower.
   EXPECT_LT(j["methods"]["normals"]["thresholds"][0]["recall"].get<double>(),
             step[0]["recall"].get<double>());
@@ -266,6 +275,8 @@ TEST_F(EvalTerrainCommandTest, BadInputNamesTheProblem) {
   EXPECT_EQ(Run(with({"terrain", "--dataset", Dataset(), "--region", "kitchen"})), 2);
   EXPECT_THAT(err_.str(), HasSubstr("--region"));
   EXPECT_EQ(Run(with({"traversability", "--dataset", Dataset(), "--stride", "-1"})), 2);
+  EXPECT_EQ(Run(with({"traversability", "--dataset", Dataset(), "--outcome-threshold", "1"})), 2);
+  EXPECT_THAT(err_.str(), HasSubstr("--outcome-threshold"));
   EXPECT_EQ(Run(with({"terrain", "--dataset", Dataset(), "--version", "x"})), 2);
   EXPECT_EQ(Run(with({"terrain", "--dataset", Dataset(), "--scan-spacing", "1"})), 2);
   EXPECT_EQ(Run({"terrain", "--dataset", Dataset()}), 2);  // Required flags.

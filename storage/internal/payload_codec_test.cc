@@ -70,9 +70,13 @@ TEST(PayloadCodecTest, QuantisedGridsKeepHeightsToHalfAMillimetre) {
   grid.AddLayer("elevation");
   grid.AddLayer("variance");
   grid.AddLayer("count", 3.0f);
+  grid.AddLayer("height_bound");
   for (int i = 0; i < 40; ++i) {
     for (int j = 0; j < 30; ++j) {
-      if ((i + j) % 7 == 0) continue;  // Unknown cells stay unknown.
+      if ((i + j) % 7 == 0) {  // Unknown cells stay unknown; some have a free-space bound.
+        if (i % 2) grid.layer("height_bound")(i, j) = 0.01f * i - 0.3f;
+        continue;
+      }
       grid.layer("elevation")(i, j) = 0.16f * (i > 20) + 0.0003f * j - 0.5f;
       grid.layer("variance")(i, j) = 1e-6f * (1 + i);
     }
@@ -86,6 +90,12 @@ TEST(PayloadCodecTest, QuantisedGridsKeepHeightsToHalfAMillimetre) {
     for (int j = 0; j < 30; ++j) {
       const float h = grid.layer("elevation")(i, j);
       const float d = decoded->layer("elevation")(i, j);
+      const float bound = grid.layer("height_bound")(i, j);
+      if (std::isnan(bound)) {
+        EXPECT_TRUE(std::isnan(decoded->layer("height_bound")(i, j)));
+      } else {
+        EXPECT_NEAR(decoded->layer("height_bound")(i, j), bound, 0.0005f + 1e-6f);  // 1 mm steps.
+      }
       if (std::isnan(h)) {
         EXPECT_TRUE(std::isnan(d) && std::isnan(decoded->layer("variance")(i, j)));
         continue;
