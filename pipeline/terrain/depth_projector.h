@@ -29,8 +29,11 @@ struct DepthProjectorOptions {
   // higher point wins (measured on flat-small: walls bled 10-20 cm into the floor at 3 m range).
   // Default: half a 2 cm cell.
   double max_horizontal_sigma_m = 0.01;
-  // Points higher than this above the sensor are not terrain (ceilings, lamps) [m].
-  double max_height_above_sensor_m = 1.5;
+  // Points higher than this above the sensor are not terrain (ceilings, lamps, door lintels) [m].
+  // With the sensor on the thigh ~0.55 m up, 1.3 m cuts at ~1.85 m above the floor, above a
+  // walker's head yet below a 2 m lintel (at 1.5 m, home-2floor's doorways read as 2 m walls:
+  // F 0.930 against 0.942 at 1.3 m).
+  double max_height_above_sensor_m = 1.3;
   // Free-space rays (ElevationMap::AddFreeSpace) from every n-th pixel in each direction, of
   // every in-range depth (the horizontal-sigma filter does not apply: a ray's path is certain
   // where its end is not); 0 = none. Each end is pulled back along its ray by 3 axial sigmas
