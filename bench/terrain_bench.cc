@@ -2,10 +2,12 @@
 //  - integrating one 640x480 depth frame (7-Scenes RedKitchen, real Kinect depth, seen from a
 //    camera 0.8 m up looking 30 degrees down) <= 3 ms, with and without free-space rays;
 //  - fusing a 10 m x 10 m room at 2 cm from its submaps (100 submaps of 4 m) <= 100 ms;
-//  - traversability of that room for new s*/h* <= 30 ms (normals baseline beside it).
+//  - traversability of that room for new s*/h* <= 30 ms (with the free-space rule and
+//    reachability too; normals baseline beside it).
 // Run: build/bench/exo_terrain_bench (see BENCHMARKS.md, "Terrain (issue 6)").
 #include <cmath>
 #include <cstdlib>
+#include <limits>
 #include <random>
 
 #include <benchmark/benchmark.h>
@@ -14,6 +16,7 @@
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/terrain/depth_projector.h"
 #include "pipeline/terrain/elevation_map.h"
+#include "pipeline/terrain/reachability.h"
 #include "pipeline/terrain/room_fusion.h"
 #include "pipeline/terrain/traversability.h"
 
@@ -172,6 +175,34 @@ void BM_TerrainStepTraversability(benchmark::State& state) {
   state.counters["cells"] = room.size_x() * room.size_y();
 }
 BENCHMARK(BM_TerrainStepTraversability)->Arg(20)->Arg(40)->Unit(benchmark::kMillisecond);
+
+// What the viewer asks for: step traversability with the free-space rule and reachability from
+// the walked keyframes, on the room with a tenth of its cells unknown (stripes of shadow, their
+// free-space bounds 5 cm above the floor).
+void BM_TerrainStepTraversabilityAndReachability(benchmark::State& state) {
+  static const core::GridMap room = [] {
+    core::GridMap r = FusedRoom();
+    r.AddLayer(pipeline::terrain::kHeightBound);
+    for (int i = 0; i < r.size_x(); ++i) {
+      if (i % 50 >= 5) continue;
+      for (int j = 0; j < r.size_y(); ++j) {
+        r.layer(pipeline::terrain::kHeightBound)(i, j) = r.layer(kElevation)(i, j) + 0.05f;
+        r.layer(kElevation)(i, j) = std::numeric_limits<float>::quiet_NaN();
+      }
+    }
+    return r;
+  }();
+  std::vector<Eigen::Vector3d> walked;
+  for (const core::SE3& pose : SyntheticRoom().poses) walked.push_back(pose.translation());
+  size_t zeroed = 0;
+  for (auto _ : state) {
+    auto t = pipeline::terrain::StepTraversability(room, {.stride_m = 0.2, .step_height_m = 0.2});
+    zeroed = pipeline::terrain::ZeroUnreachable(room, &*t, walked).value();
+    benchmark::DoNotOptimize(t->layer(pipeline::terrain::kTraversability).data());
+  }
+  state.counters["islands_zeroed"] = static_cast<double>(zeroed);
+}
+BENCHMARK(BM_TerrainStepTraversabilityAndReachability)->Unit(benchmark::kMillisecond);
 
 void BM_TerrainNormalsTraversability(benchmark::State& state) {
   const core::GridMap& room = FusedRoom();

@@ -1,7 +1,7 @@
 #include "pipeline/terrain/reachability.h"
 
 #include <cmath>
-#include <deque>
+#include <cstdint>
 #include <limits>
 #include <string>
 
@@ -46,97 +46,115 @@ StatusOr<core::GridMap> Reachability(const core::GridMap& terrain,
     return InvalidArgumentError(
         "reachability: terrain and traversability grids differ in geometry");
   }
-  const core::GridMap::Layer& h = terrain.layer(kElevation);
-  const core::GridMap::Layer& t = traversability.layer(kTraversability);
-  const core::GridMap::Layer* bound =
-      terrain.HasLayer(kHeightBound) ? &terrain.layer(kHeightBound) : nullptr;
   const int nx = terrain.size_x(), ny = terrain.size_y();
-  const auto steppable = [&](int i, int j) {
-    return std::isfinite(h(i, j)) && t(i, j) > options.threshold;
-  };
-
-  core::GridMap out(terrain.resolution_m(), nx, ny, terrain.origin_m());
-  out.AddLayer(kReachable);
-  core::GridMap::Layer& reach = out.layer(kReachable);
-  for (int i = 0; i < nx; ++i) {
-    for (int j = 0; j < ny; ++j) {
-      if (std::isfinite(h(i, j)) && std::isfinite(t(i, j))) reach(i, j) = 0.0f;
-    }
+  const size_t n = static_cast<size_t>(nx) * ny;
+  // Flat views (column-major: cell (i, j) at j * nx + i).
+  const float* h = terrain.layer(kElevation).data();
+  const float* t = traversability.layer(kTraversability).data();
+  const float* bound =
+      terrain.HasLayer(kHeightBound) ? terrain.layer(kHeightBound).data() : nullptr;
+  const float threshold = static_cast<float>(options.threshold);
+  enum : uint8_t { kUnknown, kBlocked, kSteppable, kReached };
+  std::vector<uint8_t> state(n);
+  for (size_t k = 0; k < n; ++k) {
+    state[k] = !std::isfinite(h[k]) ? kUnknown
+               : t[k] > threshold   ? kSteppable
+                                    : kBlocked;  // NaN traversability blocks too.
   }
 
-  // Breadth-first over (cell, height of the last known cell, unknown cells left to bridge). An
-  // unknown cell remembers the entries it was crossed with (height, steps left) and is crossed
-  // again only by one at another height or with more steps left.
+  // Breadth-first (so that an unknown cell is first reached with the most steps left) over
+  // (cell, height of the last known cell, unknown cells left to bridge). An
+  // unknown cell remembers up to two crossings (entry height, steps left) and is crossed again
+  // only at another height or with more steps left.
   struct Visit {
-    int i, j;
+    int32_t k;
     float entry_height;
-    int steps_left;
+    int32_t steps_left;
   };
-  struct Crossing {
-    float height;
-    int steps_left;
+  struct Crossings {
+    float height[2];
+    int16_t steps_left[2] = {-1, -1};
   };
   const double res = terrain.resolution_m();
   const int max_gap = static_cast<int>(std::floor(options.max_gap_m / res + 1e-9));
   const float h_star = static_cast<float>(options.step_height_m);
-  std::vector<std::vector<Crossing>> crossed(static_cast<size_t>(nx) * ny);
-  std::deque<Visit> queue;
-  const auto reach_known = [&](int i, int j) {
-    reach(i, j) = 1.0f;
-    queue.push_back({i, j, h(i, j), max_gap});
+  std::vector<Crossings> crossed(max_gap > 0 ? n : 0);
+  std::vector<Visit> queue;  // FIFO: visits from `head` on are pending.
+  queue.reserve(n);
+  size_t head = 0;
+  const auto reach_known = [&](size_t k) {
+    state[k] = kReached;
+    queue.push_back({static_cast<int32_t>(k), h[k], max_gap});
   };
   const int r = static_cast<int>(std::ceil(options.seed_radius_m / res));
   for (const Eigen::Vector3d& p : walked_positions) {
     if (!p.allFinite()) continue;
     // The nearest steppable cell within the radius and the height band.
     const Eigen::Vector2d g = (p.head<2>() - terrain.origin_m()) / res;
+    if (!(g.cwiseAbs().maxCoeff() < 1e7)) continue;
     const int ci = static_cast<int>(std::floor(g.x())), cj = static_cast<int>(std::floor(g.y()));
     double best = std::numeric_limits<double>::infinity();
-    Eigen::Vector2i seed(-1, -1);
-    for (int i = std::max(0, ci - r); i <= std::min(nx - 1, ci + r); ++i) {
-      for (int j = std::max(0, cj - r); j <= std::min(ny - 1, cj + r); ++j) {
-        if (!steppable(i, j) || h(i, j) > p.z() + options.max_seed_above_m ||
-            h(i, j) < p.z() - options.max_seed_below_m) {
+    int64_t seed = -1;
+    for (int j = std::max(0, cj - r); j <= std::min(ny - 1, cj + r); ++j) {
+      for (int i = std::max(0, ci - r); i <= std::min(nx - 1, ci + r); ++i) {
+        const size_t k = static_cast<size_t>(j) * nx + i;
+        if (state[k] < kSteppable || h[k] > p.z() + options.max_seed_above_m ||
+            h[k] < p.z() - options.max_seed_below_m) {
           continue;
         }
         const double d2 = (terrain.CellCenter({i, j}) - p.head<2>()).squaredNorm();
         if (d2 <= options.seed_radius_m * options.seed_radius_m && d2 < best) {
           best = d2;
-          seed = {i, j};
+          seed = static_cast<int64_t>(k);
         }
       }
     }
-    if (seed.x() >= 0 && reach(seed.x(), seed.y()) != 1.0f) reach_known(seed.x(), seed.y());
+    if (seed >= 0 && state[seed] != kReached) reach_known(static_cast<size_t>(seed));
   }
-  while (!queue.empty()) {
-    const Visit v = queue.front();
-    queue.pop_front();
-    for (int di = -1; di <= 1; ++di) {
-      for (int dj = -1; dj <= 1; ++dj) {
-        const int i = v.i + di, j = v.j + dj;
-        if (i < 0 || j < 0 || i >= nx || j >= ny || (di == 0 && dj == 0)) continue;
-        if (std::isfinite(h(i, j))) {
-          if (reach(i, j) == 1.0f || !steppable(i, j)) continue;
-          if (v.steps_left < max_gap && std::abs(h(i, j) - v.entry_height) > h_star) continue;
-          reach_known(i, j);
+  while (head < queue.size()) {
+    const Visit v = queue[head++];
+    const int vi = v.k % nx, vj = v.k / nx;
+    for (int dj = -1; dj <= 1; ++dj) {
+      const int j = vj + dj;
+      if (j < 0 || j >= ny) continue;
+      for (int di = -1; di <= 1; ++di) {
+        const int i = vi + di;
+        if (i < 0 || i >= nx || (di == 0 && dj == 0)) continue;
+        const size_t k = static_cast<size_t>(j) * nx + i;
+        const uint8_t s = state[k];
+        if (s == kReached || s == kBlocked) continue;
+        if (s == kSteppable) {
+          if (v.steps_left < max_gap && std::abs(h[k] - v.entry_height) > h_star) continue;
+          reach_known(k);
           continue;
         }
         if (v.steps_left == 0) continue;  // Unknown, and no bridge left.
         // A free-space bound far below the entry height: a drop hides there.
-        if (bound != nullptr && (*bound)(i, j) < v.entry_height - h_star) continue;
-        std::vector<Crossing>& seen = crossed[static_cast<size_t>(j) * nx + i];
-        bool found = false, dominated = false;
-        for (Crossing& c : seen) {
-          if (std::abs(c.height - v.entry_height) > 0.25f * h_star) continue;
-          found = true;
-          dominated = c.steps_left >= v.steps_left - 1;
-          if (!dominated) c.steps_left = v.steps_left - 1;
-          break;
+        if (bound != nullptr && bound[k] < v.entry_height - h_star) continue;
+        Crossings& c = crossed[k];
+        const int16_t left = static_cast<int16_t>(v.steps_left - 1);
+        int slot = -1;
+        for (int m = 0; m < 2 && slot < 0; ++m) {
+          if (c.steps_left[m] < 0 || std::abs(c.height[m] - v.entry_height) <= 0.25f * h_star) {
+            slot = m;
+          }
         }
-        if (dominated) continue;
-        if (!found) seen.push_back({v.entry_height, v.steps_left - 1});
-        queue.push_back({i, j, v.entry_height, v.steps_left - 1});
+        if (slot < 0 || c.steps_left[slot] >= left) continue;  // Dominated (or a third height).
+        c.height[slot] = v.entry_height;
+        c.steps_left[slot] = left;
+        queue.push_back({static_cast<int32_t>(k), v.entry_height, left});
       }
+    }
+  }
+
+  core::GridMap out(terrain.resolution_m(), nx, ny, terrain.origin_m());
+  out.AddLayer(kReachable);
+  float* reach = out.layer(kReachable).data();
+  for (size_t k = 0; k < n; ++k) {
+    if (state[k] == kReached) {
+      reach[k] = 1.0f;
+    } else if (state[k] != kUnknown && std::isfinite(t[k])) {
+      reach[k] = 0.0f;
     }
   }
   return out;
