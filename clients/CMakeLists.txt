@@ -28,4 +28,4 @@ exo_test(clients_test
     cli/eval_terrain_command_test.cc
     cli/flags_test.cc
     cli/relocalize_command_test.cc
-  DEPS exo_clients exo_storage exo_sim nlohmann_json::nlohmann_json)
+  DEPS exo_clients exo_storage exo_sim exo_pipeline nlohmann_json::nlohmann_json)

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <ostream>
 #include <utility>
 
@@ -38,7 +39,9 @@ constexpr char kTerrainSummary[] =
     "the true surface 0.8 cm / 1.9 cm from its nearest point on average. The map frame is aligned "
     "to the simulator's by yaw +\n"
     "translation fitted to the keyframes' positions. --region stairs keeps the scene's staircases\n"
-    "(footprints + 0.5 m landings at both ends + 0.1 m sides).\n"
+    "(footprints + 0.5 m landings at both ends + 0.1 m sides). --submaps also evaluates every\n"
+    "keyframe's submap alone, placed with its node's pose, its samples pooled ('single\n"
+    "submaps'): the terrain before the room fusion of paper eq. 1.\n"
     "Exit codes: 0 ok, 1 a file, map or room could not be read or evaluated, 2 bad flags.";
 
 Json StatsJson(const eval::DistanceStats& s) {
@@ -62,12 +65,12 @@ void PrintTerrain(const std::string& head, const eval::TerrainEvalResult& r, std
       << StatsText(r.horizontal) << "\n  vertical    " << StatsText(r.vertical) << "\n";
 }
 
-
 }  // namespace
 
 int RunEvalTerrain(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
   TerrainEvalFlags common;
   std::string error_map;
+  bool submaps = false;
   double samples_per_m2 = 10000, error_max_m = 0.05, scan_spacing_m = 0;
   FlagSet flags("eval terrain", kTerrainSummary);
   AddTerrainEvalFlags(flags, &common);
@@ -76,6 +79,7 @@ int RunEvalTerrain(const std::vector<std::string>& args, std::ostream& out, std:
                   "0: the dataset's groundtruth/surfaces.ply; > 0: a scan resampled from "
                   "scene.json with this point spacing on every face [m]");
   flags.AddString("error-map", &error_map, "write a PNG of the per-cell mean error (top view)");
+  flags.AddBool("submaps", &submaps, "also the single submaps' accuracy, before fusion");
   flags.AddDouble("error-max", &error_max_m,
                   "error at the top of the error map's colour scale [m]");
   Status parsed = flags.Parse(args);
@@ -101,7 +105,7 @@ int RunEvalTerrain(const std::vector<std::string>& args, std::ostream& out, std:
     err << "exosense eval terrain: " << s.message() << "\n";
     return 1;
   };
-  StatusOr<TerrainEvalContext> context = LoadTerrainEvalContext(common);
+  StatusOr<TerrainEvalContext> context = LoadTerrainEvalContext(common, submaps);
   if (!context.ok()) return fail(context.status());
   const TerrainEvalContext& c = *context;
 
@@ -127,26 +131,48 @@ int RunEvalTerrain(const std::vector<std::string>& args, std::ostream& out, std:
   eval::TerrainSamples pooled;
   std::vector<std::pair<const RoomTerrain*, eval::TerrainEvalResult>> results;
   std::vector<core::GridMap> error_grids;
-  for (const RoomTerrain& room : c.rooms) {
-    core::GridMap grid = room.grid;
-    if (c.region) {
-      core::GridMap::Layer& h = grid.layer(pipeline::terrain::kElevation);
-      for (int i = 0; i < grid.size_x(); ++i) {
-        for (int j = 0; j < grid.size_y(); ++j) {
-          if (!c.region(T_gt_map.ApplyXy(grid.CellCenter({i, j})))) {
-            h(i, j) = std::numeric_limits<float>::quiet_NaN();
-          }
+  // The grid's heights outside the region set unknown.
+  const auto in_region = [&](core::GridMap grid) {
+    if (!c.region) return grid;
+    core::GridMap::Layer& h = grid.layer(pipeline::terrain::kElevation);
+    for (int i = 0; i < grid.size_x(); ++i) {
+      for (int j = 0; j < grid.size_y(); ++j) {
+        if (!c.region(T_gt_map.ApplyXy(grid.CellCenter({i, j})))) {
+          h(i, j) = std::numeric_limits<float>::quiet_NaN();
         }
       }
     }
+    return grid;
+  };
+  for (const RoomTerrain& room : c.rooms) {
     StatusOr<eval::TerrainEvalResult> r =
-        eval::EvaluateTerrain(grid, pipeline::terrain::kElevation, index, options);
+        eval::EvaluateTerrain(in_region(room.grid), pipeline::terrain::kElevation, index, options);
     if (!r.ok()) return fail(r.status().WithContext("room " + std::to_string(room.record.room_id)));
     pooled.Append(r->samples);
     if (r->error_grid) error_grids.push_back(std::move(*r->error_grid));
     r->samples = {};
     r->error_grid.reset();
     results.emplace_back(&room, std::move(*r));
+  }
+  // Before fusion: every submap alone, its samples pooled.
+  std::optional<eval::TerrainEvalResult> single;
+  if (submaps && c.placed_submaps.empty()) {
+    return fail(FailedPreconditionError("--submaps: version " + std::to_string(c.version_id) +
+                                        " of map '" + common.map + "' has no keyframe submaps"));
+  }
+  if (submaps) {
+    eval::TerrainEvalOptions single_options = options;
+    single_options.error_grid = false;
+    eval::TerrainSamples samples;
+    for (const core::GridMap& g : c.placed_submaps) {
+      const core::GridMap cropped = in_region(g);
+      if (cropped.CountKnown(pipeline::terrain::kElevation) == 0) continue;
+      StatusOr<eval::TerrainEvalResult> r =
+          eval::EvaluateTerrain(cropped, pipeline::terrain::kElevation, index, single_options);
+      if (!r.ok()) return fail(r.status().WithContext("a single submap"));
+      samples.Append(r->samples);
+    }
+    single = eval::SummariseSamples(std::move(samples));
   }
   const eval::TerrainEvalResult overall = eval::SummariseSamples(std::move(pooled));
   if (overall.all.count == 0) {
@@ -188,6 +214,10 @@ int RunEvalTerrain(const std::vector<std::string>& args, std::ostream& out, std:
       j["rooms"].push_back(room_json);
     }
     if (!error_map.empty()) j["error_map"] = error_map;
+    if (single) {
+      j["single_submaps"] = TerrainJson(*single);
+      j["single_submaps"]["submaps"] = c.placed_submaps.size();
+    }
     out << j.dump(2) << "\n";
     return 0;
   }
@@ -201,6 +231,10 @@ int RunEvalTerrain(const std::vector<std::string>& args, std::ostream& out, std:
                  r, out);
   }
   PrintTerrain("all rooms:", overall, out);
+  if (single) {
+    PrintTerrain("single submaps (" + std::to_string(c.placed_submaps.size()) + ", before fusion):",
+                 *single, out);
+  }
   if (!error_map.empty()) out << "error map: " << error_map << "\n";
   return 0;
 }

@@ -18,6 +18,7 @@
 
 #include "clients/cli/commands.h"
 #include "core/trajectory.h"
+#include "pipeline/terrain/elevation_map.h"
 #include "sim/ground_truth.h"
 #include "sim/scene.h"
 #include "storage/map_store.h"
@@ -107,8 +108,27 @@ class EvalTerrainCommandTest : public ::testing::Test {
       kf.intrinsics = core::CameraIntrinsics::Pinhole(64, 48, 50, 50, 32, 24);
       kf.color = {"jpeg", std::string("\xff\xd8\xff\xd9", 4), 64, 48};
       chunk.keyframes.push_back(kf);
+      // Its submap: 2 m around the node in the node's gravity-aligned frame, heights relative to
+      // the node, noisier (1 cm) than the fused room terrain (5 mm).
+      const core::SE3 T_node = pipeline::terrain::GravityAligned(kf.T_world_body);
+      core::GridMap submap(0.02, 100, 100, Eigen::Vector2d(-1.0, -1.0));
+      submap.AddLayer("elevation");
+      std::normal_distribution<float> submap_noise(0.0f, 0.01f);
+      for (int i = 0; i < 100; ++i) {
+        for (int j = 0; j < 100; ++j) {
+          const Eigen::Vector2d c = submap.CellCenter({i, j});
+          const Eigen::Vector3d p_map = T_node * Eigen::Vector3d(c.x(), c.y(), 0);
+          const float h = truth.ValueAt(sim::kElevationLayer, (T_gt_map * p_map).head<2>());
+          if (std::isnan(h)) continue;
+          submap.layer("elevation")(i, j) = h + static_cast<float>(kShift.z()) -
+                                            static_cast<float>(T_node.translation().z()) +
+                                            submap_noise(rng);
+        }
+      }
+      chunk.submaps.push_back({k, std::move(submap)});
     }
     ASSERT_TRUE((*store)->AppendChunk(*session, chunk).ok());
+    chunk.submaps.clear();
     core::VersionRequest request;
     core::RoomData lab{.room_id = 0, .label = "lab", .floor = 0, .keyframes = {{*session, 0}}};
     lab.terrain = terrain;
@@ -241,6 +261,26 @@ TEST_F(EvalTerrainCommandTest, TraversabilityJsonHasEveryMethodAtEveryThreshold)
   // The normals baseline calls the 16 cm risers steep, so its recall is lower.
   EXPECT_LT(j["methods"]["normals"]["thresholds"][0]["recall"].get<double>(),
             step[0]["recall"].get<double>());
+}
+
+TEST_F(EvalTerrainCommandTest, SingleSubmapsAreScoredBeforeFusion) {
+  ASSERT_EQ(Run({"terrain", "--dataset", Dataset(), "--db", *db_, "--map", "lab", "--json",
+                 "--samples-per-m2", "2000", "--submaps"}),
+            0)
+      << err_.str();
+  const auto j = nlohmann::json::parse(out_.str());
+  ASSERT_TRUE(j.contains("single_submaps"));
+  EXPECT_EQ(j["single_submaps"]["submaps"], 11);
+  EXPECT_GT(j["single_submaps"]["horizontal"]["count"].get<int>(), 10000);
+  // The submaps' heights are noisier (1 cm) than the fused room's (5 mm): on the treads, where
+  // noise rather than the risers sets the error, the fused terrain is the better one.
+  EXPECT_LT(j["overall"]["horizontal"]["mean_m"].get<double>(),
+            j["single_submaps"]["horizontal"]["mean_m"].get<double>());
+  // Without --submaps nothing of the kind is reported; a map without submaps says so.
+  ASSERT_EQ(Run({"terrain", "--dataset", Dataset(), "--db", *db_, "--map", "lab", "--json",
+                 "--samples-per-m2", "500"}),
+            0);
+  EXPECT_FALSE(nlohmann::json::parse(out_.str()).contains("single_submaps"));
 }
 
 TEST_F(EvalTerrainCommandTest, UsageListsBothOperationsAndTheirFlags) {

@@ -12,6 +12,7 @@
 
 #include "core/trajectory.h"
 #include "eval/association.h"
+#include "pipeline/terrain/room_fusion.h"
 #include "pipeline/terrain/traversability.h"
 
 namespace exo::cli {
@@ -121,7 +122,7 @@ Status CheckTerrainEvalFlags(const TerrainEvalFlags& f) {
   return ParseId("session", f.session, "auto").status();
 }
 
-StatusOr<TerrainEvalContext> LoadTerrainEvalContext(const TerrainEvalFlags& f) {
+StatusOr<TerrainEvalContext> LoadTerrainEvalContext(const TerrainEvalFlags& f, bool with_submaps) {
   TerrainEvalContext c;
   if (!fs::is_directory(f.dataset)) {
     return NotFoundError("dataset folder '" + f.dataset + "' does not exist");
@@ -198,6 +199,22 @@ StatusOr<TerrainEvalContext> LoadTerrainEvalContext(const TerrainEvalFlags& f) {
     return FailedPreconditionError("version " + std::to_string(c.version_id) + " of map '" + f.map +
                                    "' has no rooms with terrain (" + std::to_string(rooms.size()) +
                                    " rooms)");
+  }
+
+  if (with_submaps) {
+    for (const storage::KeyframeRecord& k : keyframes) {
+      if (!k.has_submap) continue;
+      StatusOr<core::GridMap> submap = (*store)->GetSubmap(c.map_id, k.id);
+      if (!submap.ok()) return submap.status().WithContext("keyframe " + std::to_string(k.id));
+      const core::GridMap input = pipeline::terrain::FusionInput(
+          *submap, pipeline::terrain::RoomFusionOptions{}.max_variance_m2);
+      StatusOr<core::GridMap> placed = pipeline::terrain::FuseSubmaps({{&input, k.T_world_body}});
+      if (!placed.ok()) {
+        if (placed.status().code() == StatusCode::kFailedPrecondition) continue;  // No cell.
+        return placed.status().WithContext("keyframe " + std::to_string(k.id) + "'s submap");
+      }
+      c.placed_submaps.push_back(std::move(*placed));
+    }
   }
 
   if (f.region == "stairs") {

@@ -54,10 +54,13 @@ struct TerrainEvalContext {
   sim::SceneSpec scene;
   std::string map_name;
   int64_t map_id = 0, version_id = 0, session_id = 0;
-  eval::YawAlignment alignment;  // T_target_source = T_gt_map.
-  size_t keyframes = 0;          // Of the aligned session.
+  eval::YawAlignment alignment;         // T_target_source = T_gt_map.
+  size_t keyframes = 0;                 // Of the aligned session.
   std::vector<Eigen::Vector3d> walked;  // Positions of all the version's keyframes (map frame).
   std::vector<RoomTerrain> rooms;
+  // With `with_submaps`: each keyframe's submap alone, placed in the map frame with its node's
+  // pose (the same resampling as room fusion), layer kElevation: terrain before fusion.
+  std::vector<core::GridMap> placed_submaps;
   eval::RegionXy region;  // In the ground-truth frame; empty = everywhere.
 };
 
@@ -66,7 +69,8 @@ struct TerrainEvalContext {
 // folder or file, an unknown map or version, fewer than 2 keyframes matching ground truth in time,
 // no room with terrain, a room without an elevation layer, --region stairs in a scene without
 // stairs. --session auto: the version's only session, else the one whose source is --dataset.
-StatusOr<TerrainEvalContext> LoadTerrainEvalContext(const TerrainEvalFlags& f);
+StatusOr<TerrainEvalContext> LoadTerrainEvalContext(const TerrainEvalFlags& f,
+                                                    bool with_submaps = false);
 
 // Report pieces shared by both commands.
 std::string FormatFixed(double value, int decimals);
