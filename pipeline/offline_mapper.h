@@ -93,7 +93,8 @@ struct OfflineMapResult {
   struct Loops {
     size_t candidates = 0;  // Verified relocalisation fixes offered as loop edges.
     size_t accepted = 0;
-    size_t rejected = 0;  // By the pose graph's chi-square gate.
+    size_t rejected = 0;      // By the pose graph's chi-square gate.
+    size_t inconsistent = 0;  // Fixes too far from the odometry to be drift (not candidates).
     double relocalise_s = 0.0;
     double optimise_s = 0.0;
   };

@@ -242,6 +242,7 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
                            {{"candidates", result->loops.candidates},
                             {"accepted", result->loops.accepted},
                             {"rejected", result->loops.rejected},
+                            {"inconsistent", result->loops.inconsistent},
                             {"relocalise_s", result->loops.relocalise_s},
                             {"optimise_s", result->loops.optimise_s}}},
                           {"terrain",

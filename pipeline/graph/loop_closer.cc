@@ -11,6 +11,11 @@ Status LoopClosureOptions::Validate() const {
         std::isfinite(min_sigma_deg))) {
     return InvalidArgumentError("loop closure: minimum sigmas must be finite and > 0");
   }
+  if (!(max_drift_sigmas > 0.0 && std::isfinite(max_drift_sigmas) && min_drift_m >= 0.0 &&
+        std::isfinite(min_drift_m) && min_drift_deg >= 0.0 && std::isfinite(min_drift_deg))) {
+    return InvalidArgumentError("loop closure: the drift gate must be finite, sigmas > 0");
+  }
+  EXO_RETURN_IF_ERROR(odometry.Validate());
   EXO_RETURN_IF_ERROR(relocaliser.Validate());
   return graph.Validate();
 }
@@ -39,8 +44,17 @@ Status LoopCloser::AddKeyframe(const core::KeyframeRef& ref, const core::SE3& T_
       for (const Keyframe& kf : keyframes_) {
         if (kf.ref == fix.keyframe) matched = &kf;
       }
+      const core::SE3 T_world_body_fix = fix.T_world_camera * T_body_camera.Inverse();
+      const double path =
+          keyframes_.back().path_m - (matched ? matched->path_m : 0.0) +
+          (T_world_body.translation() - keyframes_.back().T_world_body.translation()).norm();
+      if (matched != nullptr &&
+          !LoopFixWithinDrift(T_world_body, T_world_body_fix, path,
+                              static_cast<int>(keyframes_.size()) - matched->index, options_)) {
+        ++inconsistent_;
+        matched = nullptr;
+      }
       if (matched != nullptr) {
-        const core::SE3 T_world_body_fix = fix.T_world_camera * T_body_camera.Inverse();
         core::GraphEdge loop;
         loop.kind = core::EdgeKind::kLoop;
         loop.from = matched->ref;
@@ -62,6 +76,11 @@ Status LoopCloser::AddKeyframe(const core::KeyframeRef& ref, const core::SE3& T_
   Keyframe kf;
   kf.ref = ref;
   kf.T_world_body = T_world_body;
+  kf.index = static_cast<int>(keyframes_.size());
+  if (!keyframes_.empty()) {
+    kf.path_m = keyframes_.back().path_m +
+                (T_world_body.translation() - keyframes_.back().T_world_body.translation()).norm();
+  }
   kf.T_body_camera = T_body_camera;
   kf.place.ref = ref;
   kf.place.T_world_camera = T_world_body * T_body_camera;
@@ -72,8 +91,23 @@ Status LoopCloser::AddKeyframe(const core::KeyframeRef& ref, const core::SE3& T_
   return Status::Ok();
 }
 
+bool LoopFixWithinDrift(const core::SE3& T_world_body_odom, const core::SE3& T_world_body_fix,
+                        double path_m, int edges, const LoopClosureOptions& options) {
+  const OdometryEdgeOptions& o = options.odometry;
+  const double k = options.max_drift_sigmas;
+  const double root_edges = std::sqrt(std::max(0, edges));
+  const double max_t = std::max(options.min_drift_m, k * (o.translation_sigma_per_m * path_m +
+                                                          o.translation_sigma_m * root_edges));
+  const double max_r =
+      std::max(options.min_drift_deg * M_PI / 180.0,
+               k * (o.rotation_sigma_per_m * path_m + o.rotation_sigma_rad * root_edges));
+  const core::SE3 error = T_world_body_odom.Inverse() * T_world_body_fix;
+  return error.translation().norm() <= max_t && core::RotationAngle(error.rotation()) <= max_r;
+}
+
 StatusOr<LoopClosureResult> LoopCloser::Optimise() const {
   LoopClosureResult result;
+  result.loops_inconsistent = inconsistent_;
   result.relocalise_s = relocalise_s_;
   std::vector<PoseGraphNode> nodes;
   nodes.reserve(keyframes_.size());

@@ -26,6 +26,17 @@ struct LoopClosureOptions {
   // 1 degree.
   double min_sigma_m = 0.02;
   double min_sigma_deg = 1.0;
+  // Drift gate: a fix whose body pose differs from the odometry pose by more than this many
+  // sigmas of the drift the odometry model (`odometry`) accumulates over the path walked since
+  // the matched keyframe -- translation sigma_per_m x path + sigma per edge x sqrt(edges), the
+  // same for rotation, at least `min_drift_m` / `min_drift_deg` -- is not drift but aliasing (a
+  // place that looks like another) and is dropped before the graph sees it. A single wrong loop
+  // cannot be outvoted in the graph: with no other loop, the chain bends to fit it (home-2floor:
+  // one accepted 5 m-off loop took the keyframes' error from 1.8 to 7.5 cm). Defaults: 3 sigmas,
+  // 0.1 m, 3 degrees.
+  double max_drift_sigmas = 3.0;
+  double min_drift_m = 0.1;
+  double min_drift_deg = 3.0;
   place::RelocaliserOptions relocaliser;
   OdometryEdgeOptions odometry;
   PoseGraphOptions graph;
@@ -38,10 +49,17 @@ struct LoopClosureResult {
   std::vector<core::GraphEdge> edges;             // Odometry and accepted loop edges.
   size_t loop_candidates = 0;                     // Verified fixes offered as loop edges.
   size_t loops_accepted = 0;
-  size_t loops_rejected = 0;  // By the graph's gate.
+  size_t loops_rejected = 0;      // By the graph's gate.
+  size_t loops_inconsistent = 0;  // Fixes dropped by the drift gate (not candidates).
   double relocalise_s = 0.0;
   double optimise_s = 0.0;
 };
+
+// The drift gate of LoopClosureOptions: whether a fix T_world_body_fix of a keyframe whose
+// odometry pose is T_world_body_odom lies within the drift the odometry model allows over
+// `path_m` walked and `edges` odometry edges since the matched keyframe.
+bool LoopFixWithinDrift(const core::SE3& T_world_body_odom, const core::SE3& T_world_body_fix,
+                        double path_m, int edges, const LoopClosureOptions& options);
 
 class LoopCloser {
  public:
@@ -60,6 +78,8 @@ class LoopCloser {
   struct Keyframe {
     core::KeyframeRef ref;
     core::SE3 T_world_body;
+    double path_m = 0.0;  // Odometry path length from the first keyframe.
+    int index = 0;
     core::SE3 T_body_camera;
     place::MapKeyframe place;  // Until it enters the relocaliser.
   };
@@ -68,6 +88,7 @@ class LoopCloser {
   std::vector<Keyframe> keyframes_;
   size_t indexed_ = 0;  // Keyframes [0, indexed_) are in the relocaliser.
   std::vector<core::GraphEdge> loops_;
+  size_t inconsistent_ = 0;
   double relocalise_s_ = 0.0;
 };
 

@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include "pipeline/graph/loop_closer.h"
 #include "pipeline/graph/odometry_edges.h"
 
 namespace exo::pipeline::graph {
@@ -485,6 +486,32 @@ TEST(OdometryEdgesTest, ChainsEachSessionInInputOrder) {
   OdometryEdgeOptions options;
   options.translation_sigma_m = 0.0;
   EXPECT_FALSE(MakeOdometryEdges(nodes, options).ok());
+}
+
+TEST(LoopFixWithinDrift, AllowsTheOdometrysDriftAndDropsAliasing) {
+  // Defaults: 3 sigmas of 3% of the path plus 5 mm per sqrt(edge), at least 0.1 m; rotation 3
+  // sigmas of 1 degree/m plus 0.1 degree per sqrt(edge), at least 3 degrees.
+  const LoopClosureOptions options;
+  const core::SE3 odom(Eigen::Quaterniond::Identity(), {4.0, 1.0, 0.5});
+  const auto shifted = [&](double dx, double yaw_deg) {
+    return core::SE3(
+        Eigen::Quaterniond(Eigen::AngleAxisd(yaw_deg * M_PI / 180.0, Eigen::Vector3d::UnitZ())),
+        odom.translation() + Eigen::Vector3d(dx, 0, 0));
+  };
+  // 20 m and 16 edges: 3 x (0.6 + 0.02) = 1.86 m; rotation 3 x (20 + 0.4) degrees.
+  EXPECT_TRUE(LoopFixWithinDrift(odom, shifted(1.8, 0), 20.0, 16, options));
+  EXPECT_FALSE(LoopFixWithinDrift(odom, shifted(1.9, 0), 20.0, 16, options));
+  // home-2floor's aliased fixes: 5 m off after a short walk.
+  EXPECT_FALSE(LoopFixWithinDrift(odom, shifted(5.0, 0), 6.0, 20, options));
+  // The floors: a 5 cm / 2 degree correction after 0.5 m is still allowed.
+  EXPECT_TRUE(LoopFixWithinDrift(odom, shifted(0.05, 2.0), 0.5, 1, options));
+  EXPECT_FALSE(LoopFixWithinDrift(odom, shifted(0.05, 4.0), 0.5, 1, options));
+  // Looser with more sigmas: 30 x (0.18 + 0.022) = 6.07 m.
+  LoopClosureOptions loose;
+  loose.max_drift_sigmas = 30.0;
+  EXPECT_TRUE(LoopFixWithinDrift(odom, shifted(5.0, 0), 6.0, 20, loose));
+  loose.max_drift_sigmas = 0.0;
+  EXPECT_FALSE(loose.Validate().ok());
 }
 
 }  // namespace
