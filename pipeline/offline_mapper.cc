@@ -329,8 +329,9 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
     for (size_t k = 0; k < mapped.size(); ++k) {
       mapped[k].T_world_body = closed->poses[k].T_world_body;
     }
-    result.loops = {closed->loop_candidates,    closed->loops_accepted, closed->loops_rejected,
-                    closed->loops_inconsistent, closed->relocalise_s,   closed->optimise_s};
+    result.loops = {closed->loop_candidates,    closed->loops_accepted,    closed->loops_rejected,
+                    closed->loops_inconsistent, closed->loops_unconfirmed, closed->relocalise_s,
+                    closed->optimise_s};
     request.session_poses = std::move(closed->poses);
     request.edges = std::move(closed->edges);
   }

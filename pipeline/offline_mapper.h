@@ -95,6 +95,7 @@ struct OfflineMapResult {
     size_t accepted = 0;
     size_t rejected = 0;      // By the pose graph's chi-square gate.
     size_t inconsistent = 0;  // Fixes too far from the odometry to be drift (not candidates).
+    size_t unconfirmed = 0;   // Loops no nearby loop agreed with (not candidates).
     double relocalise_s = 0.0;
     double optimise_s = 0.0;
   };

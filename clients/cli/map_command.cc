@@ -243,6 +243,7 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
                             {"accepted", result->loops.accepted},
                             {"rejected", result->loops.rejected},
                             {"inconsistent", result->loops.inconsistent},
+                            {"unconfirmed", result->loops.unconfirmed},
                             {"relocalise_s", result->loops.relocalise_s},
                             {"optimise_s", result->loops.optimise_s}}},
                           {"terrain",

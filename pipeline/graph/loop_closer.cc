@@ -11,6 +11,10 @@ Status LoopClosureOptions::Validate() const {
         std::isfinite(min_sigma_deg))) {
     return InvalidArgumentError("loop closure: minimum sigmas must be finite and > 0");
   }
+  if (confirm_within_keyframes < 0 || !(confirm_m >= 0.0 && std::isfinite(confirm_m)) ||
+      !(confirm_deg >= 0.0 && std::isfinite(confirm_deg))) {
+    return InvalidArgumentError("loop closure: confirmation window and tolerances must be >= 0");
+  }
   if (!(max_drift_sigmas > 0.0 && std::isfinite(max_drift_sigmas) && min_drift_m >= 0.0 &&
         std::isfinite(min_drift_m) && min_drift_deg >= 0.0 && std::isfinite(min_drift_deg))) {
     return InvalidArgumentError("loop closure: the drift gate must be finite, sigmas > 0");
@@ -69,7 +73,8 @@ Status LoopCloser::AddKeyframe(const core::KeyframeRef& ref, const core::SE3& T_
           const double var = std::max(fix.covariance(i, i), floor * floor);
           loop.information(i, i) = 1.0 / var;
         }
-        loops_.push_back(loop);
+        loops_.push_back(
+            {loop, static_cast<int>(keyframes_.size()), T_world_body_fix * T_world_body.Inverse()});
       }
     }
   }
@@ -105,6 +110,22 @@ bool LoopFixWithinDrift(const core::SE3& T_world_body_odom, const core::SE3& T_w
   return error.translation().norm() <= max_t && core::RotationAngle(error.rotation()) <= max_r;
 }
 
+std::vector<bool> ConfirmLoops(const std::vector<int>& keyframes,
+                               const std::vector<core::SE3>& corrections,
+                               const LoopClosureOptions& options) {
+  const int within = options.confirm_within_keyframes;
+  std::vector<bool> confirmed(keyframes.size(), within == 0);
+  for (size_t a = 0; a < keyframes.size() && within > 0; ++a) {
+    for (size_t b = 0; b < keyframes.size() && !confirmed[a]; ++b) {
+      if (a == b || std::abs(keyframes[a] - keyframes[b]) > within) continue;
+      const core::SE3 d = corrections[a].Inverse() * corrections[b];
+      confirmed[a] = d.translation().norm() <= options.confirm_m &&
+                     core::RotationAngle(d.rotation()) <= options.confirm_deg * M_PI / 180.0;
+    }
+  }
+  return confirmed;
+}
+
 StatusOr<LoopClosureResult> LoopCloser::Optimise() const {
   LoopClosureResult result;
   result.loops_inconsistent = inconsistent_;
@@ -115,9 +136,23 @@ StatusOr<LoopClosureResult> LoopCloser::Optimise() const {
   EXO_ASSIGN_OR_RETURN(std::vector<core::GraphEdge> edges,
                        MakeOdometryEdges(nodes, options_.odometry));
   const size_t odometry_edges = edges.size();
-  edges.insert(edges.end(), loops_.begin(), loops_.end());
-  result.loop_candidates = loops_.size();
-  if (loops_.empty() || nodes.size() < 2) {
+  // Confirmed loops only.
+  std::vector<int> found_for;
+  std::vector<core::SE3> corrections;
+  for (const Loop& loop : loops_) {
+    found_for.push_back(loop.keyframe);
+    corrections.push_back(loop.correction);
+  }
+  const std::vector<bool> confirmed = ConfirmLoops(found_for, corrections, options_);
+  for (size_t a = 0; a < loops_.size(); ++a) {
+    if (confirmed[a]) {
+      edges.push_back(loops_[a].edge);
+    } else {
+      ++result.loops_unconfirmed;
+    }
+  }
+  result.loop_candidates = edges.size() - odometry_edges;
+  if (result.loop_candidates == 0 || nodes.size() < 2) {
     for (const PoseGraphNode& n : nodes) result.poses.push_back({n.keyframe, n.T_world_body});
     result.edges = std::move(edges);
     return result;

@@ -37,6 +37,14 @@ struct LoopClosureOptions {
   double max_drift_sigmas = 3.0;
   double min_drift_m = 0.1;
   double min_drift_deg = 3.0;
+  // Confirmation: a loop counts only when another one, from a keyframe at most
+  // `confirm_within_keyframes` away, implies the same correction of the map (world-frame
+  // T_fix T_odom^-1 within `confirm_m` and `confirm_deg`). Aliasing rarely repeats consistently;
+  // real revisits give a run of loops (7-Scenes: six, from keyframes 16-25). 0 = no confirmation.
+  // Defaults: 5 keyframes, 0.1 m, 3 degrees.
+  int confirm_within_keyframes = 5;
+  double confirm_m = 0.1;
+  double confirm_deg = 3.0;
   place::RelocaliserOptions relocaliser;
   OdometryEdgeOptions odometry;
   PoseGraphOptions graph;
@@ -51,6 +59,7 @@ struct LoopClosureResult {
   size_t loops_accepted = 0;
   size_t loops_rejected = 0;      // By the graph's gate.
   size_t loops_inconsistent = 0;  // Fixes dropped by the drift gate (not candidates).
+  size_t loops_unconfirmed = 0;   // Candidates no other loop confirmed (not offered).
   double relocalise_s = 0.0;
   double optimise_s = 0.0;
 };
@@ -60,6 +69,13 @@ struct LoopClosureResult {
 // `path_m` walked and `edges` odometry edges since the matched keyframe.
 bool LoopFixWithinDrift(const core::SE3& T_world_body_odom, const core::SE3& T_world_body_fix,
                         double path_m, int edges, const LoopClosureOptions& options);
+
+// The confirmation rule of LoopClosureOptions: for loops found for keyframe indices
+// `keyframes[i]` implying world corrections `corrections[i]` (T_world_body_fix x
+// T_world_body_odom^-1), whether each is confirmed by another one.
+std::vector<bool> ConfirmLoops(const std::vector<int>& keyframes,
+                               const std::vector<core::SE3>& corrections,
+                               const LoopClosureOptions& options);
 
 class LoopCloser {
  public:
@@ -87,7 +103,12 @@ class LoopCloser {
   place::Relocaliser relocaliser_;
   std::vector<Keyframe> keyframes_;
   size_t indexed_ = 0;  // Keyframes [0, indexed_) are in the relocaliser.
-  std::vector<core::GraphEdge> loops_;
+  struct Loop {
+    core::GraphEdge edge;
+    int keyframe = 0;      // Index of the keyframe it was found for.
+    core::SE3 correction;  // T_world_body_fix T_world_body_odom^-1.
+  };
+  std::vector<Loop> loops_;
   size_t inconsistent_ = 0;
   double relocalise_s_ = 0.0;
 };

@@ -514,5 +514,29 @@ TEST(LoopFixWithinDrift, AllowsTheOdometrysDriftAndDropsAliasing) {
   EXPECT_FALSE(loose.Validate().ok());
 }
 
+TEST(ConfirmLoops, ALoopNeedsANearbyOneImplyingTheSameCorrection) {
+  const LoopClosureOptions options;  // Within 5 keyframes, 0.1 m, 3 degrees.
+  const auto correction = [](double dx, double yaw_deg) {
+    return core::SE3(
+        Eigen::Quaterniond(Eigen::AngleAxisd(yaw_deg * M_PI / 180.0, Eigen::Vector3d::UnitZ())),
+        Eigen::Vector3d(dx, 0, 0));
+  };
+  // A run of three agreeing loops (keyframes 16-18), a lone one (40), and one near the run
+  // that implies another correction (20: 0.5 m off).
+  const std::vector<int> at = {16, 17, 18, 40, 20};
+  const std::vector<core::SE3> c = {correction(0.05, 1), correction(0.08, 1.5),
+                                    correction(0.03, 0.5), correction(0.05, 1),
+                                    correction(0.55, 1)};
+  EXPECT_EQ(ConfirmLoops(at, c, options), std::vector<bool>({true, true, true, false, false}));
+  // Rotation counts too: 4 degrees apart is not the same correction.
+  EXPECT_EQ(ConfirmLoops({1, 2}, {correction(0, 0), correction(0, 4)}, options),
+            std::vector<bool>({false, false}));
+  LoopClosureOptions off;
+  off.confirm_within_keyframes = 0;
+  EXPECT_EQ(ConfirmLoops({40}, {correction(0, 0)}, off), std::vector<bool>({true}));
+  off.confirm_m = -1;
+  EXPECT_FALSE(off.Validate().ok());
+}
+
 }  // namespace
 }  // namespace exo::pipeline::graph
