@@ -298,10 +298,9 @@ StatusOr<core::GridMap> TraversabilityOutcomeMap(const core::GridMap& prediction
       prediction, pred_layer, groundtruth, gt_layer, T_gt_pred, region,
       [&](int i, int j, float t, bool traversable) {
         const bool predicted = t > threshold;
-        const CellOutcome o = predicted ? (traversable ? CellOutcome::kTruePositive
-                                                       : CellOutcome::kFalsePositive)
-                                        : (traversable ? CellOutcome::kFalseNegative
-                                                       : CellOutcome::kTrueNegative);
+        const CellOutcome o =
+            predicted ? (traversable ? CellOutcome::kTruePositive : CellOutcome::kFalsePositive)
+                      : (traversable ? CellOutcome::kFalseNegative : CellOutcome::kTrueNegative);
         out(i, j) = static_cast<float>(o);
       },
       [] {});

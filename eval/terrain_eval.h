@@ -134,7 +134,12 @@ StatusOr<TraversabilityEvalResult> EvaluateTraversability(
 
 // Per-cell outcome of the classification at one threshold, for error maps (values of
 // kOutcomeLayer; traversable is the positive class).
-enum class CellOutcome { kTrueNegative = 0, kFalsePositive = 1, kFalseNegative = 2, kTruePositive = 3 };
+enum class CellOutcome {
+  kTrueNegative = 0,
+  kFalsePositive = 1,
+  kFalseNegative = 2,
+  kTruePositive = 3
+};
 inline constexpr char kOutcomeLayer[] = "outcome";
 
 // A grid of `prediction`'s geometry with the single layer kOutcomeLayer: the CellOutcome (as a

@@ -31,7 +31,7 @@ inline constexpr Rgb kUnknownCellRgb{211, 211, 211};
 inline constexpr Rgb kUntraversableRgb{192, 26, 38};
 inline constexpr Rgb kTraversabilityMidRgb{255, 255, 191};
 inline constexpr Rgb kTraversableRgb{49, 54, 149};
-inline constexpr Rgb kFalsePositiveRgb{255, 150, 0};   // Called traversable, is not: dangerous.
+inline constexpr Rgb kFalsePositiveRgb{255, 150, 0};    // Called traversable, is not: dangerous.
 inline constexpr Rgb kFalseNegativeRgb{140, 200, 255};  // Traversable, called not: lost space.
 
 // Colour of a value normalised to [0, 1] (clamped; NaN gives kUnknownCellRgb) in a colouring;

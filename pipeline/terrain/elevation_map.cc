@@ -139,8 +139,8 @@ size_t ElevationMap::AddFreeSpace(const Eigen::Vector3f& origin,
     // Buffer indices follow the global ones incrementally; the ray stops where it leaves the
     // window (it cannot come back: the window is convex).
     int wx = Wrap(gx), wy = Wrap(gy);
-    int64_t left_x = sx > 0 ? start_x_ + n_ - gx : gx - start_x_;  // Steps until outside.
-    int64_t left_y = sy > 0 ? start_y_ + n_ - gy : gy - start_y_;
+    int64_t left_x = sx > 0 ? start_x_ + n_ - gx : gx - start_x_ + 1;  // Steps until outside.
+    int64_t left_y = sy > 0 ? start_y_ + n_ - gy : gy - start_y_ + 1;
     const float z0 = origin.z(), slope = static_cast<float>(dz);
     while (gx != ex || gy != ey) {
       const double t_exit = std::min(t_x, t_y);

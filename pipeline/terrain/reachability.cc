@@ -63,9 +63,9 @@ StatusOr<core::GridMap> Reachability(const core::GridMap& terrain,
   }
 
   // Breadth-first (so that an unknown cell is first reached with the most steps left) over
-  // (cell, height of the last known cell, unknown cells left to bridge). An
-  // unknown cell remembers up to two crossings (entry height, steps left) and is crossed again
-  // only at another height or with more steps left.
+  // (cell, height of the last known cell, unknown cells left to bridge). An unknown cell
+  // remembers up to two crossings (entry height, steps left) and is crossed again only at
+  // another height or with more steps left.
   struct Visit {
     int32_t k;
     float entry_height;

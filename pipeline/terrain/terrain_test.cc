@@ -292,6 +292,11 @@ TEST(ElevationMap, FreeSpaceBoundsTheCellsARayCrossesBeforeItsEnd) {
   const core::GridMap sub = map.Submap(core::SE3(Eigen::Quaterniond::Identity(), {0, 0, 0.2}), 4);
   EXPECT_NEAR(sub.ValueAt(kHeightBound, {0.49, 0.01}), 0.31f, 1e-5);  // Relative to the node.
   EXPECT_EQ(sub.CountKnown(kHeightBound), 49);
+  // A ray leaving the window bounds every cell up to the window's edge, on either side.
+  ElevationMap wide;  // Window [-4, 4) m.
+  wide.AddFreeSpace({0.01f, 0.41f, 1.0f}, {{-5.0f, 0.41f, 0.0f}, {5.0f, 0.41f, 0.0f}});
+  EXPECT_TRUE(std::isfinite(wide.HeightBoundAt({-3.99, 0.41})));
+  EXPECT_TRUE(std::isfinite(wide.HeightBoundAt({3.99, 0.41})));
   // Cells leaving the window forget their bounds.
   map.MoveTo({10, 0});
   map.MoveTo({0, 0});
