@@ -28,6 +28,8 @@ const std::vector<Command>& Commands() {
       {"sim", "simulate a session in a synthetic home, with ground truth", &RunSimCommand},
       {"eval", "accuracy against ground truth: odometry (ATE, RPE), terrain, traversability",
        &RunEvalCommand},
+      {"terrain", "a stored room's terrain as PNG (elevation, traversability) or PLY mesh",
+       &RunTerrainCommand},
       {"relocalize", "relocalise a dataset's RGB-D frames against a stored map",
        &RunRelocalizeCommand},
       {"localize", "localisation mode: a sequence's fused trajectory in a stored map",

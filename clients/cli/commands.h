@@ -33,6 +33,9 @@ int RunSimCommand(const std::vector<std::string>& args, std::ostream& out, std::
 // stored map's terrain and traversability against a simulated dataset).
 int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 
+// `exosense terrain`: a stored room's terrain as PNG (elevation, traversability) and PLY mesh.
+int RunTerrainCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
+
 // `exosense relocalize`: relocalise each RGB-D frame of a dataset against a stored map version.
 int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out,
                          std::ostream& err);

@@ -283,6 +283,54 @@ TEST_F(EvalTerrainCommandTest, SingleSubmapsAreScoredBeforeFusion) {
   EXPECT_FALSE(nlohmann::json::parse(out_.str()).contains("single_submaps"));
 }
 
+// `exosense terrain` on the same store: the pictures and mesh people look at.
+TEST_F(EvalTerrainCommandTest, TerrainCommandWritesPngAndPlyOfARoom) {
+  const auto terrain = [&](std::vector<std::string> args) {
+    out_.str("");
+    err_.str("");
+    return RunTerrainCommand(args, out_, err_);
+  };
+  ASSERT_EQ(terrain({"--db", *db_, "--map", "lab"}), 0) << err_.str();
+  EXPECT_THAT(out_.str(), HasSubstr("1 rooms with terrain"));
+  EXPECT_THAT(out_.str(), HasSubstr("room 0 (lab, floor 0"));
+
+  const std::string png = (*dir_ / "trav.png").string(), ply = (*dir_ / "room.ply").string();
+  ASSERT_EQ(terrain({"--db", *db_, "--map", "lab", "--room", "0", "--layer", "traversability",
+                     "--step", "0.1", "--png", png, "--ply", ply, "--json"}),
+            0)
+      << err_.str();
+  const auto j = nlohmann::json::parse(out_.str());
+  EXPECT_EQ(j["room"]["step_height_m"], 0.1);
+  EXPECT_EQ(j["room"]["score"], "probability");
+  EXPECT_GT(j["room"]["known_cells"].get<int>(), 20000);
+  // About two triangles per known cell of the 2 cm grid.
+  EXPECT_GT(j["room"]["triangles"].get<int>(), j["room"]["known_cells"].get<int>());
+  const auto head = [](const std::string& path, size_t n) {
+    std::ifstream in(path, std::ios::binary);
+    std::string bytes(n, '\0');
+    in.read(bytes.data(), static_cast<std::streamsize>(n));
+    return bytes;
+  };
+  EXPECT_EQ(head(png, 4), "\x89PNG");
+  EXPECT_EQ(head(ply, 4), "ply\n");
+  ASSERT_EQ(terrain({"--db", *db_, "--map", "lab", "--room", "0", "--png", png}), 0);
+  EXPECT_THAT(out_.str(), HasSubstr("png: "));
+
+  // Bad input: the problem named, nothing written.
+  EXPECT_EQ(terrain({"--db", *db_, "--map", "lab", "--room", "1", "--png", png}), 1);
+  EXPECT_THAT(err_.str(), HasSubstr("no room 1 with terrain"));
+  EXPECT_EQ(terrain({"--db", *db_, "--map", "lab", "--png", png}), 2);
+  EXPECT_THAT(err_.str(), HasSubstr("need --room"));
+  EXPECT_EQ(terrain({"--db", *db_, "--map", "lab", "--room", "0", "--layer", "slope"}), 2);
+  EXPECT_EQ(terrain({"--db", *db_, "--map", "lab", "--score", "median"}), 2);
+  EXPECT_EQ(terrain({"--db", *db_, "--map", "lab", "--version", "x"}), 2);
+  EXPECT_EQ(terrain({"--db", *db_, "--map", "kitchen"}), 1);
+  EXPECT_EQ(terrain({"--db", (*dir_ / "none.db").string(), "--map", "lab"}), 1);
+  EXPECT_EQ(terrain({"--db", *db_, "--map", "lab", "--room", "0", "--ply",
+                     (*dir_ / "no" / "such" / "dir.ply").string()}),
+            1);
+}
+
 TEST_F(EvalTerrainCommandTest, UsageListsBothOperationsAndTheirFlags) {
   ASSERT_EQ(Run({"--help"}), 0);
   EXPECT_THAT(out_.str(), HasSubstr("terrain"));

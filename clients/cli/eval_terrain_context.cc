@@ -21,24 +21,6 @@ namespace {
 namespace fs = std::filesystem;
 using Json = nlohmann::json;
 
-// "latest"/"auto" -> nullopt; else a positive integer.
-StatusOr<std::optional<int64_t>> ParseId(const std::string& flag, const std::string& text,
-                                         const std::string& keyword) {
-  if (text == keyword) return std::optional<int64_t>();
-  size_t used = 0;
-  long long value = 0;
-  try {
-    value = std::stoll(text, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used == 0 || used != text.size() || value <= 0) {
-    return InvalidArgumentError("--" + flag + " expects a positive id or '" + keyword + "', got '" +
-                                text + "'");
-  }
-  return std::optional<int64_t>(value);
-}
-
 struct StairFootprint {
   Eigen::Vector2d start_xy, direction;  // Centre of the region's low edge; unit walking-up vector.
   double length_m = 0, half_width_m = 0;

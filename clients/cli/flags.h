@@ -4,6 +4,8 @@
 #ifndef EXO_CLIENTS_CLI_FLAGS_H_
 #define EXO_CLIENTS_CLI_FLAGS_H_
 
+#include <cstdint>
+#include <optional>
 #include <string>
 #include <variant>
 #include <vector>
@@ -52,6 +54,11 @@ Status ParseFrameRange(const std::string& text, size_t* first, size_t* end);
 
 // "fx,fy,cx,cy[,width,height]" (default size 640x480) -> pinhole intrinsics without distortion.
 StatusOr<core::CameraIntrinsics> ParseIntrinsics(const std::string& text);
+
+// An id flag: `keyword` (e.g. "latest") gives nullopt, else a positive integer; InvalidArgument
+// naming --flag otherwise.
+StatusOr<std::optional<int64_t>> ParseId(const std::string& flag, const std::string& text,
+                                         const std::string& keyword);
 
 }  // namespace exo::cli
 
