@@ -13,6 +13,7 @@ exo_library(exo_clients
     cli/relocalize_command.cc
     cli/serve_command.cc
     cli/sim_command.cc
+    cli/store_access.cc
     cli/terrain_command.cc
     cli/vocab_command.cc
   PUBLIC_DEPS exo_core

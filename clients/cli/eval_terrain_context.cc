@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <numbers>
@@ -10,6 +9,7 @@
 #include <ostream>
 #include <utility>
 
+#include "clients/cli/store_access.h"
 #include "core/trajectory.h"
 #include "eval/association.h"
 #include "pipeline/terrain/room_fusion.h"
@@ -118,28 +118,19 @@ StatusOr<TerrainEvalContext> LoadTerrainEvalContext(const TerrainEvalFlags& f, b
   const std::string gt_path = (dataset / "groundtruth.txt").string();
   EXO_ASSIGN_OR_RETURN(const core::Trajectory gt, core::ReadTumTrajectory(gt_path));
 
-  if (!fs::is_regular_file(f.db)) return NotFoundError("map store '" + f.db + "' does not exist");
-  storage::SqliteMapStoreOptions store_options;
-  store_options.read_only = true;
-  StatusOr<std::unique_ptr<storage::MapStore>> store =
-      storage::OpenSqliteMapStore(f.db, store_options);
-  if (!store.ok()) return store.status();
-  StatusOr<storage::MapSummary> map = (*store)->FindMap(f.map);
-  if (!map.ok()) {
-    return NotFoundError("map '" + f.map + "' not found in '" + f.db +
-                         "': " + map.status().message());
-  }
+  EXO_ASSIGN_OR_RETURN(StoreMap opened, OpenMapForReading(f.db, f.map));
+  storage::MapStore* store = opened.store.get();
   c.map_name = f.map;
-  c.map_id = map->id;
+  c.map_id = opened.map.id;
   EXO_ASSIGN_OR_RETURN(const std::optional<int64_t> version_id,
                        ParseId("version", f.version, "latest"));
-  StatusOr<storage::VersionRecord> version = (*store)->GetVersion(c.map_id, version_id);
+  StatusOr<storage::VersionRecord> version = store->GetVersion(c.map_id, version_id);
   if (!version.ok()) return version.status().WithContext("map '" + f.map + "'");
   c.version_id = version->id;
 
   EXO_ASSIGN_OR_RETURN(const std::vector<storage::KeyframeRecord> keyframes,
-                       (*store)->ListKeyframes(c.map_id, c.version_id));
-  EXO_ASSIGN_OR_RETURN(c.session_id, ChooseSession(**store, keyframes, f, c.version_id));
+                       store->ListKeyframes(c.map_id, c.version_id));
+  EXO_ASSIGN_OR_RETURN(c.session_id, ChooseSession(*store, keyframes, f, c.version_id));
   core::Trajectory estimate;
   for (const storage::KeyframeRecord& k : keyframes) {
     c.walked.push_back(k.T_world_body.translation());
@@ -166,10 +157,10 @@ StatusOr<TerrainEvalContext> LoadTerrainEvalContext(const TerrainEvalFlags& f, b
   c.alignment = *alignment;
 
   EXO_ASSIGN_OR_RETURN(const std::vector<storage::RoomRecord> rooms,
-                       (*store)->ListRooms(c.map_id, c.version_id));
+                       store->ListRooms(c.map_id, c.version_id));
   for (const storage::RoomRecord& room : rooms) {
     if (!room.terrain) continue;
-    StatusOr<core::GridMap> grid = (*store)->GetRoomTerrain(c.map_id, c.version_id, room.room_id);
+    StatusOr<core::GridMap> grid = store->GetRoomTerrain(c.map_id, c.version_id, room.room_id);
     if (!grid.ok()) return grid.status().WithContext("room " + std::to_string(room.room_id));
     if (!grid->HasLayer(pipeline::terrain::kElevation)) {
       return InvalidArgumentError("room " + std::to_string(room.room_id) + "'s terrain has no '" +
@@ -186,7 +177,7 @@ StatusOr<TerrainEvalContext> LoadTerrainEvalContext(const TerrainEvalFlags& f, b
   if (with_submaps) {
     for (const storage::KeyframeRecord& k : keyframes) {
       if (!k.has_submap) continue;
-      StatusOr<core::GridMap> submap = (*store)->GetSubmap(c.map_id, k.id);
+      StatusOr<core::GridMap> submap = store->GetSubmap(c.map_id, k.id);
       if (!submap.ok()) return submap.status().WithContext("keyframe " + std::to_string(k.id));
       const core::GridMap input = pipeline::terrain::FusionInput(
           *submap, pipeline::terrain::RoomFusionOptions{}.max_variance_m2);
@@ -211,12 +202,6 @@ StatusOr<TerrainEvalContext> LoadTerrainEvalContext(const TerrainEvalFlags& f, b
     };
   }
   return c;
-}
-
-std::string FormatFixed(double value, int decimals) {
-  char buffer[64];
-  std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, value);
-  return buffer;
 }
 
 Json AlignmentJson(const TerrainEvalContext& c) {

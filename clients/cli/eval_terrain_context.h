@@ -73,7 +73,6 @@ StatusOr<TerrainEvalContext> LoadTerrainEvalContext(const TerrainEvalFlags& f,
                                                     bool with_submaps = false);
 
 // Report pieces shared by both commands.
-std::string FormatFixed(double value, int decimals);
 nlohmann::json AlignmentJson(const TerrainEvalContext& c);
 nlohmann::json RoomJson(const storage::RoomRecord& room);
 void PrintAlignment(const TerrainEvalContext& c, std::ostream& out);

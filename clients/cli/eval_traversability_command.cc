@@ -147,15 +147,14 @@ int RunEvalTraversability(const std::vector<std::string>& args, std::ostream& ou
   step.score = pipeline::terrain::StepScore::kProbability;
   margin.score = pipeline::terrain::StepScore::kMargin;
   for (const RoomTerrain& room : c.rooms) {
-    StatusOr<core::GridMap> by_step = pipeline::terrain::StepTraversability(room.grid, step);
+    // Ours also drops steppable islands nobody can get onto (table tops).
+    StatusOr<core::GridMap> by_step =
+        pipeline::terrain::ReachableStepTraversability(room.grid, c.walked, step);
     StatusOr<core::GridMap> by_margin = pipeline::terrain::StepTraversability(room.grid, margin);
     StatusOr<core::GridMap> by_normals = pipeline::terrain::NormalsTraversability(room.grid);
     for (const Status& s : {by_step.status(), by_margin.status(), by_normals.status()}) {
       if (!s.ok()) return fail(s.WithContext("room " + std::to_string(room.record.room_id)));
     }
-    // Ours also drops steppable islands nobody can get onto (table tops).
-    StatusOr<size_t> zeroed = pipeline::terrain::ZeroUnreachable(room.grid, &*by_step, c.walked);
-    if (!zeroed.ok()) return fail(zeroed.status());
     methods[0].predictions.push_back(std::move(*by_step));
     methods[1].predictions.push_back(std::move(*by_margin));
     methods[2].predictions.push_back(std::move(*by_normals));

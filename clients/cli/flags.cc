@@ -2,6 +2,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <optional>
 #include <sstream>
 
@@ -186,6 +187,12 @@ StatusOr<std::optional<int64_t>> ParseId(const std::string& flag, const std::str
                                 text + "'");
   }
   return std::optional<int64_t>(value);
+}
+
+std::string FormatFixed(double value, int decimals) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, value);
+  return buffer;
 }
 
 }  // namespace exo::cli

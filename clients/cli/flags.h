@@ -55,6 +55,9 @@ Status ParseFrameRange(const std::string& text, size_t* first, size_t* end);
 // "fx,fy,cx,cy[,width,height]" (default size 640x480) -> pinhole intrinsics without distortion.
 StatusOr<core::CameraIntrinsics> ParseIntrinsics(const std::string& text);
 
+// `value` with `decimals` digits after the point, for reports.
+std::string FormatFixed(double value, int decimals);
+
 // An id flag: `keyword` (e.g. "latest") gives nullopt, else a positive integer; InvalidArgument
 // naming --flag otherwise.
 StatusOr<std::optional<int64_t>> ParseId(const std::string& flag, const std::string& text,

@@ -8,7 +8,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <filesystem>
 #include <iomanip>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -19,6 +18,7 @@
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
 #include "clients/cli/progress.h"
+#include "clients/cli/store_access.h"
 #include "core/trajectory.h"
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/odometry/odometry.h"
@@ -120,24 +120,13 @@ int OpenMapQuery(const std::string& command, MapQueryFlags& f, std::ostream& err
     err << prefix << "--vocabulary: " << vocabulary.status().message() << "\n";
     return 1;
   }
-  if (!std::filesystem::is_regular_file(f.db)) {
-    err << prefix << "map store '" << f.db << "' does not exist\n";
+  StatusOr<StoreMap> opened = OpenMapForReading(f.db, f.map_name);
+  if (!opened.ok()) {
+    err << prefix << opened.status().message() << "\n";
     return 1;
   }
-  storage::SqliteMapStoreOptions store_options;
-  store_options.read_only = true;
-  StatusOr<std::unique_ptr<storage::MapStore>> store =
-      storage::OpenSqliteMapStore(f.db, store_options);
-  if (!store.ok()) {
-    err << prefix << store.status().message() << "\n";
-    return 1;
-  }
-  q->store = std::move(*store);
-  StatusOr<storage::MapSummary> map = q->store->FindMap(f.map_name);
-  if (!map.ok()) {
-    err << prefix << "map '" << f.map_name << "': " << map.status().message() << "\n";
-    return 1;
-  }
+  q->store = std::move(opened->store);
+  const storage::MapSummary* map = &opened->map;
   StatusOr<std::unique_ptr<pipeline::place::Relocaliser>> relocaliser = server::LoadRelocaliser(
       q->store.get(), map->id, version_id,
       std::make_shared<const pipeline::place::Vocabulary>(*std::move(vocabulary)), f.options,

@@ -2,17 +2,16 @@
 // of its elevation or of the traversability for one patient (stride s*, step height h*), and a
 // PLY mesh of its surface; without outputs, the rooms that have terrain.
 #include <algorithm>
-#include <filesystem>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <ostream>
 
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
+#include "clients/cli/store_access.h"
 #include "core/grid_mesh.h"
 #include "eval/terrain_render.h"
 #include "pipeline/terrain/reachability.h"
-#include "pipeline/terrain/traversability.h"
 #include "storage/map_store.h"
 
 namespace exo::cli {
@@ -85,19 +84,13 @@ int RunTerrainCommand(const std::vector<std::string>& args, std::ostream& out, s
     return 1;
   };
 
-  if (!std::filesystem::is_regular_file(db)) {
-    return fail(NotFoundError("map store '" + db + "' does not exist"));
-  }
-  storage::SqliteMapStoreOptions store_options;
-  store_options.read_only = true;
-  StatusOr<std::unique_ptr<storage::MapStore>> store =
-      storage::OpenSqliteMapStore(db, store_options);
-  if (!store.ok()) return fail(store.status());
-  StatusOr<storage::MapSummary> map = (*store)->FindMap(map_name);
-  if (!map.ok()) return fail(map.status().WithContext("map '" + map_name + "'"));
-  StatusOr<storage::VersionRecord> version = (*store)->GetVersion(map->id, *version_id);
+  StatusOr<StoreMap> opened = OpenMapForReading(db, map_name);
+  if (!opened.ok()) return fail(opened.status());
+  storage::MapStore* store = opened->store.get();
+  const storage::MapSummary* map = &opened->map;
+  StatusOr<storage::VersionRecord> version = store->GetVersion(map->id, *version_id);
   if (!version.ok()) return fail(version.status().WithContext("map '" + map_name + "'"));
-  StatusOr<std::vector<storage::RoomRecord>> rooms = (*store)->ListRooms(map->id, version->id);
+  StatusOr<std::vector<storage::RoomRecord>> rooms = store->ListRooms(map->id, version->id);
   if (!rooms.ok()) return fail(rooms.status());
 
   Json j{{"map", map_name}, {"version_id", version->id}, {"rooms", Json::array()}};
@@ -117,7 +110,7 @@ int RunTerrainCommand(const std::vector<std::string>& args, std::ostream& out, s
                                 "' has no room " + std::to_string(room_id) + " with terrain (" +
                                 std::to_string(j["rooms"].size()) + " rooms have terrain)"));
     }
-    StatusOr<core::GridMap> grid = (*store)->GetRoomTerrain(map->id, version->id, room_id);
+    StatusOr<core::GridMap> grid = store->GetRoomTerrain(map->id, version->id, room_id);
     if (!grid.ok()) return fail(grid.status().WithContext("room " + std::to_string(room_id)));
     if (!grid->HasLayer(terrain::kElevation)) {
       return fail(DataLossError("room " + std::to_string(room_id) + "'s terrain has no '" +
@@ -136,23 +129,23 @@ int RunTerrainCommand(const std::vector<std::string>& args, std::ostream& out, s
       core::GridMap shown = *grid;
       std::string shown_layer = terrain::kElevation;
       if (layer == "traversability") {
-        StatusOr<core::GridMap> t = terrain::StepTraversability(*grid, step);
-        if (!t.ok()) return fail(t.status());
         StatusOr<std::vector<storage::KeyframeRecord>> keyframes =
-            (*store)->ListKeyframes(map->id, version->id);
+            store->ListKeyframes(map->id, version->id);
         if (!keyframes.ok()) return fail(keyframes.status());
         std::vector<Eigen::Vector3d> walked;
         for (const storage::KeyframeRecord& k : *keyframes) {
           walked.push_back(k.T_world_body.translation());
         }
-        StatusOr<size_t> islands = terrain::ZeroUnreachable(*grid, &*t, walked);
-        if (!islands.ok()) return fail(islands.status());
-        result["unreachable_cells_zeroed"] = *islands;
+        size_t islands = 0;
+        StatusOr<core::GridMap> t =
+            terrain::ReachableStepTraversability(*grid, walked, step, &islands);
+        if (!t.ok()) return fail(t.status());
+        result["unreachable_cells_zeroed"] = islands;
         shown = std::move(*t);
         shown_layer = terrain::kTraversability;
         render.colouring = eval::TerrainColouring::kTraversability;
-        render.label = "traversability, s* " + std::to_string(step.stride_m).substr(0, 4) +
-                       " m, h* " + std::to_string(step.step_height_m).substr(0, 4) + " m";
+        render.label = "traversability, s* " + FormatFixed(step.stride_m, 2) + " m, h* " +
+                       FormatFixed(step.step_height_m, 2) + " m";
         result["stride_m"] = step.stride_m;
         result["step_height_m"] = step.step_height_m;
         result["score"] = terrain::StepScoreName(step.score);

@@ -1,5 +1,6 @@
 #include "pipeline/graph/loop_closer.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 
@@ -39,22 +40,25 @@ Status LoopCloser::AddKeyframe(const core::KeyframeRef& ref, const core::SE3& T_
     EXO_RETURN_IF_ERROR(relocaliser_.AddKeyframe(std::move(keyframes_[indexed_].place)));
     ++indexed_;
   }
+  // Odometry path length from the first keyframe to this one.
+  const double path_m =
+      keyframes_.empty()
+          ? 0.0
+          : keyframes_.back().path_m +
+                (T_world_body.translation() - keyframes_.back().T_world_body.translation()).norm();
   if (indexed_ > 0) {
     EXO_ASSIGN_OR_RETURN(place::RelocalisationResult fix,
                          relocaliser_.LocaliseFeatures(features, words, intrinsics));
     if (fix.localised) {
       // The fix is relative to the local map around the matched keyframe: the edge joins them.
-      const Keyframe* matched = nullptr;
-      for (const Keyframe& kf : keyframes_) {
-        if (kf.ref == fix.keyframe) matched = &kf;
-      }
+      const auto matched_it =
+          std::find_if(keyframes_.begin(), keyframes_.end(),
+                       [&](const Keyframe& kf) { return kf.ref == fix.keyframe; });
+      const Keyframe* matched = matched_it == keyframes_.end() ? nullptr : &*matched_it;
       const core::SE3 T_world_body_fix = fix.T_world_camera * T_body_camera.Inverse();
-      const double path =
-          keyframes_.back().path_m - (matched ? matched->path_m : 0.0) +
-          (T_world_body.translation() - keyframes_.back().T_world_body.translation()).norm();
       if (matched != nullptr &&
-          !LoopFixWithinDrift(T_world_body, T_world_body_fix, path,
-                              static_cast<int>(keyframes_.size()) - matched->index, options_)) {
+          !LoopFixWithinDrift(T_world_body, T_world_body_fix, path_m - matched->path_m,
+                              static_cast<int>(keyframes_.end() - matched_it), options_)) {
         ++inconsistent_;
         matched = nullptr;
       }
@@ -81,11 +85,7 @@ Status LoopCloser::AddKeyframe(const core::KeyframeRef& ref, const core::SE3& T_
   Keyframe kf;
   kf.ref = ref;
   kf.T_world_body = T_world_body;
-  kf.index = static_cast<int>(keyframes_.size());
-  if (!keyframes_.empty()) {
-    kf.path_m = keyframes_.back().path_m +
-                (T_world_body.translation() - keyframes_.back().T_world_body.translation()).norm();
-  }
+  kf.path_m = path_m;
   kf.T_body_camera = T_body_camera;
   kf.place.ref = ref;
   kf.place.T_world_camera = T_world_body * T_body_camera;

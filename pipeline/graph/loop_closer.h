@@ -95,7 +95,6 @@ class LoopCloser {
     core::KeyframeRef ref;
     core::SE3 T_world_body;
     double path_m = 0.0;  // Odometry path length from the first keyframe.
-    int index = 0;
     core::SE3 T_body_camera;
     place::MapKeyframe place;  // Until it enters the relocaliser.
   };

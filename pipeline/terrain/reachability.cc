@@ -5,8 +5,6 @@
 #include <limits>
 #include <string>
 
-#include "pipeline/terrain/traversability.h"
-
 namespace exo::pipeline::terrain {
 
 Status ReachabilityOptions::Validate() const {
@@ -175,6 +173,17 @@ StatusOr<size_t> ZeroUnreachable(const core::GridMap& terrain, core::GridMap* tr
     }
   }
   return zeroed;
+}
+
+StatusOr<core::GridMap> ReachableStepTraversability(
+    const core::GridMap& terrain, const std::vector<Eigen::Vector3d>& walked_positions,
+    const StepTraversabilityOptions& step, size_t* zeroed) {
+  EXO_ASSIGN_OR_RETURN(core::GridMap t, StepTraversability(terrain, step));
+  ReachabilityOptions options;
+  options.step_height_m = step.step_height_m;
+  EXO_ASSIGN_OR_RETURN(const size_t n, ZeroUnreachable(terrain, &t, walked_positions, options));
+  if (zeroed != nullptr) *zeroed = n;
+  return t;
 }
 
 }  // namespace exo::pipeline::terrain

@@ -16,6 +16,7 @@
 
 #include "core/grid_map.h"
 #include "core/status.h"
+#include "pipeline/terrain/traversability.h"
 
 namespace exo::pipeline::terrain {
 
@@ -50,6 +51,13 @@ StatusOr<core::GridMap> Reachability(const core::GridMap& terrain,
 StatusOr<size_t> ZeroUnreachable(const core::GridMap& terrain, core::GridMap* traversability,
                                  const std::vector<Eigen::Vector3d>& walked_positions,
                                  const ReachabilityOptions& options = {});
+
+// What a patient can step on and reach: StepTraversability of `terrain` with `step`, then
+// ZeroUnreachable from the walked positions, bridging gaps with the same h* (the threshold and
+// seeding as ReachabilityOptions' defaults). `zeroed`, when given, gets the islands' cell count.
+StatusOr<core::GridMap> ReachableStepTraversability(
+    const core::GridMap& terrain, const std::vector<Eigen::Vector3d>& walked_positions,
+    const StepTraversabilityOptions& step, size_t* zeroed = nullptr);
 
 }  // namespace exo::pipeline::terrain
 
