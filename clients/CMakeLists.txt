@@ -3,6 +3,7 @@ exo_library(exo_clients
     cli/commands.cc
     cli/db_command.cc
     cli/eval_command.cc
+    cli/eval_rooms_command.cc
     cli/eval_terrain_command.cc
     cli/eval_terrain_context.cc
     cli/eval_traversability_command.cc
@@ -14,6 +15,7 @@ exo_library(exo_clients
     cli/serve_command.cc
     cli/sim_command.cc
     cli/store_access.cc
+    cli/rooms_command.cc
     cli/terrain_command.cc
     cli/vocab_command.cc
   PUBLIC_DEPS exo_core

@@ -19,13 +19,14 @@ exo_library(exo_pipeline
     odometry/stereo_matcher.cc
     odometry/window_estimator.cc
     offline_mapper.cc
+    room_prototypes.cc
     terrain/depth_projector.cc
     terrain/elevation_map.cc
     terrain/reachability.cc
     terrain/room_fusion.cc
     terrain/terrain_mapper.cc
     terrain/traversability.cc
-  PUBLIC_DEPS exo_core
+  PUBLIC_DEPS exo_core exo_rooms
   PRIVATE_DEPS exo_place opencv_imgcodecs opencv_imgproc opencv_video nlohmann_json::nlohmann_json Ceres::ceres)
 
 exo_test(pipeline_test

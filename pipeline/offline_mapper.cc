@@ -12,6 +12,7 @@
 #include "pipeline/graph/loop_closer.h"
 #include "pipeline/place/place_database.h"
 #include "pipeline/place/vocabulary.h"
+#include "pipeline/rooms/room_labeler.h"
 
 namespace exo::pipeline {
 namespace {
@@ -81,6 +82,12 @@ StatusOr<core::KeyframeData> MakeKeyframe(const SensorStream& stream, size_t ind
     EXO_ASSIGN_OR_RETURN(kf.depth, EncodeKeyframeDepth(frame.depth, frame.depth_scale_m,
                                                        stream.sensor.depth_noise, images));
   }
+  if (options.room_labeler) {
+    EXO_RETURN_IF_ERROR(rooms::LabelKeyframe(*options.room_labeler, frame.color, &kf));
+    // The built-in labeller's appearance descriptor (5,810 values, 23 kB) is recomputed from the
+    // stored colour image when needed; only encoder embeddings (CLIP: 512) are worth storing.
+    if (options.room_labeler->name() == "prototype") kf.room_embedding.clear();
+  }
   if (options.vocabulary) {
     EXO_ASSIGN_OR_RETURN(std::unique_ptr<core::CameraModel> camera,
                          core::CreateCameraModel(frame.intrinsics));
@@ -110,29 +117,30 @@ struct MappedKeyframe {
   double t_s;
   core::SE3 T_world_body;
   core::GridMap submap;  // Elevation only, invalid cells NaN; empty without terrain.
+  std::vector<core::LabelScore> labels;  // The room labeller's, when there is one.
 };
 
-// Rooms from the keyframes' labels (a keyframe in no room joins the previous keyframe's room),
-// each with the median fusion of its keyframes' submaps.
-StatusOr<std::vector<core::RoomData>> MakeRooms(const std::vector<MappedKeyframe>& keyframes,
-                                                int64_t session_id,
-                                                const OfflineMapperOptions& options) {
-  struct Room {
-    std::string label;
-    int floor = 0;
-    std::vector<int32_t> seqs;
-  };
-  std::map<int, Room> rooms;  // By the labels' room index.
-  int current = options.room_labels.empty() ? 0 : -1;
+// A room before its terrain: label, floor and keyframe indices.
+struct RoomGroup {
+  std::string label;
+  int floor = 0;
+  std::vector<int32_t> seqs;
+};
+
+// Rooms from the label samples (a keyframe in no room joins the previous keyframe's room).
+std::vector<RoomGroup> RoomsFromSamples(const std::vector<MappedKeyframe>& keyframes,
+                                        const std::vector<RoomLabelSample>& samples) {
+  std::map<int, RoomGroup> rooms;  // By the labels' room index.
+  int current = samples.empty() ? 0 : -1;
   for (size_t k = 0; k < keyframes.size(); ++k) {
-    const RoomLabelSample* label = NearestLabel(options.room_labels, keyframes[k].t_s);
+    const RoomLabelSample* label = NearestLabel(samples, keyframes[k].t_s);
     if (label != nullptr && label->room >= 0) {
       current = label->room;
       rooms[current].label = label->label;
       rooms[current].floor = label->floor;
     }
     if (current < 0) {  // Before the first labelled keyframe: the first room seen.
-      for (const RoomLabelSample& s : options.room_labels) {
+      for (const RoomLabelSample& s : samples) {
         if (s.room >= 0) {
           current = s.room;
           rooms[current].label = s.label;
@@ -142,12 +150,48 @@ StatusOr<std::vector<core::RoomData>> MakeRooms(const std::vector<MappedKeyframe
       }
       if (current < 0) current = 0;
     }
-    Room& room = rooms[current];
+    RoomGroup& room = rooms[current];
     if (room.label.empty()) room.label = "unlabelled";
     room.seqs.push_back(static_cast<int32_t>(k));
   }
+  std::vector<RoomGroup> out;
+  for (auto& [index, room] : rooms) out.push_back(std::move(room));
+  return out;
+}
+
+// Rooms segmented from the labeller's labels at the keyframes' (final) positions.
+StatusOr<std::vector<RoomGroup>> RoomsFromLabels(const std::vector<MappedKeyframe>& keyframes,
+                                                 int64_t session_id,
+                                                 const rooms::RoomSegmentationOptions& options) {
+  std::vector<rooms::RoomKeyframe> input(keyframes.size());
+  for (size_t k = 0; k < keyframes.size(); ++k) {
+    input[k].ref = {session_id, static_cast<int32_t>(k)};
+    input[k].timestamp_s = keyframes[k].t_s;
+    input[k].p_world = keyframes[k].T_world_body.translation();
+    input[k].labels = keyframes[k].labels;
+  }
+  EXO_ASSIGN_OR_RETURN(rooms::RoomSegmentation segmentation, rooms::SegmentRooms(input, options));
+  std::vector<RoomGroup> out;
+  for (const core::RoomData& room : segmentation.rooms) {
+    RoomGroup group{room.label, room.floor, {}};
+    for (const core::KeyframeRef& ref : room.keyframes) group.seqs.push_back(ref.seq);
+    out.push_back(std::move(group));
+  }
+  return out;
+}
+
+// The rooms, each with the median fusion of its keyframes' submaps.
+StatusOr<std::vector<core::RoomData>> MakeRooms(const std::vector<MappedKeyframe>& keyframes,
+                                                int64_t session_id,
+                                                const OfflineMapperOptions& options) {
+  std::vector<RoomGroup> rooms;
+  if (options.room_labeler) {
+    EXO_ASSIGN_OR_RETURN(rooms, RoomsFromLabels(keyframes, session_id, options.room_segmentation));
+  } else {
+    rooms = RoomsFromSamples(keyframes, options.room_labels);
+  }
   std::vector<core::RoomData> out;
-  for (const auto& [index, room] : rooms) {
+  for (const RoomGroup& room : rooms) {
     core::RoomData data;
     data.room_id = static_cast<int32_t>(out.size());
     data.label = room.label;
@@ -178,6 +222,7 @@ Status OfflineMapperOptions::Validate() const {
   EXO_RETURN_IF_ERROR(images.Validate());
   if (terrain) EXO_RETURN_IF_ERROR(terrain_mapper.Validate());
   EXO_RETURN_IF_ERROR(room_fusion.Validate());
+  if (room_labeler) EXO_RETURN_IF_ERROR(room_segmentation.Validate());
   if (vocabulary) EXO_RETURN_IF_ERROR(features.Validate());
   if (keyframes_per_chunk == 0) return InvalidArgumentError("keyframes_per_chunk must be > 0");
   return Status::Ok();
@@ -300,7 +345,7 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
                                               std::move(features), std::move(words));
       if (!added.ok()) return fail(added.WithContext("loop closure"));
     }
-    MappedKeyframe m{kf->timestamp_s, keyframe_poses[k], {}};
+    MappedKeyframe m{kf->timestamp_s, keyframe_poses[k], {}, kf->room_labels};
     if (terrain_mapper) {
       // The submap holds every depth frame of every stream up to the keyframe's time.
       if (Status s = terrain_mapper->AdvanceTo(kf->timestamp_s); !s.ok()) return fail(s);
@@ -340,24 +385,27 @@ StatusOr<OfflineMapResult> MapSequence(const Sequence& sequence, const std::stri
   result.rooms = rooms->size();
 
   request.description = "session " + std::to_string(result.session_id) + " from " + sequence.root;
-  request.parameters_json =
-      nlohmann::json{{"pose_source", options.pose_source},
-                     {"keyframe_min_distance_m", options.keyframes.min_distance_m},
-                     {"keyframe_min_angle_rad", options.keyframes.min_angle_rad},
-                     {"keyframe_turn", keyframes.up_world ? "heading" : "rotation"},
-                     {"jpeg_quality", options.images.jpeg_quality},
-                     {"place_features", options.vocabulary ? options.features.max_features : 0},
-                     {"vocabulary_id", options.vocabulary ? std::to_string(options.vocabulary->id())
-                                                          : std::string()},
-                     {"frames", {options.first_frame, end_frame}},
-                     {"loop_closure", loop_closer.has_value()},
-                     {"depth_downsample", options.images.depth_downsample},
-                     {"depth_step_sigmas", options.images.depth_step_sigmas},
-                     {"terrain", options.terrain},
-                     {"terrain_resolution_m", options.terrain_mapper.map.resolution_m},
-                     {"submap_length_m", options.terrain_mapper.submap_length_m},
-                     {"room_source", options.room_labels.empty() ? "none" : "labels"}}
-          .dump();
+  request.parameters_json = nlohmann::json{
+      {"pose_source", options.pose_source},
+      {"keyframe_min_distance_m", options.keyframes.min_distance_m},
+      {"keyframe_min_angle_rad", options.keyframes.min_angle_rad},
+      {"keyframe_turn", keyframes.up_world ? "heading" : "rotation"},
+      {"jpeg_quality", options.images.jpeg_quality},
+      {"place_features", options.vocabulary ? options.features.max_features : 0},
+      {"vocabulary_id",
+       options.vocabulary ? std::to_string(options.vocabulary->id()) : std::string()},
+      {"frames", {options.first_frame, end_frame}},
+      {"loop_closure", loop_closer.has_value()},
+      {"depth_downsample", options.images.depth_downsample},
+      {"depth_step_sigmas", options.images.depth_step_sigmas},
+      {"terrain", options.terrain},
+      {"terrain_resolution_m", options.terrain_mapper.map.resolution_m},
+      {"submap_length_m", options.terrain_mapper.submap_length_m},
+      {"room_source",
+       options.room_labeler ? options.room_labeler->name()
+       : options.room_labels.empty()
+           ? "none"
+           : "labels"}}.dump();
   request.rooms = std::move(rooms).value();
   StatusOr<int64_t> version = sink->CommitSession(result.session_id, request);
   if (!version.ok()) return fail(version.status());

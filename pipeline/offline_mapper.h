@@ -18,6 +18,7 @@
 #include "pipeline/keyframe_encoder.h"
 #include "pipeline/keyframe_selector.h"
 #include "pipeline/place/features.h"
+#include "pipeline/rooms/room_segmentation.h"
 #include "pipeline/terrain/room_fusion.h"
 #include "pipeline/terrain/terrain_mapper.h"
 
@@ -25,10 +26,12 @@ namespace exo::pipeline {
 namespace place {
 class Vocabulary;
 }
+namespace rooms {
+class RoomLabeler;
+}
 
 // The room the body is in at a time, as the simulator's groundtruth/rooms_per_frame.txt records
-// it ("t room_index room_type floor"; room -1 = none). Until the room labeller exists (pose-graph
-// issue) this is how a mapped sequence gets rooms.
+// it, or as a clinician's annotation gives it ("t room_index room_type floor"; room -1 = none).
 struct RoomLabelSample {
   double t_s = 0.0;
   int room = -1;
@@ -58,8 +61,14 @@ struct OfflineMapperOptions {
   bool terrain = true;
   terrain::TerrainMapperOptions terrain_mapper;
   terrain::RoomFusionOptions room_fusion;
-  // Rooms of the keyframes: each keyframe takes the sample nearest in time. Empty = all
-  // keyframes in one room labelled "unlabelled" on floor 0.
+  // Rooms of the keyframes, from one of (the first that is set):
+  //  - room_labeler: each keyframe's colour image labelled (its room_labels and room_embedding
+  //    are stored), then rooms segmented from the labels, floors and positions at the final
+  //    (optimised) poses by rooms::SegmentRooms with room_segmentation;
+  //  - room_labels: each keyframe takes the sample nearest in time;
+  //  - neither: all keyframes in one room labelled "unlabelled" on floor 0.
+  std::shared_ptr<const rooms::RoomLabeler> room_labeler;
+  rooms::RoomSegmentationOptions room_segmentation;
   std::vector<RoomLabelSample> room_labels;
   // Place recognition: each keyframe's ORB features (3D from its depth) and their words in this
   // vocabulary, so that the map can relocalise a device and close loops. Null = none stored.

@@ -376,6 +376,58 @@ TEST(TexturesTest, MaterialsLookDifferentAndPatternsAreDeterministic) {
   EXPECT_GT(other / 1000, 0.05);
 }
 
+// Normalised cross-correlation of two equally sized 8-bit images' grey levels.
+double Correlation(const cv::Mat& a, const cv::Mat& b) {
+  cv::Mat ga, gb;
+  cv::cvtColor(a, ga, cv::COLOR_BGR2GRAY);
+  cv::cvtColor(b, gb, cv::COLOR_BGR2GRAY);
+  cv::Mat result;
+  cv::matchTemplate(ga, gb, result, cv::TM_CCOEFF_NORMED);
+  return result.at<float>(0, 0);
+}
+
+// Two walls of one material on parallel planes 5 m apart, each seen head on from 1.5 m: they
+// must not be copies (the relocaliser fixed cameras 5 m off in front of such copies), while a
+// wall split into two coplanar boxes looks exactly like the whole wall.
+TEST(TexturesTest, ParallelFacesDoNotRepeatAndCoplanarFacesContinue) {
+  const auto camera = Pinhole();
+  const Material wall = MakeMaterial(Pattern::kNoise, {0.8f, 0.8f, 0.8f}, 5, 0.35f, 0.6f);
+  SceneGeometry two;
+  two.materials = {wall};
+  two.boxes = {Box({2.05, 0, 0}, {0.05, 50, 50}, 0), Box({7.05, 0, 0}, {0.05, 50, 50}, 0)};
+  const Raycaster two_walls(two);
+  const cv::Mat near = Render(two_walls, *camera, LookAt({0.5, 0, 0}, {1, 0, 0})).color;
+  const cv::Mat far = Render(two_walls, *camera, LookAt({5.5, 0, 0}, {6, 0, 0})).color;
+  EXPECT_LT(std::abs(Correlation(near, far)), 0.2);  // Same plane coordinates (y, z): was 1.
+
+  SceneGeometry split;
+  split.materials = {wall};
+  split.boxes = {Box({2.05, -25, 0}, {0.05, 25, 50}, 0), Box({2.05, 25, 0}, {0.05, 25, 50}, 0)};
+  const Raycaster split_wall(split);
+  const cv::Mat whole = Render(two_walls, *camera, LookAt({0.5, 0.3, 0}, {1, 0.3, 0})).color;
+  const cv::Mat halves = Render(split_wall, *camera, LookAt({0.5, 0.3, 0}, {1, 0.3, 0})).color;
+  EXPECT_GT(Correlation(whole, halves), 0.99);
+}
+
+// The fractal noise does not repeat: the former table was periodic over 8 lattice cells, so its
+// flecks (4x finer) repeated every 2 cells of the blob lattice.
+TEST(TexturesTest, FractalNoiseIsAperiodic) {
+  const auto patch = [](double x0, double y0) {
+    cv::Mat m(64, 64, CV_32F);
+    for (int j = 0; j < 64; ++j) {
+      for (int i = 0; i < 64; ++i)
+        m.at<float>(j, i) = FractalNoise(7, x0 + 0.05 * i, y0 + 0.05 * j, 4, 4);
+    }
+    return m;
+  };
+  const cv::Mat base = patch(0.3, 0.6);
+  for (const double shift : {2.0, 8.0, 16.0, 64.0, 128.0}) {
+    cv::Mat result;
+    cv::matchTemplate(base, patch(0.3 + shift, 0.6), result, cv::TM_CCOEFF_NORMED);
+    EXPECT_LT(std::abs(result.at<float>(0, 0)), 0.3) << "shift " << shift;
+  }
+}
+
 // The renderer looks patterns up a run of pixels at a time, with per-cell values carried along
 // the run: the colours must be those of one lookup per point, whatever the order of the cells.
 TEST(TexturesTest, ColorsOfARunEqualSingleLookups) {

@@ -91,119 +91,57 @@ class CellCache {
   Value value_{};
 };
 
-// Offsets of FractalNoise's two table samples for a seed.
-void NoiseOffsets(uint32_t seed, double offsets[4]) {
-  const uint32_t h = Mix(seed);
-  offsets[0] = 8.0 * Unit(h);
-  offsets[1] = 8.0 * Unit(Finalise(h + kHashX));
-  offsets[2] = 8.0 * Unit(Finalise(h + kHashY));
-  offsets[3] = 8.0 * Unit(Finalise(h + 2 * kHashY));
-}
-
-// Periodic value noise (period `period` lattice cells) for the tables below.
-float PeriodicValueNoise(uint32_t seed, double x, double y, int period) {
+// Value noise on the unit lattice (see ValueNoise below; here inline for the patterns' loops).
+[[gnu::always_inline]] inline float LatticeNoise(uint32_t seed, double x, double y) {
   const int32_t ix = FloorInt(x), iy = FloorInt(y);
   const auto tx = static_cast<float>(x - ix), ty = static_cast<float>(y - iy);
   const float sx = tx * tx * (3.0f - 2.0f * tx);
   const float sy = ty * ty * (3.0f - 2.0f * ty);
-  const auto wrap = [period](int32_t i) { return ((i % period) + period) % period; };
-  const float a = Unit(Hash(seed, wrap(ix), wrap(iy)));
-  const float b = Unit(Hash(seed, wrap(ix + 1), wrap(iy)));
-  const float c = Unit(Hash(seed, wrap(ix), wrap(iy + 1)));
-  const float d = Unit(Hash(seed, wrap(ix + 1), wrap(iy + 1)));
+  // The four corners share the linear part of the hash.
+  const uint32_t h =
+      seed * 0x27d4eb2du + static_cast<uint32_t>(ix) * kHashX + static_cast<uint32_t>(iy) * kHashY;
+  const float a = Unit(Finalise(h)), b = Unit(Finalise(h + kHashX));
+  const float c = Unit(Finalise(h + kHashY)), d = Unit(Finalise(h + kHashX + kHashY));
   const float top = a + sx * (b - a);
   const float bottom = c + sx * (d - c);
   return top + sy * (bottom - top);
 }
 
-// Fractal value noise precomputed on a periodic grid, every detail level at once: texel k of
-// level l holds the sum of octaves 0..l with the finer ones at their mean, so a lookup is one
-// bilinear interpolation of 4-vectors, whatever the level of detail. One period plus a copy of
-// its first row and column (so a lookup's four texels need no wrapping), 266 kB, built on first
-// use.
-class NoiseTable {
- public:
-  static constexpr int kOctaves = 4;
-  static constexpr int kSize = 128;          // Texels per side; the period.
-  static constexpr int kTexelsPerCell = 16;  // Per base lattice cell: the period is 8 cells.
-  static constexpr int kStride = kSize + 1;  // Texels per stored row.
-
-  NoiseTable() : texels_(static_cast<size_t>(kStride) * kStride) {
-    for (int j = 0; j < kSize; ++j) {
-      for (int i = 0; i < kSize; ++i) {
-        float sum = 0.0f, amplitude = 0.5f;
-        Eigen::Vector4f levels;
-        for (int o = 0; o < kOctaves; ++o) {
-          const double scale = static_cast<double>(1 << o) / kTexelsPerCell;
-          const double shift = 0.37 * o;  // Octave lattices do not share corners.
-          const int period = (kSize / kTexelsPerCell) << o;
-          sum += amplitude *
-                 PeriodicValueNoise(0x5eedu + o, i * scale + shift, j * scale + shift, period);
-          amplitude *= 0.5f;
-          levels[o] = sum + amplitude;  // Octaves o+1, o+2, ... at their mean 0.5.
-        }
-        texel(i, j) = levels;
-      }
-      texel(kSize, j) = texel(0, j);
-    }
-    for (int i = 0; i <= kSize; ++i) texel(i, kSize) = texel(i, 0);
+// Fractal value noise: octave o has lattice spacing 2^-o and amplitude 2^-(o+1), its own seed and
+// a lattice shifted by 0.37 o (octaves do not share corners). Octaves beyond `detail` are at
+// their mean (octave floor(detail) blended in by detail's fraction), and the sum is normalised to
+// the amplitudes of `octaves` octaves. Every octave is hashed from unbounded integer lattice
+// coordinates, so no pattern repeats: an earlier precomputed periodic table (8 lattice cells,
+// sampled twice at incommensurate scales) made ceilings of different rooms shifted near-copies
+// of each other, and the relocaliser matched places 2.9 and 5 m apart (BENCHMARKS.md, issue 7).
+[[gnu::always_inline]] inline float DetailedNoise(uint32_t seed, double x, double y, int octaves,
+                                                  double detail) {
+  constexpr int kMaxOctaves = 4;
+  const int n = std::clamp(octaves, 1, kMaxOctaves);
+  const auto d = static_cast<float>(std::clamp(detail, 0.0, static_cast<double>(n)));
+  float deviation = 0.0f, amplitude = 0.5f, frequency = 1.0f;
+  for (int o = 0; o < n && d > static_cast<float>(o); ++o) {
+    const float weight = std::min(1.0f, d - static_cast<float>(o));
+    const double shift = 0.37 * o;
+    const float value = LatticeNoise(seed + 0x9e3779b9u * static_cast<uint32_t>(o),
+                                     x * frequency + shift, y * frequency + shift);
+    deviation += weight * amplitude * (value - 0.5f);
+    amplitude *= 0.5f;
+    frequency *= 2.0f;
   }
-
-  // Bilinear lookup at (x, y) in base lattice cells.
-  [[gnu::always_inline]] Eigen::Vector4f Sample(double x, double y) const {
-    const double tx = x * kTexelsPerCell, ty = y * kTexelsPerCell;
-    const int32_t ix = FloorInt(tx), iy = FloorInt(ty);
-    const auto fx = static_cast<float>(tx - ix), fy = static_cast<float>(ty - iy);
-    const Eigen::Vector4f* t =
-        &texels_[static_cast<size_t>(iy & (kSize - 1)) * kStride + (ix & (kSize - 1))];
-    const Eigen::Vector4f top = t[0] + fx * (t[1] - t[0]);
-    const Eigen::Vector4f bottom = t[kStride] + fx * (t[kStride + 1] - t[kStride]);
-    return top + fy * (bottom - top);
-  }
-
-  // The levels' deviations from 0.5 are normalised by the amplitudes of all octaves (1); this
-  // rescales them to the amplitudes of the first n, 1 - 2^-n.
-  static float Gain(int n) { return 1.0f / (1.0f - 1.0f / static_cast<float>(1 << n)); }
-
- private:
-  Eigen::Vector4f& texel(int i, int j) { return texels_[static_cast<size_t>(j) * kStride + i]; }
-
-  std::vector<Eigen::Vector4f> texels_;
-};
-
-inline const NoiseTable& Table() {
-  static const NoiseTable table;
-  return table;
-}
-
-// Inlined into each pattern, where `octaves` is a constant.
-[[gnu::always_inline]] inline float TableNoise(const NoiseTable& table, const double offsets[4],
-                                               double x, double y, int octaves, double detail) {
-  // Two samples at incommensurate scales and angles (x1.37, 37 degrees), at offsets drawn from
-  // the seed, so the table's period never shows.
-  const Eigen::Vector4f levels = 0.5f * (table.Sample(x + offsets[0], y + offsets[1]) +
-                                         table.Sample(1.37 * (0.8 * x - 0.6 * y) + offsets[2],
-                                                      1.37 * (0.6 * x + 0.8 * y) + offsets[3]));
-  const int n = std::clamp(octaves, 1, NoiseTable::kOctaves);
-  const float d = static_cast<float>(std::clamp(detail, 0.0, static_cast<double>(n)));
-  float value = 0.5f;  // Mean, as the sum of n octaves' means.
-  if (d < 1.0f) {
-    value += d * (levels[0] - 0.5f);
-  } else {
-    const int k = static_cast<int>(d);
-    value = levels[k - 1];
-    if (k < n) value += (d - k) * (levels[k] - levels[k - 1]);
-  }
-  return 0.5f + (value - 0.5f) * NoiseTable::Gain(n);
+  // Normalised to n octaves' amplitudes (1 - 2^-n), then scaled to the spread of the former table
+  // noise (std 0.10 for 2 octaves, 0.084 for 4, measured), which the patterns' contrasts and
+  // Stretch() were tuned for.
+  const float gain = 0.62f / (1.0f - 1.0f / static_cast<float>(1 << n));
+  return 0.5f + deviation * gain;
 }
 
 }  // namespace
 
 // What every pattern needs of one lookup, with the divisions done once.
 struct SurfacePattern::Lookup {
-  Lookup(const SurfacePattern& pattern, const NoiseTable& noise_table, double inv_footprint)
+  Lookup(const SurfacePattern& pattern, double inv_footprint)
       : m(pattern),
-        table(noise_table),
         albedo(pattern.albedo_rgb_),
         contrast(pattern.contrast_),
         seed(pattern.seed_),
@@ -222,13 +160,12 @@ struct SurfacePattern::Lookup {
   float Coverage(double inside_m) const {
     return static_cast<float>(std::clamp(0.5 + inside_m * inv_fp, 0.0, 1.0));
   }
-  // The face's own noise (offsets precomputed).
+  // The face's own noise.
   [[gnu::always_inline]] float OwnNoise(double x, double y, int octaves, float log2_k) const {
-    return TableNoise(table, m.noise_offset_, x, y, octaves, Detail(log2_k, octaves));
+    return DetailedNoise(seed, x, y, octaves, Detail(log2_k, octaves));
   }
 
   const SurfacePattern& m;
-  const NoiseTable& table;
   const Eigen::Vector3f& albedo;
   float contrast;
   uint32_t seed;
@@ -396,25 +333,10 @@ Eigen::Vector3f Checker(const Surface& f, double u, double v) {
 
 }  // namespace
 
-float ValueNoise(uint32_t seed, double x, double y) {
-  const int32_t ix = FloorInt(x), iy = FloorInt(y);
-  const auto tx = static_cast<float>(x - ix), ty = static_cast<float>(y - iy);
-  const float sx = tx * tx * (3.0f - 2.0f * tx);
-  const float sy = ty * ty * (3.0f - 2.0f * ty);
-  // The four corners share the linear part of the hash.
-  const uint32_t h =
-      seed * 0x27d4eb2du + static_cast<uint32_t>(ix) * kHashX + static_cast<uint32_t>(iy) * kHashY;
-  const float a = Unit(Finalise(h)), b = Unit(Finalise(h + kHashX));
-  const float c = Unit(Finalise(h + kHashY)), d = Unit(Finalise(h + kHashX + kHashY));
-  const float top = a + sx * (b - a);
-  const float bottom = c + sx * (d - c);
-  return top + sy * (bottom - top);
-}
+float ValueNoise(uint32_t seed, double x, double y) { return LatticeNoise(seed, x, y); }
 
 float FractalNoise(uint32_t seed, double x, double y, int octaves, double detail) {
-  double offsets[4];
-  NoiseOffsets(seed, offsets);
-  return TableNoise(Table(), offsets, x, y, octaves, detail);
+  return DetailedNoise(Mix(seed), x, y, octaves, detail);
 }
 
 SurfacePattern::SurfacePattern(const Material& material, uint32_t face_seed)
@@ -423,9 +345,7 @@ SurfacePattern::SurfacePattern(const Material& material, uint32_t face_seed)
       contrast_(std::clamp(material.contrast, 0.0f, 1.0f)),
       seed_(Mix(material.seed * 0x9e3779b9u + face_seed * 0x85ebca6bu)),
       scale_m_(std::max(static_cast<double>(material.pattern_scale_m), 1e-3)),
-      inv_scale_(1.0 / scale_m_) {
-  NoiseOffsets(seed_, noise_offset_);
-}
+      inv_scale_(1.0 / scale_m_) {}
 
 Eigen::Vector3f SurfacePattern::Color(double u_m, double v_m, double footprint_m) const {
   return ColorWithInverseFootprint(u_m, v_m, footprint_m > 0.0 ? 1.0 / footprint_m : 0.0);
@@ -441,11 +361,10 @@ Eigen::Vector3f SurfacePattern::ColorWithInverseFootprint(double u_m, double v_m
 
 void SurfacePattern::Colors(std::span<const SurfaceSample> samples, Eigen::Vector3f* colors) const {
   // One pattern for the whole run; per-cell values carry over from one sample to the next.
-  const NoiseTable& table = Table();
   const auto each = [&](const auto& color_of) {
     for (size_t i = 0; i < samples.size(); ++i) {
       const SurfaceSample& sample = samples[i];
-      colors[i] = color_of(Lookup(*this, table, sample.inv_footprint), sample.u_m, sample.v_m);
+      colors[i] = color_of(Lookup(*this, sample.inv_footprint), sample.u_m, sample.v_m);
     }
   };
   switch (pattern_) {

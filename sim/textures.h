@@ -54,7 +54,6 @@ class SurfacePattern {
   float contrast_;  // Clamped to [0, 1].
   uint32_t seed_;   // Mixed from the material's seed and face_seed.
   double scale_m_, inv_scale_;
-  double noise_offset_[4];  // FractalNoise's sample offsets for seed_.
 };
 
 // Linear RGB reflectance (nominally 0..1, patterns may exceed 1 a little) of `material` at
@@ -78,9 +77,10 @@ Eigen::Vector3f SurfaceColor(const Material& material, double u_m, double v_m,
 // Smoothly interpolated lattice noise in [0, 1) with unit lattice spacing, deterministic in seed.
 float ValueNoise(uint32_t seed, double x, double y);
 
-// Sum of `octaves` ValueNoise octaves (frequency x2, amplitude x0.5, lattice turned ~37 degrees
-// each), normalised to [0, 1) with mean 0.5. Octaves from index `detail` on are replaced by their
-// mean (a fractional `detail` fades the last one): the prefiltered noise of a distant surface.
+// Sum of `octaves` (1..4) ValueNoise octaves (frequency x2, amplitude x0.5, lattice shifted 0.37
+// each), with mean 0.5 and a spread of about 0.1. Octaves from index `detail` on are replaced by
+// their mean (a fractional `detail` fades the last one): the prefiltered noise of a distant
+// surface. Aperiodic: no two places or seeds give the same pattern.
 float FractalNoise(uint32_t seed, double x, double y, int octaves, double detail);
 
 }  // namespace exo::sim

@@ -175,5 +175,92 @@ TEST(SimMapTest, SimulatedSequenceIsReadAndMapped) {
   fs::remove_all(dir);
 }
 
+// The built-in room labeller end to end: prototypes from a labelled recording (`rooms
+// prototypes`), a map whose rooms come from labelling each keyframe's image and segmenting
+// (`map --room-labeller`), scored against the simulator's rooms (`eval rooms`).
+TEST(SimMapTest, RoomLabellerGivesTheRoomsOfTheWalk) {
+  const fs::path dir = fs::temp_directory_path() / ("exo_sim_rooms_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string seq = (dir / "seq").string();
+  // Living room to kitchen in 6.5 s at 1 m/s (~26 keyframes, about 40% in the kitchen).
+  ASSERT_EQ(testing::RunCommand({kBinary, "sim", "--scene", "flat-small", "--duration", "6.5",
+                                 "--speed", "1.0", "--out", seq, "--no-point-cloud", "--quiet"},
+                                (dir / "sim.log").string())
+                .exit_code,
+            0);
+  const std::string prototypes = (dir / "prototypes.json").string();
+  const testing::CommandResult trained =
+      testing::RunCommand({kBinary, "rooms", "prototypes", "--dataset", seq, "--per-type", "3",
+                           "--out", prototypes, "--json"},
+                          (dir / "prototypes.log").string());
+  ASSERT_EQ(trained.exit_code, 0) << trained.out;
+  const nlohmann::json learnt = nlohmann::json::parse(trained.out);
+  EXPECT_EQ(learnt["prototypes"].get<int>(), 6);  // 3 per room type, 2 types.
+  EXPECT_EQ(learnt["room_types"], nlohmann::json::array({"kitchen", "living_room"}));
+
+  const std::string db = (dir / "map.db").string();
+  const testing::CommandResult mapped =
+      testing::RunCommand({kBinary, "map", "--dataset", seq, "--db", db, "--map", "flat", "--poses",
+                           "groundtruth", "--terrain", "off", "--vocabulary", "none",
+                           "--room-labeller", prototypes, "--json", "--quiet"},
+                          (dir / "map.log").string());
+  ASSERT_EQ(mapped.exit_code, 0) << mapped.out;
+  EXPECT_EQ(nlohmann::json::parse(mapped.out)["rooms"].get<int>(), 2);
+  {
+    auto store = storage::OpenSqliteMapStore(db);
+    ASSERT_TRUE(store.ok());
+    const int64_t map_id = (*store)->FindMap("flat")->id;
+    auto rooms = (*store)->ListRooms(map_id, std::nullopt);
+    ASSERT_TRUE(rooms.ok());
+    ASSERT_EQ(rooms->size(), 2u);
+    EXPECT_EQ((*rooms)[0].label, "living_room");  // In the order walked.
+    EXPECT_EQ((*rooms)[1].label, "kitchen");
+    auto keyframes = (*store)->ListKeyframes(map_id, std::nullopt);
+    ASSERT_TRUE(keyframes.ok());
+    for (const storage::KeyframeRecord& k : *keyframes) {
+      EXPECT_FALSE(k.room_labels.empty());    // The labeller's distribution is kept...
+      EXPECT_TRUE(k.room_embedding.empty());  // ...not its 23 kB appearance descriptor.
+    }
+  }
+  const testing::CommandResult scored = testing::RunCommand(
+      {kBinary, "eval", "rooms", "--db", db, "--map", "flat", "--dataset", seq, "--json"},
+      (dir / "eval.log").string());
+  ASSERT_EQ(scored.exit_code, 0) << scored.out;
+  const nlohmann::json eval = nlohmann::json::parse(scored.out);
+  // Measured 25 of 26 (the keyframe at the door sees the kitchen while the body is in the
+  // living room).
+  EXPECT_GE(eval["correct"].get<double>(), 0.9);
+  EXPECT_EQ(eval["floor_correct"].get<double>(), 1.0);
+
+  // Bad labeller files are refused before anything is written.
+  const std::string db2 = (dir / "bad.db").string();
+  const std::string garbage = (dir / "garbage.json").string();
+  std::ofstream(garbage) << "{\"format\": \"something else\"}";
+  const auto read = [](const fs::path& path) {
+    std::ifstream in(path);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  int case_index = 0;
+  for (const std::string& bad :
+       {(dir / "missing.json").string(), garbage, std::string("onnx:nothing.onnx")}) {
+    const fs::path log = dir / ("bad" + std::to_string(case_index++) + ".log");
+    const testing::CommandResult refused =
+        testing::RunCommand({kBinary, "map", "--dataset", seq, "--db", db2, "--map", "flat",
+                             "--poses", "groundtruth", "--room-labeller", bad, "--quiet"},
+                            log.string());
+    EXPECT_EQ(refused.exit_code, 2) << bad;
+    EXPECT_NE(read(log).find("--room-labeller"), std::string::npos) << read(log);
+    EXPECT_FALSE(fs::exists(db2)) << bad;
+  }
+  const testing::CommandResult no_labels =
+      testing::RunCommand({kBinary, "rooms", "prototypes", "--dataset", seq, "--labels", garbage,
+                           "--out", (dir / "p2.json").string()},
+                          (dir / "p2.log").string());
+  EXPECT_EQ(no_labels.exit_code, 2);
+  EXPECT_NE(read(dir / "p2.log").find(garbage), std::string::npos) << read(dir / "p2.log");
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace exo

@@ -34,6 +34,8 @@ const std::vector<Command>& Commands() {
        &RunRelocalizeCommand},
       {"localize", "localisation mode: a sequence's fused trajectory in a stored map",
        &RunLocalizeCommand},
+      {"rooms", "learn the built-in room labeller's prototypes from a labelled recording",
+       &RunRoomsCommand},
       {"vocab", "train or describe the place-recognition vocabulary", &RunVocabCommand},
   };
   return commands;

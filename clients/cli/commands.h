@@ -4,8 +4,15 @@
 #define EXO_CLIENTS_CLI_COMMANDS_H_
 
 #include <iosfwd>
+#include <memory>
 #include <string>
 #include <vector>
+
+#include "core/status.h"
+
+namespace exo::pipeline::rooms {
+class RoomLabeler;
+}
 
 namespace exo::cli {
 
@@ -45,6 +52,15 @@ int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, 
 
 // `exosense vocab`: train the place-recognition vocabulary from image folders; describe one.
 int RunVocabCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
+
+// `exosense rooms prototypes`: the built-in room labeller's prototypes from a labelled recording.
+int RunRoomsCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
+
+// The room labeller a `--room-labeller` flag names: a prototypes file written by `exosense rooms
+// prototypes`, or onnx:MODEL.onnx,CLASSES.json (an image encoder and its class embeddings).
+// Errors name the file.
+StatusOr<std::shared_ptr<const pipeline::rooms::RoomLabeler>> LoadRoomLabeler(
+    const std::string& spec);
 
 // All subcommands, in the order `exosense --help` lists them.
 const std::vector<Command>& Commands();

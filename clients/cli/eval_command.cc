@@ -31,7 +31,8 @@ constexpr char kUsage[] =
     "            ground-truth scan (mesh samples to nearest scan point), optional error map\n"
     "  traversability\n"
     "            precision, recall and F-score of the step-height and normals traversability\n"
-    "            against the simulator's labels for the same stride and step height\n\n"
+    "            against the simulator's labels for the same stride and step height\n"
+    "  rooms     fraction of a stored map's keyframes whose room has the true label and floor\n\n"
     "`exosense eval <operation> --help` lists its flags.\n";
 
 constexpr char kOdometrySummary[] =
@@ -277,6 +278,7 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
   if (args[0] == "odometry") return RunOdometry(rest, out, err);
   if (args[0] == "terrain") return RunEvalTerrain(rest, out, err);
   if (args[0] == "traversability") return RunEvalTraversability(rest, out, err);
+  if (args[0] == "rooms") return RunEvalRooms(rest, out, err);
   err << "exosense eval: unknown operation '" << args[0] << "'\n\n" << kUsage;
   return 2;
 }

@@ -1,5 +1,5 @@
-// `exosense eval terrain` and `exosense eval traversability`: a stored map version's terrain
-// against a simulated dataset's exact ground truth (paper Exp D and Exp E). Dispatched by
+// `exosense eval terrain`, `eval traversability` and `eval rooms`: a stored map version's terrain
+// and rooms against a simulated dataset's exact ground truth (paper Exp C, D and E). Dispatched by
 // RunEvalCommand (commands.h).
 #ifndef EXO_CLIENTS_CLI_EVAL_TERRAIN_COMMAND_H_
 #define EXO_CLIENTS_CLI_EVAL_TERRAIN_COMMAND_H_
@@ -15,6 +15,7 @@ namespace exo::cli {
 int RunEvalTerrain(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 int RunEvalTraversability(const std::vector<std::string>& args, std::ostream& out,
                           std::ostream& err);
+int RunEvalRooms(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 
 }  // namespace exo::cli
 

@@ -26,7 +26,8 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
   int jpeg_quality = options.images.jpeg_quality;
   double depth_step = options.images.depth_step_sigmas;
   bool skip_missing = false, json = false, quiet = false;
-  std::string terrain = "on", rooms = "auto", frames, vocabulary = "default", loop_closure = "auto";
+  std::string terrain = "on", rooms = "auto", room_labeller, frames, vocabulary = "default",
+              loop_closure = "auto";
   double submap_length = options.terrain_mapper.submap_length_m;
 
   FlagSet flags(
@@ -68,6 +69,12 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
                   "room labels over time: auto (the simulator's groundtruth/rooms_per_frame.txt "
                   "when the dataset has it, else one room), none (one room), or a file of lines "
                   "'t room_index room_type floor'");
+  flags.AddString("room-labeller", &room_labeller,
+                  "label each keyframe's image and segment rooms from the labels (instead of "
+                  "--rooms): a prototypes file from `exosense rooms prototypes`, or "
+                  "onnx:MODEL.onnx,CLASSES.json");
+  flags.AddDouble("floor-height", &options.room_segmentation.floor_height_m,
+                  "with --room-labeller: floor-to-floor height that splits rooms by floor [m]");
   flags.AddString("frames", &frames, "map only frames A:B of the RGB-D stream (A: = to the end)");
   flags.AddString("vocabulary", &vocabulary,
                   "place-recognition vocabulary for the keyframes' features: 'default' (the "
@@ -135,7 +142,15 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
       rooms == "auto"
           ? (std::filesystem::path(dataset) / "groundtruth" / "rooms_per_frame.txt").string()
           : rooms;
-  if (rooms != "none" && (rooms != "auto" || std::filesystem::exists(rooms_file))) {
+  if (!room_labeller.empty()) {
+    StatusOr<std::shared_ptr<const pipeline::rooms::RoomLabeler>> labeler =
+        LoadRoomLabeler(room_labeller);
+    if (!labeler.ok()) {
+      err << "exosense map: --room-labeller: " << labeler.status().message() << "\n";
+      return 2;
+    }
+    options.room_labeler = *std::move(labeler);
+  } else if (rooms != "none" && (rooms != "auto" || std::filesystem::exists(rooms_file))) {
     StatusOr<std::vector<pipeline::RoomLabelSample>> labels = pipeline::ReadRoomLabels(rooms_file);
     if (!labels.ok()) {
       err << "exosense map: --rooms: " << labels.status().message() << "\n";

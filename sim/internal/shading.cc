@@ -25,7 +25,18 @@ std::vector<FaceLook> FaceLooks(const SceneGeometry& geometry) {
     for (int face = 0; face < 6; ++face) {
       const int axis = face / 2, sign = face % 2 == 1 ? 1 : -1;
       const double n_dot_l = sign * box.R_world_box.col(axis).dot(to_light);
-      looks[6 * b + face].pattern = SurfacePattern(material, static_cast<uint32_t>(face));
+      // The face's plane, along the box axis, in the coordinates FaceCoordinates uses (measured
+      // from the world origin): coplanar faces continue each other's pattern, and parallel faces
+      // of one material on different planes (the two end walls of a room, a wall and the one
+      // behind it in the next room) do not repeat it. Repeating it made the relocaliser place
+      // a camera 5 m from where it was, facing a copy of the wall it saw (BENCHMARKS.md,
+      // issue 7).
+      const double plane_m =
+          box.R_world_box.col(axis).dot(box.center_m) + sign * box.half_size_m[axis];
+      const auto plane_cm = static_cast<int32_t>(std::lround(plane_m * 100.0));
+      const uint32_t face_seed =
+          static_cast<uint32_t>(face) + 0x9e3779b9u * static_cast<uint32_t>(plane_cm);
+      looks[6 * b + face].pattern = SurfacePattern(material, face_seed);
       looks[6 * b + face].light = kAmbient + kDiffuse * static_cast<float>(std::max(0.0, n_dot_l));
     }
   }
