@@ -66,5 +66,10 @@ exo_test(pose_graph_test
   SOURCES graph/pose_graph_test.cc
   DEPS exo_pipeline)
 
+# Loop closer on 7-Scenes images: a drifted revisit closed, an aliased one dropped.
+exo_test(loop_closer_test
+  SOURCES graph/loop_closer_test.cc
+  DEPS exo_pipeline exo_place opencv_core)
+
 add_subdirectory(place)
 add_subdirectory(rooms)
