@@ -25,6 +25,7 @@
 #include "pipeline/place/localiser.h"
 #include "pipeline/place/relocaliser.h"
 #include "pipeline/place/vocabulary.h"
+#include "pipeline/rooms/room_labeler.h"
 #include "server/relocalisation_index.h"
 #include "storage/map_store.h"
 
@@ -44,7 +45,7 @@ double AngleDeg(const Eigen::Quaterniond& q) { return core::RotationAngle(q) * 1
 // Flags both commands take.
 struct MapQueryFlags {
   std::string db, map_name, dataset, frames, version = "latest", vocabulary = "default",
-                                             rgbd_sensor, intrinsics;
+                                             rgbd_sensor, intrinsics, room_labeller;
   double depth_factor = 5000.0;
   int every = 1;
   int candidates = 5;
@@ -67,6 +68,10 @@ struct MapQueryFlags {
                      "TUM layout: depth units per metre (5000 TUM, 1000 7-Scenes)");
     flags->AddInt("candidates", &candidates, "places verified per query");
     flags->AddInt("min-inliers", &options.min_inliers, "PnP inliers of an accepted fix");
+    flags->AddString("room-labeller", &room_labeller,
+                     "label each query's image (a prototypes file or onnx:MODEL.onnx,CLASSES.json) "
+                     "and verify only keyframes of rooms with that label (hierarchical place "
+                     "recognition); a query the labeller rejects searches every room");
     flags->AddBool("json", &json, "print the result as JSON");
     flags->AddBool("quiet", &quiet, "no progress on stderr");
   }
@@ -75,6 +80,7 @@ struct MapQueryFlags {
 struct MapQuery {
   std::unique_ptr<storage::MapStore> store;
   std::unique_ptr<pipeline::place::Relocaliser> relocaliser;
+  std::shared_ptr<const pipeline::rooms::RoomLabeler> room_labeler;  // Null: every room.
   server::RelocalisationIndexStats index;
   pipeline::Sequence sequence;
   const pipeline::SensorStream* stream = nullptr;
@@ -114,6 +120,15 @@ int OpenMapQuery(const std::string& command, MapQueryFlags& f, std::ostream& err
     sequence_options.tum_intrinsics = *intrinsics;
   }
 
+  if (!f.room_labeller.empty()) {
+    StatusOr<std::shared_ptr<const pipeline::rooms::RoomLabeler>> labeler =
+        LoadRoomLabeler(f.room_labeller);
+    if (!labeler.ok()) {
+      err << prefix << "--room-labeller: " << labeler.status().message() << "\n";
+      return 2;
+    }
+    q->room_labeler = *std::move(labeler);
+  }
   StatusOr<pipeline::place::Vocabulary> vocabulary = pipeline::place::Vocabulary::Load(
       f.vocabulary == "default" ? pipeline::place::DefaultVocabularyPath() : f.vocabulary);
   if (!vocabulary.ok()) {
@@ -174,6 +189,11 @@ StatusOr<RelocalisationResult> Relocalise(const MapQuery& q, size_t i, core::Rgb
   query.depth_scale_m = frame->depth_scale_m;
   query.intrinsics = frame->intrinsics;
   const auto t0 = std::chrono::steady_clock::now();
+  if (q.room_labeler) {
+    EXO_ASSIGN_OR_RETURN(pipeline::rooms::RoomLabelResult label,
+                         q.room_labeler->LabelImage(frame->color));
+    if (!label.rejected) query.room = pipeline::rooms::TopLabel(label.labels);
+  }
   StatusOr<RelocalisationResult> r = q.relocaliser->Localise(query);
   *ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return r;
