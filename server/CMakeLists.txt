@@ -1,7 +1,7 @@
 exo_library(exo_server
-  SOURCES map_server.cc relocalisation_index.cc
-  PUBLIC_DEPS exo_core exo_storage exo_place
-  PRIVATE_DEPS exo_api exo_pipeline PkgConfig::HTTPLIB Threads::Threads)
+  SOURCES map_server.cc relocalisation_index.cc terrain_view.cc
+  PUBLIC_DEPS exo_core exo_storage exo_place exo_pipeline
+  PRIVATE_DEPS exo_api exo_eval PkgConfig::HTTPLIB Threads::Threads)
 
 exo_test(server_test
   SOURCES map_server_test.cc

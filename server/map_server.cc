@@ -1,15 +1,20 @@
 #include "server/map_server.h"
 
+#include <algorithm>
 #include <atomic>
 #include <charconv>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <optional>
 #include <thread>
+#include <vector>
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
 #include "pipeline/keyframe_encoder.h"
+#include "pipeline/terrain/traversability.h"
+#include "server/terrain_view.h"
 
 // Last: <resolv.h>, which httplib.h includes, defines a macro `_res` that breaks Eigen.
 #include <httplib.h>
@@ -91,6 +96,45 @@ StatusOr<std::optional<int64_t>> ParseVersionParam(const httplib::Request& req) 
   if (value == "latest") return std::optional<int64_t>();
   EXO_ASSIGN_OR_RETURN(int64_t id, ParseId(value, "query parameter 'version'"));
   return std::optional<int64_t>(id);
+}
+
+// A finite decimal query parameter within [min, max]; `fallback` when absent.
+StatusOr<double> ParseDoubleParam(const httplib::Request& req, const std::string& name,
+                                  double fallback, double min, double max) {
+  if (!req.has_param(name)) return fallback;
+  const std::string text = req.get_param_value(name);
+  double value = 0.0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+  if (ec != std::errc() || end != text.data() + text.size() || !std::isfinite(value) ||
+      value < min || value > max) {
+    return InvalidArgumentError("query parameter '" + name + "' must be a number in [" +
+                                std::to_string(min) + ", " + std::to_string(max) + "], got '" +
+                                text.substr(0, 40) + "'");
+  }
+  return value;
+}
+
+// One of `allowed` (the first is the default when absent).
+StatusOr<std::string> ParseChoiceParam(const httplib::Request& req, const std::string& name,
+                                       const std::vector<std::string>& allowed) {
+  if (!req.has_param(name)) return allowed.front();
+  const std::string value = req.get_param_value(name);
+  if (std::find(allowed.begin(), allowed.end(), value) != allowed.end()) return value;
+  std::string names;
+  for (const std::string& a : allowed) names += (names.empty() ? "'" : ", '") + a + "'";
+  return InvalidArgumentError("query parameter '" + name + "' must be one of " + names + ", got '" +
+                              value.substr(0, 40) + "'");
+}
+
+api::v1::GridInfo ToProto(const storage::GridInfo& g) {
+  api::v1::GridInfo out;
+  out.set_resolution_m(g.resolution_m);
+  out.set_size_x(g.size_x);
+  out.set_size_y(g.size_y);
+  out.set_origin_x_m(g.origin_m.x());
+  out.set_origin_y_m(g.origin_m.y());
+  for (const std::string& layer : g.layers) out.add_layers(layer);
+  return out;
 }
 
 api::v1::MapSummary ToProto(const storage::MapSummary& m) {
@@ -261,6 +305,14 @@ class MapServer::Impl {
     server_.Get(R"(/v1/maps/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
       Handle(req, res, [&] { return GetMap(req, res); });
     });
+    server_.Get(R"(/v1/maps/([^/]+)/rooms)",
+                [this](const httplib::Request& req, httplib::Response& res) {
+                  Handle(req, res, [&] { return GetRooms(req, res); });
+                });
+    server_.Get(R"(/v1/maps/([^/]+)/rooms/([^/]+)/terrain)",
+                [this](const httplib::Request& req, httplib::Response& res) {
+                  Handle(req, res, [&] { return GetRoomTerrain(req, res); });
+                });
     server_.Get(R"(/v1/maps/([^/]+)/keyframes/([^/]+)/image)",
                 [this](const httplib::Request& req, httplib::Response& res) {
                   Handle(req, res, [&] { return GetKeyframeImage(req, res); });
@@ -333,6 +385,102 @@ class MapServer::Impl {
       *pose->mutable_t_world_body() = api::ToProto(k.T_world_body);
     }
     Reply(req, res, detail);
+    return Status::Ok();
+  }
+
+  Status GetRooms(const httplib::Request& req, httplib::Response& res) {
+    EXO_ASSIGN_OR_RETURN(int64_t map_id, ParseId(req.matches[1], "map id"));
+    EXO_ASSIGN_OR_RETURN(std::optional<int64_t> version_id, ParseVersionParam(req));
+    EXO_ASSIGN_OR_RETURN(storage::VersionRecord version, store_->GetVersion(map_id, version_id));
+    EXO_ASSIGN_OR_RETURN(std::vector<storage::RoomRecord> rooms,
+                         store_->ListRooms(map_id, version.id));
+    api::v1::RoomList list;
+    list.set_version_id(version.id);
+    for (const storage::RoomRecord& r : rooms) {
+      api::v1::Room* room = list.add_rooms();
+      room->set_room_id(r.room_id);
+      room->set_label(r.label);
+      room->set_floor(r.floor);
+      for (int64_t id : r.keyframe_ids) room->add_keyframe_ids(id);
+      if (r.terrain) {
+        *room->mutable_terrain() = ToProto(*r.terrain);
+        room->set_terrain_url("/v1/maps/" + std::to_string(map_id) + "/rooms/" +
+                              std::to_string(r.room_id) +
+                              "/terrain?version=" + std::to_string(version.id));
+      }
+    }
+    Reply(req, res, list);
+    return Status::Ok();
+  }
+
+  // ?layer=elevation|traversability, &stride=S&step=H&score=probability|margin for
+  // traversability, &format=png|ply|grid (grid: TerrainGrid as protobuf or JSON).
+  Status GetRoomTerrain(const httplib::Request& req, httplib::Response& res) {
+    namespace terrain = pipeline::terrain;
+    EXO_ASSIGN_OR_RETURN(int64_t map_id, ParseId(req.matches[1], "map id"));
+    // Room ids start at 0 within a version.
+    const std::string room_text = req.matches[2];
+    int32_t room_id = -1;
+    const auto [room_end, room_ec] =
+        std::from_chars(room_text.data(), room_text.data() + room_text.size(), room_id);
+    if (room_ec == std::errc::result_out_of_range) {
+      return NotFoundError("no room " + room_text.substr(0, 40));
+    }
+    if (room_ec != std::errc() || room_end != room_text.data() + room_text.size() || room_id < 0) {
+      return InvalidArgumentError("room id must be an integer >= 0, got '" +
+                                  room_text.substr(0, 40) + "'");
+    }
+    EXO_ASSIGN_OR_RETURN(std::optional<int64_t> version_id, ParseVersionParam(req));
+    EXO_ASSIGN_OR_RETURN(std::string layer,
+                         ParseChoiceParam(req, "layer", {"elevation", "traversability"}));
+    EXO_ASSIGN_OR_RETURN(std::string format,
+                         ParseChoiceParam(req, "format", {"png", "ply", "grid"}));
+    EXO_ASSIGN_OR_RETURN(std::string score,
+                         ParseChoiceParam(req, "score", {"probability", "margin"}));
+    terrain::StepTraversabilityOptions step;
+    // A person's stride and step, and bounded work per request: the traversability costs grows
+    // with the square of the stride in cells.
+    EXO_ASSIGN_OR_RETURN(step.stride_m, ParseDoubleParam(req, "stride", step.stride_m, 0.0, 1.0));
+    EXO_ASSIGN_OR_RETURN(step.step_height_m,
+                         ParseDoubleParam(req, "step", step.step_height_m, 0.01, 0.5));
+    EXO_ASSIGN_OR_RETURN(step.score, terrain::ParseStepScore(score));
+    EXO_ASSIGN_OR_RETURN(RoomTerrain room, LoadRoomTerrain(store_, map_id, version_id, room_id));
+    const bool traversability = layer == "traversability";
+    if (format == "ply") {
+      if (traversability) {
+        return InvalidArgumentError("format=ply is the elevation surface; use layer=elevation");
+      }
+      res.set_content(RoomTerrainPly(room), "application/x-ply");
+    } else if (format == "png") {
+      EXO_ASSIGN_OR_RETURN(TerrainPicture picture,
+                           RenderRoomTerrain(store_, map_id, room,
+                                             traversability ? std::optional(step) : std::nullopt));
+      res.set_content(std::move(picture.png), "image/png");
+    } else {
+      core::GridMap shown = room.grid;
+      std::string shown_layer = terrain::kElevation;
+      if (traversability) {
+        EXO_ASSIGN_OR_RETURN(shown, ComputeRoomTraversability(store_, map_id, room, step));
+        shown_layer = terrain::kTraversability;
+      }
+      api::v1::TerrainGrid grid;
+      grid.set_version_id(room.version_id);
+      grid.set_room_id(room.room.room_id);
+      *grid.mutable_grid() = ToProto(*room.room.terrain);
+      grid.set_layer(layer);
+      const auto& values = shown.layer(shown_layer);
+      grid.mutable_values()->Reserve(shown.size_x() * shown.size_y());
+      for (int j = 0; j < shown.size_y(); ++j) {
+        for (int i = 0; i < shown.size_x(); ++i) grid.add_values(values(i, j));
+      }
+      if (traversability) {
+        grid.set_stride_m(step.stride_m);
+        grid.set_step_height_m(step.step_height_m);
+      }
+      Reply(req, res, grid);
+      return Status::Ok();
+    }
+    res.status = 200;
     return Status::Ok();
   }
 

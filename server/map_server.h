@@ -6,6 +6,10 @@
 //   GET /v1/maps                                   -> MapList
 //   GET /v1/maps/{id}[?version=V]                  -> MapDetail (default: latest version)
 //   GET /v1/maps/{id}/keyframes/{k}/image[?kind=color|depth] -> image/jpeg or image/png
+//   GET /v1/maps/{id}/rooms[?version=V]            -> RoomList
+//   GET /v1/maps/{id}/rooms/{r}/terrain[?version=V&layer=elevation|traversability&stride=S
+//       &step=H&score=probability|margin&format=png|ply|grid] -> image/png, application/x-ply or
+//       TerrainGrid (terrain_view.h: the same pictures as `exosense terrain`)
 // Every error is a 4xx/5xx with an Error body naming the problem.
 #ifndef EXO_SERVER_MAP_SERVER_H_
 #define EXO_SERVER_MAP_SERVER_H_

@@ -146,6 +146,90 @@ TEST_F(MapServerTest, UnsafeRequestShapesAreRefusedBeforeTheLibraryHandlesThem) 
   EXPECT_EQ(response->status, 411);
 }
 
+// A map "rooms" (id 3) with one room: floor at 0 m on x < 0.4 m, a 0.3 m platform beyond.
+int64_t AddRoomWithTerrain(storage::MapStore* store) {
+  auto session = store->BeginSession("rooms", {});
+  EXPECT_TRUE(session.ok());
+  core::KeyframeData kf;
+  kf.intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 500, 500, 320, 240);
+  kf.color = {"jpeg", "not-really-a-jpeg", 640, 480};
+  kf.T_world_body = core::SE3(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.2, 0.4, 0.9));
+  EXPECT_TRUE(store->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}).ok());
+  core::GridMap grid(0.02, 40, 40, Eigen::Vector2d::Zero());
+  grid.AddLayer("elevation", 0.0f);
+  for (int i = 20; i < 40; ++i) {
+    for (int j = 0; j < 40; ++j) grid.layer("elevation")(i, j) = 0.3f;
+  }
+  core::VersionRequest request;
+  request.rooms.push_back({0, "kitchen", 0, {{*session, 0}}, grid});
+  EXPECT_TRUE(store->CommitSession(*session, request).ok());
+  return store->FindMap("rooms")->id;
+}
+
+TEST_F(MapServerTest, ServesRoomsAndTheirTerrainForAPatientsStepHeight) {
+  const int64_t map_id = AddRoomWithTerrain(store_.get());
+  const std::string base = "/v1/maps/" + std::to_string(map_id);
+  auto listed = client_->Get(base + "/rooms");
+  ASSERT_TRUE(listed);
+  ASSERT_EQ(listed->status, 200) << listed->body;
+  api::v1::RoomList rooms;
+  ASSERT_TRUE(api::FromJson(listed->body, &rooms).ok());
+  ASSERT_EQ(rooms.rooms_size(), 1);
+  const api::v1::Room& room = rooms.rooms(0);
+  EXPECT_EQ(room.label(), "kitchen");
+  EXPECT_EQ(room.terrain().size_x(), 40);
+  EXPECT_DOUBLE_EQ(room.terrain().resolution_m(), 0.02);
+  ASSERT_FALSE(room.terrain_url().empty());
+
+  auto png = client_->Get(room.terrain_url() + "&format=png&layer=traversability&step=0.35");
+  ASSERT_TRUE(png);
+  ASSERT_EQ(png->status, 200) << png->body;
+  EXPECT_EQ(png->get_header_value("Content-Type"), "image/png");
+  EXPECT_EQ(png->body.substr(1, 3), "PNG");
+  auto ply = client_->Get(room.terrain_url() + "&format=ply");
+  ASSERT_TRUE(ply);
+  ASSERT_EQ(ply->status, 200) << ply->body;
+  EXPECT_EQ(ply->body.substr(0, 4), "ply\n");
+
+  // The cell at the platform's edge (i = 19, beside the 0.3 m rise): a patient who can step
+  // 0.35 m can, one who can step 0.1 m cannot; the floor far from it is traversable for both.
+  const auto traversability = [&](const std::string& step) {
+    auto r = client_->Get(room.terrain_url() + "&format=grid&layer=traversability&step=" + step,
+                          {{"Accept", "application/x-protobuf"}});
+    EXPECT_TRUE(r);
+    EXPECT_EQ(r->status, 200) << r->body;
+    api::v1::TerrainGrid grid;
+    EXPECT_TRUE(api::FromBinary(r->body, &grid).ok());
+    EXPECT_EQ(grid.values_size(), 40 * 40);
+    return grid;
+  };
+  const api::v1::TerrainGrid able = traversability("0.35"), limited = traversability("0.1");
+  const int edge = 20 * 40 + 19, far = 20 * 40 + 2;
+  EXPECT_GT(able.values(edge), 0.9f);
+  EXPECT_LT(limited.values(edge), 0.1f);
+  EXPECT_GT(limited.values(far), 0.9f);
+  EXPECT_DOUBLE_EQ(limited.step_height_m(), 0.1);
+
+  // Bad parameters: 400 naming the parameter; unknown rooms 404.
+  for (const std::string& bad :
+       {"&stride=nan", "&stride=5", "&step=-1", "&step=0.2x", "&layer=colour", "&format=svg",
+        "&score=best", "&format=ply&layer=traversability"}) {
+    auto r = client_->Get(room.terrain_url() + bad);
+    ASSERT_TRUE(r) << bad;
+    EXPECT_EQ(r->status, 400) << bad << ": " << r->body;
+    EXPECT_FALSE(ErrorOf(r).message().empty()) << bad;
+  }
+  for (const std::string& path : {base + "/rooms/7/terrain", base + "/rooms/99999999999/terrain",
+                                  std::string("/v1/maps/999/rooms")}) {
+    auto r = client_->Get(path);
+    ASSERT_TRUE(r) << path;
+    EXPECT_EQ(r->status, 404) << path << ": " << r->body;
+  }
+  auto bad_id = client_->Get(base + "/rooms/x/terrain");
+  ASSERT_TRUE(bad_id);
+  EXPECT_EQ(bad_id->status, 400);
+}
+
 TEST(HttpStatusTest, OneMappingForEveryCode) {
   EXPECT_EQ(HttpStatusFor(StatusCode::kInvalidArgument), 400);
   EXPECT_EQ(HttpStatusFor(StatusCode::kUnauthenticated), 401);

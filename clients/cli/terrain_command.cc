@@ -2,6 +2,7 @@
 // of its elevation or of the traversability for one patient (stride s*, step height h*), and a
 // PLY mesh of its surface; without outputs, the rooms that have terrain.
 #include <algorithm>
+#include <fstream>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <ostream>
@@ -9,9 +10,8 @@
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
 #include "clients/cli/store_access.h"
-#include "core/grid_mesh.h"
-#include "eval/terrain_render.h"
-#include "pipeline/terrain/reachability.h"
+#include "pipeline/terrain/traversability.h"
+#include "server/terrain_view.h"
 #include "storage/map_store.h"
 
 namespace exo::cli {
@@ -30,6 +30,15 @@ constexpr char kSummary[] =
     "keyframes 0; --ply writes the room's elevation as a triangle mesh (binary PLY, map frame).\n"
     "Exit codes: 0 ok, 1 the store, map, version or room could not be read or a file written,\n"
     "2 bad flags.";
+
+// Writes `bytes` to `path` (created or truncated); the error names the path.
+Status WriteBytes(const std::string& path, const std::string& bytes) {
+  std::ofstream file(path, std::ios::binary | std::ios::trunc);
+  if (!file) return InvalidArgumentError("cannot open " + path + " for writing");
+  file.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  if (!file.flush()) return DataLossError("cannot write " + path);
+  return Status::Ok();
+}
 
 }  // namespace
 
@@ -102,65 +111,38 @@ int RunTerrainCommand(const std::vector<std::string>& args, std::ostream& out, s
                           {"keyframes", r.keyframe_ids.size()}});
   }
   if (room_id >= 0) {
-    const auto room = std::find_if(rooms->begin(), rooms->end(), [&](const storage::RoomRecord& r) {
-      return r.room_id == room_id;
-    });
-    if (room == rooms->end() || !room->terrain) {
-      return fail(NotFoundError("version " + std::to_string(version->id) + " of map '" + map_name +
-                                "' has no room " + std::to_string(room_id) + " with terrain (" +
-                                std::to_string(j["rooms"].size()) + " rooms have terrain)"));
-    }
-    StatusOr<core::GridMap> grid = store->GetRoomTerrain(map->id, version->id, room_id);
-    if (!grid.ok()) return fail(grid.status().WithContext("room " + std::to_string(room_id)));
-    if (!grid->HasLayer(terrain::kElevation)) {
-      return fail(DataLossError("room " + std::to_string(room_id) + "'s terrain has no '" +
-                                terrain::kElevation + "' layer"));
-    }
+    StatusOr<server::RoomTerrain> room =
+        server::LoadRoomTerrain(store, map->id, version->id, room_id);
+    if (!room.ok()) return fail(room.status());
+    const core::GridMap& grid = room->grid;
     Json result{{"room_id", room_id},
-                {"resolution_m", grid->resolution_m()},
-                {"size", {grid->size_x(), grid->size_y()}},
-                {"known_cells", grid->CountKnown(terrain::kElevation)}};
+                {"resolution_m", grid.resolution_m()},
+                {"size", {grid.size_x(), grid.size_y()}},
+                {"known_cells", grid.CountKnown(terrain::kElevation)}};
     if (!png.empty()) {
-      eval::TerrainRenderOptions render;
-      render.pixels_per_cell =
-          pixels_per_cell > 0
-              ? pixels_per_cell
-              : std::clamp(1200 / std::max({grid->size_x(), grid->size_y(), 1}), 1, 8);
-      core::GridMap shown = *grid;
-      std::string shown_layer = terrain::kElevation;
-      if (layer == "traversability") {
-        StatusOr<std::vector<storage::KeyframeRecord>> keyframes =
-            store->ListKeyframes(map->id, version->id);
-        if (!keyframes.ok()) return fail(keyframes.status());
-        std::vector<Eigen::Vector3d> walked;
-        for (const storage::KeyframeRecord& k : *keyframes) {
-          walked.push_back(k.T_world_body.translation());
-        }
-        size_t islands = 0;
-        StatusOr<core::GridMap> t =
-            terrain::ReachableStepTraversability(*grid, walked, step, &islands);
-        if (!t.ok()) return fail(t.status());
-        result["unreachable_cells_zeroed"] = islands;
-        shown = std::move(*t);
-        shown_layer = terrain::kTraversability;
-        render.colouring = eval::TerrainColouring::kTraversability;
-        render.label = "traversability, s* " + FormatFixed(step.stride_m, 2) + " m, h* " +
-                       FormatFixed(step.step_height_m, 2) + " m";
+      const bool traversability = layer == "traversability";
+      StatusOr<server::TerrainPicture> picture = server::RenderRoomTerrain(
+          store, map->id, *room,
+          traversability ? std::optional<terrain::StepTraversabilityOptions>(step) : std::nullopt,
+          pixels_per_cell);
+      if (!picture.ok()) return fail(picture.status().WithContext("--png"));
+      if (Status s = WriteBytes(png, picture->png); !s.ok()) return fail(s.WithContext("--png"));
+      if (traversability) {
+        result["unreachable_cells_zeroed"] = picture->unreachable_zeroed;
         result["stride_m"] = step.stride_m;
         result["step_height_m"] = step.step_height_m;
         result["score"] = terrain::StepScoreName(step.score);
-      }
-      if (Status s = eval::WriteGridPng(png, shown, shown_layer, render); !s.ok()) {
-        return fail(s.WithContext("--png"));
       }
       result["png"] = png;
       result["layer"] = layer;
     }
     if (!ply.empty()) {
-      const core::TriangleMesh mesh = core::GridToMesh(*grid, terrain::kElevation);
-      if (Status s = core::WriteMeshPly(ply, mesh); !s.ok()) return fail(s.WithContext("--ply"));
+      size_t triangles = 0;
+      if (Status s = WriteBytes(ply, server::RoomTerrainPly(*room, &triangles)); !s.ok()) {
+        return fail(s.WithContext("--ply"));
+      }
       result["ply"] = ply;
-      result["triangles"] = mesh.triangles.size();
+      result["triangles"] = triangles;
     }
     j["room"] = result;
   }
