@@ -103,16 +103,6 @@ StatusOr<core::KeyframeData> MakeKeyframe(const SensorStream& stream, size_t ind
   return kf;
 }
 
-// The room sample nearest in time to t (samples sorted by time).
-const RoomLabelSample* NearestLabel(const std::vector<RoomLabelSample>& labels, double t) {
-  if (labels.empty()) return nullptr;
-  auto it = std::lower_bound(labels.begin(), labels.end(), t,
-                             [](const RoomLabelSample& s, double v) { return s.t_s < v; });
-  if (it == labels.end()) return &labels.back();
-  if (it != labels.begin() && t - std::prev(it)->t_s < it->t_s - t) --it;
-  return &*it;
-}
-
 struct MappedKeyframe {
   double t_s;
   core::SE3 T_world_body;
@@ -133,7 +123,7 @@ std::vector<RoomGroup> RoomsFromSamples(const std::vector<MappedKeyframe>& keyfr
   std::map<int, RoomGroup> rooms;  // By the labels' room index.
   int current = samples.empty() ? 0 : -1;
   for (size_t k = 0; k < keyframes.size(); ++k) {
-    const RoomLabelSample* label = NearestLabel(samples, keyframes[k].t_s);
+    const RoomLabelSample* label = NearestRoomLabel(samples, keyframes[k].t_s);
     if (label != nullptr && label->room >= 0) {
       current = label->room;
       rooms[current].label = label->label;
@@ -226,6 +216,15 @@ Status OfflineMapperOptions::Validate() const {
   if (vocabulary) EXO_RETURN_IF_ERROR(features.Validate());
   if (keyframes_per_chunk == 0) return InvalidArgumentError("keyframes_per_chunk must be > 0");
   return Status::Ok();
+}
+
+const RoomLabelSample* NearestRoomLabel(const std::vector<RoomLabelSample>& samples, double t) {
+  if (samples.empty()) return nullptr;
+  auto it = std::lower_bound(samples.begin(), samples.end(), t,
+                             [](const RoomLabelSample& s, double v) { return s.t_s < v; });
+  if (it == samples.end()) return &samples.back();
+  if (it != samples.begin() && t - std::prev(it)->t_s < it->t_s - t) --it;
+  return &*it;
 }
 
 StatusOr<std::vector<RoomLabelSample>> ReadRoomLabels(const std::string& path) {

@@ -40,6 +40,9 @@ struct RoomLabelSample {
 };
 // Reads such a file; errors name the file and line.
 StatusOr<std::vector<RoomLabelSample>> ReadRoomLabels(const std::string& path);
+// The sample nearest in time to t (samples sorted by time, as ReadRoomLabels returns them);
+// null for none.
+const RoomLabelSample* NearestRoomLabel(const std::vector<RoomLabelSample>& samples, double t);
 
 struct OfflineMapperOptions {
   // Body poses, interpolated to the frame times. Empty = the dataset's groundtruth.txt. Else the

@@ -38,12 +38,9 @@ StatusOr<RoomPrototypes> TrainRoomPrototypes(const Sequence& sequence,
     const double t = stream->frames[i].timestamp_s;
     StatusOr<core::SE3> T_world_body = core::InterpolatePose(sequence.groundtruth, t);
     if (!T_world_body.ok() || !selector.Consider(*T_world_body)) continue;
-    auto it = std::lower_bound(samples.begin(), samples.end(), t,
-                               [](const RoomLabelSample& s, double v) { return s.t_s < v; });
-    if (it == samples.end()) --it;
-    if (it != samples.begin() && t - std::prev(it)->t_s < it->t_s - t) --it;
-    if (it->room < 0 || it->label.empty()) continue;
-    by_label[it->label].push_back(i);
+    const RoomLabelSample* label = NearestRoomLabel(samples, t);
+    if (label->room < 0 || label->label.empty()) continue;
+    by_label[label->label].push_back(i);
     ++out.keyframes;
   }
   if (by_label.empty()) {

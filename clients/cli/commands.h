@@ -62,6 +62,10 @@ int RunRoomsCommand(const std::vector<std::string>& args, std::ostream& out, std
 StatusOr<std::shared_ptr<const pipeline::rooms::RoomLabeler>> LoadRoomLabeler(
     const std::string& spec);
 
+// The room-labels file a --rooms / --labels flag names: "auto" is the simulator's
+// DATASET/groundtruth/rooms_per_frame.txt, anything else the file itself.
+std::string RoomLabelsPath(const std::string& flag, const std::string& dataset);
+
 // All subcommands, in the order `exosense --help` lists them.
 const std::vector<Command>& Commands();
 

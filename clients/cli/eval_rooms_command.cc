@@ -3,12 +3,12 @@
 // format): the fraction of keyframes whose room has the right label and floor, per true label.
 
 #include <algorithm>
-#include <filesystem>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <ostream>
 
+#include "clients/cli/commands.h"
 #include "clients/cli/eval_terrain_command.h"
 #include "clients/cli/flags.h"
 #include "clients/cli/store_access.h"
@@ -52,10 +52,7 @@ int RunEvalRooms(const std::vector<std::string>& args, std::ostream& out, std::o
     return 2;
   }
   const std::optional<int64_t> version = *version_id;
-  const std::string labels_path =
-      labels_flag == "auto"
-          ? (std::filesystem::path(dataset) / "groundtruth" / "rooms_per_frame.txt").string()
-          : labels_flag;
+  const std::string labels_path = RoomLabelsPath(labels_flag, dataset);
   StatusOr<std::vector<pipeline::RoomLabelSample>> truth = pipeline::ReadRoomLabels(labels_path);
   if (!truth.ok()) {
     err << "exosense eval rooms: --labels: " << truth.status().message() << "\n";
@@ -91,12 +88,7 @@ int RunEvalRooms(const std::vector<std::string>& args, std::ostream& out, std::o
   std::map<std::string, Count> by_label;
   std::map<std::string, std::map<std::string, size_t>> confusion;  // Truth -> given -> count.
   for (const storage::KeyframeRecord& kf : *keyframes) {
-    const double t = kf.timestamp_s;
-    auto it =
-        std::lower_bound(truth->begin(), truth->end(), t,
-                         [](const pipeline::RoomLabelSample& s, double v) { return s.t_s < v; });
-    if (it == truth->end()) --it;
-    if (it != truth->begin() && t - std::prev(it)->t_s < it->t_s - t) --it;
+    const pipeline::RoomLabelSample* it = pipeline::NearestRoomLabel(*truth, kf.timestamp_s);
     if (it->room < 0) continue;
     const auto room = room_of.find(kf.id);
     const std::string given = room == room_of.end() ? "(none)" : room->second->label;

@@ -138,10 +138,7 @@ int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::
   }
   options.terrain = terrain == "on";
   options.terrain_mapper.submap_length_m = submap_length;
-  const std::string rooms_file =
-      rooms == "auto"
-          ? (std::filesystem::path(dataset) / "groundtruth" / "rooms_per_frame.txt").string()
-          : rooms;
+  const std::string rooms_file = RoomLabelsPath(rooms, dataset);
   if (!room_labeller.empty()) {
     StatusOr<std::shared_ptr<const pipeline::rooms::RoomLabeler>> labeler =
         LoadRoomLabeler(room_labeller);

@@ -43,6 +43,11 @@ StatusOr<std::shared_ptr<const pipeline::rooms::RoomLabeler>> LoadRoomLabeler(
   return std::shared_ptr<const rooms::RoomLabeler>(std::move(labeler));
 }
 
+std::string RoomLabelsPath(const std::string& flag, const std::string& dataset) {
+  if (flag != "auto") return flag;
+  return (std::filesystem::path(dataset) / "groundtruth" / "rooms_per_frame.txt").string();
+}
+
 namespace {
 
 int RunPrototypes(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
@@ -74,10 +79,7 @@ int RunPrototypes(const std::vector<std::string>& args, std::ostream& out, std::
     err << "exosense rooms prototypes: " << s.message() << "\n";
     return 2;
   }
-  const std::string labels_path =
-      labels_flag == "auto"
-          ? (std::filesystem::path(dataset) / "groundtruth" / "rooms_per_frame.txt").string()
-          : labels_flag;
+  const std::string labels_path = RoomLabelsPath(labels_flag, dataset);
   StatusOr<std::vector<pipeline::RoomLabelSample>> samples = pipeline::ReadRoomLabels(labels_path);
   if (!samples.ok()) {
     err << "exosense rooms prototypes: --labels: " << samples.status().message() << "\n";
