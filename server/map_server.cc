@@ -438,7 +438,7 @@ class MapServer::Impl {
     EXO_ASSIGN_OR_RETURN(std::string score,
                          ParseChoiceParam(req, "score", {"probability", "margin"}));
     terrain::StepTraversabilityOptions step;
-    // A person's stride and step, and bounded work per request: the traversability costs grows
+    // A person's stride and step, and bounded work per request: the traversability cost grows
     // with the square of the stride in cells.
     EXO_ASSIGN_OR_RETURN(step.stride_m, ParseDoubleParam(req, "stride", step.stride_m, 0.0, 1.0));
     EXO_ASSIGN_OR_RETURN(step.step_height_m,

@@ -211,9 +211,8 @@ TEST_F(MapServerTest, ServesRoomsAndTheirTerrainForAPatientsStepHeight) {
   EXPECT_DOUBLE_EQ(limited.step_height_m(), 0.1);
 
   // Bad parameters: 400 naming the parameter; unknown rooms 404.
-  for (const std::string& bad :
-       {"&stride=nan", "&stride=5", "&step=-1", "&step=0.2x", "&layer=colour", "&format=svg",
-        "&score=best", "&format=ply&layer=traversability"}) {
+  for (const char* bad : {"&stride=nan", "&stride=5", "&step=-1", "&step=0.2x", "&layer=colour",
+                          "&format=svg", "&score=best", "&format=ply&layer=traversability"}) {
     auto r = client_->Get(room.terrain_url() + bad);
     ASSERT_TRUE(r) << bad;
     EXPECT_EQ(r->status, 400) << bad << ": " << r->body;
