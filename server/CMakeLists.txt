@@ -1,5 +1,5 @@
 exo_library(exo_server
-  SOURCES map_server.cc relocalisation_index.cc terrain_view.cc
+  SOURCES map_server.cc metrics.cc relocalisation_index.cc terrain_view.cc
   PUBLIC_DEPS exo_core exo_storage exo_place exo_pipeline
   PRIVATE_DEPS exo_api exo_eval PkgConfig::HTTPLIB Threads::Threads)
 

@@ -14,6 +14,7 @@
 #include "api/exosense.pb.h"
 #include "pipeline/keyframe_encoder.h"
 #include "pipeline/terrain/traversability.h"
+#include "server/metrics.h"
 #include "server/terrain_view.h"
 
 // Last: <resolv.h>, which httplib.h includes, defines a macro `_res` that breaks Eigen.
@@ -21,6 +22,10 @@
 
 namespace exo::server {
 namespace {
+
+// When the worker thread's current request reached routing (reset once it is logged): requests
+// the library rejects before routing (e.g. too large) are counted without a latency.
+thread_local std::optional<std::chrono::steady_clock::time_point> request_started;
 
 constexpr char kProtobufType[] = "application/x-protobuf";
 constexpr char kJsonType[] = "application/json";
@@ -280,8 +285,12 @@ class MapServer::Impl {
     server_.set_keep_alive_max_count(static_cast<size_t>(options_.keep_alive_max_requests));
     server_.set_keep_alive_timeout(5);
     server_.set_pre_routing_handler([](const httplib::Request& req, httplib::Response& res) {
+      request_started = std::chrono::steady_clock::now();
       return RejectUnsafeRequest(req, res) ? httplib::Server::HandlerResponse::Handled
                                            : httplib::Server::HandlerResponse::Unhandled;
+    });
+    server_.Get("/metrics", [this](const httplib::Request&, httplib::Response& res) {
+      res.set_content(metrics_.Render(), "text/plain; version=0.0.4");
     });
 
     server_.Get("/healthz", [this](const httplib::Request& req, httplib::Response& res) {
@@ -343,12 +352,19 @@ class MapServer::Impl {
           }
           ReplyError(req, res, InternalError(what));
         });
-    if (options_.access_log) {
-      server_.set_logger([](const httplib::Request& req, const httplib::Response& res) {
+    server_.set_logger([this](const httplib::Request& req, const httplib::Response& res) {
+      const double seconds =
+          request_started
+              ? std::chrono::duration<double>(std::chrono::steady_clock::now() - *request_started)
+                    .count()
+              : -1.0;
+      request_started.reset();
+      metrics_.Record(req.method, MetricsRoute(req.path), res.status, seconds);
+      if (options_.access_log) {
         std::fprintf(stderr, "%s %s %d %zu\n", req.method.c_str(), req.path.c_str(), res.status,
                      res.body.size());
-      });
-    }
+      }
+    });
   }
 
   template <typename Fn>
@@ -514,6 +530,7 @@ class MapServer::Impl {
 
   storage::MapStore* store_;
   const ServerOptions options_;
+  RequestMetrics metrics_;
   const std::chrono::steady_clock::time_point started_;
   httplib::Server server_;
   std::thread thread_;

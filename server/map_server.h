@@ -3,6 +3,7 @@
 //
 // Routes so far:
 //   GET /healthz                                   -> Health
+//   GET /metrics                                   -> Prometheus text (metrics.h)
 //   GET /v1/maps                                   -> MapList
 //   GET /v1/maps/{id}[?version=V]                  -> MapDetail (default: latest version)
 //   GET /v1/maps/{id}/keyframes/{k}/image[?kind=color|depth] -> image/jpeg or image/png

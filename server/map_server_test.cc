@@ -6,6 +6,7 @@
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
+#include "server/metrics.h"
 
 // Last: <resolv.h>, which httplib.h includes, defines a macro `_res` that breaks Eigen.
 #include <httplib.h>
@@ -227,6 +228,42 @@ TEST_F(MapServerTest, ServesRoomsAndTheirTerrainForAPatientsStepHeight) {
   auto bad_id = client_->Get(base + "/rooms/x/terrain");
   ASSERT_TRUE(bad_id);
   EXPECT_EQ(bad_id->status, 400);
+}
+
+TEST_F(MapServerTest, MetricsCountRequestsByRouteAndStatus) {
+  for (const char* path : {"/v1/maps/1", "/v1/maps/1", "/v1/maps/x", "/nope", "/v1/maps/a%22b"}) {
+    ASSERT_TRUE(client_->Get(path)) << path;
+  }
+  auto metrics = client_->Get("/metrics");
+  ASSERT_TRUE(metrics);
+  ASSERT_EQ(metrics->status, 200);
+  EXPECT_EQ(metrics->get_header_value("Content-Type"), "text/plain; version=0.0.4");
+  const std::string& text = metrics->body;
+  // Ids become {id}: two successes and two bad ids (one with a quote) on one route.
+  EXPECT_NE(text.find("exosense_http_requests_total{method=\"GET\",route=\"/v1/maps/"
+                      "{id}\",status=\"200\"} 2\n"),
+            std::string::npos)
+      << text;
+  EXPECT_NE(text.find("exosense_http_requests_total{method=\"GET\",route=\"/v1/maps/"
+                      "{id}\",status=\"400\"} 2\n"),
+            std::string::npos)
+      << text;
+  EXPECT_NE(text.find("route=\"/{id}\",status=\"404\"} 1\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("exosense_http_request_duration_seconds_count{route=\"/v1/maps/{id}\"} 4\n"),
+            std::string::npos)
+      << text;
+  EXPECT_NE(text.find("exosense_http_request_duration_seconds_bucket{route=\"/v1/maps/{id}\",le="
+                      "\"+Inf\"} 4\n"),
+            std::string::npos)
+      << text;
+  EXPECT_EQ(text.find("a\"b"), std::string::npos);  // No client text in a label.
+}
+
+TEST(MetricsRouteTest, IdsAndGarbageBecomeIdSegments) {
+  EXPECT_EQ(MetricsRoute("/v1/maps/12/rooms/0/terrain"), "/v1/maps/{id}/rooms/{id}/terrain");
+  EXPECT_EQ(MetricsRoute("/healthz"), "/healthz");
+  EXPECT_EQ(MetricsRoute("/v1/maps/\"x\n"), "/v1/maps/{id}");
+  EXPECT_EQ(MetricsRoute("/a/b/c/d/e/f/g/h/i/j"), "(long)");
 }
 
 TEST(HttpStatusTest, OneMappingForEveryCode) {
