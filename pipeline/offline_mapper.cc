@@ -110,17 +110,12 @@ struct MappedKeyframe {
   std::vector<core::LabelScore> labels;  // The room labeller's, when there is one.
 };
 
-// A room before its terrain: label, floor and keyframe indices.
-struct RoomGroup {
-  std::string label;
-  int floor = 0;
-  std::vector<int32_t> seqs;
-};
-
-// Rooms from the label samples (a keyframe in no room joins the previous keyframe's room).
-std::vector<RoomGroup> RoomsFromSamples(const std::vector<MappedKeyframe>& keyframes,
-                                        const std::vector<RoomLabelSample>& samples) {
-  std::map<int, RoomGroup> rooms;  // By the labels' room index.
+// Rooms (without terrain; room_id = index) from the label samples: a keyframe in no room joins
+// the previous keyframe's room.
+std::vector<core::RoomData> RoomsFromSamples(const std::vector<MappedKeyframe>& keyframes,
+                                             int64_t session_id,
+                                             const std::vector<RoomLabelSample>& samples) {
+  std::map<int, core::RoomData> rooms;  // By the labels' room index.
   int current = samples.empty() ? 0 : -1;
   for (size_t k = 0; k < keyframes.size(); ++k) {
     const RoomLabelSample* label = NearestRoomLabel(samples, keyframes[k].t_s);
@@ -140,19 +135,22 @@ std::vector<RoomGroup> RoomsFromSamples(const std::vector<MappedKeyframe>& keyfr
       }
       if (current < 0) current = 0;
     }
-    RoomGroup& room = rooms[current];
+    core::RoomData& room = rooms[current];
     if (room.label.empty()) room.label = "unlabelled";
-    room.seqs.push_back(static_cast<int32_t>(k));
+    room.keyframes.push_back({session_id, static_cast<int32_t>(k)});
   }
-  std::vector<RoomGroup> out;
-  for (auto& [index, room] : rooms) out.push_back(std::move(room));
+  std::vector<core::RoomData> out;
+  for (auto& [index, room] : rooms) {
+    room.room_id = static_cast<int32_t>(out.size());
+    out.push_back(std::move(room));
+  }
   return out;
 }
 
-// Rooms segmented from the labeller's labels at the keyframes' (final) positions.
-StatusOr<std::vector<RoomGroup>> RoomsFromLabels(const std::vector<MappedKeyframe>& keyframes,
-                                                 int64_t session_id,
-                                                 const rooms::RoomSegmentationOptions& options) {
+// Rooms (without terrain) segmented from the labeller's labels at the keyframes' final positions.
+StatusOr<std::vector<core::RoomData>> RoomsFromLabels(
+    const std::vector<MappedKeyframe>& keyframes, int64_t session_id,
+    const rooms::RoomSegmentationOptions& options) {
   std::vector<rooms::RoomKeyframe> input(keyframes.size());
   for (size_t k = 0; k < keyframes.size(); ++k) {
     input[k].ref = {session_id, static_cast<int32_t>(k)};
@@ -161,48 +159,34 @@ StatusOr<std::vector<RoomGroup>> RoomsFromLabels(const std::vector<MappedKeyfram
     input[k].labels = keyframes[k].labels;
   }
   EXO_ASSIGN_OR_RETURN(rooms::RoomSegmentation segmentation, rooms::SegmentRooms(input, options));
-  std::vector<RoomGroup> out;
-  for (const core::RoomData& room : segmentation.rooms) {
-    RoomGroup group{room.label, room.floor, {}};
-    for (const core::KeyframeRef& ref : room.keyframes) group.seqs.push_back(ref.seq);
-    out.push_back(std::move(group));
-  }
-  return out;
+  return std::move(segmentation.rooms);
 }
 
 // The rooms, each with the median fusion of its keyframes' submaps.
 StatusOr<std::vector<core::RoomData>> MakeRooms(const std::vector<MappedKeyframe>& keyframes,
                                                 int64_t session_id,
                                                 const OfflineMapperOptions& options) {
-  std::vector<RoomGroup> rooms;
+  std::vector<core::RoomData> rooms;
   if (options.room_labeler) {
     EXO_ASSIGN_OR_RETURN(rooms, RoomsFromLabels(keyframes, session_id, options.room_segmentation));
   } else {
-    rooms = RoomsFromSamples(keyframes, options.room_labels);
+    rooms = RoomsFromSamples(keyframes, session_id, options.room_labels);
   }
-  std::vector<core::RoomData> out;
-  for (const RoomGroup& room : rooms) {
-    core::RoomData data;
-    data.room_id = static_cast<int32_t>(out.size());
-    data.label = room.label;
-    data.floor = room.floor;
+  for (core::RoomData& room : rooms) {
     std::vector<terrain::PlacedSubmap> placed;
-    for (int32_t seq : room.seqs) {
-      data.keyframes.push_back({session_id, seq});
-      const MappedKeyframe& kf = keyframes[static_cast<size_t>(seq)];
+    for (const core::KeyframeRef& ref : room.keyframes) {
+      const MappedKeyframe& kf = keyframes[static_cast<size_t>(ref.seq)];
       if (kf.submap.size_x() > 0) placed.push_back({&kf.submap, kf.T_world_body});
     }
-    if (!placed.empty()) {
-      StatusOr<core::GridMap> fused = terrain::FuseSubmaps(placed, options.room_fusion);
-      if (fused.ok()) {
-        data.terrain = std::move(fused).value();
-      } else if (fused.status().code() != StatusCode::kFailedPrecondition) {
-        return fused.status().WithContext("room '" + room.label + "'");
-      }  // No valid cell in any submap: the room has no terrain.
-    }
-    out.push_back(std::move(data));
+    if (placed.empty()) continue;
+    StatusOr<core::GridMap> fused = terrain::FuseSubmaps(placed, options.room_fusion);
+    if (fused.ok()) {
+      room.terrain = std::move(fused).value();
+    } else if (fused.status().code() != StatusCode::kFailedPrecondition) {
+      return fused.status().WithContext("room '" + room.label + "'");
+    }  // No valid cell in any submap: the room has no terrain.
   }
-  return out;
+  return rooms;
 }
 
 }  // namespace

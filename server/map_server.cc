@@ -95,6 +95,19 @@ StatusOr<int64_t> ParseId(const std::string& text, std::string_view what) {
   return value;
 }
 
+// A room id from a route capture: rooms are numbered from 0 within a version; one past int32 is
+// no room at all.
+StatusOr<int32_t> ParseRoomId(const std::string& text) {
+  int32_t value = -1;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+  if (ec == std::errc::result_out_of_range) return NotFoundError("no room " + text.substr(0, 40));
+  if (ec != std::errc() || end != text.data() + text.size() || value < 0) {
+    return InvalidArgumentError("room id must be an integer >= 0, got '" + text.substr(0, 40) +
+                                "'");
+  }
+  return value;
+}
+
 StatusOr<std::optional<int64_t>> ParseVersionParam(const httplib::Request& req) {
   if (!req.has_param("version")) return std::optional<int64_t>();
   const std::string value = req.get_param_value("version");
@@ -434,18 +447,7 @@ class MapServer::Impl {
   Status GetRoomTerrain(const httplib::Request& req, httplib::Response& res) {
     namespace terrain = pipeline::terrain;
     EXO_ASSIGN_OR_RETURN(int64_t map_id, ParseId(req.matches[1], "map id"));
-    // Room ids start at 0 within a version.
-    const std::string room_text = req.matches[2];
-    int32_t room_id = -1;
-    const auto [room_end, room_ec] =
-        std::from_chars(room_text.data(), room_text.data() + room_text.size(), room_id);
-    if (room_ec == std::errc::result_out_of_range) {
-      return NotFoundError("no room " + room_text.substr(0, 40));
-    }
-    if (room_ec != std::errc() || room_end != room_text.data() + room_text.size() || room_id < 0) {
-      return InvalidArgumentError("room id must be an integer >= 0, got '" +
-                                  room_text.substr(0, 40) + "'");
-    }
+    EXO_ASSIGN_OR_RETURN(int32_t room_id, ParseRoomId(req.matches[2]));
     EXO_ASSIGN_OR_RETURN(std::optional<int64_t> version_id, ParseVersionParam(req));
     EXO_ASSIGN_OR_RETURN(std::string layer,
                          ParseChoiceParam(req, "layer", {"elevation", "traversability"}));
@@ -473,10 +475,12 @@ class MapServer::Impl {
                                              traversability ? std::optional(step) : std::nullopt));
       res.set_content(std::move(picture.png), "image/png");
     } else {
-      core::GridMap shown = room.grid;
+      const core::GridMap* shown = &room.grid;
       std::string shown_layer = terrain::kElevation;
+      core::GridMap computed;
       if (traversability) {
-        EXO_ASSIGN_OR_RETURN(shown, ComputeRoomTraversability(store_, map_id, room, step));
+        EXO_ASSIGN_OR_RETURN(computed, ComputeRoomTraversability(store_, map_id, room, step));
+        shown = &computed;
         shown_layer = terrain::kTraversability;
       }
       api::v1::TerrainGrid grid;
@@ -484,10 +488,10 @@ class MapServer::Impl {
       grid.set_room_id(room.room.room_id);
       *grid.mutable_grid() = ToProto(*room.room.terrain);
       grid.set_layer(layer);
-      const auto& values = shown.layer(shown_layer);
-      grid.mutable_values()->Reserve(shown.size_x() * shown.size_y());
-      for (int j = 0; j < shown.size_y(); ++j) {
-        for (int i = 0; i < shown.size_x(); ++i) grid.add_values(values(i, j));
+      const auto& values = shown->layer(shown_layer);
+      grid.mutable_values()->Reserve(shown->size_x() * shown->size_y());
+      for (int j = 0; j < shown->size_y(); ++j) {
+        for (int i = 0; i < shown->size_x(); ++i) grid.add_values(values(i, j));
       }
       if (traversability) {
         grid.set_stride_m(step.stride_m);

@@ -71,12 +71,6 @@ StatusOr<std::vector<double>> ParseList(const std::string& flag, const std::stri
   return values;
 }
 
-std::string Fixed(double value, int decimals) {
-  char buffer[64];
-  std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, value);
-  return buffer;
-}
-
 std::string Shortest(double value) {
   char buffer[64];
   std::snprintf(buffer, sizeof(buffer), "%g", value);
@@ -110,14 +104,16 @@ void PrintRpe(const eval::RpeResult& rpe, std::ostream& out) {
   const bool distance = rpe.mode == eval::RpeMode::kDistance;
   const std::string head = "RPE at " + Shortest(rpe.delta) + (distance ? " m" : " s") + " (" +
                            std::to_string(rpe.pair_count()) + " pairs): ";
-  out << head << "translation RMSE " << Fixed(rpe.translation_m.rmse, 4) << " m";
-  if (distance) out << " (" << Fixed(rpe.translation_rmse_percent, 2) << " %)";
-  out << ", mean " << Fixed(rpe.translation_m.mean, 4) << ", median "
-      << Fixed(rpe.translation_m.median, 4) << ", max " << Fixed(rpe.translation_m.max, 4) << " m\n"
-      << std::string(head.size(), ' ') << "rotation RMSE " << Fixed(rpe.rotation_deg.rmse, 3)
-      << " deg, mean " << Fixed(rpe.rotation_deg.mean, 3) << ", median "
-      << Fixed(rpe.rotation_deg.median, 3) << ", max " << Fixed(rpe.rotation_deg.max, 3) << " deg";
-  if (distance) out << " (" << Fixed(rpe.rotation_mean_deg_per_m, 3) << " deg/m)";
+  out << head << "translation RMSE " << FormatFixed(rpe.translation_m.rmse, 4) << " m";
+  if (distance) out << " (" << FormatFixed(rpe.translation_rmse_percent, 2) << " %)";
+  out << ", mean " << FormatFixed(rpe.translation_m.mean, 4) << ", median "
+      << FormatFixed(rpe.translation_m.median, 4) << ", max "
+      << FormatFixed(rpe.translation_m.max, 4) << " m\n"
+      << std::string(head.size(), ' ') << "rotation RMSE " << FormatFixed(rpe.rotation_deg.rmse, 3)
+      << " deg, mean " << FormatFixed(rpe.rotation_deg.mean, 3) << ", median "
+      << FormatFixed(rpe.rotation_deg.median, 3) << ", max " << FormatFixed(rpe.rotation_deg.max, 3)
+      << " deg";
+  if (distance) out << " (" << FormatFixed(rpe.rotation_mean_deg_per_m, 3) << " deg/m)";
   out << "\n";
 }
 
@@ -256,12 +252,13 @@ int RunOdometry(const std::vector<std::string>& args, std::ostream& out, std::os
     out << j.dump(2) << "\n";
     return 0;
   }
-  out << "ground truth " << gt_path << ": " << gt->size() << " poses, " << Fixed(gt_length_m, 2)
-      << " m; estimate " << est_path << ": " << est->size() << " poses; " << ate->matched
-      << " associated within " << Shortest(max_dt) << " s\n";
-  out << "ATE (" << (sim3 ? "Sim3, scale " + Fixed(ate->scale, 4) : std::string("SE3"))
-      << " alignment): RMSE " << Fixed(ate->rmse_m, 4) << " m, mean " << Fixed(ate->mean_m, 4)
-      << ", median " << Fixed(ate->median_m, 4) << ", max " << Fixed(ate->max_m, 4) << " m\n";
+  out << "ground truth " << gt_path << ": " << gt->size() << " poses, "
+      << FormatFixed(gt_length_m, 2) << " m; estimate " << est_path << ": " << est->size()
+      << " poses; " << ate->matched << " associated within " << Shortest(max_dt) << " s\n";
+  out << "ATE (" << (sim3 ? "Sim3, scale " + FormatFixed(ate->scale, 4) : std::string("SE3"))
+      << " alignment): RMSE " << FormatFixed(ate->rmse_m, 4) << " m, mean "
+      << FormatFixed(ate->mean_m, 4) << ", median " << FormatFixed(ate->median_m, 4) << ", max "
+      << FormatFixed(ate->max_m, 4) << " m\n";
   for (const eval::RpeResult& rpe : rpes) PrintRpe(rpe, out);
   if (!plot_path.empty()) out << "plot: " << plot_path << "\n";
   return 0;

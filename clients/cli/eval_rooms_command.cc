@@ -85,7 +85,6 @@ int RunEvalRooms(const std::vector<std::string>& args, std::ostream& out, std::o
     size_t keyframes = 0, correct = 0;
   };
   Count all, floors;
-  std::map<std::string, Count> by_label;
   std::map<std::string, std::map<std::string, size_t>> confusion;  // Truth -> given -> count.
   for (const storage::KeyframeRecord& kf : *keyframes) {
     const pipeline::RoomLabelSample* it = pipeline::NearestRoomLabel(*truth, kf.timestamp_s);
@@ -93,13 +92,12 @@ int RunEvalRooms(const std::vector<std::string>& args, std::ostream& out, std::o
     const auto room = room_of.find(kf.id);
     const std::string given = room == room_of.end() ? "(none)" : room->second->label;
     const bool ok = given == it->label;
-    ++all.keyframes, ++by_label[it->label].keyframes;
+    ++all.keyframes;
     all.correct += ok;
     if (it->label != stairs_label) {
       ++floors.keyframes;
       floors.correct += room != room_of.end() && room->second->floor == it->floor;
     }
-    by_label[it->label].correct += ok;
     ++confusion[it->label][given];
   }
   if (all.keyframes == 0) {
@@ -109,10 +107,15 @@ int RunEvalRooms(const std::vector<std::string>& args, std::ostream& out, std::o
   const auto fraction = [](const Count& c) {
     return c.keyframes == 0 ? 0.0 : static_cast<double>(c.correct) / c.keyframes;
   };
+  // Per true label, from its row of the confusion table.
+  std::map<std::string, Count> by_label;
   nlohmann::json per_label = nlohmann::json::object();
-  for (const auto& [label, count] : by_label) {
+  for (const auto& [label, given] : confusion) {
+    Count& count = by_label[label];
+    for (const auto& [name, n] : given) count.keyframes += n;
+    count.correct = given.count(label) ? given.at(label) : 0;
     per_label[label] = {
-        {"keyframes", count.keyframes}, {"correct", fraction(count)}, {"given", confusion[label]}};
+        {"keyframes", count.keyframes}, {"correct", fraction(count)}, {"given", given}};
   }
   const nlohmann::json result = {{"keyframes", all.keyframes},
                                  {"correct", fraction(all)},

@@ -1,7 +1,6 @@
 // `exosense terrain`: a stored map version's room terrain for people to look at -- a top-view PNG
 // of its elevation or of the traversability for one patient (stride s*, step height h*), and a
 // PLY mesh of its surface; without outputs, the rooms that have terrain.
-#include <algorithm>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <optional>
