@@ -149,6 +149,30 @@ struct AuditEntry {
   std::string details_json = "{}";
 };
 
+// Who may call the server (server/auth.h decides what each kind may do).
+enum class TokenKind { kDevice, kClinician, kAdmin };
+const char* TokenKindName(TokenKind kind);  // "device", "clinician", "admin".
+StatusOr<TokenKind> ParseTokenKind(const std::string& name);
+
+struct TokenSpec {
+  std::string name;  // Who holds it, e.g. "unit-03" or "dr-lee"; 1-128 characters.
+  TokenKind kind = TokenKind::kDevice;
+  // Homes it is bound to: exactly one for a device, one or more for a clinician, none for an
+  // admin (every home).
+  std::vector<std::string> map_names;
+  // Lower-case hex SHA-256 of the secret (64 characters): the store never sees the secret.
+  std::string secret_hash;
+};
+
+struct TokenRecord {
+  int64_t id = 0;
+  std::string name;
+  TokenKind kind = TokenKind::kDevice;
+  std::vector<std::string> map_names;  // Ascending.
+  double created_at_s = 0.0;
+  std::optional<double> revoked_at_s;
+};
+
 enum class CheckLevel {
   kQuick,  // SQLite quick_check, foreign keys, the store's invariants, blob sizes.
   kFull,   // SQLite integrity_check and every blob's hash re-computed.
@@ -254,6 +278,15 @@ class MapStore : public core::MapSink {
   virtual Status AppendAudit(const AuditEntry& entry) = 0;
   // Newest first; map_id nullopt = all maps.
   virtual StatusOr<std::vector<AuditEntry>> ListAudit(std::optional<int64_t> map_id, int limit) = 0;
+
+  // --- Access tokens ---------------------------------------------------------------------------
+  // AlreadyExists when the hash is taken; InvalidArgument for a spec that breaks the rules above.
+  virtual StatusOr<TokenRecord> CreateToken(const TokenSpec& spec) = 0;
+  // The token with this secret hash, revoked or not; NotFound when there is none.
+  virtual StatusOr<TokenRecord> FindToken(const std::string& secret_hash) = 0;
+  virtual StatusOr<std::vector<TokenRecord>> ListTokens() = 0;  // By id.
+  // Revoking twice is a no-op; NotFound when the id does not exist.
+  virtual Status RevokeToken(int64_t token_id) = 0;
 
   // --- Operations --------------------------------------------------------------------------------
   virtual StatusOr<CheckReport> Check(CheckLevel level) = 0;

@@ -398,5 +398,69 @@ TEST_F(SqliteMapStoreTest, WalIsCheckpointedWhileChunksWithSubmapsAndImuArrive) 
   EXPECT_LT(wal_bytes, 10'500'000u);
 }
 
+TEST_F(SqliteMapStoreTest, TokensAreStoredByHashWithTheirHomesAndCanBeRevoked) {
+  auto store = Open();
+  const std::string hash_a(64, 'a'), hash_b(64, 'b');
+  StatusOr<TokenRecord> device = store->CreateToken({.name = "unit-03",
+                                                     .kind = TokenKind::kDevice,
+                                                     .map_names = {"flat"},
+                                                     .secret_hash = hash_a});
+  ASSERT_TRUE(device.ok()) << device.status().ToString();
+  EXPECT_EQ(device->map_names, std::vector<std::string>{"flat"});
+  EXPECT_FALSE(device->revoked_at_s);
+  StatusOr<TokenRecord> clinician = store->CreateToken({.name = "dr-lee",
+                                                        .kind = TokenKind::kClinician,
+                                                        .map_names = {"house", "flat"},
+                                                        .secret_hash = hash_b});
+  ASSERT_TRUE(clinician.ok()) << clinician.status().ToString();
+  EXPECT_EQ(clinician->map_names, (std::vector<std::string>{"flat", "house"}));
+
+  // The hash is the key; a second token with the same hash is refused.
+  EXPECT_EQ(store->CreateToken({.name = "x", .kind = TokenKind::kAdmin, .secret_hash = hash_a})
+                .status()
+                .code(),
+            StatusCode::kAlreadyExists);
+  StatusOr<TokenRecord> found = store->FindToken(hash_b);
+  ASSERT_TRUE(found.ok());
+  EXPECT_EQ(found->id, clinician->id);
+  EXPECT_EQ(found->kind, TokenKind::kClinician);
+  EXPECT_EQ(store->FindToken(std::string(64, 'c')).status().code(), StatusCode::kNotFound);
+
+  // The rules of each kind, and what a hash must look like.
+  const std::vector<TokenSpec> bad = {
+      {.name = "d", .kind = TokenKind::kDevice, .secret_hash = std::string(64, 'd')},
+      {.name = "d",
+       .kind = TokenKind::kDevice,
+       .map_names = {"a", "b"},
+       .secret_hash = std::string(64, 'd')},
+      {.name = "c", .kind = TokenKind::kClinician, .secret_hash = std::string(64, 'd')},
+      {.name = "a",
+       .kind = TokenKind::kAdmin,
+       .map_names = {"a"},
+       .secret_hash = std::string(64, 'd')},
+      {.name = "", .kind = TokenKind::kAdmin, .secret_hash = std::string(64, 'd')},
+      {.name = "a", .kind = TokenKind::kAdmin, .secret_hash = "not-a-hash"},
+      {.name = "a", .kind = TokenKind::kAdmin, .secret_hash = std::string(64, 'D')},
+  };
+  for (const TokenSpec& spec : bad) {
+    EXPECT_EQ(store->CreateToken(spec).status().code(), StatusCode::kInvalidArgument) << spec.name;
+  }
+
+  ASSERT_TRUE(store->RevokeToken(device->id).ok());
+  ASSERT_TRUE(store->RevokeToken(device->id).ok());  // No-op.
+  EXPECT_EQ(store->RevokeToken(999).code(), StatusCode::kNotFound);
+  StatusOr<std::vector<TokenRecord>> tokens = store->ListTokens();
+  ASSERT_TRUE(tokens.ok());
+  ASSERT_EQ(tokens->size(), 2u);
+  EXPECT_TRUE(tokens->at(0).revoked_at_s);
+  EXPECT_FALSE(tokens->at(1).revoked_at_s);
+  // Create and one revoke are audited (the no-op is not); no secret or hash is.
+  StatusOr<std::vector<AuditEntry>> audit = store->ListAudit(std::nullopt, 10);
+  ASSERT_TRUE(audit.ok());
+  ASSERT_EQ(audit->size(), 3u);
+  EXPECT_EQ(audit->at(0).action, "token.revoke");
+  for (const AuditEntry& e : *audit) EXPECT_EQ(e.details_json.find("aaaa"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace exo::storage

@@ -178,6 +178,25 @@ CREATE TABLE audit (
 );
 CREATE INDEX audit_by_map ON audit(map_id, id);
 )sql"},
+      {3, "access tokens (hashed) and the homes they are bound to",
+       R"sql(
+-- Bearer tokens of the server. Only a hash of the secret is kept; the secret is shown once.
+CREATE TABLE tokens (
+  id INTEGER PRIMARY KEY,
+  name TEXT NOT NULL CHECK (length(name) BETWEEN 1 AND 128),
+  kind TEXT NOT NULL CHECK (kind IN ('device', 'clinician', 'admin')),
+  secret_hash TEXT NOT NULL UNIQUE,
+  created_at REAL NOT NULL,
+  revoked_at REAL
+);
+-- The homes (map names, so a device can be enrolled before its first upload creates the map) a
+-- device or clinician token may use. Admin tokens have none: they may use every map.
+CREATE TABLE token_maps (
+  token_id INTEGER NOT NULL REFERENCES tokens(id),
+  map_name TEXT NOT NULL,
+  PRIMARY KEY (token_id, map_name)
+) WITHOUT ROWID;
+)sql"},
   };
   return migrations;
 }

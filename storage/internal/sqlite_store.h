@@ -20,7 +20,11 @@ namespace exo::storage::internal {
 // PRAGMA application_id of an Exosense map store: "EXOS" (set by schema migration 1).
 inline constexpr int64_t kApplicationId = 0x45584F53;
 
+inline constexpr size_t kMaxMapNameLength = 200;
+
 double NowUnixSeconds();
+// 1-200 characters without control characters.
+Status ValidateMapName(const std::string& name);
 void BindPose(Statement& stmt, int first, const core::SE3& T);  // tx ty tz qx qy qz qw
 core::SE3 ColumnPose(const Statement& stmt, int first);
 // InvalidArgument naming `what` unless `text` is valid JSON.
@@ -93,6 +97,12 @@ class SqliteMapStore final : public MapStore {
   Status AppendAudit(const AuditEntry& entry) override;
   StatusOr<std::vector<AuditEntry>> ListAudit(std::optional<int64_t> map_id, int limit) override;
 
+  // Access tokens.
+  StatusOr<TokenRecord> CreateToken(const TokenSpec& spec) override;
+  StatusOr<TokenRecord> FindToken(const std::string& secret_hash) override;
+  StatusOr<std::vector<TokenRecord>> ListTokens() override;
+  Status RevokeToken(int64_t token_id) override;
+
   // Operations.
   StatusOr<CheckReport> Check(CheckLevel level) override;
   StatusOr<GcReport> CollectGarbage() override;
@@ -159,6 +169,8 @@ class SqliteMapStore final : public MapStore {
                                                      int64_t id);
   StatusOr<std::vector<JobRecord>> QueryJobs(Connection* db, std::string_view where_sql,
                                              int64_t id);
+  StatusOr<std::vector<TokenRecord>> QueryTokens(Connection* db, std::string_view where_sql,
+                                                 const std::function<void(Statement&)>& bind);
   StatusOr<int64_t> ResolveVersion(Connection* db, int64_t map_id,
                                    std::optional<int64_t> version_id);
   // The blob a keyframe column (of a keyframe of `map_id`) names, checked against its hash.

@@ -16,24 +16,10 @@
 namespace exo::storage::internal {
 namespace {
 
-constexpr size_t kMaxMapNameLength = 200;
 constexpr size_t kMaxChunkIdLength = 128;
 constexpr size_t kMaxEmbeddingSize = 4096;
 constexpr size_t kMaxLabels = 256;
 constexpr size_t kMaxKeyframesPerChunk = 10000;
-
-Status ValidateMapName(const std::string& name) {
-  if (name.empty() || name.size() > kMaxMapNameLength) {
-    return InvalidArgumentError("map name must be 1 to " + std::to_string(kMaxMapNameLength) +
-                                " characters, got " + std::to_string(name.size()));
-  }
-  for (unsigned char c : name) {
-    if (c < 0x20 || c == 0x7f) {
-      return InvalidArgumentError("map name must not contain control characters");
-    }
-  }
-  return Status::Ok();
-}
 
 Status ValidateChunkId(const std::string& id) {
   if (id.empty() || id.size() > kMaxChunkIdLength) {
@@ -379,6 +365,19 @@ Status InsertRooms(Connection* db, int64_t version_id, const std::vector<core::R
 }
 
 }  // namespace
+
+Status ValidateMapName(const std::string& name) {
+  if (name.empty() || name.size() > kMaxMapNameLength) {
+    return InvalidArgumentError("map name must be 1 to " + std::to_string(kMaxMapNameLength) +
+                                " characters, got " + std::to_string(name.size()));
+  }
+  for (unsigned char c : name) {
+    if (c < 0x20 || c == 0x7f) {
+      return InvalidArgumentError("map name must not contain control characters");
+    }
+  }
+  return Status::Ok();
+}
 
 Status ValidateJson(const std::string& text, const std::string& what) {
   if (!nlohmann::json::accept(text)) return InvalidArgumentError(what + " is not valid JSON");
