@@ -1,5 +1,6 @@
 #include "api/conversions.h"
 
+#include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/util/json_util.h>
 
 #include <cmath>
@@ -66,6 +67,28 @@ std::string ToJson(const google::protobuf::Message& message) {
 }
 
 Status FromJson(std::string_view json, google::protobuf::Message* message) {
+  // Nesting is counted before parsing: protobuf's parser recurses once per level.
+  int depth = 0;
+  bool in_string = false;
+  for (size_t i = 0; i < json.size(); ++i) {
+    const char c = json[i];
+    if (in_string) {
+      if (c == '\\') {
+        ++i;
+      } else if (c == '"') {
+        in_string = false;
+      }
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '{' || c == '[') {
+      if (++depth > kMaxNesting) {
+        return InvalidArgumentError("JSON for " + message->GetTypeName() + " nests deeper than " +
+                                    std::to_string(kMaxNesting) + " levels");
+      }
+    } else if (c == '}' || c == ']') {
+      --depth;
+    }
+  }
   google::protobuf::util::JsonParseOptions options;
   options.ignore_unknown_fields = false;
   const auto status = google::protobuf::util::JsonStringToMessage(
@@ -82,9 +105,17 @@ std::string ToBinary(const google::protobuf::Message& message) {
 }
 
 Status FromBinary(std::string_view bytes, google::protobuf::Message* message) {
-  if (bytes.size() > static_cast<size_t>(INT32_MAX) ||
-      !message->ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
-    return InvalidArgumentError("invalid protobuf bytes for " + message->GetTypeName());
+  if (bytes.size() > static_cast<size_t>(INT32_MAX)) {
+    return InvalidArgumentError("protobuf body for " + message->GetTypeName() + " is too large");
+  }
+  google::protobuf::io::CodedInputStream input(reinterpret_cast<const uint8_t*>(bytes.data()),
+                                               static_cast<int>(bytes.size()));
+  input.SetRecursionLimit(kMaxNesting);
+  input.SetTotalBytesLimit(static_cast<int>(bytes.size()));
+  if (!message->ParseFromCodedStream(&input) || !input.ConsumedEntireMessage()) {
+    return InvalidArgumentError("invalid protobuf bytes for " + message->GetTypeName() +
+                                " (truncated, malformed or nested deeper than " +
+                                std::to_string(kMaxNesting) + " levels)");
   }
   return Status::Ok();
 }

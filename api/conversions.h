@@ -20,12 +20,16 @@ v1::CameraIntrinsics ToProto(const core::CameraIntrinsics& intrinsics);
 // Validates (core::CameraIntrinsics::Validate).
 StatusOr<core::CameraIntrinsics> FromProto(const v1::CameraIntrinsics& intrinsics);
 
+// Deepest message or array nesting a parsed body may have (ours nest at most 5 deep).
+inline constexpr int kMaxNesting = 32;
+
 // protobuf's JSON mapping, field names as in the .proto (not lowerCamelCase), defaults included.
 std::string ToJson(const google::protobuf::Message& message);
-// Unknown fields are errors; the message names the problem.
+// Unknown fields and nesting past kMaxNesting are errors; the message names the problem.
 Status FromJson(std::string_view json, google::protobuf::Message* message);
 
-// Binary wire format. Parsing fails with InvalidArgument on malformed bytes.
+// Binary wire format. Parsing fails with InvalidArgument on malformed or truncated bytes and on
+// nesting past kMaxNesting.
 std::string ToBinary(const google::protobuf::Message& message);
 Status FromBinary(std::string_view bytes, google::protobuf::Message* message);
 

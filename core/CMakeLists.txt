@@ -3,6 +3,7 @@ exo_library(exo_core
     camera_model.cc
     grid_map.cc
     grid_mesh.cc
+    image_header.cc
     internal/equidistant_camera.cc
     internal/pinhole_radtan_camera.cc
     json_forms.cc

@@ -1,7 +1,18 @@
 exo_library(exo_server
-  SOURCES map_server.cc metrics.cc relocalisation_index.cc terrain_view.cc
+  SOURCES
+    auth.cc
+    internal/http.cc
+    map_routes.cc
+    map_server.cc
+    metrics.cc
+    relocalisation_index.cc
+    relocalise_routes.cc
+    relocaliser_cache.cc
+    session_routes.cc
+    terrain_view.cc
   PUBLIC_DEPS exo_core exo_storage exo_place exo_pipeline
-  PRIVATE_DEPS exo_api exo_eval PkgConfig::HTTPLIB Threads::Threads)
+  PRIVATE_DEPS exo_api exo_eval PkgConfig::HTTPLIB Threads::Threads OpenSSL::Crypto
+    nlohmann_json::nlohmann_json opencv_imgcodecs)
 
 exo_test(server_test
   SOURCES map_server_test.cc

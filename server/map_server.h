@@ -20,6 +20,7 @@
 #include <string>
 
 #include "core/status.h"
+#include "server/relocaliser_cache.h"
 #include "storage/map_store.h"
 
 namespace exo::server {
@@ -33,6 +34,7 @@ struct ServerOptions {
   int write_timeout_s = 10;
   int keep_alive_max_requests = 100;
   bool access_log = false;  // One line per request on stderr.
+  RelocaliserCacheOptions relocalisation;
 
   Status Validate() const;
 };

@@ -6,6 +6,7 @@
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
+#include "server/auth.h"
 #include "server/metrics.h"
 
 // Last: <resolv.h>, which httplib.h includes, defines a macro `_res` that breaks Eigen.
@@ -38,7 +39,21 @@ class MapServerTest : public ::testing::Test {
     options.port = 0;
     server_ = std::make_unique<MapServer>(store_.get(), options);
     ASSERT_TRUE(server_->Start().ok());
+    admin_token_ = NewToken(storage::TokenKind::kAdmin, {});
     client_ = std::make_unique<httplib::Client>("127.0.0.1", server_->port());
+    client_->set_bearer_token_auth(admin_token_.c_str());
+  }
+
+  // A new token of `kind` for `homes`, as `exosense token create` makes it.
+  std::string NewToken(storage::TokenKind kind, std::vector<std::string> homes) {
+    const std::string token = GenerateToken();
+    EXPECT_TRUE(store_
+                    ->CreateToken({.name = "test",
+                                   .kind = kind,
+                                   .map_names = std::move(homes),
+                                   .secret_hash = HashToken(token)})
+                    .ok());
+    return token;
   }
   void TearDown() override {
     server_.reset();
@@ -56,6 +71,7 @@ class MapServerTest : public ::testing::Test {
   std::unique_ptr<storage::MapStore> store_;
   std::unique_ptr<MapServer> server_;
   std::unique_ptr<httplib::Client> client_;
+  std::string admin_token_;
 };
 
 TEST_F(MapServerTest, NegotiatesJsonAndProtobuf) {

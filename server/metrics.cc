@@ -8,8 +8,10 @@ namespace {
 
 // The words of the API's paths; any other segment is an id (or garbage).
 bool IsRouteWord(const std::string& segment) {
-  static const char* const kWords[] = {"v1",    "maps",    "rooms",   "terrain", "keyframes",
-                                       "image", "healthz", "metrics", "ui"};
+  static const char* const kWords[] = {"v1",     "maps",    "rooms",      "terrain",    "keyframes",
+                                       "image",  "healthz", "metrics",    "ui",         "sessions",
+                                       "chunks", "commit",  "abort",      "relocalise", "versions",
+                                       "graph",  "jobs",    "trajectory", "diff"};
   for (const char* word : kWords) {
     if (segment == word) return true;
   }
@@ -88,7 +90,19 @@ std::string RequestMetrics::Render() const {
     out << "exosense_http_request_duration_seconds_count{route=\"" << route << "\"} "
         << latency.count << "\n";
   }
+  out << "# HELP exosense_relocalisations_total Relocalisation queries by outcome.\n"
+         "# TYPE exosense_relocalisations_total counter\n";
+  for (const char* outcome : {"localised", "not_localised", "rejected"}) {
+    auto it = relocalisations_.find(outcome);
+    out << "exosense_relocalisations_total{outcome=\"" << outcome << "\"} "
+        << (it == relocalisations_.end() ? 0 : it->second) << "\n";
+  }
   return out.str();
+}
+
+void RequestMetrics::RecordRelocalisation(const std::string& outcome) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++relocalisations_[outcome];
 }
 
 }  // namespace exo::server

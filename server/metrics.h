@@ -1,5 +1,6 @@
 // Request metrics of the map server in the Prometheus text exposition format (version 0.0.4),
-// served at GET /metrics: requests by method, route and status, and a latency histogram by route.
+// served at GET /metrics: requests by method, route and status, a latency histogram by route, and
+// relocalisations by outcome.
 // A route is the request path with every segment that is not a word of the API replaced by
 // "{id}", so that the number of series stays bounded by the API's shape, not by the maps,
 // keyframes and rooms (or garbage) that clients ask for, and no client text reaches a label.
@@ -27,6 +28,9 @@ class RequestMetrics {
 
   // Thread-safe. seconds < 0: no latency known (counted, not in the histogram).
   void Record(const std::string& method, const std::string& route, int status, double seconds);
+  // outcome: "localised", "not_localised" (a valid query without a fix) or "rejected" (bad input,
+  // unknown version). Thread-safe.
+  void RecordRelocalisation(const std::string& outcome);
   // The exposition text, series sorted by labels. Thread-safe.
   std::string Render() const;
 
@@ -39,6 +43,7 @@ class RequestMetrics {
   mutable std::mutex mutex_;
   std::map<std::tuple<std::string, std::string, int>, uint64_t> requests_;
   std::map<std::string, Latency> latency_;
+  std::map<std::string, uint64_t> relocalisations_;
 };
 
 }  // namespace exo::server

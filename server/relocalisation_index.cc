@@ -40,11 +40,12 @@ StatusOr<std::unique_ptr<pipeline::place::Relocaliser>> LoadRelocaliser(
         it == room_of.end() ? "" : it->second, &requantised);
     if (!added.ok()) return added.WithContext(where);
     local.requantised += requantised ? 1 : 0;
+    local.keyframe_ids[{kf.session_id, kf.seq}] = kf.id;
     ++local.indexed;
   }
   local.load_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-  if (stats != nullptr) *stats = local;
+  if (stats != nullptr) *stats = std::move(local);
   return relocaliser;
 }
 

@@ -6,6 +6,7 @@
 #define EXO_SERVER_RELOCALISATION_INDEX_H_
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <optional>
 
@@ -21,6 +22,7 @@ struct RelocalisationIndexStats {
   size_t indexed = 0;      // With features, in the relocaliser.
   size_t requantised = 0;  // Whose words came from another vocabulary.
   double load_ms = 0.0;
+  std::map<core::KeyframeRef, int64_t> keyframe_ids;  // Store ids of the indexed keyframes.
 };
 
 StatusOr<std::unique_ptr<pipeline::place::Relocaliser>> LoadRelocaliser(

@@ -1,0 +1,100 @@
+// Shared by the server's route files: replies, parameter and body parsing, and the route table
+// whose access rules are checked before a request's body is read. Internal to server/.
+#ifndef EXO_SERVER_INTERNAL_HTTP_H_
+#define EXO_SERVER_INTERNAL_HTTP_H_
+
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <regex>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <google/protobuf/message.h>
+
+#include "core/status.h"
+#include "server/auth.h"
+#include "storage/map_store.h"
+
+// Last: <resolv.h>, which httplib.h includes, defines a macro `_res` that breaks Eigen.
+#include <httplib.h>
+
+namespace exo::server::internal {
+
+inline constexpr char kProtobufType[] = "application/x-protobuf";
+inline constexpr char kJsonType[] = "application/json";
+
+// Protobuf when the Accept header asks for it, JSON otherwise.
+void Reply(const httplib::Request& req, httplib::Response& res,
+           const google::protobuf::Message& message, int http_status = 200);
+// An Error body with an explicit HTTP status (for rejections that bypass Status mapping).
+void ReplyHttpError(const httplib::Request& req, httplib::Response& res, int http_status,
+                    std::string_view code, std::string message);
+void ReplyError(const httplib::Request& req, httplib::Response& res, const Status& status);
+
+// A decimal id from a route capture or query value (1..2^63-1).
+StatusOr<int64_t> ParseId(const std::string& text, std::string_view what);
+// A room id (0..2^31-1); past int32 is NotFound.
+StatusOr<int32_t> ParseRoomId(const std::string& text);
+// ?version=V|latest (absent = latest).
+StatusOr<std::optional<int64_t>> ParseVersionParam(const httplib::Request& req);
+// A finite decimal query parameter within [min, max]; `fallback` when absent.
+StatusOr<double> ParseDoubleParam(const httplib::Request& req, const std::string& name,
+                                  double fallback, double min, double max);
+// One of `allowed` (the first is the default when absent).
+StatusOr<std::string> ParseChoiceParam(const httplib::Request& req, const std::string& name,
+                                       const std::vector<std::string>& allowed);
+// The request body as `message`, by Content-Type (application/x-protobuf or application/json),
+// within api/conversions.h's nesting limits. 415 for any other type.
+Status ParseBody(const httplib::Request& req, google::protobuf::Message* message);
+
+// What a route's captures name, for the object-level check.
+enum class Object {
+  kNone,
+  kMap,      // Capture 1 is a map id.
+  kSession,  // Capture 1 is a session id.
+  kJob,      // Capture 1 is a job id.
+};
+
+using Handler = std::function<Status(const httplib::Request&, httplib::Response&)>;
+
+struct RouteRule {
+  std::string method;
+  std::string pattern;           // Regular expression of the path, as registered with httplib.
+  std::optional<Action> action;  // nullopt: public (no token).
+  Object object = Object::kNone;
+  std::regex regex;
+};
+
+// The caller of the request this worker thread is handling (set by Router::Authorise).
+const storage::TokenRecord& Caller();
+
+// Registers routes with httplib together with who may call them, so that one table decides
+// access for every route, before the body is read (httplib's pre-routing handler).
+class Router {
+ public:
+  Router(httplib::Server* server, storage::MapStore* store) : server_(server), store_(store) {}
+
+  void Add(const std::string& method, const std::string& pattern, std::optional<Action> action,
+           Object object, Handler handler);
+  const std::vector<RouteRule>& rules() const { return rules_; }
+
+  // Authenticates the caller (401), checks its kind against the route's action (403) and its
+  // homes against the object the path names (404, as if absent), and sets Caller(). Paths no
+  // route matches need a valid token too (then httplib answers 404).
+  Status Authorise(const httplib::Request& req) const;
+  // Forgets the caller of this thread's last request.
+  static void EndRequest();
+
+ private:
+  StatusOr<int64_t> MapOfObject(Object object, const std::string& capture) const;
+
+  httplib::Server* server_;
+  storage::MapStore* store_;
+  std::vector<RouteRule> rules_;
+};
+
+}  // namespace exo::server::internal
+
+#endif  // EXO_SERVER_INTERNAL_HTTP_H_

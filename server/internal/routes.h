@@ -1,0 +1,24 @@
+// The server's route groups, each registered with the Router that checks who may call them.
+// Internal to server/.
+#ifndef EXO_SERVER_INTERNAL_ROUTES_H_
+#define EXO_SERVER_INTERNAL_ROUTES_H_
+
+#include "server/internal/http.h"
+
+namespace exo::server {
+class RelocaliserCache;
+class RequestMetrics;
+}  // namespace exo::server
+
+namespace exo::server::internal {
+
+// map_routes.cc: GET /v1/maps, /v1/maps/{id}, rooms, terrain, keyframe images.
+void AddMapRoutes(Router& router, storage::MapStore* store);
+// session_routes.cc: POST /v1/sessions, GET /v1/sessions/{id}, PUT .../chunks/{c}, commit, abort.
+void AddSessionRoutes(Router& router, storage::MapStore* store);
+// relocalise_routes.cc: POST /v1/maps/{id}/relocalise.
+void AddRelocaliseRoutes(Router& router, RelocaliserCache* cache, RequestMetrics* metrics);
+
+}  // namespace exo::server::internal
+
+#endif  // EXO_SERVER_INTERNAL_ROUTES_H_

@@ -1,0 +1,257 @@
+// The read routes of maps: the map list, a map's versions and content, rooms, room terrain and
+// keyframe images.
+#include <optional>
+
+#include "api/conversions.h"
+#include "api/exosense.pb.h"
+#include "pipeline/keyframe_encoder.h"
+#include "pipeline/terrain/traversability.h"
+#include "server/terrain_view.h"
+// Last (see http.h).
+#include "server/internal/routes.h"
+
+namespace exo::server::internal {
+namespace {
+
+api::v1::GridInfo ToProto(const storage::GridInfo& g) {
+  api::v1::GridInfo out;
+  out.set_resolution_m(g.resolution_m);
+  out.set_size_x(g.size_x);
+  out.set_size_y(g.size_y);
+  out.set_origin_x_m(g.origin_m.x());
+  out.set_origin_y_m(g.origin_m.y());
+  for (const std::string& layer : g.layers) out.add_layers(layer);
+  return out;
+}
+
+api::v1::MapSummary ToProto(const storage::MapSummary& m) {
+  api::v1::MapSummary out;
+  out.set_id(m.id);
+  out.set_name(m.name);
+  out.set_created_at_s(m.created_at_s);
+  out.set_latest_version_id(m.latest_version_id.value_or(0));
+  out.set_version_count(m.version_count);
+  out.set_session_count(m.session_count);
+  out.set_keyframe_count(m.keyframe_count);
+  return out;
+}
+
+api::v1::Version ToProto(const storage::VersionRecord& v) {
+  api::v1::Version out;
+  out.set_id(v.id);
+  out.set_map_id(v.map_id);
+  out.set_session_id(v.session_id.value_or(0));
+  out.set_kind(v.kind);
+  out.set_description(v.description);
+  out.set_parameters_json(v.parameters_json);
+  out.set_created_at_s(v.created_at_s);
+  for (int64_t p : v.parent_ids) out.add_parent_ids(p);
+  out.set_keyframe_count(v.keyframe_count);
+  return out;
+}
+
+api::v1::Keyframe ToProto(int64_t map_id, const storage::KeyframeRecord& k) {
+  api::v1::Keyframe out;
+  out.set_id(k.id);
+  out.set_session_id(k.session_id);
+  out.set_seq(k.seq);
+  out.set_timestamp_s(k.timestamp_s);
+  *out.mutable_t_world_body() = api::ToProto(k.T_world_body);
+  *out.mutable_t_world_body_odom() = api::ToProto(k.T_world_body_odom);
+  *out.mutable_t_body_camera() = api::ToProto(k.T_body_camera);
+  *out.mutable_intrinsics() = api::ToProto(k.intrinsics);
+  out.set_depth_scale_m(k.depth_scale_m);
+  out.set_has_depth(k.has_depth);
+  out.set_image_url("/v1/maps/" + std::to_string(map_id) + "/keyframes/" + std::to_string(k.id) +
+                    "/image");
+  return out;
+}
+
+StatusOr<int64_t> MapId(const httplib::Request& req) { return ParseId(req.matches[1], "map id"); }
+
+class MapRoutes {
+ public:
+  explicit MapRoutes(storage::MapStore* store) : store_(store) {}
+
+  // Only the homes the caller may see.
+  Status ListMaps(const httplib::Request& req, httplib::Response& res) {
+    EXO_ASSIGN_OR_RETURN(std::vector<storage::MapSummary> maps, store_->ListMaps());
+    api::v1::MapList list;
+    for (const auto& m : maps) {
+      if (MaySeeMap(Caller(), m.name)) *list.add_maps() = ToProto(m);
+    }
+    Reply(req, res, list);
+    return Status::Ok();
+  }
+
+  Status GetMap(const httplib::Request& req, httplib::Response& res) {
+    EXO_ASSIGN_OR_RETURN(int64_t map_id, MapId(req));
+    EXO_ASSIGN_OR_RETURN(std::optional<int64_t> version_id, ParseVersionParam(req));
+    EXO_ASSIGN_OR_RETURN(storage::MapSummary summary, store_->GetMap(map_id));
+    api::v1::MapDetail detail;
+    *detail.mutable_summary() = ToProto(summary);
+    EXO_ASSIGN_OR_RETURN(std::vector<storage::VersionRecord> versions,
+                         store_->ListVersions(map_id));
+    for (const auto& v : versions) *detail.add_versions() = ToProto(v);
+    if (versions.empty()) {
+      if (version_id) {
+        return NotFoundError("map " + std::to_string(map_id) + " has no version " +
+                             std::to_string(*version_id));
+      }
+      Reply(req, res, detail);
+      return Status::Ok();
+    }
+    EXO_ASSIGN_OR_RETURN(storage::VersionRecord version, store_->GetVersion(map_id, version_id));
+    *detail.mutable_version() = ToProto(version);
+    EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> keyframes,
+                         store_->ListKeyframes(map_id, version.id));
+    for (const auto& k : keyframes) {
+      *detail.add_keyframes() = ToProto(map_id, k);
+      api::v1::StampedPose* pose = detail.add_trajectory();
+      pose->set_timestamp_s(k.timestamp_s);
+      *pose->mutable_t_world_body() = api::ToProto(k.T_world_body);
+    }
+    Reply(req, res, detail);
+    return Status::Ok();
+  }
+
+  Status GetRooms(const httplib::Request& req, httplib::Response& res) {
+    EXO_ASSIGN_OR_RETURN(int64_t map_id, MapId(req));
+    EXO_ASSIGN_OR_RETURN(std::optional<int64_t> version_id, ParseVersionParam(req));
+    EXO_ASSIGN_OR_RETURN(storage::VersionRecord version, store_->GetVersion(map_id, version_id));
+    EXO_ASSIGN_OR_RETURN(std::vector<storage::RoomRecord> rooms,
+                         store_->ListRooms(map_id, version.id));
+    api::v1::RoomList list;
+    list.set_version_id(version.id);
+    for (const storage::RoomRecord& r : rooms) {
+      api::v1::Room* room = list.add_rooms();
+      room->set_room_id(r.room_id);
+      room->set_label(r.label);
+      room->set_floor(r.floor);
+      for (int64_t id : r.keyframe_ids) room->add_keyframe_ids(id);
+      if (r.terrain) {
+        *room->mutable_terrain() = ToProto(*r.terrain);
+        room->set_terrain_url("/v1/maps/" + std::to_string(map_id) + "/rooms/" +
+                              std::to_string(r.room_id) +
+                              "/terrain?version=" + std::to_string(version.id));
+      }
+    }
+    Reply(req, res, list);
+    return Status::Ok();
+  }
+
+  // ?layer=elevation|traversability, &stride=S&step=H&score=probability|margin for
+  // traversability, &format=png|ply|grid (grid: TerrainGrid as protobuf or JSON).
+  Status GetRoomTerrain(const httplib::Request& req, httplib::Response& res) {
+    namespace terrain = pipeline::terrain;
+    EXO_ASSIGN_OR_RETURN(int64_t map_id, MapId(req));
+    EXO_ASSIGN_OR_RETURN(int32_t room_id, ParseRoomId(req.matches[2]));
+    EXO_ASSIGN_OR_RETURN(std::optional<int64_t> version_id, ParseVersionParam(req));
+    EXO_ASSIGN_OR_RETURN(std::string layer,
+                         ParseChoiceParam(req, "layer", {"elevation", "traversability"}));
+    EXO_ASSIGN_OR_RETURN(std::string format,
+                         ParseChoiceParam(req, "format", {"png", "ply", "grid"}));
+    EXO_ASSIGN_OR_RETURN(std::string score,
+                         ParseChoiceParam(req, "score", {"probability", "margin"}));
+    terrain::StepTraversabilityOptions step;
+    // A person's stride and step, and bounded work per request: the traversability cost grows
+    // with the square of the stride in cells.
+    EXO_ASSIGN_OR_RETURN(step.stride_m, ParseDoubleParam(req, "stride", step.stride_m, 0.0, 1.0));
+    EXO_ASSIGN_OR_RETURN(step.step_height_m,
+                         ParseDoubleParam(req, "step", step.step_height_m, 0.01, 0.5));
+    EXO_ASSIGN_OR_RETURN(step.score, terrain::ParseStepScore(score));
+    EXO_ASSIGN_OR_RETURN(RoomTerrain room, LoadRoomTerrain(store_, map_id, version_id, room_id));
+    const bool traversability = layer == "traversability";
+    if (format == "ply") {
+      if (traversability) {
+        return InvalidArgumentError("format=ply is the elevation surface; use layer=elevation");
+      }
+      res.set_content(RoomTerrainPly(room), "application/x-ply");
+    } else if (format == "png") {
+      EXO_ASSIGN_OR_RETURN(TerrainPicture picture,
+                           RenderRoomTerrain(store_, map_id, room,
+                                             traversability ? std::optional(step) : std::nullopt));
+      res.set_content(std::move(picture.png), "image/png");
+    } else {
+      const core::GridMap* shown = &room.grid;
+      std::string shown_layer = terrain::kElevation;
+      core::GridMap computed;
+      if (traversability) {
+        EXO_ASSIGN_OR_RETURN(computed, ComputeRoomTraversability(store_, map_id, room, step));
+        shown = &computed;
+        shown_layer = terrain::kTraversability;
+      }
+      api::v1::TerrainGrid grid;
+      grid.set_version_id(room.version_id);
+      grid.set_room_id(room.room.room_id);
+      *grid.mutable_grid() = ToProto(*room.room.terrain);
+      grid.set_layer(layer);
+      const auto& values = shown->layer(shown_layer);
+      grid.mutable_values()->Reserve(shown->size_x() * shown->size_y());
+      for (int j = 0; j < shown->size_y(); ++j) {
+        for (int i = 0; i < shown->size_x(); ++i) grid.add_values(values(i, j));
+      }
+      if (traversability) {
+        grid.set_stride_m(step.stride_m);
+        grid.set_step_height_m(step.step_height_m);
+      }
+      Reply(req, res, grid);
+      return Status::Ok();
+    }
+    res.status = 200;
+    return Status::Ok();
+  }
+
+  Status GetKeyframeImage(const httplib::Request& req, httplib::Response& res) {
+    EXO_ASSIGN_OR_RETURN(int64_t map_id, MapId(req));
+    EXO_ASSIGN_OR_RETURN(int64_t keyframe_id, ParseId(req.matches[2], "keyframe id"));
+    storage::ImageKind kind = storage::ImageKind::kColor;
+    if (req.has_param("kind")) {
+      const std::string value = req.get_param_value("kind");
+      if (value == "depth") {
+        kind = storage::ImageKind::kDepth;
+      } else if (value != "color") {
+        return InvalidArgumentError("query parameter 'kind' must be 'color' or 'depth', got '" +
+                                    value.substr(0, 40) + "'");
+      }
+    }
+    EXO_ASSIGN_OR_RETURN(core::EncodedImage image,
+                         store_->GetKeyframeImage(map_id, keyframe_id, kind));
+    if (image.codec == "depth-vst16") {
+      // Clients get depth as a plain 16-bit PNG in the keyframe's depth units (at the stored
+      // resolution, which may be below the colour image's).
+      EXO_ASSIGN_OR_RETURN(cv::Mat depth, pipeline::DecodeImage(image));
+      EXO_ASSIGN_OR_RETURN(image, pipeline::EncodeDepthPng16(depth, {}));
+    }
+    res.status = 200;
+    // Keyframe images never change once written.
+    res.set_header("Cache-Control", "private, max-age=31536000, immutable");
+    res.set_content(std::move(image.bytes), image.codec == "jpeg" ? "image/jpeg" : "image/png");
+    return Status::Ok();
+  }
+
+ private:
+  storage::MapStore* store_;
+};
+
+}  // namespace
+
+void AddMapRoutes(Router& router, storage::MapStore* store) {
+  auto routes = std::make_shared<MapRoutes>(store);
+  auto bind = [routes](Status (MapRoutes::*method)(const httplib::Request&, httplib::Response&)) {
+    return [routes, method](const httplib::Request& req, httplib::Response& res) {
+      return ((*routes).*method)(req, res);
+    };
+  };
+  router.Add("GET", "/v1/maps", Action::kListMaps, Object::kNone, bind(&MapRoutes::ListMaps));
+  router.Add("GET", R"(/v1/maps/([^/]+))", Action::kReadMap, Object::kMap,
+             bind(&MapRoutes::GetMap));
+  router.Add("GET", R"(/v1/maps/([^/]+)/rooms)", Action::kReadMap, Object::kMap,
+             bind(&MapRoutes::GetRooms));
+  router.Add("GET", R"(/v1/maps/([^/]+)/rooms/([^/]+)/terrain)", Action::kReadMap, Object::kMap,
+             bind(&MapRoutes::GetRoomTerrain));
+  router.Add("GET", R"(/v1/maps/([^/]+)/keyframes/([^/]+)/image)", Action::kReadMap, Object::kMap,
+             bind(&MapRoutes::GetKeyframeImage));
+}
+
+}  // namespace exo::server::internal

@@ -1,0 +1,80 @@
+// The relocalisation service's indexes: one relocaliser per (map, version), loaded from the store
+// on first use and kept warm for the next queries, least recently used evicted first when the
+// indexed keyframes of all cached versions pass the budget. Concurrent first queries of one
+// version share one load. Thread-safe.
+#ifndef EXO_SERVER_RELOCALISER_CACHE_H_
+#define EXO_SERVER_RELOCALISER_CACHE_H_
+
+#include <condition_variable>
+#include <cstdint>
+#include <list>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+
+#include "core/map_sink.h"
+#include "core/status.h"
+#include "storage/map_store.h"
+
+namespace exo::pipeline::place {
+class Relocaliser;
+class Vocabulary;
+}  // namespace exo::pipeline::place
+
+namespace exo::server {
+
+struct RelocaliserCacheOptions {
+  std::string vocabulary_path;  // Empty = the shipped vocabulary.
+  // Keyframes indexed over all cached versions (~40 kB each with 500 ORB features). Default:
+  // 20,000 (~0.8 GB). A version larger than the budget is still served, alone.
+  size_t max_keyframes = 20000;
+};
+
+// One loaded version.
+struct RelocalisationIndex {
+  int64_t map_id = 0;
+  int64_t version_id = 0;
+  std::shared_ptr<const pipeline::place::Relocaliser> relocaliser;
+  std::map<core::KeyframeRef, int64_t> keyframe_ids;  // Store id of each indexed keyframe.
+  double load_ms = 0.0;
+};
+
+struct RelocaliserCacheStats {
+  int64_t hits = 0;
+  int64_t loads = 0;
+  int64_t evictions = 0;
+  size_t cached_versions = 0;
+  size_t cached_keyframes = 0;
+};
+
+class RelocaliserCache {
+ public:
+  RelocaliserCache(storage::MapStore* store, RelocaliserCacheOptions options);
+  ~RelocaliserCache();
+
+  // The index of a map's version (nullopt = latest), loading it when not cached. NotFound for an
+  // unknown map or version; FailedPrecondition when the version has no keyframe features.
+  StatusOr<std::shared_ptr<const RelocalisationIndex>> Get(int64_t map_id,
+                                                           std::optional<int64_t> version_id);
+  RelocaliserCacheStats stats() const;
+
+ private:
+  struct Slot;
+  StatusOr<std::shared_ptr<const RelocalisationIndex>> Load(int64_t map_id, int64_t version_id);
+  void EvictLocked();
+
+  storage::MapStore* store_;
+  const RelocaliserCacheOptions options_;
+  mutable std::mutex mutex_;
+  std::condition_variable loaded_;
+  std::shared_ptr<const pipeline::place::Vocabulary> vocabulary_;  // Loaded on first use.
+  std::map<std::pair<int64_t, int64_t>, std::unique_ptr<Slot>> slots_;
+  std::list<std::pair<int64_t, int64_t>> lru_;  // Front: most recently used.
+  RelocaliserCacheStats stats_;
+};
+
+}  // namespace exo::server
+
+#endif  // EXO_SERVER_RELOCALISER_CACHE_H_
