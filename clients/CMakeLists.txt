@@ -17,6 +17,7 @@ exo_library(exo_clients
     cli/store_access.cc
     cli/rooms_command.cc
     cli/terrain_command.cc
+    cli/token_command.cc
     cli/vocab_command.cc
   PUBLIC_DEPS exo_core
   PRIVATE_DEPS exo_pipeline exo_place exo_storage exo_server exo_sim exo_eval nlohmann_json::nlohmann_json Threads::Threads)

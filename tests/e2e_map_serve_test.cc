@@ -3,6 +3,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -95,6 +96,23 @@ TEST_F(EndToEndTest, MapThenServeOverRealSocket) {
   auto health = client.Get("/healthz");
   ASSERT_TRUE(health) << httplib::to_string(health.error());
   EXPECT_EQ(health->status, 200);
+  // Everything else needs a token; `exosense token create` prints it as its last line.
+  auto anonymous = client.Get("/v1/maps");
+  ASSERT_TRUE(anonymous);
+  EXPECT_EQ(anonymous->status, 401);
+  EXPECT_EQ(anonymous->get_header_value("WWW-Authenticate"), "Bearer realm=\"exosense\"");
+  auto token_of = [&](const std::vector<std::string>& flags) {
+    std::vector<std::string> command = {kBinary, "token", "create", "--db", db};
+    command.insert(command.end(), flags.begin(), flags.end());
+    const testing::CommandResult created = testing::RunCommand(command, Path("token.log"));
+    EXPECT_EQ(created.exit_code, 0) << ReadFile(Path("token.log"));
+    std::string last = created.out.substr(0, created.out.size() - 1);
+    return last.substr(last.rfind('\n') + 1);
+  };
+  const std::string clinician = token_of({"--kind", "clinician", "--map", "redkitchen"});
+  const std::string device = token_of({"--kind", "device", "--map", "redkitchen"});
+  ASSERT_EQ(clinician.rfind("exo_", 0), 0u) << clinician;
+  client.set_bearer_token_auth(clinician.c_str());
 
   auto maps = client.Get("/v1/maps");
   ASSERT_TRUE(maps);
@@ -145,6 +163,49 @@ TEST_F(EndToEndTest, MapThenServeOverRealSocket) {
   auto missing = client.Get("/v1/maps/" + std::to_string(map_id) + "/keyframes/999999/image");
   ASSERT_TRUE(missing);
   EXPECT_EQ(missing->status, 404);
+
+  // "Where am I?" over HTTP with the device's token: frame 950's own JPEG and depth PNG, as the
+  // device would send them. The clinician may not relocalise.
+  api::v1::RelocaliseRequest query;
+  auto read_bytes = [](const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  query.set_color(read_bytes(kRedKitchen + "/rgb/frame-000950.color.jpg"));
+  query.set_depth(read_bytes(kRedKitchen + "/depth/frame-000950.depth.png"));
+  query.set_depth_scale_m(1e-3);
+  *query.mutable_intrinsics() = detail.keyframes(0).intrinsics();
+  const std::string relocalise = "/v1/maps/" + std::to_string(map_id) + "/relocalise";
+  auto refused = client.Post(relocalise, api::ToBinary(query), "application/x-protobuf");
+  ASSERT_TRUE(refused);
+  EXPECT_EQ(refused->status, 403) << refused->body;
+  client.set_bearer_token_auth(device.c_str());
+  auto fix = client.Post(relocalise, {{"Accept", "application/x-protobuf"}}, api::ToBinary(query),
+                         "application/x-protobuf");
+  ASSERT_TRUE(fix);
+  ASSERT_EQ(fix->status, 200) << fix->body;
+  api::v1::RelocaliseResult answer;
+  ASSERT_TRUE(api::FromBinary(fix->body, &answer).ok());
+  ASSERT_TRUE(answer.localised()) << answer.reason();
+  EXPECT_EQ(answer.version_id(), detail.version().id());
+  EXPECT_GE(answer.inliers(), 30);
+  // Ground truth of frame 950 (groundtruth.txt, t = 950 / 30 s): the relocaliser's 7-Scenes
+  // accuracy is 45 of 45 frames within 5 cm (BENCHMARKS.md "Relocalisation").
+  std::ifstream truth(kRedKitchen + "/groundtruth.txt");
+  Eigen::Vector3d expected_position = Eigen::Vector3d::Constant(1e9);
+  for (std::string line; std::getline(truth, line);) {
+    std::istringstream fields(line);
+    double t = 0, x = 0, y = 0, z = 0;
+    if (line.empty() || line[0] == '#' || !(fields >> t >> x >> y >> z)) continue;
+    if (std::abs(t - 950.0 / 30.0) < 1e-4) expected_position = {x, y, z};
+  }
+  const Eigen::Vector3d position(answer.t_world_body().tx(), answer.t_world_body().ty(),
+                                 answer.t_world_body().tz());
+  EXPECT_LT((position - expected_position).norm(), 0.05);
+  // The device may not read the map itself.
+  auto device_read = client.Get("/v1/maps/" + std::to_string(map_id));
+  ASSERT_TRUE(device_read);
+  EXPECT_EQ(device_read->status, 403);
 
   EXPECT_EQ(server.StopWith(SIGTERM), 0) << ReadFile(Path("serve.log"));
 }

@@ -12,18 +12,21 @@
 namespace exo::cli {
 
 int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
-  std::string db, host = "127.0.0.1", port_file;
-  int port = 8080, threads = 8;
+  std::string db, host = "127.0.0.1", port_file, vocabulary;
+  int port = 8080, threads = 8, cache_keyframes = 20000;
   bool access_log = false;
   FlagSet flags("serve",
                 "Serves a map store over HTTP (protobuf or JSON by Accept header) until SIGINT or\n"
-                "SIGTERM.");
+                "SIGTERM. Every route but /healthz needs a bearer token (`exosense token create`).");
   flags.AddString("db", &db, "map store file", true);
   flags.AddString("host", &host, "address to bind");
   flags.AddInt("port", &port, "port to bind; 0 lets the OS choose");
   flags.AddString("port-file", &port_file, "write the bound port to this file once listening");
   flags.AddInt("threads", &threads, "worker threads");
   flags.AddBool("access-log", &access_log, "log one line per request on stderr");
+  flags.AddString("vocabulary", &vocabulary, "place-recognition vocabulary (default: shipped)");
+  flags.AddInt("relocaliser-cache-keyframes", &cache_keyframes,
+               "keyframes the warm relocalisation indexes may hold over all versions");
   if (Status s = flags.Parse(args); !s.ok()) {
     err << "exosense serve: " << s.message() << "\n";
     return 2;
@@ -42,6 +45,12 @@ int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std
   options.port = port;
   options.threads = threads;
   options.access_log = access_log;
+  options.relocalisation.vocabulary_path = vocabulary;
+  if (cache_keyframes < 1) {
+    err << "exosense serve: --relocaliser-cache-keyframes must be >= 1\n";
+    return 2;
+  }
+  options.relocalisation.max_keyframes = static_cast<size_t>(cache_keyframes);
   if (Status s = options.Validate(); !s.ok()) {
     err << "exosense serve: " << s.message() << "\n";
     return 2;
@@ -67,16 +76,17 @@ int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std
   }
   out << "serving " << db << " on " << base << "/ (Ctrl-C to stop)\n"
       << "  curl " << base << "/healthz\n"
-      << "  curl " << base << "/v1/maps\n";
+      << "  TOKEN=$(exosense token create --db " << db << " --kind admin | tail -1)\n"
+      << "  curl -H \"Authorization: Bearer $TOKEN\" " << base << "/v1/maps\n";
   if (StatusOr<std::vector<storage::MapSummary>> maps = (*store)->ListMaps(); maps.ok()) {
     for (const storage::MapSummary& map : *maps) {
-      out << "  curl " << base << "/v1/maps/" << map.id << "    # '" << map.name << "', "
+      out << "  curl -H \"Authorization: Bearer $TOKEN\" " << base << "/v1/maps/" << map.id << "    # '" << map.name << "', "
           << map.keyframe_count << " keyframes in version " << map.latest_version_id.value_or(0)
           << "\n";
       StatusOr<std::vector<storage::KeyframeRecord>> keyframes =
           (*store)->ListKeyframes(map.id, std::nullopt);
       if (keyframes.ok() && !keyframes->empty()) {
-        out << "  curl -o keyframe.jpg " << base << "/v1/maps/" << map.id << "/keyframes/"
+        out << "  curl -H \"Authorization: Bearer $TOKEN\" -o keyframe.jpg " << base << "/v1/maps/" << map.id << "/keyframes/"
             << keyframes->front().id << "/image\n";
       }
     }
