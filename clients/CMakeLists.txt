@@ -1,3 +1,9 @@
+# The device client library the exoskeleton links (issue 8).
+exo_library(exo_device_client
+  SOURCES device/device_client.cc
+  PUBLIC_DEPS exo_core exo_api
+  PRIVATE_DEPS PkgConfig::HTTPLIB Threads::Threads)
+
 exo_library(exo_clients
   SOURCES
     cli/commands.cc
@@ -11,6 +17,7 @@ exo_library(exo_clients
     cli/map_command.cc
     cli/odometry_command.cc
     cli/progress.cc
+    cli/push_command.cc
     cli/relocalize_command.cc
     cli/serve_command.cc
     cli/sim_command.cc
@@ -20,7 +27,8 @@ exo_library(exo_clients
     cli/token_command.cc
     cli/vocab_command.cc
   PUBLIC_DEPS exo_core
-  PRIVATE_DEPS exo_pipeline exo_place exo_storage exo_server exo_sim exo_eval nlohmann_json::nlohmann_json Threads::Threads)
+  PRIVATE_DEPS exo_pipeline exo_place exo_storage exo_server exo_sim exo_eval exo_device_client
+    nlohmann_json::nlohmann_json Threads::Threads)
 
 add_executable(exosense cli/main.cc)
 target_link_libraries(exosense PRIVATE exo_clients)

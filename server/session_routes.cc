@@ -41,7 +41,16 @@ Status ReplySession(storage::MapStore* store, int64_t session_id, const httplib:
                     httplib::Response& res, int http_status) {
   EXO_ASSIGN_OR_RETURN(storage::SessionRecord session, store->GetSession(session_id));
   EXO_ASSIGN_OR_RETURN(std::vector<std::string> chunks, store->ListChunkIds(session_id));
-  Reply(req, res, ToProto(session, chunks), http_status);
+  api::v1::Session out = ToProto(session, chunks);
+  if (session.state == storage::SessionState::kCommitted) {
+    // So that a client whose commit answer was lost learns the version it wrote.
+    EXO_ASSIGN_OR_RETURN(std::vector<storage::VersionRecord> versions,
+                         store->ListVersions(session.map_id));
+    for (const storage::VersionRecord& v : versions) {
+      if (v.session_id == session_id) out.set_version_id(v.id);
+    }
+  }
+  Reply(req, res, out, http_status);
   return Status::Ok();
 }
 

@@ -26,6 +26,7 @@ const std::vector<Command>& Commands() {
       {"serve", "serve a map store over HTTP", &RunServeCommand},
       {"db", "check, back up, garbage-collect or measure a map store", &RunDbCommand},
       {"token", "create, list or revoke the server's bearer tokens", &RunTokenCommand},
+      {"push", "upload a session of a local store to the map server (resumable)", &RunPushCommand},
       {"sim", "simulate a session in a synthetic home, with ground truth", &RunSimCommand},
       {"eval", "accuracy against ground truth: odometry (ATE, RPE), terrain, traversability",
        &RunEvalCommand},

@@ -30,6 +30,9 @@ int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std
 // `exosense db`: check, back up, garbage-collect and measure a map store.
 int RunDbCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 
+// `exosense push`: a local session to the map server, through the device client (resumable).
+int RunPushCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
+
 // `exosense token create|list|revoke`: the server's bearer tokens.
 int RunTokenCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 
