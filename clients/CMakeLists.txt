@@ -42,3 +42,7 @@ exo_test(clients_test
     cli/flags_test.cc
     cli/relocalize_command_test.cc
   DEPS exo_clients exo_storage exo_sim exo_pipeline nlohmann_json::nlohmann_json)
+
+exo_test(device_client_test
+  SOURCES device/device_client_test.cc
+  DEPS exo_device_client exo_server exo_storage)

@@ -15,7 +15,7 @@ exo_library(exo_server
     nlohmann_json::nlohmann_json opencv_imgcodecs)
 
 exo_test(server_test
-  SOURCES map_server_test.cc
+  SOURCES map_server_test.cc server_security_test.cc
   DEPS exo_server exo_api PkgConfig::HTTPLIB)
 
 # Relocalisation against a map the mapper stored (7-Scenes RedKitchen): one map for all tests.

@@ -131,7 +131,7 @@ Status ServerOptions::Validate() const {
     return InvalidArgumentError("threads must be in 1..256, got " + std::to_string(threads));
   }
   if (max_body_bytes == 0) return InvalidArgumentError("max_body_bytes must be > 0");
-  if (read_timeout_s < 1 || write_timeout_s < 1) {
+  if (read_timeout_s < 1 || write_timeout_s < 1 || keep_alive_timeout_s < 1) {
     return InvalidArgumentError("timeouts must be >= 1 s");
   }
   if (host.empty()) return InvalidArgumentError("host must not be empty");
@@ -183,7 +183,7 @@ class MapServer::Impl {
     server_.set_read_timeout(options_.read_timeout_s, 0);
     server_.set_write_timeout(options_.write_timeout_s, 0);
     server_.set_keep_alive_max_count(static_cast<size_t>(options_.keep_alive_max_requests));
-    server_.set_keep_alive_timeout(5);
+    server_.set_keep_alive_timeout(options_.keep_alive_timeout_s);
     server_.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
       request_started = std::chrono::steady_clock::now();
       if (RejectUnsafeRequest(req, res, options_.max_body_bytes)) {

@@ -33,6 +33,8 @@ struct ServerOptions {
   int read_timeout_s = 10;            // Per-request socket timeouts. Default: 10 s.
   int write_timeout_s = 10;
   int keep_alive_max_requests = 100;
+  // Idle keep-alive connections are closed after this; Stop() waits for them. Default: 5 s.
+  int keep_alive_timeout_s = 5;
   bool access_log = false;  // One line per request on stderr.
   RelocaliserCacheOptions relocalisation;
 
