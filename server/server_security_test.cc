@@ -424,6 +424,12 @@ TEST_F(ServerSecurityTest, BadInputSuite) {
                              : c.method == "DELETE" ? client->Delete(c.path, headers)
                              : c.method == "PUT"    ? client->Put(c.path, headers, c.body, c.type)
                                                     : client->Post(c.path, headers, c.body, c.type);
+    if (!result && c.status == 413) {
+      // Refused on the declared length and closed while the client was still writing the body
+      // (nginx's lingering close would let it read the 413; the raw case below does).
+      EXPECT_EQ(result.error(), httplib::Error::Write) << c.name;
+      continue;
+    }
     ASSERT_TRUE(result) << c.name << ": " << httplib::to_string(result.error());
     if (c.name == "PNG that does not decode") {
       EXPECT_TRUE(result->status == 400 || result->status == 412) << c.name << result->body;
