@@ -2,6 +2,7 @@ exo_library(exo_server
   SOURCES
     auth.cc
     internal/http.cc
+    internal/records.cc
     map_routes.cc
     map_server.cc
     metrics.cc
@@ -9,6 +10,7 @@ exo_library(exo_server
     relocalise_routes.cc
     relocaliser_cache.cc
     session_routes.cc
+    version_routes.cc
     terrain_view.cc
   PUBLIC_DEPS exo_core exo_storage exo_place exo_pipeline
   PRIVATE_DEPS exo_api exo_eval PkgConfig::HTTPLIB Threads::Threads OpenSSL::Crypto
@@ -16,7 +18,7 @@ exo_library(exo_server
 
 exo_test(server_test
   SOURCES map_server_test.cc server_security_test.cc
-  DEPS exo_server exo_api PkgConfig::HTTPLIB)
+  DEPS exo_server exo_api PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
 
 # Relocalisation against a map the mapper stored (7-Scenes RedKitchen): one map for all tests.
 exo_test(relocalisation_index_test ONE_PROCESS

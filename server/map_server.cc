@@ -166,6 +166,14 @@ class MapServer::Impl {
 
   int port() const { return port_; }
 
+  std::vector<MapServer::Route> Routes() const {
+    std::vector<MapServer::Route> routes;
+    for (const internal::RouteRule& rule : router_.rules()) {
+      routes.push_back({rule.method, rule.pattern, rule.action.has_value()});
+    }
+    return routes;
+  }
+
   void Wait() {
     if (thread_.joinable()) thread_.join();
   }
@@ -215,6 +223,7 @@ class MapServer::Impl {
                   return Status::Ok();
                 });
     internal::AddMapRoutes(router_, store_);
+    internal::AddVersionRoutes(router_, store_);
     internal::AddSessionRoutes(router_, store_);
     internal::AddRelocaliseRoutes(router_, &relocalisers_, &metrics_);
     // Unmatched routes and httplib's own rejections (too large, bad request) get an Error body.
@@ -274,6 +283,7 @@ MapServer::MapServer(storage::MapStore* store, ServerOptions options)
 MapServer::~MapServer() = default;
 Status MapServer::Start() { return impl_->Start(); }
 int MapServer::port() const { return impl_->port(); }
+std::vector<MapServer::Route> MapServer::Routes() const { return impl_->Routes(); }
 void MapServer::Wait() { impl_->Wait(); }
 void MapServer::Stop() { impl_->Stop(); }
 

@@ -18,6 +18,7 @@
 #include <cstddef>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "core/status.h"
 #include "server/relocaliser_cache.h"
@@ -57,6 +58,14 @@ class MapServer {
   // Blocks until Stop() is called (from another thread or a signal handler's thread).
   void Wait();
   void Stop();
+
+  struct Route {
+    std::string method;
+    std::string pattern;  // Path regular expression; captures are ([^/]+).
+    bool needs_token = true;
+  };
+  // Every route the server answers (after Start): api/openapi.json documents exactly these.
+  std::vector<Route> Routes() const;
 
  private:
   class Impl;

@@ -1,8 +1,12 @@
 #include "server/map_server.h"
 
+#include <algorithm>
 #include <filesystem>
+#include <fstream>
+#include <set>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
@@ -300,6 +304,116 @@ TEST(ServerOptionsTest, Validates) {
   options.port = 0;
   options.threads = 0;
   EXPECT_EQ(options.Validate().code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace exo::server
+
+namespace exo::server {
+namespace {
+
+TEST_F(MapServerTest, ServesVersionsTheirContentAndTheirDifference) {
+  // A second session on "home" adds a keyframe and moves nothing.
+  auto session = store_->BeginSession("home", {});
+  core::KeyframeData kf;
+  kf.intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 500, 500, 320, 240);
+  kf.color = {"jpeg", "second", 640, 480};
+  kf.T_world_body = core::SE3(Eigen::Quaterniond::Identity(), Eigen::Vector3d(4, 2, 3));
+  ASSERT_TRUE(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}).ok());
+  StatusOr<int64_t> second = store_->CommitSession(*session, {});
+  ASSERT_TRUE(second.ok());
+
+  api::v1::VersionList versions;
+  ASSERT_TRUE(api::FromJson(client_->Get("/v1/maps/1/versions")->body, &versions).ok());
+  ASSERT_EQ(versions.versions_size(), 2);
+  ASSERT_EQ(versions.versions(1).parent_ids_size(), 1);
+  EXPECT_EQ(versions.versions(1).parent_ids(0), versions.versions(0).id());
+
+  api::v1::KeyframeList keyframes;
+  ASSERT_TRUE(
+      api::FromJson(client_->Get("/v1/maps/1/versions/latest/keyframes")->body, &keyframes).ok());
+  EXPECT_EQ(keyframes.version_id(), *second);
+  EXPECT_EQ(keyframes.keyframes_size(), 2);
+
+  api::v1::Trajectory trajectory;
+  ASSERT_TRUE(
+      api::FromJson(
+          client_->Get("/v1/maps/1/versions/" + std::to_string(*second) + "/trajectory")->body,
+          &trajectory)
+          .ok());
+  ASSERT_EQ(trajectory.sessions_size(), 2);  // One per session.
+  EXPECT_DOUBLE_EQ(trajectory.sessions(1).poses(0).t_world_body().tx(), 4.0);
+
+  api::v1::PoseGraph graph;
+  ASSERT_TRUE(api::FromJson(client_->Get("/v1/maps/1/versions/latest/graph")->body, &graph).ok());
+  EXPECT_EQ(graph.nodes_size(), 2);
+
+  const std::string first = std::to_string(versions.versions(0).id());
+  api::v1::VersionDiff diff;
+  ASSERT_TRUE(
+      api::FromJson(client_->Get("/v1/maps/1/versions/" + first + "/diff/latest")->body, &diff)
+          .ok());
+  ASSERT_EQ(diff.added_keyframe_ids_size(), 1);
+  EXPECT_EQ(diff.removed_keyframe_ids_size(), 0);
+  EXPECT_EQ(diff.moved_size(), 0);
+  // The other way round, the keyframe is removed.
+  ASSERT_TRUE(
+      api::FromJson(client_->Get("/v1/maps/1/versions/latest/diff/" + first)->body, &diff).ok());
+  EXPECT_EQ(diff.removed_keyframe_ids_size(), 1);
+
+  EXPECT_EQ(client_->Get("/v1/maps/1/versions/99/keyframes")->status, 404);
+  EXPECT_EQ(client_->Get("/v1/maps/1/versions/x/graph")->status, 400);
+}
+
+}  // namespace
+}  // namespace exo::server
+
+namespace exo::server {
+namespace {
+
+// "/v1/maps/([^/]+)/rooms" and "/v1/maps/{map_id}/rooms" -> "/v1/maps/{}/rooms".
+std::string RouteShape(std::string path) {
+  for (const std::string& capture : {std::string("([^/]+)")}) {
+    for (size_t at; (at = path.find(capture)) != std::string::npos;) {
+      path.replace(at, capture.size(), "{}");
+    }
+  }
+  std::string out;
+  for (size_t i = 0; i < path.size(); ++i) {
+    if (path[i] == '{') {
+      out += "{}";
+      i = path.find('}', i);
+    } else {
+      out += path[i];
+    }
+  }
+  return out;
+}
+
+TEST_F(MapServerTest, OpenApiDocumentMatchesTheRoutes) {
+  std::ifstream in(std::string(EXO_SOURCE_DIR) + "/api/openapi.json");
+  ASSERT_TRUE(in) << "api/openapi.json missing";
+  const nlohmann::json doc = nlohmann::json::parse(in);
+  std::set<std::string> documented, served;
+  for (const auto& [path, operations] : doc["paths"].items()) {
+    for (const auto& [method, operation] : operations.items()) {
+      std::string m = method;
+      std::transform(m.begin(), m.end(), m.begin(), ::toupper);
+      documented.insert(m + " " + RouteShape(path));
+      // Public operations say so; every other one has the error responses of the access check.
+      const bool is_public = operation.contains("security") && operation["security"].empty();
+      if (!is_public) {
+        for (const char* code : {"401", "403", "404"}) {
+          EXPECT_TRUE(operation["responses"].contains(code)) << m << " " << path << " " << code;
+        }
+      }
+    }
+  }
+  for (const MapServer::Route& route : server_->Routes()) {
+    served.insert(route.method + " " + RouteShape(route.pattern));
+    if (!route.needs_token) EXPECT_EQ(route.pattern, "/healthz");
+  }
+  EXPECT_EQ(documented, served);
 }
 
 }  // namespace

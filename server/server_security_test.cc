@@ -8,6 +8,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <regex>
 
 #include <gtest/gtest.h>
 
@@ -165,6 +166,11 @@ TEST_F(ServerSecurityTest, AuthMatrixOverEveryRoute) {
       {"GET", "/v1/maps/1/rooms", "", 401, 403, kRan, 401, kRan, 403},
       {"GET", "/v1/maps/1/rooms/0/terrain", "", 401, 403, kRan, 401, kRan, 403},
       {"GET", "/v1/maps/1/keyframes/1/image", "", 401, 403, kRan, 401, kRan, 403},
+      {"GET", "/v1/maps/1/versions", "", 401, 403, kRan, 401, kRan, 403},
+      {"GET", "/v1/maps/1/versions/latest/keyframes", "", 401, 403, kRan, 401, kRan, 403},
+      {"GET", "/v1/maps/1/versions/latest/trajectory", "", 401, 403, kRan, 401, kRan, 403},
+      {"GET", "/v1/maps/1/versions/latest/graph", "", 401, 403, kRan, 401, kRan, 403},
+      {"GET", "/v1/maps/1/versions/1/diff/latest", "", 401, 403, kRan, 401, kRan, 403},
       {"POST", "/v1/maps/1/relocalise", "{}", 401, 404, 403, 401, kRan, kRan},
       {"POST", "/v1/sessions", R"({"map_name":"home"})", 401, 403, 403, 401, kRan, kRan},
       {"GET", "/v1/sessions/" + s, "", 401, 404, 403, 401, kRan, kRan},
@@ -172,6 +178,15 @@ TEST_F(ServerSecurityTest, AuthMatrixOverEveryRoute) {
       {"POST", "/v1/sessions/" + s + "/abort", "", 401, 404, 403, 401, kRan, kRan},
       {"POST", "/v1/sessions/" + s + "/commit", "{}", 401, 404, 403, 401, kRan, kRan},
   };
+  // Every route the server has is in the table.
+  for (const MapServer::Route& served : server_->Routes()) {
+    const std::regex pattern(served.pattern);
+    bool covered = false;
+    for (const Route& route : routes) {
+      covered |= route.method == served.method && std::regex_match(route.path, pattern);
+    }
+    EXPECT_TRUE(covered) << served.method << " " << served.pattern << " is not in the matrix";
+  }
   const std::vector<std::pair<std::string, std::string>> callers = {
       {"none", ""},
       {"wrong-home device", other_device_},

@@ -14,6 +14,9 @@ namespace exo::server::internal {
 
 // map_routes.cc: GET /v1/maps, /v1/maps/{id}, rooms, terrain, keyframe images.
 void AddMapRoutes(Router& router, storage::MapStore* store);
+// version_routes.cc: GET /v1/maps/{id}/versions, .../versions/{v}/keyframes|trajectory|graph,
+// .../versions/{a}/diff/{b}.
+void AddVersionRoutes(Router& router, storage::MapStore* store);
 // session_routes.cc: POST /v1/sessions, GET /v1/sessions/{id}, PUT .../chunks/{c}, commit, abort.
 void AddSessionRoutes(Router& router, storage::MapStore* store);
 // relocalise_routes.cc: POST /v1/maps/{id}/relocalise.
