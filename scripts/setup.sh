@@ -13,6 +13,8 @@ PACKAGES=(
   libeigen3-dev libopencv-dev libceres-dev libsqlite3-dev sqlite3 libssl-dev
   libcpp-httplib-dev nlohmann-json3-dev libprotobuf-dev protobuf-compiler
   libgtest-dev libgmock-dev libbenchmark-dev
+  python3-protobuf python3-requests  # tests/python: a client from api/exosense.proto
+  nginx-light  # deploy/nginx: the server behind a real nginx (tests/nginx)
   python3-open3d  # bench/odometry.sh's baseline (Open3D RGB-D odometry); /usr/bin/python3
 )
 

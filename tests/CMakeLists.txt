@@ -33,3 +33,10 @@ exo_test(store_reliability_test
 target_compile_definitions(store_reliability_test PRIVATE
   EXO_INGEST_CHILD="$<TARGET_FILE:store_ingest_child>")
 add_dependencies(store_reliability_test store_ingest_child)
+
+# A client nobody on the C++ side wrote (issue 8): Python with protoc-generated classes and
+# python3-requests, against the real binary. Debian's interpreter, where python3-protobuf lives.
+add_test(NAME PythonClientFlowTest
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python/client_flow_test.py
+          $<TARGET_FILE:exosense> ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/../shared/data)
+set_tests_properties(PythonClientFlowTest PROPERTIES TIMEOUT 300)
