@@ -40,3 +40,9 @@ add_test(NAME PythonClientFlowTest
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python/client_flow_test.py
           $<TARGET_FILE:exosense> ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/../shared/data)
 set_tests_properties(PythonClientFlowTest PROPERTIES TIMEOUT 300)
+
+# The server behind a real nginx with deploy/nginx/exosense.conf (issue 8).
+add_test(NAME NginxDeployTest
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/nginx/nginx_test.py
+          $<TARGET_FILE:exosense> ${PROJECT_SOURCE_DIR})
+set_tests_properties(NginxDeployTest PROPERTIES TIMEOUT 120)
