@@ -29,3 +29,11 @@ set_target_properties(exo_reloc_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAK
 target_link_libraries(exo_reloc_bench PRIVATE exo_pipeline exo_place benchmark::benchmark opencv_core)
 target_compile_definitions(exo_reloc_bench PRIVATE EXO_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 exo_warnings(exo_reloc_bench)
+
+# Server load (issue 8): relocalisation over HTTP/protobuf from 8 devices, browsing, a mixed load.
+add_executable(exo_server_load server_load.cc)
+set_target_properties(exo_server_load PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+target_link_libraries(exo_server_load PRIVATE exo_server exo_api exo_pipeline exo_place exo_storage
+  PkgConfig::HTTPLIB nlohmann_json::nlohmann_json Threads::Threads)
+target_compile_definitions(exo_server_load PRIVATE EXO_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+exo_warnings(exo_server_load)

@@ -3,6 +3,7 @@ exo_library(exo_server
     auth.cc
     internal/http.cc
     internal/records.cc
+    internal/response_cache.cc
     map_routes.cc
     map_server.cc
     metrics.cc

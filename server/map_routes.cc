@@ -1,5 +1,6 @@
 // The read routes of maps: the map list, a map's versions and content, rooms, room terrain and
 // keyframe images.
+#include <cstdio>
 #include <optional>
 
 #include "api/conversions.h"
@@ -9,6 +10,7 @@
 #include "server/terrain_view.h"
 // Last (see http.h).
 #include "server/internal/records.h"
+#include "server/internal/response_cache.h"
 #include "server/internal/routes.h"
 
 namespace exo::server::internal {
@@ -18,7 +20,7 @@ StatusOr<int64_t> MapId(const httplib::Request& req) { return ParseId(req.matche
 
 class MapRoutes {
  public:
-  explicit MapRoutes(storage::MapStore* store) : store_(store) {}
+  MapRoutes(storage::MapStore* store, ResponseCache* cache) : store_(store), cache_(cache) {}
 
   // Only the homes the caller may see.
   Status ListMaps(const httplib::Request& req, httplib::Response& res) {
@@ -107,6 +109,30 @@ class MapRoutes {
     EXO_ASSIGN_OR_RETURN(step.step_height_m,
                          ParseDoubleParam(req, "step", step.step_height_m, 0.01, 0.5));
     EXO_ASSIGN_OR_RETURN(step.score, terrain::ParseStepScore(score));
+    // A version never changes: its pictures are rendered once and kept.
+    EXO_ASSIGN_OR_RETURN(storage::VersionRecord version, store_->GetVersion(map_id, version_id));
+    char parameters[96];
+    std::snprintf(parameters, sizeof(parameters), "%.6g/%.6g", step.stride_m, step.step_height_m);
+    const std::string key = std::to_string(map_id) + "/" + std::to_string(version.id) + "/" +
+                            std::to_string(room_id) + "/" + layer + "/" + format + "/" + score +
+                            "/" + parameters + "/" +
+                            (format == "grid" ? req.get_header_value("Accept") : "");
+    if (std::shared_ptr<const CachedResponse> hit = cache_->Find(key)) {
+      res.status = 200;
+      res.set_content(hit->body, hit->content_type.c_str());
+      return Status::Ok();
+    }
+    EXO_RETURN_IF_ERROR(RenderTerrain(req, res, map_id, version.id, room_id, layer, format, step));
+    cache_->Put(key, std::make_shared<const CachedResponse>(
+                         CachedResponse{res.body, res.get_header_value("Content-Type")}));
+    return Status::Ok();
+  }
+
+  Status RenderTerrain(const httplib::Request& req, httplib::Response& res, int64_t map_id,
+                       int64_t version_id, int32_t room_id, const std::string& layer,
+                       const std::string& format,
+                       const pipeline::terrain::StepTraversabilityOptions& step) {
+    namespace terrain = pipeline::terrain;
     EXO_ASSIGN_OR_RETURN(RoomTerrain room, LoadRoomTerrain(store_, map_id, version_id, room_id));
     const bool traversability = layer == "traversability";
     if (format == "ply") {
@@ -179,12 +205,13 @@ class MapRoutes {
 
  private:
   storage::MapStore* store_;
+  ResponseCache* cache_;
 };
 
 }  // namespace
 
-void AddMapRoutes(Router& router, storage::MapStore* store) {
-  auto routes = std::make_shared<MapRoutes>(store);
+void AddMapRoutes(Router& router, storage::MapStore* store, ResponseCache* cache) {
+  auto routes = std::make_shared<MapRoutes>(store, cache);
   auto bind = [routes](Status (MapRoutes::*method)(const httplib::Request&, httplib::Response&)) {
     return [routes, method](const httplib::Request& req, httplib::Response& res) {
       return ((*routes).*method)(req, res);

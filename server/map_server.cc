@@ -1,5 +1,6 @@
 #include "server/map_server.h"
 
+#include <algorithm>
 #include <charconv>
 #include <chrono>
 #include <cstdio>
@@ -7,6 +8,7 @@
 #include <thread>
 
 #include "api/exosense.pb.h"
+#include "server/internal/response_cache.h"
 #include "server/metrics.h"
 #include "server/relocaliser_cache.h"
 // Last (see http.h).
@@ -87,6 +89,10 @@ void CloseAfter(httplib::Response& res) { res.set_header("Connection", "close");
 
 }  // namespace
 
+int DefaultConcurrency() {
+  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+}
+
 int HttpStatusFor(StatusCode code) {
   switch (code) {
     case StatusCode::kOk:
@@ -135,6 +141,9 @@ Status ServerOptions::Validate() const {
     return InvalidArgumentError("timeouts must be >= 1 s");
   }
   if (host.empty()) return InvalidArgumentError("host must not be empty");
+  if (max_concurrent_relocalisations < 1) {
+    return InvalidArgumentError("max_concurrent_relocalisations must be >= 1");
+  }
   return Status::Ok();
 }
 
@@ -192,6 +201,8 @@ class MapServer::Impl {
     server_.set_write_timeout(options_.write_timeout_s, 0);
     server_.set_keep_alive_max_count(static_cast<size_t>(options_.keep_alive_max_requests));
     server_.set_keep_alive_timeout(options_.keep_alive_timeout_s);
+    // Small answers must not wait for the client's delayed ACK (Nagle): 40 ms per request.
+    server_.set_tcp_nodelay(true);
     server_.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
       request_started = std::chrono::steady_clock::now();
       if (RejectUnsafeRequest(req, res, options_.max_body_bytes)) {
@@ -222,10 +233,11 @@ class MapServer::Impl {
                   res.set_content(metrics_.Render(), "text/plain; version=0.0.4");
                   return Status::Ok();
                 });
-    internal::AddMapRoutes(router_, store_);
+    internal::AddMapRoutes(router_, store_, &responses_);
     internal::AddVersionRoutes(router_, store_);
     internal::AddSessionRoutes(router_, store_);
-    internal::AddRelocaliseRoutes(router_, &relocalisers_, &metrics_);
+    internal::AddRelocaliseRoutes(router_, &relocalisers_, &metrics_,
+                                  options_.max_concurrent_relocalisations);
     // Unmatched routes and httplib's own rejections (too large, bad request) get an Error body.
     server_.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
       const int code = res.status;
@@ -274,6 +286,7 @@ class MapServer::Impl {
   httplib::Server server_;
   internal::Router router_{&server_, store_};
   RelocaliserCache relocalisers_{store_, options_.relocalisation};
+  internal::ResponseCache responses_{options_.response_cache_bytes};
   std::thread thread_;
   int port_ = -1;
 };

@@ -26,10 +26,15 @@
 
 namespace exo::server {
 
+int DefaultConcurrency();  // std::thread::hardware_concurrency(), at least 1.
+
 struct ServerOptions {
-  std::string host = "127.0.0.1";     // Default: loopback only.
-  int port = 8080;                    // 0 = let the OS choose (see MapServer::port()).
-  int threads = 8;                    // Worker threads. Default: 8.
+  std::string host = "127.0.0.1";  // Default: loopback only.
+  int port = 8080;                 // 0 = let the OS choose (see MapServer::port()).
+  // Worker threads. A keep-alive connection holds one while it lasts (up to
+  // keep_alive_max_requests), so there must be more than clients connected at once: 8 devices, a
+  // few clinicians and uploads, or nginx's upstream keepalive pool. Default: 32.
+  int threads = 32;
   size_t max_body_bytes = 32u << 20;  // Largest request body. Default: 32 MiB.
   int read_timeout_s = 10;            // Per-request socket timeouts. Default: 10 s.
   int write_timeout_s = 10;
@@ -38,6 +43,9 @@ struct ServerOptions {
   int keep_alive_timeout_s = 5;
   bool access_log = false;  // One line per request on stderr.
   RelocaliserCacheOptions relocalisation;
+  // Relocalisation queries computing at once. Default: the machine's hardware threads.
+  int max_concurrent_relocalisations = DefaultConcurrency();
+  size_t response_cache_bytes = 64u << 20;  // Rendered terrain kept. Default: 64 MiB.
 
   Status Validate() const;
 };

@@ -2,6 +2,7 @@
 // Kinect images): fixes where the map was recorded, "not localised" with a reason elsewhere, and
 // the same answers after the store is closed and reopened.
 #include "server/relocalisation_index.h"
+#include "server/relocaliser_cache.h"
 
 #include <filesystem>
 #include <memory>
@@ -195,6 +196,69 @@ TEST_F(RelocalisationIndexTest, BadQueriesAreErrorsNotCrashes) {
   query.prior_T_world_camera =
       core::SE3(Eigen::Quaterniond::Identity(), Eigen::Vector3d(std::nan(""), 0, 0));
   EXPECT_EQ(r->Localise(query).status().code(), StatusCode::kInvalidArgument);  // NaN prior.
+}
+
+}  // namespace
+}  // namespace exo::server
+
+namespace exo::server {
+namespace {
+
+// The warm indexes of the relocalisation service: loaded once, shared, evicted by budget, and a
+// new latest version never stalls queries for the map's latest version.
+TEST_F(RelocalisationIndexTest, CacheKeepsIndexesWarmAndServesTheOldVersionWhileANewOneLoads) {
+  // A copy of the mapped store, so that the new version does not disturb the other tests.
+  const std::string copy = (*dir_ / "cache.db").string();
+  {
+    StatusOr<std::unique_ptr<storage::MapStore>> store = storage::OpenSqliteMapStore(DbPath());
+    ASSERT_TRUE(store.ok());
+    ASSERT_TRUE((*store)->Backup(copy).ok());
+  }
+  StatusOr<std::unique_ptr<storage::MapStore>> store = storage::OpenSqliteMapStore(copy);
+  ASSERT_TRUE(store.ok());
+  const int64_t map_id = (*store)->FindMap("kitchen")->id;
+  const int64_t first = (*store)->GetVersion(map_id, std::nullopt)->id;
+
+  RelocaliserCache cache(store->get(), {});
+  StatusOr<std::shared_ptr<const RelocalisationIndex>> a = cache.Get(map_id, std::nullopt);
+  ASSERT_TRUE(a.ok()) << a.status().message();
+  StatusOr<std::shared_ptr<const RelocalisationIndex>> b = cache.Get(map_id, first);
+  ASSERT_TRUE(b.ok());
+  EXPECT_EQ(a->get(), b->get());  // One load, shared.
+  EXPECT_EQ(cache.stats().loads, 1);
+  EXPECT_EQ(cache.stats().hits, 1);
+  EXPECT_EQ((*a)->version_id, first);
+  EXPECT_EQ((*a)->keyframe_ids.size(), (*a)->relocaliser->size());
+
+  // A session with one keyframe commits a new latest version.
+  StatusOr<int64_t> session = (*store)->BeginSession("kitchen", {});
+  core::KeyframeData kf;
+  kf.intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 525, 525, 320, 240);
+  kf.color = {"jpeg", "bytes", 640, 480};
+  ASSERT_TRUE((*store)->AppendChunk(*session, {.chunk_id = "c", .keyframes = {kf}}).ok());
+  StatusOr<int64_t> second = (*store)->CommitSession(*session, {});
+  ASSERT_TRUE(second.ok());
+  // "Latest" is answered at once from the loaded version while the new one loads.
+  StatusOr<std::shared_ptr<const RelocalisationIndex>> stale = cache.Get(map_id, std::nullopt);
+  ASSERT_TRUE(stale.ok());
+  EXPECT_EQ((*stale)->version_id, first);
+  EXPECT_EQ(cache.stats().stale, 1);
+  // Naming the new version waits for it.
+  StatusOr<std::shared_ptr<const RelocalisationIndex>> fresh = cache.Get(map_id, *second);
+  ASSERT_TRUE(fresh.ok()) << fresh.status().message();
+  EXPECT_EQ((*fresh)->version_id, *second);
+  EXPECT_EQ(cache.Get(map_id, std::nullopt).value()->version_id, *second);
+  EXPECT_EQ(cache.stats().loads, 2);
+
+  // A budget of one version's keyframes keeps only the most recently used one.
+  RelocaliserCache small(store->get(), {.max_keyframes = (*a)->relocaliser->size()});
+  ASSERT_TRUE(small.Get(map_id, first).ok());
+  ASSERT_TRUE(small.Get(map_id, *second).ok());
+  EXPECT_EQ(small.stats().evictions, 1);
+  EXPECT_EQ(small.stats().cached_versions, 1u);
+  // Unknown maps and versions are NotFound.
+  EXPECT_EQ(cache.Get(999, std::nullopt).status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(cache.Get(map_id, 999).status().code(), StatusCode::kNotFound);
 }
 
 }  // namespace

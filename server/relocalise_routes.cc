@@ -1,6 +1,9 @@
 // POST /v1/maps/{id}/relocalise: "where am I?" from one RGB-D frame, against the map version the
 // request names (default: latest), with the version's index kept warm in the RelocaliserCache.
 #include <chrono>
+#include <condition_variable>
+#include <memory>
+#include <mutex>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -38,8 +41,42 @@ Status CheckImage(const std::string& bytes, std::string_view what, int width, in
   return Status::Ok();
 }
 
-Status Relocalise(RelocaliserCache* cache, RequestMetrics* metrics, const httplib::Request& req,
-                  httplib::Response& res) {
+// A counting semaphore of the queries computing at once.
+class Limit {
+ public:
+  explicit Limit(int slots) : free_(slots) {}
+  void Acquire() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    freed_.wait(lock, [this] { return free_ > 0; });
+    --free_;
+  }
+  void Release() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      ++free_;
+    }
+    freed_.notify_one();
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable freed_;
+  int free_;
+};
+
+class Slot {
+ public:
+  explicit Slot(Limit* limit) : limit_(limit) { limit_->Acquire(); }
+  ~Slot() { limit_->Release(); }
+  Slot(const Slot&) = delete;
+  Slot& operator=(const Slot&) = delete;
+
+ private:
+  Limit* limit_;
+};
+
+Status Relocalise(RelocaliserCache* cache, RequestMetrics* metrics, Limit* limit,
+                  const httplib::Request& req, httplib::Response& res) {
   const auto t0 = std::chrono::steady_clock::now();
   api::v1::RelocaliseRequest request;
   EXO_RETURN_IF_ERROR(ParseBody(req, &request));
@@ -70,6 +107,7 @@ Status Relocalise(RelocaliserCache* cache, RequestMetrics* metrics, const httpli
   EXO_ASSIGN_OR_RETURN(std::shared_ptr<const RelocalisationIndex> index,
                        cache->Get(map_id, version));
 
+  const Slot slot(limit);  // Decoding and localising are the CPU-bound part.
   const cv::Mat color = cv::imdecode(cv::Mat(1, static_cast<int>(request.color().size()), CV_8U,
                                              const_cast<char*>(request.color().data())),
                                      cv::IMREAD_COLOR);
@@ -110,10 +148,12 @@ Status Relocalise(RelocaliserCache* cache, RequestMetrics* metrics, const httpli
 
 }  // namespace
 
-void AddRelocaliseRoutes(Router& router, RelocaliserCache* cache, RequestMetrics* metrics) {
+void AddRelocaliseRoutes(Router& router, RelocaliserCache* cache, RequestMetrics* metrics,
+                         int max_concurrent) {
+  auto limit = std::make_shared<Limit>(max_concurrent);
   router.Add("POST", R"(/v1/maps/([^/]+)/relocalise)", Action::kRelocalise, Object::kMap,
-             [cache, metrics](const httplib::Request& req, httplib::Response& res) {
-               Status status = Relocalise(cache, metrics, req, res);
+             [cache, metrics, limit](const httplib::Request& req, httplib::Response& res) {
+               Status status = Relocalise(cache, metrics, limit.get(), req, res);
                if (!status.ok()) metrics->RecordRelocalisation("rejected");
                return status;
              });

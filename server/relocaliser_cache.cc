@@ -18,12 +18,30 @@ struct RelocaliserCache::Slot {
 RelocaliserCache::RelocaliserCache(storage::MapStore* store, RelocaliserCacheOptions options)
     : store_(store), options_(std::move(options)) {}
 
-RelocaliserCache::~RelocaliserCache() = default;
+RelocaliserCache::~RelocaliserCache() {
+  std::vector<std::thread> background;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    background.swap(background_);
+  }
+  for (std::thread& t : background) t.join();
+}
+
+std::shared_ptr<const RelocalisationIndex> RelocaliserCache::NewestLoadedLocked(
+    int64_t map_id, int64_t version_id) const {
+  for (auto it = slots_.lower_bound({map_id, version_id}); it != slots_.begin();) {
+    --it;
+    if (it->first.first != map_id) break;
+    if (!it->second->loading) return it->second->index;
+  }
+  return nullptr;
+}
 
 StatusOr<std::shared_ptr<const RelocalisationIndex>> RelocaliserCache::Get(
     int64_t map_id, std::optional<int64_t> version_id) {
   EXO_ASSIGN_OR_RETURN(storage::VersionRecord version, store_->GetVersion(map_id, version_id));
   const std::pair<int64_t, int64_t> key(map_id, version.id);
+  const bool latest = !version_id.has_value();
   std::unique_lock<std::mutex> lock(mutex_);
   while (true) {
     auto it = slots_.find(key);
@@ -33,13 +51,30 @@ StatusOr<std::shared_ptr<const RelocalisationIndex>> RelocaliserCache::Get(
       lru_.splice(lru_.begin(), lru_, it->second->lru);
       return it->second->index;
     }
+    if (latest) {
+      if (auto older = NewestLoadedLocked(map_id, version.id)) {
+        ++stats_.stale;
+        return older;
+      }
+    }
     loaded_.wait(lock);  // Another query loads it; it is there or gone when woken.
   }
-  auto slot = std::make_unique<Slot>();
-  slots_[key] = std::move(slot);
+  slots_[key] = std::make_unique<Slot>();
+  if (latest) {
+    if (auto older = NewestLoadedLocked(map_id, version.id)) {
+      ++stats_.stale;
+      background_.emplace_back([this, key] { (void)Fill(key); });
+      return older;
+    }
+  }
   lock.unlock();
-  StatusOr<std::shared_ptr<const RelocalisationIndex>> index = Load(map_id, version.id);
-  lock.lock();
+  return Fill(key);
+}
+
+StatusOr<std::shared_ptr<const RelocalisationIndex>> RelocaliserCache::Fill(
+    std::pair<int64_t, int64_t> key) {
+  StatusOr<std::shared_ptr<const RelocalisationIndex>> index = Load(key.first, key.second);
+  std::lock_guard<std::mutex> lock(mutex_);
   auto it = slots_.find(key);
   if (!index.ok()) {
     slots_.erase(it);

@@ -1,7 +1,10 @@
 // The relocalisation service's indexes: one relocaliser per (map, version), loaded from the store
 // on first use and kept warm for the next queries, least recently used evicted first when the
 // indexed keyframes of all cached versions pass the budget. Concurrent first queries of one
-// version share one load. Thread-safe.
+// version share one load. A query for a map's latest version while a new version is loading is
+// answered from the newest version already loaded (the answer names it), so a commit never
+// stalls the devices relocalising in that home; a query naming a version waits for it.
+// Thread-safe.
 #ifndef EXO_SERVER_RELOCALISER_CACHE_H_
 #define EXO_SERVER_RELOCALISER_CACHE_H_
 
@@ -13,6 +16,8 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include "core/map_sink.h"
 #include "core/status.h"
@@ -45,6 +50,7 @@ struct RelocaliserCacheStats {
   int64_t hits = 0;
   int64_t loads = 0;
   int64_t evictions = 0;
+  int64_t stale = 0;  // Latest-version queries answered from an older version while it loaded.
   size_t cached_versions = 0;
   size_t cached_keyframes = 0;
 };
@@ -63,6 +69,11 @@ class RelocaliserCache {
  private:
   struct Slot;
   StatusOr<std::shared_ptr<const RelocalisationIndex>> Load(int64_t map_id, int64_t version_id);
+  // Loads into the slot of `key` (created loading) and publishes the result.
+  StatusOr<std::shared_ptr<const RelocalisationIndex>> Fill(std::pair<int64_t, int64_t> key);
+  // The newest loaded version of `map_id` older than `version_id`, or null.
+  std::shared_ptr<const RelocalisationIndex> NewestLoadedLocked(int64_t map_id,
+                                                                int64_t version_id) const;
   void EvictLocked();
 
   storage::MapStore* store_;
@@ -73,6 +84,7 @@ class RelocaliserCache {
   std::map<std::pair<int64_t, int64_t>, std::unique_ptr<Slot>> slots_;
   std::list<std::pair<int64_t, int64_t>> lru_;  // Front: most recently used.
   RelocaliserCacheStats stats_;
+  std::vector<std::thread> background_;  // Loads of new latest versions; joined on destruction.
 };
 
 }  // namespace exo::server

@@ -13,7 +13,7 @@ namespace exo::cli {
 
 int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
   std::string db, host = "127.0.0.1", port_file, vocabulary;
-  int port = 8080, threads = 8, cache_keyframes = 20000;
+  int port = 8080, threads = 32, cache_keyframes = 20000;
   bool access_log = false;
   FlagSet flags("serve",
                 "Serves a map store over HTTP (protobuf or JSON by Accept header) until SIGINT or\n"

@@ -92,6 +92,7 @@ class DeviceClient::Impl {
     client_.set_write_timeout(ts, tus);
     client_.set_bearer_token_auth(options_.token.c_str());
     client_.set_keep_alive(true);
+    client_.set_tcp_nodelay(true);  // Headers and body go out as two writes: no Nagle wait.
   }
 
   // One request with retries; `out` parsed from a 2xx protobuf body.

@@ -12,15 +12,21 @@ class RequestMetrics;
 
 namespace exo::server::internal {
 
+class ResponseCache;
+
 // map_routes.cc: GET /v1/maps, /v1/maps/{id}, rooms, terrain, keyframe images.
-void AddMapRoutes(Router& router, storage::MapStore* store);
+// Rendered terrain answers are kept in `cache`.
+void AddMapRoutes(Router& router, storage::MapStore* store, ResponseCache* cache);
 // version_routes.cc: GET /v1/maps/{id}/versions, .../versions/{v}/keyframes|trajectory|graph,
 // .../versions/{a}/diff/{b}.
 void AddVersionRoutes(Router& router, storage::MapStore* store);
 // session_routes.cc: POST /v1/sessions, GET /v1/sessions/{id}, PUT .../chunks/{c}, commit, abort.
 void AddSessionRoutes(Router& router, storage::MapStore* store);
 // relocalise_routes.cc: POST /v1/maps/{id}/relocalise.
-void AddRelocaliseRoutes(Router& router, RelocaliserCache* cache, RequestMetrics* metrics);
+// At most `max_concurrent` queries compute at once (the rest wait): CPU-bound work beyond the
+// cores only adds latency to every query.
+void AddRelocaliseRoutes(Router& router, RelocaliserCache* cache, RequestMetrics* metrics,
+                         int max_concurrent);
 
 }  // namespace exo::server::internal
 
