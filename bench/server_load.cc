@@ -210,9 +210,32 @@ double Since(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
+// Where a query's time goes on the server [ms], summed over queries.
+struct ServerSide {
+  std::mutex mutex;
+  double elapsed = 0, wait = 0, decode = 0, localise = 0;
+  int64_t n = 0;
+  void Add(const api::v1::RelocaliseResult& r) {
+    std::lock_guard<std::mutex> lock(mutex);
+    elapsed += r.elapsed_ms();
+    wait += r.wait_ms();
+    decode += r.decode_ms();
+    localise += r.localise_ms();
+    ++n;
+  }
+  nlohmann::json Mean() {
+    std::lock_guard<std::mutex> lock(mutex);
+    const double k = n > 0 ? 1.0 / n : 0.0;
+    return {{"elapsed_ms", elapsed * k},
+            {"wait_ms", wait * k},
+            {"decode_ms", decode * k},
+            {"localise_ms", localise * k}};
+  }
+};
+
 // One relocalisation; ok = 200 and localised on the true copy (the first 71 keyframes' area).
 void Relocalise(httplib::Client* c, const Fixture& f, size_t q, Series* series,
-                std::atomic<int64_t>* localised) {
+                std::atomic<int64_t>* localised, ServerSide* server_side) {
   const auto t0 = Clock::now();
   auto r = c->Post("/v1/maps/" + std::to_string(f.map_id) + "/relocalise", {{"Accept", kPb}},
                    f.queries[q % f.queries.size()], kPb);
@@ -220,9 +243,9 @@ void Relocalise(httplib::Client* c, const Fixture& f, size_t q, Series* series,
   const bool ok = r && r->status == 200;
   if (ok) {
     api::v1::RelocaliseResult result;
-    if (api::FromBinary(r->body, &result).ok() && result.localised() &&
-        result.t_world_body().tx() < 10.0) {
-      ++*localised;
+    if (api::FromBinary(r->body, &result).ok()) {
+      server_side->Add(result);
+      if (result.localised() && result.t_world_body().tx() < 10.0) ++*localised;
     }
   }
   series->Add(ms, r ? r->status : 0, ok);
@@ -232,6 +255,7 @@ void Relocalise(httplib::Client* c, const Fixture& f, size_t q, Series* series,
 nlohmann::json RelocalisationLoad(const Fixture& f, int port, double seconds, double rate,
                                   Series* series, std::atomic<bool>* stop = nullptr) {
   std::atomic<int64_t> localised{0};
+  ServerSide server_side;
   const auto end = Clock::now() + std::chrono::duration<double>(seconds);
   std::vector<std::thread> threads;
   for (size_t d = 0; d < f.devices.size(); ++d) {
@@ -242,7 +266,7 @@ nlohmann::json RelocalisationLoad(const Fixture& f, int port, double seconds, do
       auto next = Clock::now() + std::chrono::milliseconds(37 * d);
       for (size_t q = d; Clock::now() < end && !(stop && *stop); ++q) {
         if (rate > 0) std::this_thread::sleep_until(next);
-        Relocalise(c.get(), f, q, series, &localised);
+        Relocalise(c.get(), f, q, series, &localised, &server_side);
         next += std::chrono::duration_cast<Clock::duration>(
             std::chrono::duration<double>(jitter(rng) / std::max(rate, 1e-9)));
       }
@@ -250,6 +274,7 @@ nlohmann::json RelocalisationLoad(const Fixture& f, int port, double seconds, do
   }
   for (auto& t : threads) t.join();
   nlohmann::json out = series->Summary(seconds);
+  out["server_mean"] = server_side.Mean();
   out["localised_fraction"] =
       out["requests"].get<double>() > 0 ? localised / out["requests"].get<double>() : 0.0;
   return out;

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <fstream>
 #include <iomanip>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -15,10 +16,12 @@
 #include <ostream>
 #include <sstream>
 
+#include "api/conversions.h"
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
 #include "clients/cli/progress.h"
 #include "clients/cli/store_access.h"
+#include "clients/device/device_client.h"
 #include "core/trajectory.h"
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/odometry/odometry.h"
@@ -45,7 +48,7 @@ double AngleDeg(const Eigen::Quaterniond& q) { return core::RotationAngle(q) * 1
 // Flags both commands take.
 struct MapQueryFlags {
   std::string db, map_name, dataset, frames, version = "latest", vocabulary = "default",
-                                             rgbd_sensor, intrinsics, room_labeller;
+                                             rgbd_sensor, intrinsics, room_labeller, server, token;
   double depth_factor = 5000.0;
   int every = 1;
   int candidates = 5;
@@ -53,7 +56,11 @@ struct MapQueryFlags {
   pipeline::place::RelocaliserOptions options;
 
   void Add(FlagSet* flags) {
-    flags->AddString("db", &db, "map store file", true);
+    flags->AddString("db", &db, "map store file (or --server)");
+    flags->AddString("server", &server,
+                     "ask a map server instead of a local store, e.g. http://127.0.0.1:8080, "
+                     "through the device client (the frames' image files are sent as they are)");
+    flags->AddString("token", &token, "with --server: a device token (default: $EXOSENSE_TOKEN)");
     flags->AddString("map", &map_name, "map name", true);
     flags->AddString("dataset", &dataset, "dataset folder (TUM, EuRoC or exosense layout)", true);
     flags->AddString("frames", &frames, "frames A:B of the RGB-D stream (A: = to the end)");
@@ -78,6 +85,10 @@ struct MapQueryFlags {
 };
 
 struct MapQuery {
+  // With --server: the device client, the map's id on the server and the version asked for.
+  std::unique_ptr<client::DeviceClient> client;
+  int64_t remote_map_id = 0;
+  int64_t remote_version_id = 0;  // 0 = latest.
   std::unique_ptr<storage::MapStore> store;
   std::unique_ptr<pipeline::place::Relocaliser> relocaliser;
   std::shared_ptr<const pipeline::rooms::RoomLabeler> room_labeler;  // Null: every room.
@@ -86,6 +97,58 @@ struct MapQuery {
   const pipeline::SensorStream* stream = nullptr;
   size_t first = 0, end = 0;
 };
+
+int OpenDataset(const std::string& prefix, const MapQueryFlags& f,
+                const pipeline::SequenceOptions& sequence_options, MapQuery* q, std::ostream& err);
+
+// --server: the device client and the id of map `f.map_name` among the token's homes.
+Status OpenRemoteMap(const MapQueryFlags& f, std::optional<int64_t> version_id, MapQuery* q) {
+  client::DeviceClientOptions options;
+  options.server = f.server;
+  options.token = f.token;
+  if (options.token.empty() && std::getenv("EXOSENSE_TOKEN") != nullptr) {
+    options.token = std::getenv("EXOSENSE_TOKEN");
+  }
+  EXO_ASSIGN_OR_RETURN(q->client, client::DeviceClient::Create(options));
+  EXO_ASSIGN_OR_RETURN(api::v1::MapList maps, q->client->ListMaps());
+  for (const api::v1::MapSummary& m : maps.maps()) {
+    if (m.name() == f.map_name) q->remote_map_id = m.id();
+  }
+  if (q->remote_map_id == 0) {
+    return NotFoundError("the server has no map '" + f.map_name + "' this token may use");
+  }
+  q->remote_version_id = version_id.value_or(0);
+  return Status::Ok();
+}
+
+// Relocalises frame i through the server: the frame's own image files, as a device sends them.
+StatusOr<RelocalisationResult> RelocaliseRemote(const MapQuery& q, size_t i,
+                                                const core::RgbdFrame& frame) {
+  auto read = [](const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  const pipeline::FrameRecord& record = q.stream->frames[i];
+  api::v1::RelocaliseRequest request;
+  request.set_version_id(q.remote_version_id);
+  request.set_color(read(record.image_path));
+  if (!record.depth_path.empty()) request.set_depth(read(record.depth_path));
+  request.set_depth_scale_m(frame.depth_scale_m);
+  *request.mutable_intrinsics() = api::ToProto(frame.intrinsics);
+  EXO_ASSIGN_OR_RETURN(api::v1::RelocaliseResult answer,
+                       q.client->Relocalise(q.remote_map_id, request));
+  RelocalisationResult r;
+  r.localised = answer.localised();
+  r.reason = answer.reason();
+  r.inliers = answer.inliers();
+  if (r.localised) {
+    // No T_body_camera was sent: the body the server answers for is the camera.
+    EXO_ASSIGN_OR_RETURN(r.T_world_camera, api::FromProto(answer.t_world_body()));
+  }
+  r.extract_ms = answer.decode_ms();
+  r.verify_ms = answer.localise_ms();
+  return r;
+}
 
 // Opens the store, the map's relocaliser and the dataset. Returns 0, or the exit code after
 // printing the error.
@@ -120,6 +183,21 @@ int OpenMapQuery(const std::string& command, MapQueryFlags& f, std::ostream& err
     sequence_options.tum_intrinsics = *intrinsics;
   }
 
+  if (f.db.empty() == f.server.empty()) {
+    err << prefix << "give a local store (--db) or a map server (--server), not both\n";
+    return 2;
+  }
+  if (!f.server.empty()) {
+    if (!f.room_labeller.empty()) {
+      err << prefix << "--room-labeller works on a local store only\n";
+      return 2;
+    }
+    if (Status s = OpenRemoteMap(f, version_id, q); !s.ok()) {
+      err << prefix << s.message() << "\n";
+      return s.code() == StatusCode::kInvalidArgument ? 2 : 1;
+    }
+    return OpenDataset(prefix, f, sequence_options, q, err);
+  }
   if (!f.room_labeller.empty()) {
     StatusOr<std::shared_ptr<const pipeline::rooms::RoomLabeler>> labeler =
         LoadRoomLabeler(f.room_labeller);
@@ -156,6 +234,11 @@ int OpenMapQuery(const std::string& command, MapQueryFlags& f, std::ostream& err
         << " has no keyframe features (mapped with --vocabulary none?)\n";
     return 1;
   }
+  return OpenDataset(prefix, f, sequence_options, q, err);
+}
+
+int OpenDataset(const std::string& prefix, const MapQueryFlags& f,
+                const pipeline::SequenceOptions& sequence_options, MapQuery* q, std::ostream& err) {
   StatusOr<pipeline::Sequence> sequence = pipeline::OpenSequence(f.dataset, sequence_options);
   if (!sequence.ok()) {
     err << prefix << sequence.status().message() << "\n";
@@ -183,6 +266,12 @@ int OpenMapQuery(const std::string& command, MapQueryFlags& f, std::ostream& err
 StatusOr<RelocalisationResult> Relocalise(const MapQuery& q, size_t i, core::RgbdFrame* frame,
                                           double* ms) {
   EXO_ASSIGN_OR_RETURN(*frame, pipeline::LoadRgbdFrame(*q.stream, i));
+  if (q.client) {
+    const auto t0 = std::chrono::steady_clock::now();
+    StatusOr<RelocalisationResult> r = RelocaliseRemote(q, i, *frame);
+    *ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    return r;
+  }
   pipeline::place::RelocalisationQuery query;
   query.color = &frame->color;
   query.depth = &frame->depth;
