@@ -26,6 +26,16 @@ DB=build/demo/exosense.db
 rm -f "$DB" "$DB-wal" "$DB-shm"   # A fresh store each run: the demo is repeatable.
 build/bin/exosense map --dataset "$DATASET" --db "$DB" --map demo-home --poses odometry \
   --depth-factor "$DEPTH_FACTOR"
+# Who may call the server: a clinician reads the home, the unit relocalises and uploads.
+CLINICIAN=$(build/bin/exosense token create --db "$DB" --kind clinician --map demo-home \
+  --name demo-clinician | tail -1)
+DEVICE=$(build/bin/exosense token create --db "$DB" --kind device --map demo-home \
+  --name demo-unit | tail -1)
 echo
-echo "Open http://127.0.0.1:$PORT/v1/maps in a browser, or curl the URLs below."
+echo "Tokens (shown once; the store keeps their hashes):"
+echo "  clinician: $CLINICIAN"
+echo "  device:    $DEVICE"
+echo "  curl -H \"Authorization: Bearer $CLINICIAN\" http://127.0.0.1:$PORT/v1/maps"
+echo "  build/bin/exosense relocalize --server http://127.0.0.1:$PORT --token $DEVICE \\"
+echo "    --map demo-home --dataset $DATASET --depth-factor $DEPTH_FACTOR --frames 900:1000 --every 10"
 exec build/bin/exosense serve --db "$DB" --port "$PORT"

@@ -1,17 +1,15 @@
 // The map server: HTTP front door for devices, clinicians and merge jobs (DESIGN.md "Server API").
-// Bodies are protobuf binary or JSON (protobuf's JSON mapping), chosen by the Accept header.
-//
-// Routes so far:
-//   GET /healthz                                   -> Health
-//   GET /metrics                                   -> Prometheus text (metrics.h)
-//   GET /v1/maps                                   -> MapList
-//   GET /v1/maps/{id}[?version=V]                  -> MapDetail (default: latest version)
-//   GET /v1/maps/{id}/keyframes/{k}/image[?kind=color|depth] -> image/jpeg or image/png
-//   GET /v1/maps/{id}/rooms[?version=V]            -> RoomList
-//   GET /v1/maps/{id}/rooms/{r}/terrain[?version=V&layer=elevation|traversability&stride=S
-//       &step=H&score=probability|margin&format=png|ply|grid] -> image/png, application/x-ply or
-//       TerrainGrid (terrain_view.h: the same pictures as `exosense terrain`)
-// Every error is a 4xx/5xx with an Error body naming the problem.
+// Bodies are protobuf binary or JSON (protobuf's JSON mapping), chosen by Content-Type / Accept.
+// api/openapi.json documents every route (server_test checks it against Routes()); in short:
+//   GET  /healthz, /metrics (Prometheus text, admin)
+//   GET  /v1/maps, /v1/maps/{id}[?version], .../versions, .../versions/{v}/keyframes|trajectory|
+//        graph, .../versions/{a}/diff/{b}, .../rooms, .../rooms/{r}/terrain, .../keyframes/{k}/image
+//   POST /v1/maps/{id}/relocalise
+//   POST /v1/sessions; GET /v1/sessions/{s}; PUT /v1/sessions/{s}/chunks/{c};
+//   POST /v1/sessions/{s}/commit|abort
+// Every route but /healthz needs a bearer token (server/auth.h), checked with the route's access
+// rule on the headers, before the body is read; so are the guards against cpp-httplib 0.11.4's
+// weaknesses (map_server.cc). Every error is a 4xx/5xx with an Error body naming the problem.
 #ifndef EXO_SERVER_MAP_SERVER_H_
 #define EXO_SERVER_MAP_SERVER_H_
 
