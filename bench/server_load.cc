@@ -306,6 +306,7 @@ int main(int argc, char** argv) {
   std::fprintf(stderr, "map of 1000 keyframes built in %.1f s\n", Since(t_build) / 1000);
   server::ServerOptions options;
   options.port = 0;
+  options.rate_limit_per_s = 1e6;  // Phase B sends 1,000 requests/s from one clinician.
   server::MapServer server(f.store.get(), options);
   if (Status s = server.Start(); !s.ok()) Die(s.ToString());
   const int port = server.port();

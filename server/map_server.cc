@@ -141,6 +141,9 @@ Status ServerOptions::Validate() const {
     return InvalidArgumentError("timeouts must be >= 1 s");
   }
   if (host.empty()) return InvalidArgumentError("host must not be empty");
+  if (!(rate_limit_per_s > 0.0) || !(rate_limit_burst >= 1.0)) {
+    return InvalidArgumentError("rate limit must be > 0 per second with a burst >= 1");
+  }
   if (max_concurrent_relocalisations < 1) {
     return InvalidArgumentError("max_concurrent_relocalisations must be >= 1");
   }
@@ -284,7 +287,8 @@ class MapServer::Impl {
   RequestMetrics metrics_;
   const std::chrono::steady_clock::time_point started_;
   httplib::Server server_;
-  internal::Router router_{&server_, store_};
+  internal::RateLimiter limiter_{options_.rate_limit_per_s, options_.rate_limit_burst};
+  internal::Router router_{&server_, store_, &limiter_};
   RelocaliserCache relocalisers_{store_, options_.relocalisation};
   internal::ResponseCache responses_{options_.response_cache_bytes};
   std::thread thread_;

@@ -3,7 +3,8 @@
 // api/openapi.json documents every route (server_test checks it against Routes()); in short:
 //   GET  /healthz, /metrics (Prometheus text, admin)
 //   GET  /v1/maps, /v1/maps/{id}[?version], .../versions, .../versions/{v}/keyframes|trajectory|
-//        graph, .../versions/{a}/diff/{b}, .../rooms, .../rooms/{r}/terrain, .../keyframes/{k}/image
+//        graph, .../versions/{a}/diff/{b}, .../rooms, .../rooms/{r}/terrain,
+//        .../keyframes/{k}/image
 //   POST /v1/maps/{id}/relocalise
 //   POST /v1/sessions; GET /v1/sessions/{s}; PUT /v1/sessions/{s}/chunks/{c};
 //   POST /v1/sessions/{s}/commit|abort
@@ -44,6 +45,11 @@ struct ServerOptions {
   // Relocalisation queries computing at once. Default: the machine's hardware threads.
   int max_concurrent_relocalisations = DefaultConcurrency();
   size_t response_cache_bytes = 64u << 20;  // Rendered terrain kept. Default: 64 MiB.
+  // Requests per second per token, and the burst above it (429 past it). Defaults: 100/s, 200:
+  // a device relocalising at 10 Hz and uploading, or a clinician's page of pictures, stay far
+  // below; a runaway client does not starve the others.
+  double rate_limit_per_s = 100.0;
+  double rate_limit_burst = 200.0;
 
   Status Validate() const;
 };

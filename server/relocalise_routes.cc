@@ -110,9 +110,10 @@ Status Relocalise(RelocaliserCache* cache, RequestMetrics* metrics, Limit* limit
   const auto t_wait = std::chrono::steady_clock::now();
   const Slot slot(limit);  // Decoding and localising are the CPU-bound part.
   const auto t_decode = std::chrono::steady_clock::now();
-  const cv::Mat color = cv::imdecode(cv::Mat(1, static_cast<int>(request.color().size()), CV_8U,
-                                             const_cast<char*>(request.color().data())),
-                                     cv::IMREAD_GRAYSCALE);  // All the relocaliser looks at; 1 ms less than decoding colour.
+  const cv::Mat color = cv::imdecode(
+      cv::Mat(1, static_cast<int>(request.color().size()), CV_8U,
+              const_cast<char*>(request.color().data())),
+      cv::IMREAD_GRAYSCALE);  // All the relocaliser looks at; 1 ms less than decoding colour.
   if (color.empty()) return InvalidArgumentError("color: the image does not decode");
   cv::Mat depth;
   if (has_depth) {

@@ -237,6 +237,31 @@ TEST_F(ServerSecurityTest, AuthMatrixOverEveryRoute) {
   EXPECT_NE(absent->body.find("no such resource"), std::string::npos);
 }
 
+TEST_F(ServerSecurityTest, EachTokenIsRateLimitedOnItsOwn) {
+  ServerOptions options;
+  options.port = 0;
+  options.rate_limit_per_s = 1.0;
+  options.rate_limit_burst = 5.0;
+  MapServer limited(store_.get(), options);
+  ASSERT_TRUE(limited.Start().ok());
+  httplib::Client flooding("127.0.0.1", limited.port());
+  flooding.set_bearer_token_auth(clinician_.c_str());
+  int ok = 0, refused = 0;
+  for (int i = 0; i < 12; ++i) {
+    auto r = flooding.Get("/v1/maps");
+    ASSERT_TRUE(r);
+    (r->status == 200 ? ok : refused) += 1;
+    if (r->status != 200) EXPECT_EQ(r->status, 429);
+  }
+  EXPECT_GE(ok, 5);  // The burst, and what one second refills while the loop runs.
+  EXPECT_LE(ok, 7);
+  EXPECT_GE(refused, 5);
+  // Another token is not slowed by the first one's flood.
+  httplib::Client other("127.0.0.1", limited.port());
+  other.set_bearer_token_auth(admin_.c_str());
+  EXPECT_EQ(other.Get("/v1/maps")->status, 200);
+}
+
 TEST_F(ServerSecurityTest, AuthIsCheckedBeforeTheBodyIsRead) {
   // Headers promise 512 kB that never come: a caller without a valid token is answered at once
   // (with the body unread, the connection is closed), not after the read timeout.

@@ -178,6 +178,9 @@ Status Router::Authorise(const httplib::Request& req) const {
   EXO_ASSIGN_OR_RETURN(std::string secret, BearerToken(req.get_header_value("Authorization")));
   EXO_ASSIGN_OR_RETURN(storage::TokenRecord caller, Authenticate(store_, secret));
   current_caller = caller;
+  if (!limiter_->Allow(caller.id)) {
+    return ResourceExhaustedError("too many requests for this token; slow down and retry");
+  }
   if (rule == nullptr) return Status::Ok();
   EXO_RETURN_IF_ERROR(CheckAction(caller, *rule->action));
   if (rule->object == Object::kNone) return Status::Ok();
@@ -200,5 +203,20 @@ Status Router::Authorise(const httplib::Request& req) const {
 }
 
 void Router::EndRequest() { current_caller.reset(); }
+
+bool RateLimiter::Allow(int64_t token_id) {
+  const auto now = std::chrono::steady_clock::now();
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto [it, fresh] = buckets_.try_emplace(token_id, Bucket{burst_, now});
+  Bucket& b = it->second;
+  if (!fresh) {
+    b.level =
+        std::min(burst_, b.level + per_s_ * std::chrono::duration<double>(now - b.at).count());
+    b.at = now;
+  }
+  if (b.level < 1.0) return false;
+  b.level -= 1.0;
+  return true;
+}
 
 }  // namespace exo::server::internal

@@ -3,8 +3,11 @@
 #ifndef EXO_SERVER_INTERNAL_HTTP_H_
 #define EXO_SERVER_INTERNAL_HTTP_H_
 
+#include <chrono>
 #include <cstdint>
 #include <functional>
+#include <map>
+#include <mutex>
 #include <optional>
 #include <regex>
 #include <string>
@@ -72,16 +75,35 @@ const storage::TokenRecord& Caller();
 
 // Registers routes with httplib together with who may call them, so that one table decides
 // access for every route, before the body is read (httplib's pre-routing handler).
+// Requests per token: a bucket of `burst` refilled at `per_s` (each token id its own bucket).
+class RateLimiter {
+ public:
+  RateLimiter(double per_s, double burst) : per_s_(per_s), burst_(burst) {}
+  // False when the token's bucket is empty (the request gets 429).
+  bool Allow(int64_t token_id);
+
+ private:
+  struct Bucket {
+    double level = 0.0;
+    std::chrono::steady_clock::time_point at;
+  };
+  const double per_s_, burst_;
+  std::mutex mutex_;
+  std::map<int64_t, Bucket> buckets_;
+};
+
 class Router {
  public:
-  Router(httplib::Server* server, storage::MapStore* store) : server_(server), store_(store) {}
+  Router(httplib::Server* server, storage::MapStore* store, RateLimiter* limiter)
+      : server_(server), store_(store), limiter_(limiter) {}
 
   void Add(const std::string& method, const std::string& pattern, std::optional<Action> action,
            Object object, Handler handler);
   const std::vector<RouteRule>& rules() const { return rules_; }
 
-  // Authenticates the caller (401), checks its kind against the route's action (403) and its
-  // homes against the object the path names (404, as if absent), and sets Caller(). Paths no
+  // Authenticates the caller (401), applies its rate limit (429), checks its kind against the
+  // route's action (403) and its homes against the object the path names (404, as if absent), and
+  // sets Caller(). Paths no
   // route matches need a valid token too (then httplib answers 404).
   Status Authorise(const httplib::Request& req) const;
   // Forgets the caller of this thread's last request.
@@ -92,6 +114,7 @@ class Router {
 
   httplib::Server* server_;
   storage::MapStore* store_;
+  RateLimiter* limiter_;
   std::vector<RouteRule> rules_;
 };
 
