@@ -15,9 +15,10 @@ int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std
   std::string db, host = "127.0.0.1", port_file, vocabulary;
   int port = 8080, threads = 32, cache_keyframes = 20000;
   bool access_log = false;
-  FlagSet flags("serve",
-                "Serves a map store over HTTP (protobuf or JSON by Accept header) until SIGINT or\n"
-                "SIGTERM. Every route but /healthz needs a bearer token (`exosense token create`).");
+  FlagSet flags(
+      "serve",
+      "Serves a map store over HTTP (protobuf or JSON by Accept header) until SIGINT or\n"
+      "SIGTERM. Every route but /healthz needs a bearer token (`exosense token create`).");
   flags.AddString("db", &db, "map store file", true);
   flags.AddString("host", &host, "address to bind");
   flags.AddInt("port", &port, "port to bind; 0 lets the OS choose");
@@ -80,14 +81,14 @@ int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std
       << "  curl -H \"Authorization: Bearer $TOKEN\" " << base << "/v1/maps\n";
   if (StatusOr<std::vector<storage::MapSummary>> maps = (*store)->ListMaps(); maps.ok()) {
     for (const storage::MapSummary& map : *maps) {
-      out << "  curl -H \"Authorization: Bearer $TOKEN\" " << base << "/v1/maps/" << map.id << "    # '" << map.name << "', "
-          << map.keyframe_count << " keyframes in version " << map.latest_version_id.value_or(0)
-          << "\n";
+      out << "  curl -H \"Authorization: Bearer $TOKEN\" " << base << "/v1/maps/" << map.id
+          << "    # '" << map.name << "', " << map.keyframe_count << " keyframes in version "
+          << map.latest_version_id.value_or(0) << "\n";
       StatusOr<std::vector<storage::KeyframeRecord>> keyframes =
           (*store)->ListKeyframes(map.id, std::nullopt);
       if (keyframes.ok() && !keyframes->empty()) {
-        out << "  curl -H \"Authorization: Bearer $TOKEN\" -o keyframe.jpg " << base << "/v1/maps/" << map.id << "/keyframes/"
-            << keyframes->front().id << "/image\n";
+        out << "  curl -H \"Authorization: Bearer $TOKEN\" -o keyframe.jpg " << base << "/v1/maps/"
+            << map.id << "/keyframes/" << keyframes->front().id << "/image\n";
       }
     }
   }

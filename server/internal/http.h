@@ -61,6 +61,13 @@ enum class Object {
 };
 
 using Handler = std::function<Status(const httplib::Request&, httplib::Response&)>;
+// A handler that needs only the store.
+using StoreHandler = Status (*)(storage::MapStore*, const httplib::Request&, httplib::Response&);
+inline Handler WithStore(storage::MapStore* store, StoreHandler fn) {
+  return [store, fn](const httplib::Request& req, httplib::Response& res) {
+    return fn(store, req, res);
+  };
+}
 
 struct RouteRule {
   std::string method;
