@@ -155,14 +155,13 @@ Status Diff(storage::MapStore* store, const httplib::Request& req, httplib::Resp
 
 void AddVersionRoutes(Router& router, storage::MapStore* store) {
   auto bind = [store](StoreHandler fn) { return WithStore(store, fn); };
-};
-const std::string version = R"(/v1/maps/([^/]+)/versions/([^/]+))";
-router.Add("GET", R"(/v1/maps/([^/]+)/versions)", Action::kReadMap, Object::kMap,
-           bind(&ListVersions));
-router.Add("GET", version + "/keyframes", Action::kReadMap, Object::kMap, bind(&ListKeyframes));
-router.Add("GET", version + "/trajectory", Action::kReadMap, Object::kMap, bind(&GetTrajectory));
-router.Add("GET", version + "/graph", Action::kReadMap, Object::kMap, bind(&GetGraph));
-router.Add("GET", version + "/diff/([^/]+)", Action::kReadMap, Object::kMap, bind(&Diff));
+  const std::string version = R"(/v1/maps/([^/]+)/versions/([^/]+))";
+  router.Add("GET", R"(/v1/maps/([^/]+)/versions)", Action::kReadMap, Object::kMap,
+             bind(&ListVersions));
+  router.Add("GET", version + "/keyframes", Action::kReadMap, Object::kMap, bind(&ListKeyframes));
+  router.Add("GET", version + "/trajectory", Action::kReadMap, Object::kMap, bind(&GetTrajectory));
+  router.Add("GET", version + "/graph", Action::kReadMap, Object::kMap, bind(&GetGraph));
+  router.Add("GET", version + "/diff/([^/]+)", Action::kReadMap, Object::kMap, bind(&Diff));
 }
 
 }  // namespace exo::server::internal
