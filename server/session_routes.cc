@@ -120,15 +120,15 @@ Status Abort(storage::MapStore* store, const httplib::Request& req, httplib::Res
 
 void AddSessionRoutes(Router& router, storage::MapStore* store) {
   auto bind = [store](StoreHandler fn) { return WithStore(store, fn); };
-};
-router.Add("POST", "/v1/sessions", Action::kUpload, Object::kNone, bind(&CreateSession));
-router.Add("GET", R"(/v1/sessions/([^/]+))", Action::kUpload, Object::kSession, bind(&GetSession));
-router.Add("PUT", R"(/v1/sessions/([^/]+)/chunks/([^/]+))", Action::kUpload, Object::kSession,
-           bind(&PutChunk));
-router.Add("POST", R"(/v1/sessions/([^/]+)/commit)", Action::kUpload, Object::kSession,
-           bind(&Commit));
-router.Add("POST", R"(/v1/sessions/([^/]+)/abort)", Action::kUpload, Object::kSession,
-           bind(&Abort));
+  router.Add("POST", "/v1/sessions", Action::kUpload, Object::kNone, bind(&CreateSession));
+  router.Add("GET", R"(/v1/sessions/([^/]+))", Action::kUpload, Object::kSession,
+             bind(&GetSession));
+  router.Add("PUT", R"(/v1/sessions/([^/]+)/chunks/([^/]+))", Action::kUpload, Object::kSession,
+             bind(&PutChunk));
+  router.Add("POST", R"(/v1/sessions/([^/]+)/commit)", Action::kUpload, Object::kSession,
+             bind(&Commit));
+  router.Add("POST", R"(/v1/sessions/([^/]+)/abort)", Action::kUpload, Object::kSession,
+             bind(&Abort));
 }
 
 }  // namespace exo::server::internal
