@@ -41,7 +41,7 @@ exo_test(clients_test
     cli/eval_terrain_command_test.cc
     cli/flags_test.cc
     cli/relocalize_command_test.cc
-  DEPS exo_clients exo_storage exo_sim exo_pipeline nlohmann_json::nlohmann_json)
+  DEPS exo_clients exo_storage exo_sim exo_pipeline nlohmann_json::nlohmann_json SQLite::SQLite3)
 
 exo_test(device_client_test
   SOURCES device/device_client_test.cc

@@ -4,6 +4,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include <sqlite3.h>
+
 #include <gtest/gtest.h>
 
 #include "clients/cli/commands.h"
@@ -60,12 +62,20 @@ class DbCommandTest : public ::testing::Test {
 TEST_F(DbCommandTest, CheckPassesOnASoundStoreAndFailsOnDamage) {
   ASSERT_EQ(Run({"check", "--db", db_, "--full"}), 0) << err_.str();
   EXPECT_NE(out_.str().find("ok (full check, 6 blobs hashed)"), std::string::npos) << out_.str();
-  // Flip a byte of the last page: a b-tree page of some table or index.
+  // Flip bytes of the keyframes table's root page (a b-tree page whatever else the schema adds).
   {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open_v2(db_.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+    sqlite3_stmt* stmt = nullptr;
+    sqlite3_prepare_v2(db, "SELECT rootpage FROM sqlite_master WHERE name = 'keyframes'", -1, &stmt,
+                       nullptr);
+    ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
+    const std::streamoff page = sqlite3_column_int64(stmt, 0);
+    sqlite3_finalize(stmt);
+    sqlite3_close(db);
     std::fstream file(db_, std::ios::in | std::ios::out | std::ios::binary);
-    file.seekg(0, std::ios::end);
-    const auto size = static_cast<std::streamoff>(file.tellg());
-    for (std::streamoff offset = size - 4096; offset < size; offset += 97) {
+    const std::streamoff start = (page - 1) * 4096;
+    for (std::streamoff offset = start; offset < start + 4096; offset += 97) {
       file.seekp(offset);
       file.put('\x5a');
     }
