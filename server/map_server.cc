@@ -301,6 +301,9 @@ MapServer::~MapServer() = default;
 Status MapServer::Start() { return impl_->Start(); }
 int MapServer::port() const { return impl_->port(); }
 std::vector<MapServer::Route> MapServer::Routes() const { return impl_->Routes(); }
+bool MapServer::Route::Matches(const std::string& path) const {
+  return internal::MatchRoute(pattern, path);
+}
 void MapServer::Wait() { impl_->Wait(); }
 void MapServer::Stop() { impl_->Stop(); }
 

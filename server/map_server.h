@@ -73,8 +73,9 @@ class MapServer {
 
   struct Route {
     std::string method;
-    std::string pattern;  // Path regular expression; captures are ([^/]+).
+    std::string pattern;  // As registered with httplib: segments ([^/]+) are captures.
     bool needs_token = true;
+    bool Matches(const std::string& path) const;  // As httplib matches it.
   };
   // Every route the server answers (after Start): api/openapi.json documents exactly these.
   std::vector<Route> Routes() const;

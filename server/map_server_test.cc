@@ -418,3 +418,24 @@ TEST_F(MapServerTest, OpenApiDocumentMatchesTheRoutes) {
 
 }  // namespace
 }  // namespace exo::server
+
+namespace exo::server {
+namespace {
+
+TEST(RouteMatchTest, MatchesLikeHttplibsRegexForOurPatterns) {
+  const MapServer::Route rooms{"GET", "/v1/maps/([^/]+)/rooms/([^/]+)/terrain"};
+  EXPECT_TRUE(rooms.Matches("/v1/maps/1/rooms/0/terrain"));
+  EXPECT_TRUE(rooms.Matches("/v1/maps/abc/rooms/x y/terrain"));  // Ids are checked later.
+  EXPECT_FALSE(rooms.Matches("/v1/maps//rooms/0/terrain"));      // Empty segment.
+  EXPECT_FALSE(rooms.Matches("/v1/maps/1/rooms/0/terrain/"));
+  EXPECT_FALSE(rooms.Matches("/v1/maps/1/rooms/0"));
+  EXPECT_FALSE(rooms.Matches("/v1/maps/1/2/rooms/0/terrain"));
+  EXPECT_FALSE(rooms.Matches("v1/maps/1/rooms/0/terrain"));
+  const MapServer::Route health{"GET", "/healthz"};
+  EXPECT_TRUE(health.Matches("/healthz"));
+  EXPECT_FALSE(health.Matches("/healthz/x"));
+  EXPECT_FALSE(health.Matches("/"));
+}
+
+}  // namespace
+}  // namespace exo::server

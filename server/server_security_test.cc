@@ -8,7 +8,6 @@
 
 #include <filesystem>
 #include <fstream>
-#include <regex>
 
 #include <gtest/gtest.h>
 
@@ -180,10 +179,10 @@ TEST_F(ServerSecurityTest, AuthMatrixOverEveryRoute) {
   };
   // Every route the server has is in the table.
   for (const MapServer::Route& served : server_->Routes()) {
-    const std::regex pattern(served.pattern);
     bool covered = false;
     for (const Route& route : routes) {
-      covered |= route.method == served.method && std::regex_match(route.path, pattern);
+      // Paths with a query string match on their path.
+      covered |= route.method == served.method && served.Matches(route.path);
     }
     EXPECT_TRUE(covered) << served.method << " " << served.pattern << " is not in the matrix";
   }
@@ -230,6 +229,11 @@ TEST_F(ServerSecurityTest, AuthMatrixOverEveryRoute) {
   EXPECT_EQ(list.maps(0).name(), "other");
   ASSERT_TRUE(api::FromJson(Client(admin_)->Get("/v1/maps")->body, &list).ok());
   EXPECT_EQ(list.maps_size(), 2);
+  // HEAD runs the GET handler, so it gets the GET route's checks.
+  auto head = Client(other_device_)->Head("/v1/maps/1/keyframes/1/image");
+  ASSERT_TRUE(head);
+  EXPECT_EQ(head->status, 403);
+  EXPECT_EQ(Client(clinician_)->Head("/v1/maps/1/keyframes/1/image")->status, 200);
   // Another home's id answers exactly like an id that does not exist.
   auto hidden = Client(other_device_)->Get("/v1/sessions/" + s);
   auto absent = Client(other_device_)->Get("/v1/sessions/999");

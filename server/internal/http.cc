@@ -127,7 +127,7 @@ const storage::TokenRecord& Caller() {
 
 void Router::Add(const std::string& method, const std::string& pattern,
                  std::optional<Action> action, Object object, Handler handler) {
-  rules_.push_back({method, pattern, action, object, std::regex(pattern)});
+  rules_.push_back({method, pattern, action, object});
   auto wrapped = [handler = std::move(handler)](const httplib::Request& req,
                                                 httplib::Response& res) {
     const Status status = handler(req, res);
@@ -167,9 +167,11 @@ StatusOr<int64_t> Router::MapOfObject(Object object, const std::string& capture)
 Status Router::Authorise(const httplib::Request& req) const {
   current_caller.reset();
   const RouteRule* rule = nullptr;
-  std::smatch match;
+  std::vector<std::string> captures;
+  // httplib answers HEAD with the GET handler: it must pass the GET route's checks.
+  const std::string& method = req.method == "HEAD" ? std::string("GET") : req.method;
   for (const RouteRule& r : rules_) {
-    if (r.method == req.method && std::regex_match(req.path, match, r.regex)) {
+    if (r.method == method && MatchRoute(r.pattern, req.path, &captures)) {
       rule = &r;
       break;
     }
@@ -184,7 +186,8 @@ Status Router::Authorise(const httplib::Request& req) const {
   if (rule == nullptr) return Status::Ok();
   EXO_RETURN_IF_ERROR(CheckAction(caller, *rule->action));
   if (rule->object == Object::kNone) return Status::Ok();
-  StatusOr<int64_t> map_id = MapOfObject(rule->object, match[1].str());
+  StatusOr<int64_t> map_id =
+      MapOfObject(rule->object, captures.empty() ? std::string() : captures.front());
   if (!map_id.ok()) {
     if (map_id.status().code() == StatusCode::kNotFound) {
       // The same words whatever the reason, so that ids of other homes cannot be probed.
@@ -203,6 +206,34 @@ Status Router::Authorise(const httplib::Request& req) const {
 }
 
 void Router::EndRequest() { current_caller.reset(); }
+
+bool MatchRoute(std::string_view pattern, std::string_view path,
+                std::vector<std::string>* captures) {
+  constexpr std::string_view kCapture = "([^/]+)";
+  if (captures != nullptr) captures->clear();
+  size_t p = 0, q = 0;
+  while (p < pattern.size() || q < path.size()) {
+    if (p >= pattern.size() || q >= path.size() || pattern[p] != '/' || path[q] != '/') {
+      return false;
+    }
+    // The capture holds a '/' of its own.
+    const bool capture = pattern.substr(p + 1, kCapture.size()) == kCapture;
+    const size_t p_end =
+        capture ? p + 1 + kCapture.size() : std::min(pattern.find('/', p + 1), pattern.size());
+    const size_t q_end = std::min(path.find('/', q + 1), path.size());
+    const std::string_view want = pattern.substr(p + 1, p_end - p - 1);
+    const std::string_view got = path.substr(q + 1, q_end - q - 1);
+    if (capture) {
+      if (got.empty()) return false;
+      if (captures != nullptr) captures->emplace_back(got);
+    } else if (want != got) {
+      return false;
+    }
+    p = p_end;
+    q = q_end;
+  }
+  return true;
+}
 
 bool RateLimiter::Allow(int64_t token_id) {
   const auto now = std::chrono::steady_clock::now();

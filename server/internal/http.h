@@ -9,7 +9,6 @@
 #include <map>
 #include <mutex>
 #include <optional>
-#include <regex>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -71,11 +70,17 @@ inline Handler WithStore(storage::MapStore* store, StoreHandler fn) {
 
 struct RouteRule {
   std::string method;
-  std::string pattern;           // Regular expression of the path, as registered with httplib.
+  std::string pattern;           // The path as registered with httplib: segments "([^/]+)" capture.
   std::optional<Action> action;  // nullopt: public (no token).
   Object object = Object::kNone;
-  std::regex regex;
 };
+
+// Does `path` match a route pattern whose segments are literals or "([^/]+)" (any non-empty
+// segment)? Fills `captures` (may be null) with the captured segments. The same answer as
+// httplib's std::regex_match for the patterns the server registers, without std::regex (whose
+// code GCC 12 flags as maybe-uninitialized under -O1 with sanitizers).
+bool MatchRoute(std::string_view pattern, std::string_view path,
+                std::vector<std::string>* captures = nullptr);
 
 // The caller of the request this worker thread is handling (set by Router::Authorise).
 const storage::TokenRecord& Caller();
