@@ -1,9 +1,11 @@
 #include "server/map_server.h"
 
 #include <algorithm>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <set>
+#include <thread>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -254,7 +256,19 @@ TEST_F(MapServerTest, MetricsCountRequestsByRouteAndStatus) {
   for (const char* path : {"/v1/maps/1", "/v1/maps/1", "/v1/maps/x", "/nope", "/v1/maps/a%22b"}) {
     ASSERT_TRUE(client_->Get(path)) << path;
   }
-  auto metrics = client_->Get("/metrics");
+  // A request is counted by the logger, after its answer went out: on another worker thread
+  // (a new connection per request) it can still be running when /metrics is answered.
+  const std::string last = "exosense_http_requests_total{method=\"GET\",route=\"/{id}\"";
+  httplib::Result metrics = client_->Get("/metrics");
+  const std::string bad_ids = "route=\"/v1/maps/{id}\",status=\"400\"} 2";
+  auto complete = [&] {
+    return metrics->body.find(last) != std::string::npos &&
+           metrics->body.find(bad_ids) != std::string::npos;
+  };
+  for (int i = 0; i < 100 && metrics && !complete(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    metrics = client_->Get("/metrics");
+  }
   ASSERT_TRUE(metrics);
   ASSERT_EQ(metrics->status, 200);
   EXPECT_EQ(metrics->get_header_value("Content-Type"), "text/plain; version=0.0.4");
