@@ -95,9 +95,12 @@ class DeviceClient::Impl {
     client_.set_tcp_nodelay(true);  // Headers and body go out as two writes: no Nagle wait.
   }
 
-  // One request with retries; `out` parsed from a 2xx protobuf body.
+  // One request with retries (at most `max_attempts` in all when > 0, else the options'); `out`
+  // parsed from a 2xx protobuf body.
   Status Call(const std::string& method, const std::string& path,
-              const google::protobuf::Message* body, google::protobuf::Message* out, Retry retry) {
+              const google::protobuf::Message* body, google::protobuf::Message* out, Retry retry,
+              int max_attempts = 0) {
+    const int attempts = max_attempts > 0 ? max_attempts : options_.max_attempts;
     const std::string payload = body == nullptr ? std::string() : api::ToBinary(*body);
     const httplib::Headers headers = {{"Accept", kProtobuf}};
     double backoff = options_.backoff_initial_s;
@@ -128,7 +131,7 @@ class DeviceClient::Impl {
         const bool transient = result->status >= 500 || result->status == 429;
         again = transient && retry == Retry::kYes;
       }
-      if (!again || attempt >= options_.max_attempts) return last;
+      if (!again || attempt >= attempts) return last;
       ++retries_;
       std::uniform_real_distribution<double> jitter(0.5, 1.0);
       std::this_thread::sleep_for(std::chrono::duration<double>(backoff * jitter(random_)));
@@ -222,7 +225,7 @@ StatusOr<api::v1::RelocaliseResult> DeviceClient::Relocalise(
   api::v1::RelocaliseResult out;
   // A query is cheap to repeat but goes stale: one retry at most is worth it.
   EXO_RETURN_IF_ERROR(impl_->Call("POST", "/v1/maps/" + std::to_string(map_id) + "/relocalise",
-                                  &request, &out, Retry::kIfNotSent));
+                                  &request, &out, Retry::kIfNotSent, /*max_attempts=*/2));
   return out;
 }
 
@@ -276,7 +279,16 @@ Status HttpMapSink::FlushQueue(int64_t session_id) {
     if (Status s = api::FromBinary(bytes, &queued); !s.ok()) {
       return DataLossError("offline queue file " + file.string() + " is damaged: " + s.message());
     }
-    EXO_RETURN_IF_ERROR(client_->PutChunk(session_id, queued.chunk_id(), queued.chunk()).status());
+    const Status sent = client_->PutChunk(session_id, queued.chunk_id(), queued.chunk()).status();
+    if (!sent.ok() && !IsTransient(sent)) {
+      // Refused for good (e.g. the id was stored with other content): kept aside, not resent,
+      // so that it does not block the chunks behind it.
+      std::error_code ec;
+      fs::rename(file, fs::path(file).replace_extension(".rejected"), ec);
+      return sent.WithContext("queued chunk '" + queued.chunk_id() + "' refused, kept as " +
+                              fs::path(file).replace_extension(".rejected").string());
+    }
+    EXO_RETURN_IF_ERROR(sent);
     fs::remove(file);
   }
   return Status::Ok();

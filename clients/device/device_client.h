@@ -73,7 +73,8 @@ class HttpMapSink final : public core::MapSink {
   Status AbortSession(int64_t session_id) override;
 
   // Sends queued chunks of `session_id` in order; Unavailable when the server still does not
-  // take them (they stay queued).
+  // take them (they stay queued). A chunk the server refuses for good (4xx) is renamed
+  // *.rejected beside the queue and its error returned; the chunks after it go on next time.
   Status FlushQueue(int64_t session_id);
   size_t queued(int64_t session_id) const;  // Chunks waiting on disk.
 

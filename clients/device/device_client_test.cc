@@ -138,6 +138,27 @@ TEST_F(DeviceClientTest, UploadSurvivesResendsARestartAndAnOutageThenCommits) {
   EXPECT_TRUE(commit_audited);
 }
 
+TEST_F(DeviceClientTest, AQueuedChunkRefusedForGoodIsSetAsideAndDoesNotBlockTheQueue) {
+  HttpMapSink sink(client_.get(), (dir_ / "queue").string());
+  StatusOr<int64_t> session = sink.BeginSession("home", {});
+  ASSERT_TRUE(session.ok());
+  ASSERT_TRUE(sink.AppendChunk(*session, {.chunk_id = "a", .keyframes = {Keyframe(0)}}).ok());
+  server_.reset();
+  // Queued while the server is away: the same id with other content, which it will refuse.
+  ASSERT_TRUE(sink.AppendChunk(*session, {.chunk_id = "a", .keyframes = {Keyframe(5)}}).ok());
+  ASSERT_EQ(sink.queued(*session), 1u);
+  StartServer(port_);
+  const Status refused = sink.AppendChunk(*session, {.chunk_id = "b", .keyframes = {Keyframe(1)}});
+  EXPECT_FALSE(refused.ok());
+  EXPECT_NE(refused.message().find(".rejected"), std::string::npos) << refused.message();
+  EXPECT_EQ(sink.queued(*session), 0u);
+  // The queue goes on: the next chunk is sent, and commit holds keyframes 0 and 1.
+  ASSERT_TRUE(sink.AppendChunk(*session, {.chunk_id = "b", .keyframes = {Keyframe(1)}}).ok());
+  StatusOr<int64_t> version = sink.CommitSession(*session, {});
+  ASSERT_TRUE(version.ok()) << version.status().ToString();
+  EXPECT_EQ(store_->ListKeyframes(store_->FindMap("home")->id, *version)->size(), 2u);
+}
+
 TEST_F(DeviceClientTest, RefusalsAreNotRetriedAndNameTheProblem) {
   // Another home than the token's.
   StatusOr<api::v1::Session> other = client_->CreateSession([] {
