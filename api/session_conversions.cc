@@ -81,6 +81,14 @@ StatusOr<core::KeyframeData> FromProto(const v1::KeyframeUpload& in) {
 
 }  // namespace
 
+void AppendLayerValues(const core::GridMap::Layer& layer,
+                       google::protobuf::RepeatedField<float>* values) {
+  values->Reserve(values->size() + static_cast<int>(layer.size()));
+  for (int j = 0; j < layer.cols(); ++j) {
+    for (int i = 0; i < layer.rows(); ++i) values->Add(layer(i, j));
+  }
+}
+
 v1::Grid ToProto(const core::GridMap& grid) {
   v1::Grid out;
   v1::GridInfo* info = out.mutable_info();
@@ -92,11 +100,7 @@ v1::Grid ToProto(const core::GridMap& grid) {
   for (const std::string& name : grid.LayerNames()) {
     v1::GridLayer* layer = out.add_layers();
     layer->set_name(name);
-    const core::GridMap::Layer& values = grid.layer(name);
-    layer->mutable_values()->Reserve(grid.size_x() * grid.size_y());
-    for (int j = 0; j < grid.size_y(); ++j) {
-      for (int i = 0; i < grid.size_x(); ++i) layer->add_values(values(i, j));
-    }
+    AppendLayerValues(grid.layer(name), layer->mutable_values());
   }
   return out;
 }

@@ -17,6 +17,10 @@ namespace exo::api {
 // Largest grid a message may carry: 4,096 x 4,096 cells (a 40 m room at 1 cm).
 inline constexpr int64_t kMaxGridCells = int64_t{1} << 24;
 
+// A layer's values in wire order: row-major with i fastest (cell (i, j) at j * size_x + i).
+void AppendLayerValues(const core::GridMap::Layer& layer,
+                       google::protobuf::RepeatedField<float>* values);
+
 v1::Grid ToProto(const core::GridMap& grid);
 StatusOr<core::GridMap> FromProto(const v1::Grid& grid);
 

@@ -5,6 +5,7 @@
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
+#include "api/session_conversions.h"
 #include "pipeline/keyframe_encoder.h"
 #include "pipeline/terrain/traversability.h"
 #include "server/terrain_view.h"
@@ -159,11 +160,7 @@ class MapRoutes {
       grid.set_room_id(room.room.room_id);
       *grid.mutable_grid() = ToProto(*room.room.terrain);
       grid.set_layer(layer);
-      const auto& values = shown->layer(shown_layer);
-      grid.mutable_values()->Reserve(shown->size_x() * shown->size_y());
-      for (int j = 0; j < shown->size_y(); ++j) {
-        for (int i = 0; i < shown->size_x(); ++i) grid.add_values(values(i, j));
-      }
+      api::AppendLayerValues(shown->layer(shown_layer), grid.mutable_values());
       if (traversability) {
         grid.set_stride_m(step.stride_m);
         grid.set_step_height_m(step.step_height_m);

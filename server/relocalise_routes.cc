@@ -1,9 +1,8 @@
 // POST /v1/maps/{id}/relocalise: "where am I?" from one RGB-D frame, against the map version the
 // request names (default: latest), with the version's index kept warm in the RelocaliserCache.
 #include <chrono>
-#include <condition_variable>
 #include <memory>
-#include <mutex>
+#include <semaphore>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -41,33 +40,13 @@ Status CheckImage(const std::string& bytes, std::string_view what, int width, in
   return Status::Ok();
 }
 
-// A counting semaphore of the queries computing at once.
-class Limit {
- public:
-  explicit Limit(int slots) : free_(slots) {}
-  void Acquire() {
-    std::unique_lock<std::mutex> lock(mutex_);
-    freed_.wait(lock, [this] { return free_ > 0; });
-    --free_;
-  }
-  void Release() {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      ++free_;
-    }
-    freed_.notify_one();
-  }
+using Limit = std::counting_semaphore<>;
 
- private:
-  std::mutex mutex_;
-  std::condition_variable freed_;
-  int free_;
-};
-
+// Holds one of the limit's slots for its lifetime.
 class Slot {
  public:
-  explicit Slot(Limit* limit) : limit_(limit) { limit_->Acquire(); }
-  ~Slot() { limit_->Release(); }
+  explicit Slot(Limit* limit) : limit_(limit) { limit_->acquire(); }
+  ~Slot() { limit_->release(); }
   Slot(const Slot&) = delete;
   Slot& operator=(const Slot&) = delete;
 

@@ -4,6 +4,7 @@
 // the server does not have yet; chunks the server cannot take go to the offline queue (--queue).
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <ostream>
 #include <set>
@@ -49,11 +50,11 @@ StatusOr<PushPlan> PlanPush(storage::MapStore* store, int64_t map_id, int64_t se
                        store->ListKeyframes(map_id, *version_id));
   PushPlan plan;
   plan.info = session.info;
-  std::set<int64_t> ours;
+  std::map<int64_t, int32_t> seq_of;  // This session's keyframes: store id -> seq.
   core::SessionChunk* chunk = nullptr;
   for (const storage::KeyframeRecord& k : keyframes) {
     if (k.session_id != session_id) continue;
-    ours.insert(k.id);
+    seq_of[k.id] = k.seq;
     if (chunk == nullptr || static_cast<int>(chunk->keyframes.size()) >= per_chunk) {
       chunk = &plan.chunks.emplace_back();
     }
@@ -104,9 +105,8 @@ StatusOr<PushPlan> PlanPush(storage::MapStore* store, int64_t map_id, int64_t se
     room.label = r.label;
     room.floor = r.floor;
     for (int64_t id : r.keyframe_ids) {
-      if (!ours.count(id)) continue;
-      for (const storage::KeyframeRecord& k : keyframes) {
-        if (k.id == id) room.keyframes.push_back({session_id, k.seq});
+      if (auto it = seq_of.find(id); it != seq_of.end()) {
+        room.keyframes.push_back({session_id, it->second});
       }
     }
     if (room.keyframes.empty()) continue;  // A room of an earlier session.
