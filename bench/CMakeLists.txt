@@ -37,3 +37,10 @@ target_link_libraries(exo_server_load PRIVATE exo_server exo_api exo_pipeline ex
   PkgConfig::HTTPLIB nlohmann_json::nlohmann_json Threads::Threads)
 target_compile_definitions(exo_server_load PRIVATE EXO_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 exo_warnings(exo_server_load)
+
+# Merge accuracy (issue 9, bench/merge_targets.sh): a session's keyframes in a merged version
+# against the simulator's ground truth.
+add_executable(exo_merge_eval merge_eval.cc)
+set_target_properties(exo_merge_eval PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+target_link_libraries(exo_merge_eval PRIVATE exo_server exo_storage exo_eval nlohmann_json::nlohmann_json)
+exo_warnings(exo_merge_eval)

@@ -15,6 +15,7 @@ exo_library(exo_clients
     cli/eval_traversability_command.cc
     cli/flags.cc
     cli/map_command.cc
+    cli/merge_command.cc
     cli/odometry_command.cc
     cli/progress.cc
     cli/push_command.cc

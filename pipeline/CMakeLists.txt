@@ -9,6 +9,8 @@ exo_library(exo_pipeline
     graph/odometry_edges.cc
     graph/pose_graph.cc
     keyframe_selector.cc
+    merge/internal/merge_terrain.cc
+    merge/session_merge.cc
     keyframe_encoder.cc
     odometry/epipolar.cc
     odometry/feature_tracker.cc

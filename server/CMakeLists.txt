@@ -2,10 +2,13 @@ exo_library(exo_server
   SOURCES
     auth.cc
     internal/http.cc
+    internal/merge_worker.cc
     internal/records.cc
     internal/response_cache.cc
     map_routes.cc
     map_server.cc
+    merge_routes.cc
+    merge_job.cc
     metrics.cc
     relocalisation_index.cc
     relocalise_routes.cc

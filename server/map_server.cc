@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "api/exosense.pb.h"
+#include "server/internal/merge_worker.h"
 #include "server/internal/response_cache.h"
 #include "server/metrics.h"
 #include "server/relocaliser_cache.h"
@@ -173,6 +174,7 @@ class MapServer::Impl {
       port_ = options_.port;
     }
     thread_ = std::thread([this] { server_.listen_after_bind(); });
+    merges_.Start();
     return Status::Ok();
   }
 
@@ -241,6 +243,7 @@ class MapServer::Impl {
     internal::AddSessionRoutes(router_, store_);
     internal::AddRelocaliseRoutes(router_, &relocalisers_, &metrics_,
                                   options_.max_concurrent_relocalisations);
+    internal::AddMergeRoutes(router_, store_, &merges_);
     // Unmatched routes and httplib's own rejections (too large, bad request) get an Error body.
     server_.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
       const int code = res.status;
@@ -291,6 +294,7 @@ class MapServer::Impl {
   internal::Router router_{&server_, store_, &limiter_};
   RelocaliserCache relocalisers_{store_, options_.relocalisation};
   internal::ResponseCache responses_{options_.response_cache_bytes};
+  internal::MergeWorker merges_{store_, [this] { return relocalisers_.GetVocabulary(); }};
   std::thread thread_;
   int port_ = -1;
 };

@@ -8,6 +8,8 @@
 //   POST /v1/maps/{id}/relocalise
 //   POST /v1/sessions; GET /v1/sessions/{s}; PUT /v1/sessions/{s}/chunks/{c};
 //   POST /v1/sessions/{s}/commit|abort
+//   POST /v1/maps/{id}/merges; GET /v1/maps/{id}/jobs, /v1/jobs/{j} (admin; jobs run in the
+//   background, one at a time)
 // Every route but /healthz needs a bearer token (server/auth.h), checked with the route's access
 // rule on the headers, before the body is read; so are the guards against cpp-httplib 0.11.4's
 // weaknesses (map_server.cc). Every error is a 4xx/5xx with an Error body naming the problem.

@@ -91,23 +91,25 @@ StatusOr<std::shared_ptr<const RelocalisationIndex>> RelocaliserCache::Fill(
   return index;
 }
 
-StatusOr<std::shared_ptr<const RelocalisationIndex>> RelocaliserCache::Load(int64_t map_id,
-                                                                            int64_t version_id) {
-  std::shared_ptr<const pipeline::place::Vocabulary> vocabulary;
+StatusOr<std::shared_ptr<const pipeline::place::Vocabulary>> RelocaliserCache::GetVocabulary() {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    vocabulary = vocabulary_;
+    if (vocabulary_ != nullptr) return vocabulary_;
   }
-  if (vocabulary == nullptr) {
-    const std::string path = options_.vocabulary_path.empty()
-                                 ? pipeline::place::DefaultVocabularyPath()
-                                 : options_.vocabulary_path;
-    EXO_ASSIGN_OR_RETURN(pipeline::place::Vocabulary loaded,
-                         pipeline::place::Vocabulary::Load(path));
-    vocabulary = std::make_shared<const pipeline::place::Vocabulary>(std::move(loaded));
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (vocabulary_ == nullptr) vocabulary_ = vocabulary;
-  }
+  const std::string path = options_.vocabulary_path.empty()
+                               ? pipeline::place::DefaultVocabularyPath()
+                               : options_.vocabulary_path;
+  EXO_ASSIGN_OR_RETURN(pipeline::place::Vocabulary loaded, pipeline::place::Vocabulary::Load(path));
+  auto vocabulary = std::make_shared<const pipeline::place::Vocabulary>(std::move(loaded));
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (vocabulary_ == nullptr) vocabulary_ = vocabulary;
+  return vocabulary_;
+}
+
+StatusOr<std::shared_ptr<const RelocalisationIndex>> RelocaliserCache::Load(int64_t map_id,
+                                                                            int64_t version_id) {
+  EXO_ASSIGN_OR_RETURN(std::shared_ptr<const pipeline::place::Vocabulary> vocabulary,
+                       GetVocabulary());
   RelocalisationIndexStats stats;
   EXO_ASSIGN_OR_RETURN(std::unique_ptr<pipeline::place::Relocaliser> relocaliser,
                        LoadRelocaliser(store_, map_id, version_id, vocabulary, {}, &stats));

@@ -65,6 +65,8 @@ class RelocaliserCache {
   StatusOr<std::shared_ptr<const RelocalisationIndex>> Get(int64_t map_id,
                                                            std::optional<int64_t> version_id);
   RelocaliserCacheStats stats() const;
+  // The vocabulary the indexes use (loaded on first use; merge jobs share it).
+  StatusOr<std::shared_ptr<const pipeline::place::Vocabulary>> GetVocabulary();
 
  private:
   struct Slot;

@@ -116,6 +116,8 @@ class ServerSecurityTest : public ::testing::Test {
     options.keep_alive_timeout_s = 1;
     server_ = std::make_unique<MapServer>(store_.get(), options);
     ASSERT_TRUE(server_->Start().ok());
+    // A job of "home" (created after Start, so the merge worker never takes it).
+    job_ = *store_->CreateJob(1, "merge", R"({"version_id": 1})");
   }
   void TearDown() override {
     server_.reset();
@@ -144,7 +146,7 @@ class ServerSecurityTest : public ::testing::Test {
   fs::path dir_;
   std::unique_ptr<storage::MapStore> store_;
   std::unique_ptr<MapServer> server_;
-  int64_t open_session_ = 0, other_session_ = 0;
+  int64_t open_session_ = 0, other_session_ = 0, job_ = 0;
   std::string admin_, device_, other_device_, clinician_, revoked_;
 };
 
@@ -176,6 +178,9 @@ TEST_F(ServerSecurityTest, AuthMatrixOverEveryRoute) {
       {"PUT", "/v1/sessions/" + s + "/chunks/c1", "{}", 401, 404, 403, 401, kRan, kRan},
       {"POST", "/v1/sessions/" + s + "/abort", "", 401, 404, 403, 401, kRan, kRan},
       {"POST", "/v1/sessions/" + s + "/commit", "{}", 401, 404, 403, 401, kRan, kRan},
+      {"POST", "/v1/maps/1/merges", "{}", 401, 403, 403, 401, kRan, 403},
+      {"GET", "/v1/maps/1/jobs", "", 401, 403, 403, 401, kRan, 403},
+      {"GET", "/v1/jobs/" + std::to_string(job_), "", 401, 403, 403, 401, kRan, 403},
   };
   // Every route the server has is in the table.
   for (const MapServer::Route& served : server_->Routes()) {

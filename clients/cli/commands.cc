@@ -23,6 +23,8 @@ const std::vector<Command>& Commands() {
       {"map", "map a recorded dataset into a map store", &RunMapCommand},
       {"odometry", "estimate a sequence's trajectory with the visual-inertial odometry",
        &RunOdometryCommand},
+      {"merge", "fold a session (or another version) of a home into its map as a new version",
+       &RunMergeCommand},
       {"serve", "serve a map store over HTTP", &RunServeCommand},
       {"db", "check, back up, garbage-collect or measure a map store", &RunDbCommand},
       {"token", "create, list or revoke the server's bearer tokens", &RunTokenCommand},

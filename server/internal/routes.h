@@ -12,6 +12,7 @@ class RequestMetrics;
 
 namespace exo::server::internal {
 
+class MergeWorker;
 class ResponseCache;
 
 // map_routes.cc: GET /v1/maps, /v1/maps/{id}, rooms, terrain, keyframe images.
@@ -27,6 +28,10 @@ void AddSessionRoutes(Router& router, storage::MapStore* store);
 // cores only adds latency to every query.
 void AddRelocaliseRoutes(Router& router, RelocaliserCache* cache, RequestMetrics* metrics,
                          int max_concurrent);
+
+// merge_routes.cc: POST /v1/maps/{id}/merges (202, the job), GET /v1/maps/{id}/jobs,
+// GET /v1/jobs/{id}. Jobs run on `worker`.
+void AddMergeRoutes(Router& router, storage::MapStore* store, MergeWorker* worker);
 
 }  // namespace exo::server::internal
 
