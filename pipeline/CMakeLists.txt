@@ -73,5 +73,10 @@ exo_test(loop_closer_test
   SOURCES graph/loop_closer_test.cc
   DEPS exo_pipeline exo_place opencv_core)
 
+# Merge terrain change detection (issue 9) on hand-made room grids.
+exo_test(merge_terrain_test
+  SOURCES merge/merge_terrain_test.cc
+  DEPS exo_pipeline)
+
 add_subdirectory(place)
 add_subdirectory(rooms)

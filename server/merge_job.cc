@@ -200,6 +200,20 @@ StatusOr<MergeSpec> ParseMergeSpec(int64_t map_id, const std::string& text) {
   return spec;
 }
 
+Status CheckMergeSpec(storage::MapStore* store, const MergeSpec& spec) {
+  if (spec.session_id) {
+    EXO_ASSIGN_OR_RETURN(storage::SessionRecord session, store->GetSession(*spec.session_id));
+    if (session.map_id != spec.map_id) {
+      return NotFoundError("session " + std::to_string(*spec.session_id) + " does not exist");
+    }
+  }
+  if (spec.version_id) EXO_RETURN_IF_ERROR(store->GetVersion(spec.map_id, *spec.version_id).status());
+  if (spec.base_version_id) {
+    EXO_RETURN_IF_ERROR(store->GetVersion(spec.map_id, *spec.base_version_id).status());
+  }
+  return Status::Ok();
+}
+
 StatusOr<MergeOutcome> RunMerge(storage::MapStore* store, const MergeSpec& spec,
                                 std::shared_ptr<const pipeline::place::Vocabulary> vocabulary,
                                 const MergeJobOptions& options,

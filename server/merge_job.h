@@ -39,6 +39,9 @@ struct MergeSpec {
 std::string MergeSpecJson(const MergeSpec& spec);
 // InvalidArgument naming the field for anything else.
 StatusOr<MergeSpec> ParseMergeSpec(int64_t map_id, const std::string& json);
+// NotFound unless the spec's session (or version) and base exist in its map: checked before a
+// job is queued, so a wrong id is refused at once rather than by a failed job later.
+Status CheckMergeSpec(storage::MapStore* store, const MergeSpec& spec);
 
 struct MergeJobOptions {
   pipeline::merge::MergeOptions merge;

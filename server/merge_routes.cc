@@ -56,21 +56,10 @@ Status CreateMerge(storage::MapStore* store, MergeWorker* worker, const httplib:
   }
   MergeSpec spec;
   spec.map_id = map_id;
-  if (body.session_id() > 0) {
-    // Checked now, so that a wrong id is a 404 here rather than a failed job later.
-    EXO_ASSIGN_OR_RETURN(storage::SessionRecord session, store->GetSession(body.session_id()));
-    if (session.map_id != map_id) {
-      return NotFoundError("session " + std::to_string(body.session_id()) + " does not exist");
-    }
-    spec.session_id = body.session_id();
-  } else {
-    EXO_RETURN_IF_ERROR(store->GetVersion(map_id, body.version_id()).status());
-    spec.version_id = body.version_id();
-  }
-  if (body.base_version_id() > 0) {
-    EXO_RETURN_IF_ERROR(store->GetVersion(map_id, body.base_version_id()).status());
-    spec.base_version_id = body.base_version_id();
-  }
+  if (body.session_id() > 0) spec.session_id = body.session_id();
+  if (body.version_id() > 0) spec.version_id = body.version_id();
+  if (body.base_version_id() > 0) spec.base_version_id = body.base_version_id();
+  EXO_RETURN_IF_ERROR(CheckMergeSpec(store, spec));
   EXO_ASSIGN_OR_RETURN(int64_t job_id, store->CreateJob(map_id, "merge", MergeSpecJson(spec)));
   EXO_RETURN_IF_ERROR(store->AppendAudit({.actor = AuditActor(Caller()),
                                           .action = "api.merge.create",

@@ -46,3 +46,11 @@ add_test(NAME NginxDeployTest
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/nginx/nginx_test.py
           $<TARGET_FILE:exosense> ${PROJECT_SOURCE_DIR})
 set_tests_properties(NginxDeployTest PROPERTIES TIMEOUT 120)
+
+# Merge jobs (issue 9): simulated sessions folded into a map through the CLI, the library and the
+# server; another home refused; a merge killed half-way. One process: the simulations are shared.
+exo_test(merge_test ONE_PROCESS
+  SOURCES e2e_merge_test.cc
+  DEPS exo_server exo_api exo_storage exo_place exo_pipeline PkgConfig::HTTPLIB
+    nlohmann_json::nlohmann_json)
+add_dependencies(merge_test exosense)

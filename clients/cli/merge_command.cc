@@ -112,6 +112,10 @@ int RunMergeCommand(const std::vector<std::string>& args, std::ostream& out, std
   if (session > 0) spec.session_id = session;
   if (version > 0) spec.version_id = version;
   if (base > 0) spec.base_version_id = base;
+  if (Status s = server::CheckMergeSpec(store->get(), spec); !s.ok()) {
+    err << "exosense merge: " << s.message() << "\n";
+    return 1;
+  }
   StatusOr<int64_t> job_id = (*store)->CreateJob(map->id, "merge", server::MergeSpecJson(spec));
   if (!job_id.ok()) {
     err << "exosense merge: " << job_id.status().message() << "\n";

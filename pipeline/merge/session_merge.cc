@@ -150,17 +150,23 @@ StatusOr<Consensus> FindConsensus(const MergeInput& input, const std::vector<Fix
     for (size_t k : supporters[h]) own += best_set.count(k) ? 0 : 1;
     c.rival = std::max(c.rival, own);
   }
-  // Mean of the supporters' alignments (rotation: normalised sign-aligned quaternion sum).
-  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  // The supporters' mean rotation (normalised sign-aligned quaternion sum), then the translation
+  // that best maps their positions under it (the mean of their own translations would carry each
+  // one's rotation error times its distance from the incoming frame's origin).
   Eigen::Vector4d q = Eigen::Vector4d::Zero();
   const Eigen::Quaterniond q_ref = hypotheses[best].rotation();
   for (size_t k : c.inliers) {
-    t += hypotheses[k].translation();
     Eigen::Quaterniond qk = hypotheses[k].rotation();
     if (qk.dot(q_ref) < 0.0) qk.coeffs() = -qk.coeffs();
     q += qk.coeffs();
   }
-  c.T_base_incoming = SE3(Eigen::Quaterniond(q / q.norm()), t / c.inliers.size());
+  const Eigen::Quaterniond rotation(q / q.norm());
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  for (size_t k : c.inliers) {
+    t += fixes[k].T_base_body.translation() -
+         rotation * input.incoming[fixes[k].incoming].T_world_body.translation();
+  }
+  c.T_base_incoming = SE3(rotation, t / static_cast<double>(c.inliers.size()));
   std::set<KeyframeRef> map_keyframes;
   double path_lo = INFINITY, path_hi = -INFINITY;
   for (size_t k : c.inliers) {
