@@ -155,12 +155,13 @@ StatusOr<std::pair<storage::VersionRecord, storage::VersionRecord>> ResolveVersi
     EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> keyframes,
                          store->ListKeyframes(spec.map_id, v->id));
     EXO_ASSIGN_OR_RETURN(std::vector<StoredAbsorbed> absorbed, ReadAbsorbed(*v));
-    const bool holds =
-        std::any_of(keyframes.begin(), keyframes.end(),
-                    [&](const storage::KeyframeRecord& k) { return k.session_id == spec.session_id; }) ||
-        std::any_of(absorbed.begin(), absorbed.end(), [&](const StoredAbsorbed& a) {
-          return a.keyframe.keyframe.session_id == *spec.session_id;
-        });
+    const bool holds = std::any_of(keyframes.begin(), keyframes.end(),
+                                   [&](const storage::KeyframeRecord& k) {
+                                     return k.session_id == spec.session_id;
+                                   }) ||
+                       std::any_of(absorbed.begin(), absorbed.end(), [&](const StoredAbsorbed& a) {
+                         return a.keyframe.keyframe.session_id == *spec.session_id;
+                       });
     if (!holds) return std::make_pair(*v, other);
   }
   return FailedPreconditionError("every version of map " + std::to_string(spec.map_id) +
@@ -207,7 +208,8 @@ Status CheckMergeSpec(storage::MapStore* store, const MergeSpec& spec) {
       return NotFoundError("session " + std::to_string(*spec.session_id) + " does not exist");
     }
   }
-  if (spec.version_id) EXO_RETURN_IF_ERROR(store->GetVersion(spec.map_id, *spec.version_id).status());
+  if (spec.version_id)
+    EXO_RETURN_IF_ERROR(store->GetVersion(spec.map_id, *spec.version_id).status());
   if (spec.base_version_id) {
     EXO_RETURN_IF_ERROR(store->GetVersion(spec.map_id, *spec.base_version_id).status());
   }
@@ -263,8 +265,8 @@ StatusOr<MergeOutcome> RunMerge(storage::MapStore* store, const MergeSpec& spec,
     const KeyframeRef ref{k.session_id, k.seq};
     id_of[ref] = k.id;
     ref_of[k.id] = ref;
-    input.base.push_back({ref, k.T_world_body, k.T_world_body_odom, k.T_body_camera, k.intrinsics,
-                          {}, {}});
+    input.base.push_back(
+        {ref, k.T_world_body, k.T_world_body_odom, k.T_body_camera, k.intrinsics, {}, {}});
   }
   EXO_ASSIGN_OR_RETURN(std::vector<storage::EdgeRecord> base_edges,
                        store->ListEdges(map_id, base.id));
@@ -293,8 +295,8 @@ StatusOr<MergeOutcome> RunMerge(storage::MapStore* store, const MergeSpec& spec,
     const KeyframeRef ref{k.session_id, k.seq};
     other_ref_of[k.id] = ref;
     if (in_base.count(ref) || (spec.session_id && k.session_id != *spec.session_id)) continue;
-    merge::MergeKeyframe kf{ref, k.T_world_body, k.T_world_body_odom, k.T_body_camera,
-                            k.intrinsics, {}, {}};
+    merge::MergeKeyframe kf{
+        ref, k.T_world_body, k.T_world_body_odom, k.T_body_camera, k.intrinsics, {}, {}};
     if (k.has_features) {
       const std::string where = "keyframe " + std::to_string(k.id);
       EXO_ASSIGN_OR_RETURN(core::Blob features, store->GetKeyframeFeatures(map_id, k.id));
@@ -316,11 +318,10 @@ StatusOr<MergeOutcome> RunMerge(storage::MapStore* store, const MergeSpec& spec,
     input.incoming.push_back(std::move(kf));
   }
   if (input.incoming.empty()) {
-    return FailedPreconditionError(
-        "nothing to merge: " +
-        (spec.session_id ? "session " + std::to_string(*spec.session_id)
-                         : "version " + std::to_string(other.id)) +
-        " adds no keyframe to version " + std::to_string(base.id));
+    return FailedPreconditionError("nothing to merge: " +
+                                   (spec.session_id ? "session " + std::to_string(*spec.session_id)
+                                                    : "version " + std::to_string(other.id)) +
+                                   " adds no keyframe to version " + std::to_string(base.id));
   }
   EXO_ASSIGN_OR_RETURN(std::vector<storage::EdgeRecord> other_edges,
                        store->ListEdges(map_id, other.id));
@@ -334,7 +335,8 @@ StatusOr<MergeOutcome> RunMerge(storage::MapStore* store, const MergeSpec& spec,
   input.incoming_rooms = RoomsOf(other_rooms, other_ref_of, &incoming);
 
   std::map<int32_t, bool> base_room_has_terrain;
-  for (const storage::RoomRecord& r : base_rooms) base_room_has_terrain[r.room_id] = r.terrain.has_value();
+  for (const storage::RoomRecord& r : base_rooms)
+    base_room_has_terrain[r.room_id] = r.terrain.has_value();
   input.load_submap = [&](const KeyframeRef& ref) -> StatusOr<std::optional<core::GridMap>> {
     auto id = id_of.find(ref);
     if (id == id_of.end()) return std::optional<core::GridMap>();
@@ -370,12 +372,11 @@ StatusOr<MergeOutcome> RunMerge(storage::MapStore* store, const MergeSpec& spec,
   storage::VersionWrite write;
   write.kind = "merge";
   write.parent_ids = outcome.parent_ids;
-  write.description =
-      "merge of " +
-      (spec.session_id ? "session " + std::to_string(*spec.session_id) + " (version " +
-                             std::to_string(other.id) + ")"
-                       : "version " + std::to_string(other.id)) +
-      " into version " + std::to_string(base.id);
+  write.description = "merge of " +
+                      (spec.session_id ? "session " + std::to_string(*spec.session_id) +
+                                             " (version " + std::to_string(other.id) + ")"
+                                       : "version " + std::to_string(other.id)) +
+                      " into version " + std::to_string(base.id);
   write.parameters_json = json{{"merge", result}, {kAbsorbed, absorbed}}.dump();
   write.content = std::move(merged->content);
   EXO_ASSIGN_OR_RETURN(outcome.version_id, store->WriteVersion(map_id, write));
@@ -396,19 +397,18 @@ StatusOr<storage::JobRecord> RunMergeJob(
                                 " job, not a merge");
   }
   // Earlier runs of the same merge that a crash left running.
-  const double now = std::chrono::duration<double>(
-                         std::chrono::system_clock::now().time_since_epoch())
-                         .count();
+  const double now =
+      std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
   EXO_ASSIGN_OR_RETURN(std::vector<storage::JobRecord> jobs, store->ListJobs(job.map_id));
   for (const storage::JobRecord& j : jobs) {
     if (j.id != job_id && j.kind == "merge" && j.state == storage::JobState::kRunning &&
         j.parameters_json == job.parameters_json && now - j.updated_at_s > stale_after_s) {
-      EXO_RETURN_IF_ERROR(store->UpdateJob(
-          j.id, {.state = storage::JobState::kFailed,
-                 .progress = j.progress,
-                 .error = "interrupted: no progress for " +
-                          std::to_string(static_cast<int>(now - j.updated_at_s)) +
-                          " s; rerun as job " + std::to_string(job_id)}));
+      EXO_RETURN_IF_ERROR(
+          store->UpdateJob(j.id, {.state = storage::JobState::kFailed,
+                                  .progress = j.progress,
+                                  .error = "interrupted: no progress for " +
+                                           std::to_string(static_cast<int>(now - j.updated_at_s)) +
+                                           " s; rerun as job " + std::to_string(job_id)}));
     }
   }
   EXO_RETURN_IF_ERROR(store->UpdateJob(job_id, {.state = storage::JobState::kRunning}));
@@ -425,8 +425,8 @@ StatusOr<storage::JobRecord> RunMergeJob(
         last = t;
         last_fraction = fraction;
         // Progress is advisory: a failure to record it must not fail the merge.
-        (void)store->UpdateJob(job_id, {.state = storage::JobState::kRunning,
-                                        .progress = std::min(fraction, 0.99)});
+        (void)store->UpdateJob(
+            job_id, {.state = storage::JobState::kRunning, .progress = std::min(fraction, 0.99)});
       }
     };
     outcome = RunMerge(store, *spec, std::move(vocabulary), options, report, &failure_json);
@@ -448,8 +448,7 @@ StatusOr<storage::JobRecord> RunMergeJob(
 }
 
 StatusOr<std::vector<SessionKeyframePose>> SessionPosesInVersion(storage::MapStore* store,
-                                                                 int64_t map_id,
-                                                                 int64_t version_id,
+                                                                 int64_t map_id, int64_t version_id,
                                                                  int64_t session_id) {
   EXO_ASSIGN_OR_RETURN(storage::VersionRecord version, store->GetVersion(map_id, version_id));
   EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> keyframes,
@@ -468,7 +467,8 @@ StatusOr<std::vector<SessionKeyframePose>> SessionPosesInVersion(storage::MapSto
     if (a.keyframe.keyframe.session_id != session_id) continue;
     auto anchor = pose.find(a.keyframe.anchor);
     if (anchor == pose.end()) {
-      return DataLossError("version " + std::to_string(version.id) + ": absorbed keyframe's anchor " +
+      return DataLossError("version " + std::to_string(version.id) +
+                           ": absorbed keyframe's anchor " +
                            std::to_string(a.keyframe.anchor.session_id) + "/" +
                            std::to_string(a.keyframe.anchor.seq) + " is not in the version");
     }

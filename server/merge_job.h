@@ -70,11 +70,11 @@ StatusOr<MergeOutcome> RunMerge(storage::MapStore* store, const MergeSpec& spec,
 // progress, then succeeded (result and version) or failed (the reason). Jobs of the same map and
 // parameters left running by a process that died (no progress for `stale_after_s`) are marked
 // failed as interrupted first. Returns the job as it ended; an error only when the store fails.
-StatusOr<storage::JobRecord> RunMergeJob(storage::MapStore* store, int64_t job_id,
-                                         std::shared_ptr<const pipeline::place::Vocabulary> vocabulary,
-                                         const MergeJobOptions& options,
-                                         const std::function<void(const std::string&, double)>& progress = {},
-                                         double stale_after_s = 120.0);
+StatusOr<storage::JobRecord> RunMergeJob(
+    storage::MapStore* store, int64_t job_id,
+    std::shared_ptr<const pipeline::place::Vocabulary> vocabulary, const MergeJobOptions& options,
+    const std::function<void(const std::string&, double)>& progress = {},
+    double stale_after_s = 120.0);
 
 // A session's keyframes in a version: kept ones at the version's poses, absorbed ones (left out of
 // its graph by a merge) through their anchors. Ordered by seq.
@@ -85,8 +85,7 @@ struct SessionKeyframePose {
   bool absorbed = false;
 };
 StatusOr<std::vector<SessionKeyframePose>> SessionPosesInVersion(storage::MapStore* store,
-                                                                 int64_t map_id,
-                                                                 int64_t version_id,
+                                                                 int64_t map_id, int64_t version_id,
                                                                  int64_t session_id);
 
 }  // namespace exo::server

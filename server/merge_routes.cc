@@ -61,10 +61,11 @@ Status CreateMerge(storage::MapStore* store, MergeWorker* worker, const httplib:
   if (body.base_version_id() > 0) spec.base_version_id = body.base_version_id();
   EXO_RETURN_IF_ERROR(CheckMergeSpec(store, spec));
   EXO_ASSIGN_OR_RETURN(int64_t job_id, store->CreateJob(map_id, "merge", MergeSpecJson(spec)));
-  EXO_RETURN_IF_ERROR(store->AppendAudit({.actor = AuditActor(Caller()),
-                                          .action = "api.merge.create",
-                                          .map_id = map_id,
-                                          .details_json = nlohmann::json{{"job_id", job_id}}.dump()}));
+  EXO_RETURN_IF_ERROR(
+      store->AppendAudit({.actor = AuditActor(Caller()),
+                          .action = "api.merge.create",
+                          .map_id = map_id,
+                          .details_json = nlohmann::json{{"job_id", job_id}}.dump()}));
   worker->Enqueue(job_id);
   EXO_ASSIGN_OR_RETURN(storage::JobRecord job, store->GetJob(job_id));
   res.set_header("Location", "/v1/jobs/" + std::to_string(job_id));

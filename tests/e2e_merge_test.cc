@@ -38,8 +38,9 @@ const std::string kBinary = std::string(EXO_BINARY_DIR) + "/bin/exosense";
 
 // The frame the second session's poses are given in: yaw 40 degrees, (3, -2, 0) m from the map's.
 core::SE3 Offset() {
-  return core::SE3(Eigen::Quaterniond(Eigen::AngleAxisd(40.0 * M_PI / 180.0, Eigen::Vector3d::UnitZ())),
-                   Eigen::Vector3d(3.0, -2.0, 0.0));
+  return core::SE3(
+      Eigen::Quaterniond(Eigen::AngleAxisd(40.0 * M_PI / 180.0, Eigen::Vector3d::UnitZ())),
+      Eigen::Vector3d(3.0, -2.0, 0.0));
 }
 
 class MergeTest : public ::testing::Test {
@@ -50,12 +51,17 @@ class MergeTest : public ::testing::Test {
     fs::create_directories(dir_);
     // a: the flat's living room. b: the same route walked slower, further and with other noise.
     // o: another home (the lab with stairs).
+    // m: b's walk after the 1 m x 0.7 m, 40 cm high box by the sofa was moved where both walks
+    // see the floor.
     const std::vector<std::vector<std::string>> sims = {
         {"--scene", "flat-small", "--duration", "5", "--out", Path("a")},
         {"--scene", "flat-small", "--duration", "7", "--speed", "0.45", "--seed", "2", "--out",
          Path("b")},
-        {"--scene", "lab-stairs", "--duration", "3", "--out", Path("o")}};
+        {"--scene", "lab-stairs", "--duration", "3", "--out", Path("o")},
+        {"--scene", "MOVED", "--duration", "7", "--speed", "0.45", "--seed", "2", "--out",
+         Path("m")}};
     for (std::vector<std::string> args : sims) {
+      if (args[1] == "MOVED") args[1] = MovedScene();  // From a's scene file, so after a.
       args.insert(args.begin(), {kBinary, "sim"});
       args.insert(args.end(), {"--no-point-cloud", "--quiet"});
       ASSERT_EQ(testing::RunCommand(args, Path("sim.log")).exit_code, 0) << Log("sim.log");
@@ -79,6 +85,18 @@ class MergeTest : public ::testing::Test {
   static void TearDownTestSuite() { fs::remove_all(dir_); }
 
   static std::string Path(const std::string& name) { return (dir_ / name).string(); }
+
+  // a's scene (flat-small) with its second piece of furniture moved to kMovedBox; returns the
+  // scene file.
+  static std::string MovedScene() {
+    std::ifstream in(Path("a") + "/scene.json");
+    nlohmann::json j = nlohmann::json::parse(in);
+    j["furniture"][1]["min_xy"] = {kMovedBoxMin.x(), kMovedBoxMin.y()};
+    j["furniture"][1]["max_xy"] = {kMovedBoxMax.x(), kMovedBoxMax.y()};
+    std::ofstream(Path("moved.json")) << j.dump();
+    return Path("moved.json");
+  }
+  static inline const Eigen::Vector2d kMovedBoxMin{2.4, 0.9}, kMovedBoxMax{3.4, 1.6};
   static std::string Log(const std::string& name) {
     std::ifstream in(Path(name));
     return std::string(std::istreambuf_iterator<char>(in), {});
@@ -190,9 +208,10 @@ TEST_F(MergeTest, ShiftedSessionOfTheSameHomeIsAlignedAndFolded) {
   EXPECT_GT(inter_session, 0u);
   for (const server::SessionKeyframePose& p : *poses) {
     if (p.absorbed) continue;
-    const bool joined = std::any_of(edges->begin(), edges->end(), [&](const storage::EdgeRecord& e) {
-      return e.edge.from == p.keyframe || e.edge.to == p.keyframe;
-    });
+    const bool joined =
+        std::any_of(edges->begin(), edges->end(), [&](const storage::EdgeRecord& e) {
+          return e.edge.from == p.keyframe || e.edge.to == p.keyframe;
+        });
     EXPECT_TRUE(joined) << "keyframe " << p.keyframe.seq << " has no edge";
   }
   auto check = store->Check(storage::CheckLevel::kQuick);
@@ -206,6 +225,37 @@ TEST_F(MergeTest, ShiftedSessionOfTheSameHomeIsAlignedAndFolded) {
   EXPECT_TRUE(again->reused);
   EXPECT_EQ(again->version_id, version);
   EXPECT_EQ(store->ListVersions(1)->size(), 3u);
+}
+
+TEST_F(MergeTest, MovedFurnitureFollowsTheNewestSessionAndIsRecorded) {
+  const std::string db = StoreWith("moved.db", "m", "groundtruth");
+  auto store = Open(db);
+  ASSERT_NE(store, nullptr);
+  auto outcome = server::RunMerge(store.get(), {.map_id = 1, .session_id = 2}, vocabulary_, {}, {});
+  ASSERT_TRUE(outcome.ok()) << outcome.status().ToString();
+  // One change: the box's new place, 40 cm higher than the floor the base saw there (measured:
+  // 155 cells, 0.403 m, on the box's side nearest the walk: only there did both walks see a level
+  // surface). The box's old place was seen by neither walk.
+  auto version = store->GetVersion(1, outcome->version_id);
+  ASSERT_TRUE(version.ok());
+  const nlohmann::json changes =
+      nlohmann::json::parse(version->parameters_json)["merge"]["terrain_changes"];
+  ASSERT_EQ(changes.size(), 1u) << changes.dump();
+  const nlohmann::json& change = changes[0];
+  EXPECT_NEAR(change["max_abs_change_m"].get<double>(), 0.4, 0.03);
+  EXPECT_GE(change["cells"].get<int>(), 25);
+  const Eigen::Vector2d lo(change["min_xy"][0], change["min_xy"][1]);
+  const Eigen::Vector2d hi(change["max_xy"][0], change["max_xy"][1]);
+  EXPECT_TRUE((lo.array() >= kMovedBoxMin.array() - 0.03).all()) << lo.transpose();
+  EXPECT_TRUE((hi.array() <= kMovedBoxMax.array() + 0.03).all()) << hi.transpose();
+  // The merged room has the box there; the base has floor.
+  const int32_t room = change["room_id"].get<int32_t>();
+  const Eigen::Vector2d centre = 0.5 * (lo + hi);
+  auto merged = store->GetRoomTerrain(1, outcome->version_id, room);
+  auto base = store->GetRoomTerrain(1, 1, room);
+  ASSERT_TRUE(merged.ok() && base.ok());
+  EXPECT_NEAR(merged->ValueAt("elevation", centre), 0.4, 0.03);
+  EXPECT_NEAR(base->ValueAt("elevation", centre), 0.0, 0.03);
 }
 
 TEST_F(MergeTest, SessionOfAnotherHomeIsRefusedAndNothingIsWritten) {
@@ -289,8 +339,8 @@ TEST_F(MergeTest, ServerRunsMergeJobsForAdmins) {
   client.set_read_timeout(30, 0);
 
   // Refused requests name the problem and queue nothing.
-  auto both = client.Post("/v1/maps/1/merges", R"({"session_id": 2, "version_id": 1})",
-                          "application/json");
+  auto both =
+      client.Post("/v1/maps/1/merges", R"({"session_id": 2, "version_id": 1})", "application/json");
   ASSERT_TRUE(both);
   EXPECT_EQ(both->status, 400);
   EXPECT_NE(both->body.find("exactly one of session_id and version_id"), std::string::npos);

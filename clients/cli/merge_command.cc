@@ -146,8 +146,8 @@ int RunMergeCommand(const std::vector<std::string>& args, std::ostream& out, std
     const nlohmann::json& r = j["result"];
     out << "merge job " << job->id << ": version " << *job->result_version_id << " (parents "
         << r["parents"].dump() << "), " << r.value("keyframes_kept", 0) << " keyframes kept, "
-        << r.value("keyframes_absorbed", 0) << " absorbed, "
-        << r["consensus"].value("fixes", 0) << " fixes agree\n";
+        << r.value("keyframes_absorbed", 0) << " absorbed, " << r["consensus"].value("fixes", 0)
+        << " fixes agree\n";
   }
   if (job->state != storage::JobState::kSucceeded) {
     err << "exosense merge: job " << job->id << " failed: " << job->error << "\n";

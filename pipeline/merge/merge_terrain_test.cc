@@ -105,8 +105,8 @@ TEST(ApplyTerrainChanges, PlatformSeenFromTwoLevelsIsNoChange) {
   Raise(&base, 1.0, 1.0, 2.0, 2.0, 0.3f);
   Raise(&incoming, 1.0, 1.0, 2.0, 2.0, 0.5f);
   merged = base;
-  EXPECT_EQ(ApplyTerrainChanges(base, incoming, 0, kBodies, kBodies, MergeOptions{}, &merged).size(),
-            1u);
+  EXPECT_EQ(
+      ApplyTerrainChanges(base, incoming, 0, kBodies, kBodies, MergeOptions{}, &merged).size(), 1u);
 }
 
 }  // namespace

@@ -65,15 +65,14 @@ StatusOr<std::vector<Fix>> RelocaliseIncoming(const MergeInput& input, const Mer
         if (!r.ok()) {
           errors[i] = r.status();
         } else if (r->localised) {
-          fixes[i] = Fix{i, r->keyframe, r->T_world_camera * kf.T_body_camera.Inverse(),
-                         r->covariance};
+          fixes[i] =
+              Fix{i, r->keyframe, r->T_world_camera * kf.T_body_camera.Inverse(), r->covariance};
         }
       }
       const size_t finished = ++done;
       if (input.progress && (finished % 16 == 0 || finished == n)) {
         std::lock_guard<std::mutex> lock(progress_mutex);
-        input.progress("relocalise",
-                       progress_from + (progress_to - progress_from) * finished / n);
+        input.progress("relocalise", progress_from + (progress_to - progress_from) * finished / n);
       }
     }
   };
@@ -100,8 +99,8 @@ struct Consensus {
   size_t rival = 0;
 };
 
-bool Agrees(const SE3& alignment, const SE3& T_incoming_body, const SE3& T_base_body,
-            double path_m, const MergeOptions& o) {
+bool Agrees(const SE3& alignment, const SE3& T_incoming_body, const SE3& T_base_body, double path_m,
+            const MergeOptions& o) {
   const SE3 e = (alignment * T_incoming_body).Inverse() * T_base_body;
   return e.translation().norm() <= o.consensus_m + o.consensus_per_m * path_m &&
          core::RotationAngle(e.rotation()) <=
@@ -186,16 +185,15 @@ StatusOr<Consensus> FindConsensus(const MergeInput& input, const std::vector<Fix
                                    std::to_string(o.min_consensus_fixes) + " needed");
   }
   if (map_keyframes.size() < static_cast<size_t>(o.min_consensus_map_keyframes)) {
-    return FailedPreconditionError(
-        "the alignment rests on too few places: " + figures + " but match only " +
-        std::to_string(map_keyframes.size()) + " map keyframes, at least " +
-        std::to_string(o.min_consensus_map_keyframes) + " needed");
+    return FailedPreconditionError("the alignment rests on too few places: " + figures +
+                                   " but match only " + std::to_string(map_keyframes.size()) +
+                                   " map keyframes, at least " +
+                                   std::to_string(o.min_consensus_map_keyframes) + " needed");
   }
   if (report->consensus_path_m < o.min_consensus_path_m) {
-    return FailedPreconditionError("the alignment rests on one spot: " + figures +
-                                   " over only " + Str(report->consensus_path_m) +
-                                   " m of the walk, at least " + Str(o.min_consensus_path_m) +
-                                   " m needed");
+    return FailedPreconditionError("the alignment rests on one spot: " + figures + " over only " +
+                                   Str(report->consensus_path_m) + " m of the walk, at least " +
+                                   Str(o.min_consensus_path_m) + " m needed");
   }
   if (c.inliers.size() < o.min_consensus_fraction * fixes.size()) {
     return FailedPreconditionError("inconsistent consensus: only " + figures + ", at least " +
@@ -271,9 +269,8 @@ std::vector<core::GraphEdge> SparsifyEdges(const std::vector<core::GraphEdge>& e
       e.from = from;
       e.to = to;
       e.T_from_to = pose.at(from).Inverse() * pose.at(to);
-      e.information = same_session
-                          ? graph::OdometryInformation(e.T_from_to, o.odometry)
-                          : FlooredInformation(Eigen::Matrix<double, 6, 6>::Zero(), o);
+      e.information = same_session ? graph::OdometryInformation(e.T_from_to, o.odometry)
+                                   : FlooredInformation(Eigen::Matrix<double, 6, 6>::Zero(), o);
       have.insert({from, to});
       out.push_back(e);
     }
@@ -309,10 +306,10 @@ Status ValidateInput(const MergeInput& input) {
 }  // namespace
 
 Status MergeOptions::Validate() const {
-  for (double v : {consensus_m, consensus_per_m, consensus_deg, consensus_deg_per_m,
-                   min_consensus_path_m, redundant_distance_m, redundant_angle_deg,
-                   redundant_height_m, room_match_m, change_threshold_m, change_flatness_m,
-                   max_change_m, change_max_above_body_m}) {
+  for (double v :
+       {consensus_m, consensus_per_m, consensus_deg, consensus_deg_per_m, min_consensus_path_m,
+        redundant_distance_m, redundant_angle_deg, redundant_height_m, room_match_m,
+        change_threshold_m, change_flatness_m, max_change_m, change_max_above_body_m}) {
     if (!(v >= 0.0 && std::isfinite(v))) {
       return InvalidArgumentError("merge options: tolerances must be finite and >= 0");
     }
@@ -327,7 +324,8 @@ Status MergeOptions::Validate() const {
     return InvalidArgumentError("merge options: edge sigmas must be > 0");
   }
   if (min_change_cells < 1 || min_change_count < 1 || threads < 1) {
-    return InvalidArgumentError("merge options: min_change_cells, min_change_count and threads >= 1");
+    return InvalidArgumentError(
+        "merge options: min_change_cells, min_change_count and threads >= 1");
   }
   EXO_RETURN_IF_ERROR(odometry.Validate());
   EXO_RETURN_IF_ERROR(graph.Validate());
@@ -364,9 +362,9 @@ StatusOr<MergeOutput> MergeIntoBase(const MergeInput& input, const MergeOptions&
   if (options.guided_pass) {
     std::vector<bool> fixed(input.incoming.size(), false);
     for (const Fix& f : fixes) fixed[f.incoming] = true;
-    EXO_ASSIGN_OR_RETURN(std::vector<Fix> guided,
-                         RelocaliseIncoming(input, options, consensus->T_base_incoming, fixed,
-                                            0.4, 0.6));
+    EXO_ASSIGN_OR_RETURN(
+        std::vector<Fix> guided,
+        RelocaliseIncoming(input, options, consensus->T_base_incoming, fixed, 0.4, 0.6));
     const SE3& A = consensus->T_base_incoming;
     for (const Fix& f : guided) {
       // The tolerance of a fix next to the consensus' nearest supporter along the path.
@@ -445,8 +443,8 @@ StatusOr<MergeOutput> MergeIntoBase(const MergeInput& input, const MergeOptions&
   };
   std::vector<Kept> kept;
   for (const MergeKeyframe& kf : input.base) {
-    kept.push_back({kf.ref, kf.T_world_body.translation(),
-                    ViewDirection(kf.T_world_body, kf.T_body_camera)});
+    kept.push_back(
+        {kf.ref, kf.T_world_body.translation(), ViewDirection(kf.T_world_body, kf.T_body_camera)});
   }
   const double cos_angle = std::cos(options.redundant_angle_deg * M_PI / 180.0);
   std::set<KeyframeRef> absorbed;
@@ -461,7 +459,8 @@ StatusOr<MergeOutput> MergeIntoBase(const MergeInput& input, const MergeOptions&
     for (const Kept& k : kept) {
       const double d = (k.p.head<2>() - p.head<2>()).norm();
       if (d <= options.redundant_distance_m && d < best &&
-          std::abs(k.p.z() - p.z()) <= options.redundant_height_m && k.view.dot(view) >= cos_angle) {
+          std::abs(k.p.z() - p.z()) <= options.redundant_height_m &&
+          k.view.dot(view) >= cos_angle) {
         best = d;
         anchor = &k;
       }
