@@ -3,8 +3,8 @@
 #   two    route 0 (base, ground-truth poses) + route 1 (the pipeline's own odometry, so in its own
 #          frame), 60 s each: ATE of route 1's keyframes in the map frame after the merge (target
 #          <= 3 cm), terrain error of base, route 1 alone and merged (exosense eval terrain);
-#   five   the base plus four more walks of route 0 (odometry; other seeds and speeds) merged one
-#          after another: version keyframe count (target: <= 1.2 x one session's) and store size
+#   five   the base plus four more walks of the same 30 m of route 0 (odometry; other seeds and
+#          speeds) merged one after another: version keyframe count (target: <= 1.2 x one session's) and store size
 #          against the raw session data the store keeps;
 #   large  whole routes 0 and 1 mapped at 0.1 m keyframe spacing (about 1,000 keyframes each):
 #          merge time (target <= 60 s on 2 cores);
@@ -39,11 +39,9 @@ keyframes() {
 print(c.execute('SELECT COUNT(*) FROM version_keyframes WHERE version_id = ?', (int(sys.argv[2]),)).fetchone()[0])" "$1" "$2"
 }
 json_field() { python3 -c "import json, sys; d = json.load(open(sys.argv[1])); print(eval(sys.argv[2], {}, {'d': d}))" "$1" "$2"; }
-terrain() {  # terrain DATASET DB VERSION SESSION -> "mean p90 (all), mean (horizontal)" in cm
-  "$BIN" eval terrain --dataset "$1" --db "$2" --map home --version "$3" --session "$4" --json \
-    > "$W/terrain.json"
-  json_field "$W/terrain.json" \
-    "'mean %.2f cm, p90 %.2f cm, horizontal mean %.2f cm (%d samples)' % (100 * d['all']['all']['mean_m'], 100 * d['all']['all']['p90_m'], 100 * d['all']['horizontal']['mean_m'], d['all']['all']['count'])"
+terrain() {  # terrain TAG DATASET DB VERSION SESSION: writes $W/terrain-TAG.json
+  "$BIN" eval terrain --dataset "$2" --db "$3" --map home --version "$4" --session "$5" --json \
+    > "$W/terrain-$1.json"
 }
 
 if [[ " $PARTS " == *" two "* ]]; then
@@ -66,10 +64,26 @@ if [[ " $PARTS " == *" two "* ]]; then
   echo -n "route 1 odometry alone (best yaw + translation fit): "
   "$EVAL" --db "$W/alone.db" --map home --version 1 --session 1 \
     --groundtruth "$W/h1/groundtruth.txt" --frame-session 1 --frame-groundtruth "$W/h1/groundtruth.txt"
-  echo "terrain error, all rooms:"
-  echo "  route 0 alone (base):   $(terrain "$W/h0" "$W/two.db" 1 1)"
-  echo "  route 1 alone:          $(terrain "$W/h1" "$W/alone.db" 1 1)"
-  echo "  merged:                 $(terrain "$W/h0" "$W/two.db" "$merged" 1)"
+  terrain base "$W/h0" "$W/two.db" 1 1
+  terrain alone "$W/h1" "$W/alone.db" 1 1
+  terrain merged "$W/h0" "$W/two.db" "$merged" 1
+  # Per room (label and floor name one room of home-2floor): mean distance of mesh samples to
+  # the true surface, all faces / near-horizontal faces, in cm; '-' where a map has no such room.
+  python3 - "$W" << 'PY'
+import json, sys
+w = sys.argv[1]
+runs = {t: json.load(open(f"{w}/terrain-{t}.json")) for t in ("base", "alone", "merged")}
+rooms = {t: {(r["label"], r["floor"]): r for r in d["rooms"]} for t, d in runs.items()}
+def cell(r):
+    return "-" if r is None else "%.2f / %.2f" % (100 * r["all"]["mean_m"], 100 * r["horizontal"]["mean_m"])
+print("terrain error per room, mean all faces / horizontal faces [cm]:")
+print("  %-22s %-15s %-15s %-15s" % ("room", "route 0 alone", "route 1 alone", "merged"))
+for key in sorted(set().union(*[set(r) for r in rooms.values()]), key=lambda k: (k[1], k[0])):
+    print("  %-22s %-15s %-15s %-15s" % ("%s (floor %d)" % key, *[cell(rooms[t].get(key)) for t in ("base", "alone", "merged")]))
+for t, d in runs.items():
+    o = d["overall"]
+    print("  overall %-8s all %.2f cm (p90 %.2f), horizontal %.2f cm, %d samples" % (t, 100 * o["all"]["mean_m"], 100 * o["all"]["p90_m"], 100 * o["horizontal"]["mean_m"], o["all"]["count"]))
+PY
 fi
 
 if [[ " $PARTS " == *" five "* ]]; then
@@ -81,10 +95,12 @@ if [[ " $PARTS " == *" five "* ]]; then
   one=$(keyframes "$W/five.db" 1)
   echo "walk 1: version 1, $one keyframes, store $(stat -c %s "$W/five.db") bytes"
   k=1
-  for run in "2 0.45" "3 0.55" "4 0.5" "5 0.6"; do
+  # Other seeds and speeds over the same 30 m of the route (the base walks 60 s at 0.5 m/s).
+  for run in "2 0.45 66.7" "3 0.55 54.5" "4 0.5 60" "5 0.6 50"; do
     set -- $run
     k=$((k + 1))
-    sim "r$1" --scene home-2floor --session 0 --duration 60 --seed "$1" --speed "$2" --no-point-cloud
+    sim "r$1" --scene home-2floor --session 0 --duration "$3" --seed "$1" --speed "$2" \
+      --no-point-cloud
     before=$(stat -c %s "$W/five.db")
     "$BIN" map --dataset "$W/r$1" --db "$W/five.db" --map home --quiet --json > "$W/five$k.json"
     session=$(json_field "$W/five$k.json" "d['session_id']")

@@ -85,8 +85,10 @@ struct MergeOptions {
   double redundant_angle_deg = 15.0;
   double redundant_height_m = 0.5;
   // Rooms: votes of incoming keyframes whose nearest base keyframe lies within room_match_m
-  // (and 1 m in height); a room matches when at least room_match_fraction of its keyframes vote
-  // for one base room. Defaults: 2 m, 0.5.
+  // (and 1 m in height) for that keyframe's room. An incoming room matches the base room with the
+  // most votes when they are at least room_match_fraction of its keyframes, or, for a room of the
+  // same label, of the votes cast (two walks through one hall may overlap only at one end).
+  // Defaults: 2 m, 0.5.
   double room_match_m = 2.0;
   double room_match_fraction = 0.5;
   // Terrain changes. Defaults: 5 cm (above the fused terrain's error: p90 1.85 cm in the paper),
@@ -163,7 +165,7 @@ struct MergeReport {
   size_t consensus_fixes = 0;
   size_t consensus_map_keyframes = 0;
   double consensus_path_m = 0.0;
-  size_t rival_fixes = 0;  // Support of the best alignment that disagrees with the chosen one.
+  size_t rival_fixes = 0;   // Support of the best alignment that disagrees with the chosen one.
   size_t guided_fixes = 0;  // Added by the guided pass (agreeing with the consensus).
   core::SE3 T_base_incoming;
   size_t inter_session_edges = 0;  // Accepted by the graph.
@@ -180,7 +182,7 @@ struct MergeReport {
 };
 
 struct MergeOutput {
-  core::VersionContent content;  // The merged version: base + kept incoming keyframes.
+  core::VersionContent content;            // The merged version: base + kept incoming keyframes.
   std::vector<AbsorbedKeyframe> absorbed;  // Base's and this merge's.
   // Optimised poses of every incoming keyframe, kept or absorbed, in input order.
   std::vector<core::VersionContent::Pose> incoming_poses;

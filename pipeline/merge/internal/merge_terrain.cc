@@ -43,7 +43,7 @@ StatusOr<Loaded> LoadSubmaps(const MergeInput& input, const std::vector<Contribu
 
 // The median fusion of the loaded submaps (all, or the incoming ones); nullopt: no valid cell.
 StatusOr<std::optional<core::GridMap>> Fuse(const Loaded& loaded, bool incoming_only,
-                                             const MergeOptions& options) {
+                                            const MergeOptions& options) {
   std::vector<terrain::PlacedSubmap> placed;
   for (size_t i = 0; i < loaded.grids.size(); ++i) {
     if (!incoming_only || loaded.incoming[i]) placed.push_back({&loaded.grids[i], loaded.poses[i]});
@@ -63,8 +63,7 @@ std::vector<TerrainChange> ApplyTerrainChanges(const core::GridMap& base,
                                                const core::GridMap& incoming, int32_t room_id,
                                                const std::vector<Eigen::Vector3d>& base_bodies,
                                                const std::vector<Eigen::Vector3d>& incoming_bodies,
-                                               const MergeOptions& options,
-                                               core::GridMap* merged) {
+                                               const MergeOptions& options, core::GridMap* merged) {
   // The body height of the keyframe nearest (horizontally) to a point.
   auto nearest_body_z = [](const std::vector<Eigen::Vector3d>& bodies, const Eigen::Vector2d& xy) {
     double best = INFINITY, z = NAN;
@@ -123,7 +122,7 @@ std::vector<TerrainChange> ApplyTerrainChanges(const core::GridMap& base,
         stack.pop_back();
         area.push_back(cell);
         for (const Eigen::Vector2i& d : {Eigen::Vector2i(1, 0), Eigen::Vector2i(-1, 0),
-                                        Eigen::Vector2i(0, 1), Eigen::Vector2i(0, -1)}) {
+                                         Eigen::Vector2i(0, 1), Eigen::Vector2i(0, -1)}) {
           const Eigen::Vector2i n = cell + d;
           if (!merged->IsInside(n)) continue;
           uint8_t& flag = candidate[static_cast<size_t>(n.x()) * ny + n.y()];
@@ -212,10 +211,18 @@ Status MergeRoomsAndTerrain(const MergeInput& input, const MergeOptions& options
       if (vote) ++votes[*vote];
     }
     if (members == 0) continue;
-    auto winner = std::max_element(votes.begin(), votes.end(),
-                                   [](const auto& a, const auto& b) { return a.second < b.second; });
+    auto winner = std::max_element(votes.begin(), votes.end(), [](const auto& a, const auto& b) {
+      return a.second < b.second;
+    });
+    int cast = 0;
+    for (const auto& [room, n] : votes) cast += n;
+    const auto same_label = [&](int32_t room) {
+      return rooms[room_index.at(room)].label == incoming_room.label;
+    };
     int32_t target;
-    if (winner != votes.end() && winner->second >= options.room_match_fraction * members) {
+    if (winner != votes.end() &&
+        (winner->second >= options.room_match_fraction * members ||
+         (same_label(winner->first) && winner->second >= options.room_match_fraction * cast))) {
       target = winner->first;
       ++report.rooms_matched;
     } else {
@@ -262,14 +269,15 @@ Status MergeRoomsAndTerrain(const MergeInput& input, const MergeOptions& options
       if (anchor == pose.end()) continue;  // Its anchor left the map (cannot happen: kept).
       // This merge's absorbed keyframes have merged poses; earlier ones ride on their anchor.
       auto own = pose.find(a.keyframe);
-      contributors.push_back({a.keyframe,
-                              own != pose.end() ? own->second : anchor->second * a.T_anchor_keyframe,
-                              incoming_refs.count(a.keyframe) > 0});
+      contributors.push_back(
+          {a.keyframe, own != pose.end() ? own->second : anchor->second * a.T_anchor_keyframe,
+           incoming_refs.count(a.keyframe) > 0});
     }
     const bool touched = std::any_of(contributors.begin(), contributors.end(),
                                      [](const Contributor& c) { return c.incoming; });
-    const bool in_base = std::any_of(input.base_rooms.begin(), input.base_rooms.end(),
-                                     [&](const core::RoomData& b) { return b.room_id == room.room_id; });
+    const bool in_base =
+        std::any_of(input.base_rooms.begin(), input.base_rooms.end(),
+                    [&](const core::RoomData& b) { return b.room_id == room.room_id; });
     std::optional<core::GridMap> base_terrain;
     if (in_base) {
       EXO_ASSIGN_OR_RETURN(base_terrain, input.load_room_terrain(room.room_id));
