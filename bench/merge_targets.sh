@@ -6,8 +6,8 @@
 #   five   the base plus four more walks of the same 30 m of route 0 (odometry; other seeds and
 #          speeds) merged one after another: version keyframe count (target: <= 1.2 x one session's) and store size
 #          against the raw session data the store keeps;
-#   large  whole routes 0 and 1 mapped at 0.1 m keyframe spacing (about 1,000 keyframes each):
-#          merge time (target <= 60 s on 2 cores);
+#   large  two whole walks of route 0 mapped at 0.075 m keyframe spacing (about 1,000 keyframes
+#          each): merge time (target <= 60 s on 2 cores);
 #   reject every session of one home merged into the map of another (flat-small, lab-stairs,
 #          home-2floor): refused every time (target).
 # Usage: bench/merge_targets.sh [BUILD_DIR] [WORK_DIR] [PARTS]   (PARTS: "two five large reject")
@@ -120,15 +120,15 @@ if [[ " $PARTS " == *" five "* ]]; then
 fi
 
 if [[ " $PARTS " == *" large "* ]]; then
-  echo "== whole routes 0 and 1 of home-2floor at 0.1 m keyframe spacing"
+  echo "== two whole walks of home-2floor route 0 (seeds 1 and 3, 0.5 and 0.45 m/s) at 0.075 m keyframe spacing"
   sim f0 --scene home-2floor --session 0 --no-point-cloud
-  sim f1 --scene home-2floor --session 1 --no-point-cloud
+  sim f3 --scene home-2floor --session 0 --seed 3 --speed 0.45 --no-point-cloud
   rm -f "$W/large.db"
-  for f in f0 f1; do
+  for f in f0 f3; do
     "$BIN" map --dataset "$W/$f" --db "$W/large.db" --map home --poses groundtruth \
-      --keyframe-distance 0.1 --quiet --json > "$W/large-$f.json"
+      --keyframe-distance 0.075 --quiet --json > "$W/large-$f.json"
   done
-  echo "map: $(keyframes "$W/large.db" 1) keyframes (version 1); session 2 $(json_field "$W/large-f1.json" "d['keyframes']") keyframes"
+  echo "map: $(keyframes "$W/large.db" 1) keyframes (version 1); session 2: $(json_field "$W/large-f3.json" "d['keyframes']") keyframes"
   start=$(now)
   "$BIN" merge --db "$W/large.db" --map home --session 2 --base 1 --json --quiet > "$W/large.json"
   echo "merge: $(elapsed "$start") s wall (process, vocabulary load included)"

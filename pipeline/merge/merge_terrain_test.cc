@@ -1,7 +1,7 @@
 // Change detection of a merge's terrain (merge_terrain.h ApplyTerrainChanges) on hand-made room
 // grids: a box moved is found at both of its places and the merged heights follow the newest
 // session; noise under the threshold, small specks, unsure cells and a platform seen from two
-// levels are no change.
+// levels are no change, and two levels of a room keep the base's surface.
 #include <gtest/gtest.h>
 
 #include "pipeline/merge/internal/merge_terrain.h"
@@ -107,6 +107,22 @@ TEST(ApplyTerrainChanges, PlatformSeenFromTwoLevelsIsNoChange) {
   merged = base;
   EXPECT_EQ(
       ApplyTerrainChanges(base, incoming, 0, kBodies, kBodies, MergeOptions{}, &merged).size(), 1u);
+}
+
+TEST(ApplyTerrainChanges, TwoLevelsKeepTheBaseSurface) {
+  // A gallery 2.8 m above the stairwell's floor: the base saw the floor beneath it, the incoming
+  // session the gallery's top. Their median flips between the two from cell to cell; the merged
+  // room keeps the base's surface there and the incoming heights elsewhere.
+  core::GridMap base = Floor(), incoming = Floor();
+  Raise(&incoming, 1.0, 1.0, 2.0, 2.0, 2.8f);
+  core::GridMap merged = incoming;
+  merged.layer(kElevation)(30, 30) = 0.0f;      // The median's flips.
+  Raise(&incoming, 3.0, 3.0, 3.5, 3.5, 0.01f);  // Within noise: the fusion's value stays.
+  merged.layer(kElevation)(65, 65) = 0.005f;
+  EXPECT_TRUE(
+      ApplyTerrainChanges(base, incoming, 0, kBodies, kBodies, MergeOptions{}, &merged).empty());
+  EXPECT_FLOAT_EQ(merged.ValueAt(kElevation, {1.5, 1.5}), 0.0f);
+  EXPECT_FLOAT_EQ(merged.layer(kElevation).maxCoeff(), 0.005f);
 }
 
 }  // namespace

@@ -104,6 +104,13 @@ std::vector<TerrainChange> ApplyTerrainChanges(const core::GridMap& base,
       float hb = NAN, hn = NAN;
       const bool both = comparable(base, c, &hb) && comparable(incoming, c, &hn);
       incoming_height(i, j) = incoming.ValueAt(terrain::kElevation, c);
+      // Heights more than max_change_m apart are two levels (a gallery over a stairwell's floor,
+      // seen from above by one session and from below by the other), not a change: the median
+      // of both would flip from cell to cell between them, so the base's surface stays.
+      const float base_height = base.ValueAt(terrain::kElevation, c);
+      if (std::abs(incoming_height(i, j) - base_height) > options.max_change_m) {
+        height(i, j) = base_height;
+      }
       const double change = std::abs(hn - hb);
       candidate[static_cast<size_t>(i) * ny + j] =
           both && change > options.change_threshold_m && change <= options.max_change_m;

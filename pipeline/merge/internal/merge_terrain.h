@@ -20,13 +20,14 @@ Status MergeRoomsAndTerrain(const MergeInput& input, const MergeOptions& options
 // Where `incoming` (heights of the new session alone) differs from `base` by more than the
 // threshold over a 4-connected area of at least min_change_cells cells of `merged` (with the
 // filters of MergeOptions; `*_bodies`: the keyframes' body positions, for the level filter), sets
-// merged's elevation to the incoming height and reports the area. All grids have kElevation.
+// merged's elevation to the incoming height and reports the area. Where the two differ by more
+// than max_change_m (two levels of a room, one seen by each session), merged keeps the base's
+// height. All grids have kElevation.
 std::vector<TerrainChange> ApplyTerrainChanges(const core::GridMap& base,
                                                const core::GridMap& incoming, int32_t room_id,
                                                const std::vector<Eigen::Vector3d>& base_bodies,
                                                const std::vector<Eigen::Vector3d>& incoming_bodies,
-                                               const MergeOptions& options,
-                                               core::GridMap* merged);
+                                               const MergeOptions& options, core::GridMap* merged);
 
 }  // namespace exo::pipeline::merge::internal
 
