@@ -6,7 +6,7 @@
 #   five   the base plus four more walks of the same 30 m of route 0 (odometry; other seeds and
 #          speeds) merged one after another: version keyframe count (target: <= 1.2 x one session's) and store size
 #          against the raw session data the store keeps;
-#   large  two whole walks of route 0 mapped at 0.075 m keyframe spacing (about 1,000 keyframes
+#   large  two whole walks of route 0 mapped at 0.05 m keyframe spacing (about 1,000 keyframes
 #          each): merge time (target <= 60 s on 2 cores);
 #   reject every session of one home merged into the map of another (flat-small, lab-stairs,
 #          home-2floor): refused every time (target).
@@ -120,13 +120,13 @@ if [[ " $PARTS " == *" five "* ]]; then
 fi
 
 if [[ " $PARTS " == *" large "* ]]; then
-  echo "== two whole walks of home-2floor route 0 (seeds 1 and 3, 0.5 and 0.45 m/s) at 0.075 m keyframe spacing"
+  echo "== two whole walks of home-2floor route 0 (seeds 1 and 3, 0.5 and 0.45 m/s) at 0.05 m keyframe spacing"
   sim f0 --scene home-2floor --session 0 --no-point-cloud
   sim f3 --scene home-2floor --session 0 --seed 3 --speed 0.45 --no-point-cloud
   rm -f "$W/large.db"
   for f in f0 f3; do
     "$BIN" map --dataset "$W/$f" --db "$W/large.db" --map home --poses groundtruth \
-      --keyframe-distance 0.075 --quiet --json > "$W/large-$f.json"
+      --keyframe-distance 0.05 --quiet --json > "$W/large-$f.json"
   done
   echo "map: $(keyframes "$W/large.db" 1) keyframes (version 1); session 2: $(json_field "$W/large-f3.json" "d['keyframes']") keyframes"
   start=$(now)
