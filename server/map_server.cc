@@ -142,6 +142,9 @@ Status ServerOptions::Validate() const {
     return InvalidArgumentError("timeouts must be >= 1 s");
   }
   if (host.empty()) return InvalidArgumentError("host must not be empty");
+  if (!(merge_job_stale_after_s >= 0.0)) {
+    return InvalidArgumentError("merge_job_stale_after_s must be >= 0");
+  }
   if (!(rate_limit_per_s > 0.0) || !(rate_limit_burst >= 1.0)) {
     return InvalidArgumentError("rate limit must be > 0 per second with a burst >= 1");
   }
@@ -294,7 +297,8 @@ class MapServer::Impl {
   internal::Router router_{&server_, store_, &limiter_};
   RelocaliserCache relocalisers_{store_, options_.relocalisation};
   internal::ResponseCache responses_{options_.response_cache_bytes};
-  internal::MergeWorker merges_{store_, [this] { return relocalisers_.GetVocabulary(); }};
+  internal::MergeWorker merges_{store_, [this] { return relocalisers_.GetVocabulary(); },
+                                options_.merge_job_stale_after_s};
   std::thread thread_;
   int port_ = -1;
 };

@@ -66,15 +66,20 @@ StatusOr<MergeOutcome> RunMerge(storage::MapStore* store, const MergeSpec& spec,
                                 const std::function<void(const std::string&, double)>& progress,
                                 std::string* failure_json = nullptr);
 
-// Runs job `job_id` (kind "merge", parameters from MergeSpecJson): marks it running, records its
-// progress, then succeeded (result and version) or failed (the reason). Jobs of the same map and
-// parameters left running by a process that died (no progress for `stale_after_s`) are marked
-// failed as interrupted first. Returns the job as it ended; an error only when the store fails.
+// A running merge records its progress at least every few seconds of work; one whose record is
+// older than this was left running by a process that died. Default: 120 s.
+inline constexpr double kMergeJobStaleAfterS = 120.0;
+
+// Runs job `job_id` (kind "merge", parameters from MergeSpecJson; queued, or a running one being
+// resumed): marks it running, records its progress, then succeeded (result and version) or
+// failed (the reason). Other jobs of the same map and parameters left running by a process that
+// died (no progress for `stale_after_s`) are marked failed as interrupted first. Returns the job
+// as it ended; an error only when the store fails.
 StatusOr<storage::JobRecord> RunMergeJob(
     storage::MapStore* store, int64_t job_id,
     std::shared_ptr<const pipeline::place::Vocabulary> vocabulary, const MergeJobOptions& options,
     const std::function<void(const std::string&, double)>& progress = {},
-    double stale_after_s = 120.0);
+    double stale_after_s = kMergeJobStaleAfterS);
 
 // A session's keyframes in a version: kept ones at the version's poses, absorbed ones (left out of
 // its graph by a merge) through their anchors. Ordered by seq.

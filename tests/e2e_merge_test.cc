@@ -117,6 +117,26 @@ class MergeTest : public ::testing::Test {
     return db;
   }
 
+  // Runs merge job `job_id` of store `db` in a child process that dies (SIGKILL) once the merge
+  // has relocalised, optimised and is re-fusing terrain: the last step before the version is
+  // written.
+  static void KillMergeHalfWay(const std::string& db, int64_t job_id) {
+    const pid_t child = ::fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+      auto store = storage::OpenSqliteMapStore(db);
+      if (!store.ok()) ::_exit(3);
+      (void)server::RunMergeJob(store->get(), job_id, vocabulary_, {},
+                                [](const std::string& stage, double) {
+                                  if (stage == "rooms and terrain") ::raise(SIGKILL);
+                                });
+      ::_exit(4);  // Not reached when the kill happened.
+    }
+    int status = 0;
+    ASSERT_EQ(::waitpid(child, &status, 0), child);
+    ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) << "status " << status;
+  }
+
   static std::unique_ptr<storage::MapStore> Open(const std::string& db) {
     auto store = storage::OpenSqliteMapStore(db);
     EXPECT_TRUE(store.ok()) << store.status().ToString();
@@ -285,22 +305,8 @@ TEST_F(MergeTest, MergeKilledHalfWayLeavesNoVersionAndReruns) {
     ASSERT_NE(store, nullptr);
     first_job = *store->CreateJob(1, "merge", spec);
   }
-  // A process that dies (SIGKILL) once the merge has relocalised, optimised and is re-fusing
-  // terrain: the last step before the version is written.
-  const pid_t child = ::fork();
-  ASSERT_GE(child, 0);
-  if (child == 0) {
-    auto store = storage::OpenSqliteMapStore(db);
-    if (!store.ok()) ::_exit(3);
-    (void)server::RunMergeJob(store->get(), first_job, vocabulary_, {},
-                              [](const std::string& stage, double) {
-                                if (stage == "rooms and terrain") ::raise(SIGKILL);
-                              });
-    ::_exit(4);  // Not reached when the kill happened.
-  }
-  int status = 0;
-  ASSERT_EQ(::waitpid(child, &status, 0), child);
-  ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) << "status " << status;
+  KillMergeHalfWay(db, first_job);
+  if (HasFatalFailure()) return;
 
   auto store = Open(db);
   ASSERT_NE(store, nullptr);
@@ -380,6 +386,38 @@ TEST_F(MergeTest, ServerRunsMergeJobsForAdmins) {
   EXPECT_EQ(listed->status, 200);
   EXPECT_NE(listed->body.find("\"succeeded\""), std::string::npos) << listed->body;
   server.Stop();
+}
+
+TEST_F(MergeTest, ServerResumesAMergeLeftRunningByADeadProcess) {
+  const std::string db = StoreWith("resume.db", "b", Path("b_shifted.txt"));
+  int64_t job_id = 0;
+  {
+    auto store = Open(db);
+    ASSERT_NE(store, nullptr);
+    job_id = *store->CreateJob(1, "merge", server::MergeSpecJson({.map_id = 1, .session_id = 2}));
+  }
+  KillMergeHalfWay(db, job_id);
+  if (HasFatalFailure()) return;
+  auto store = Open(db);
+  ASSERT_NE(store, nullptr);
+  ASSERT_EQ(store->GetJob(job_id)->state, storage::JobState::kRunning);
+  // The server finds the job with no progress (stale at once here; 120 s by default) and runs it
+  // again from the start.
+  server::ServerOptions options;
+  options.port = 0;
+  options.merge_job_stale_after_s = 0.0;
+  server::MapServer server(store.get(), options);
+  ASSERT_TRUE(server.Start().ok());
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  storage::JobRecord job;
+  do {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    job = *store->GetJob(job_id);
+  } while (job.state == storage::JobState::kRunning && std::chrono::steady_clock::now() < deadline);
+  server.Stop();
+  EXPECT_EQ(job.state, storage::JobState::kSucceeded) << job.error;
+  EXPECT_EQ(job.result_version_id, std::optional<int64_t>(3));
+  EXPECT_EQ(store->ListVersions(1)->size(), 3u);
 }
 
 }  // namespace

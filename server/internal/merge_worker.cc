@@ -1,11 +1,13 @@
 #include "server/internal/merge_worker.h"
 
+#include <chrono>
 #include <cstdio>
 
 namespace exo::server::internal {
 
-MergeWorker::MergeWorker(storage::MapStore* store, VocabularySource vocabulary)
-    : store_(store), vocabulary_(std::move(vocabulary)) {}
+MergeWorker::MergeWorker(storage::MapStore* store, VocabularySource vocabulary,
+                         double stale_after_s)
+    : store_(store), vocabulary_(std::move(vocabulary)), stale_after_s_(stale_after_s) {}
 
 MergeWorker::~MergeWorker() {
   {
@@ -17,22 +19,32 @@ MergeWorker::~MergeWorker() {
 }
 
 void MergeWorker::Start() {
+  QueueWaiting(/*queued=*/true);
+  thread_ = std::thread([this] { Run(); });
+}
+
+void MergeWorker::QueueWaiting(bool queued) {
+  const double now =
+      std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
   StatusOr<std::vector<storage::MapSummary>> maps = store_->ListMaps();
-  if (maps.ok()) {
-    for (const storage::MapSummary& map : *maps) {
-      StatusOr<std::vector<storage::JobRecord>> jobs = store_->ListJobs(map.id);
-      if (!jobs.ok()) continue;
-      for (const storage::JobRecord& job : *jobs) {
-        if (job.kind == "merge" && job.state == storage::JobState::kQueued) Enqueue(job.id);
+  if (!maps.ok()) return;
+  for (const storage::MapSummary& map : *maps) {
+    StatusOr<std::vector<storage::JobRecord>> jobs = store_->ListJobs(map.id);
+    if (!jobs.ok()) continue;
+    for (const storage::JobRecord& job : *jobs) {
+      if (job.kind != "merge") continue;
+      if ((queued && job.state == storage::JobState::kQueued) ||
+          (job.state == storage::JobState::kRunning && now - job.updated_at_s > stale_after_s_)) {
+        Enqueue(job.id);
       }
     }
   }
-  thread_ = std::thread([this] { Run(); });
 }
 
 void MergeWorker::Enqueue(int64_t job_id) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
+    if (!pending_.insert(job_id).second) return;
     queue_.push_back(job_id);
   }
   wake_.notify_one();
@@ -43,10 +55,17 @@ void MergeWorker::Run() {
     int64_t job_id = 0;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      wake_.wait(lock, [this] { return stopping_ || !queue_.empty(); });
+      const bool woken = wake_.wait_for(lock, std::chrono::seconds(60),
+                                        [this] { return stopping_ || !queue_.empty(); });
       if (stopping_) return;
+      if (!woken) {
+        lock.unlock();
+        QueueWaiting(/*queued=*/false);
+        continue;
+      }
       job_id = queue_.front();
       queue_.pop_front();
+      pending_.erase(job_id);
     }
     StatusOr<std::shared_ptr<const pipeline::place::Vocabulary>> vocabulary = vocabulary_();
     if (!vocabulary.ok()) {
