@@ -64,9 +64,21 @@ if [[ " $PARTS " == *" two "* ]]; then
   echo -n "route 1 odometry alone (best yaw + translation fit): "
   "$EVAL" --db "$W/alone.db" --map home --version 1 --session 1 \
     --groundtruth "$W/h1/groundtruth.txt" --frame-session 1 --frame-groundtruth "$W/h1/groundtruth.txt"
-  terrain base "$W/h0" "$W/two.db" 1 1
+  # The same with the base mapped from odometry too (the map frame: route 0's odometry frame,
+  # fitted to its ground truth for the figures).
+  rm -f "$W/odo.db"
+  "$BIN" map --dataset "$W/h0" --db "$W/odo.db" --map home --quiet --json > /dev/null
+  "$BIN" merge --db "$W/odo.db" --map home --dataset "$W/h1" --json --quiet > "$W/odo.json"
+  odo_merged=$(json_field "$W/odo.json" "d['version_id']")
+  echo -n "base from odometry: route 0 alone: "
+  "$EVAL" --db "$W/odo.db" --map home --version 1 --session 1 \
+    --groundtruth "$W/h0/groundtruth.txt" --frame-session 1 --frame-groundtruth "$W/h0/groundtruth.txt"
+  echo -n "base from odometry: route 1 keyframes in the map frame: "
+  "$EVAL" --db "$W/odo.db" --map home --version "$odo_merged" --session 2 \
+    --groundtruth "$W/h1/groundtruth.txt" --frame-session 1 --frame-groundtruth "$W/h0/groundtruth.txt"
+  terrain base "$W/h0" "$W/odo.db" 1 1
   terrain alone "$W/h1" "$W/alone.db" 1 1
-  terrain merged "$W/h0" "$W/two.db" "$merged" 1
+  terrain merged "$W/h0" "$W/odo.db" "$odo_merged" 1
   # Per room (label and floor name one room of home-2floor): mean distance of mesh samples to
   # the true surface, all faces / near-horizontal faces, in cm; '-' where a map has no such room.
   python3 - "$W" << 'PY'
@@ -76,7 +88,7 @@ runs = {t: json.load(open(f"{w}/terrain-{t}.json")) for t in ("base", "alone", "
 rooms = {t: {(r["label"], r["floor"]): r for r in d["rooms"]} for t, d in runs.items()}
 def cell(r):
     return "-" if r is None else "%.2f / %.2f" % (100 * r["all"]["mean_m"], 100 * r["horizontal"]["mean_m"])
-print("terrain error per room, mean all faces / horizontal faces [cm]:")
+print("terrain error per room (base from odometry), mean all faces / horizontal faces [cm]:")
 print("  %-22s %-15s %-15s %-15s" % ("room", "route 0 alone", "route 1 alone", "merged"))
 for key in sorted(set().union(*[set(r) for r in rooms.values()]), key=lambda k: (k[1], k[0])):
     print("  %-22s %-15s %-15s %-15s" % ("%s (floor %d)" % key, *[cell(rooms[t].get(key)) for t in ("base", "alone", "merged")]))
