@@ -59,14 +59,22 @@ int main(int argc, char** argv) {
   int64_t version = 0, session = 0, frame_session = 0;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i], value = argv[i + 1];
-    if (flag == "--db") db = value;
-    else if (flag == "--map") map = value;
-    else if (flag == "--version") version = std::stoll(value);
-    else if (flag == "--session") session = std::stoll(value);
-    else if (flag == "--groundtruth") groundtruth = value;
-    else if (flag == "--frame-session") frame_session = std::stoll(value);
-    else if (flag == "--frame-groundtruth") frame_groundtruth = value;
-    else return Fail("unknown flag " + flag);
+    if (flag == "--db")
+      db = value;
+    else if (flag == "--map")
+      map = value;
+    else if (flag == "--version")
+      version = std::stoll(value);
+    else if (flag == "--session")
+      session = std::stoll(value);
+    else if (flag == "--groundtruth")
+      groundtruth = value;
+    else if (flag == "--frame-session")
+      frame_session = std::stoll(value);
+    else if (flag == "--frame-groundtruth")
+      frame_groundtruth = value;
+    else
+      return Fail("unknown flag " + flag);
   }
   if (db.empty() || map.empty() || version <= 0 || session <= 0 || groundtruth.empty()) {
     return Fail("need --db --map --version --session --groundtruth");
