@@ -413,9 +413,9 @@ StatusOr<storage::JobRecord> RunMergeJob(
   }
   EXO_RETURN_IF_ERROR(store->UpdateJob(job_id, {.state = storage::JobState::kRunning}));
   StatusOr<MergeSpec> spec = ParseMergeSpec(job.map_id, job.parameters_json);
-  StatusOr<MergeOutcome> outcome = spec.status();
   std::string failure_json;
-  if (spec.ok()) {
+  const StatusOr<MergeOutcome> outcome = [&]() -> StatusOr<MergeOutcome> {
+    if (!spec.ok()) return spec.status();
     auto last = std::chrono::steady_clock::now();
     double last_fraction = 0.0;
     auto report = [&](const std::string& stage, double fraction) {
@@ -429,8 +429,8 @@ StatusOr<storage::JobRecord> RunMergeJob(
             job_id, {.state = storage::JobState::kRunning, .progress = std::min(fraction, 0.99)});
       }
     };
-    outcome = RunMerge(store, *spec, std::move(vocabulary), options, report, &failure_json);
-  }
+    return RunMerge(store, *spec, std::move(vocabulary), options, report, &failure_json);
+  }();
   storage::JobUpdate end;
   if (outcome.ok()) {
     end = {.state = storage::JobState::kSucceeded,
