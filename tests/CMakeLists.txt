@@ -54,3 +54,6 @@ exo_test(merge_test ONE_PROCESS
   DEPS exo_server exo_api exo_storage exo_place exo_pipeline PkgConfig::HTTPLIB
     nlohmann_json::nlohmann_json)
 add_dependencies(merge_test exosense)
+# Four simulations with the full rig: ~1 min in release, ~4 min under ASan alone, more beside the
+# other tests; past ctest's 600 s default only if the machine is badly overloaded.
+set_tests_properties(merge_test PROPERTIES TIMEOUT 900)
