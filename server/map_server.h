@@ -52,9 +52,9 @@ struct ServerOptions {
   // below; a runaway client does not starve the others.
   double rate_limit_per_s = 100.0;
   double rate_limit_burst = 200.0;
-  // A merge job left running this long without progress by a process that died is run again
-  // (merge_job.h kMergeJobStaleAfterS). Default: 120 s.
-  double merge_job_stale_after_s = 120.0;
+  // A merge job left running this long without progress by a process that died is run again.
+  // Default: storage::kJobStaleAfterS (120 s).
+  double merge_job_stale_after_s = storage::kJobStaleAfterS;
 
   Status Validate() const;
 };

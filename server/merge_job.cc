@@ -397,18 +397,16 @@ StatusOr<storage::JobRecord> RunMergeJob(
                                 " job, not a merge");
   }
   // Earlier runs of the same merge that a crash left running.
-  const double now =
-      std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
   EXO_ASSIGN_OR_RETURN(std::vector<storage::JobRecord> jobs, store->ListJobs(job.map_id));
   for (const storage::JobRecord& j : jobs) {
-    if (j.id != job_id && j.kind == "merge" && j.state == storage::JobState::kRunning &&
-        j.parameters_json == job.parameters_json && now - j.updated_at_s > stale_after_s) {
-      EXO_RETURN_IF_ERROR(
-          store->UpdateJob(j.id, {.state = storage::JobState::kFailed,
-                                  .progress = j.progress,
-                                  .error = "interrupted: no progress for " +
-                                           std::to_string(static_cast<int>(now - j.updated_at_s)) +
-                                           " s; rerun as job " + std::to_string(job_id)}));
+    if (j.id != job_id && j.kind == "merge" && j.parameters_json == job.parameters_json &&
+        storage::IsAbandoned(j, stale_after_s)) {
+      EXO_RETURN_IF_ERROR(store->UpdateJob(
+          j.id, {.state = storage::JobState::kFailed,
+                 .progress = j.progress,
+                 .error = "interrupted: no progress for " +
+                          std::to_string(static_cast<int>(storage::SecondsSinceUpdate(j))) +
+                          " s; rerun as job " + std::to_string(job_id)}));
     }
   }
   EXO_RETURN_IF_ERROR(store->UpdateJob(job_id, {.state = storage::JobState::kRunning}));

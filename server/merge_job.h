@@ -66,10 +66,6 @@ StatusOr<MergeOutcome> RunMerge(storage::MapStore* store, const MergeSpec& spec,
                                 const std::function<void(const std::string&, double)>& progress,
                                 std::string* failure_json = nullptr);
 
-// A running merge records its progress at least every few seconds of work; one whose record is
-// older than this was left running by a process that died. Default: 120 s.
-inline constexpr double kMergeJobStaleAfterS = 120.0;
-
 // Runs job `job_id` (kind "merge", parameters from MergeSpecJson; queued, or a running one being
 // resumed): marks it running, records its progress, then succeeded (result and version) or
 // failed (the reason). Other jobs of the same map and parameters left running by a process that
@@ -79,7 +75,7 @@ StatusOr<storage::JobRecord> RunMergeJob(
     storage::MapStore* store, int64_t job_id,
     std::shared_ptr<const pipeline::place::Vocabulary> vocabulary, const MergeJobOptions& options,
     const std::function<void(const std::string&, double)>& progress = {},
-    double stale_after_s = kMergeJobStaleAfterS);
+    double stale_after_s = storage::kJobStaleAfterS);
 
 // A session's keyframes in a version: kept ones at the version's poses, absorbed ones (left out of
 // its graph by a merge) through their anchors. Ordered by seq.

@@ -132,6 +132,14 @@ struct JobRecord {
   double updated_at_s = 0.0;
 };
 
+// A running job records its progress at least every few seconds of work; one whose record has
+// not changed for longer than this was left running by a process that died. Default: 120 s.
+inline constexpr double kJobStaleAfterS = 120.0;
+// Seconds since the job's record last changed (updated_at_s, Unix time).
+double SecondsSinceUpdate(const JobRecord& job);
+// Running, and its record unchanged for more than stale_after_s.
+bool IsAbandoned(const JobRecord& job, double stale_after_s = kJobStaleAfterS);
+
 struct JobUpdate {
   JobState state = JobState::kRunning;
   double progress = 0.0;

@@ -204,6 +204,14 @@ StatusOr<JobState> ParseJobState(const std::string& name) {
   return InvalidArgumentError("unknown job state '" + name + "'");
 }
 
+double SecondsSinceUpdate(const JobRecord& job) {
+  return internal::NowUnixSeconds() - job.updated_at_s;
+}
+
+bool IsAbandoned(const JobRecord& job, double stale_after_s) {
+  return job.state == JobState::kRunning && SecondsSinceUpdate(job) > stale_after_s;
+}
+
 int CurrentSchemaVersion() { return internal::LatestSchemaVersion(); }
 
 StatusOr<std::unique_ptr<MapStore>> OpenSqliteMapStore(const std::string& path,

@@ -24,8 +24,6 @@ void MergeWorker::Start() {
 }
 
 void MergeWorker::QueueWaiting(bool queued) {
-  const double now =
-      std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
   StatusOr<std::vector<storage::MapSummary>> maps = store_->ListMaps();
   if (!maps.ok()) return;
   for (const storage::MapSummary& map : *maps) {
@@ -34,7 +32,7 @@ void MergeWorker::QueueWaiting(bool queued) {
     for (const storage::JobRecord& job : *jobs) {
       if (job.kind != "merge") continue;
       if ((queued && job.state == storage::JobState::kQueued) ||
-          (job.state == storage::JobState::kRunning && now - job.updated_at_s > stale_after_s_)) {
+          storage::IsAbandoned(job, stale_after_s_)) {
         Enqueue(job.id);
       }
     }

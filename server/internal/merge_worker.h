@@ -25,7 +25,7 @@ class MergeWorker {
   using VocabularySource =
       std::function<StatusOr<std::shared_ptr<const pipeline::place::Vocabulary>>()>;
   MergeWorker(storage::MapStore* store, VocabularySource vocabulary,
-              double stale_after_s = kMergeJobStaleAfterS);
+              double stale_after_s = storage::kJobStaleAfterS);
   // Finishes the job running (a merge is not interrupted half-way), then stops.
   ~MergeWorker();
   MergeWorker(const MergeWorker&) = delete;
