@@ -256,4 +256,37 @@ Status WriteGridPng(const std::string& path, const core::GridMap& grid, const st
   return Status::Ok();
 }
 
+StatusOr<std::string> RenderGridOverlayPng(const core::GridMap& grid, const std::string& layer,
+                                           TerrainColouring colouring, double lo, double hi) {
+  if (!grid.HasLayer(layer)) {
+    return InvalidArgumentError("terrain overlay: no layer '" + layer + "'");
+  }
+  if (!(std::isfinite(lo) && std::isfinite(hi) && hi > lo)) {
+    return InvalidArgumentError("terrain overlay: the colour range must be finite with max > min");
+  }
+  if (grid.size_x() < 1 || grid.size_y() < 1 || grid.size_x() > 16384 || grid.size_y() > 16384) {
+    return InvalidArgumentError("terrain overlay: grid size out of range");
+  }
+  const core::GridMap::Layer& values = grid.layer(layer);
+  cv::Mat image(grid.size_y(), grid.size_x(), CV_8UC4, cv::Scalar(0, 0, 0, 0));
+  for (int j = 0; j < grid.size_y(); ++j) {
+    cv::Vec4b* row = image.ptr<cv::Vec4b>(grid.size_y() - 1 - j);
+    for (int i = 0; i < grid.size_x(); ++i) {
+      const float v = values(i, j);
+      if (!std::isfinite(v)) continue;
+      const Rgb c = TerrainColour(colouring, std::clamp((v - lo) / (hi - lo), 0.0, 1.0));
+      row[i] = cv::Vec4b(c.b, c.g, c.r, 255);
+    }
+  }
+  std::vector<uchar> png;
+  try {
+    if (!cv::imencode(".png", image, png)) {
+      return InternalError("terrain overlay: PNG encoding failed");
+    }
+  } catch (const cv::Exception& e) {
+    return InternalError(std::string("terrain overlay: PNG encoding failed: ") + e.what());
+  }
+  return std::string(png.begin(), png.end());
+}
+
 }  // namespace exo::eval

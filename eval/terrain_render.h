@@ -67,6 +67,13 @@ struct TerrainRenderLayout {
 TerrainRenderLayout ComputeTerrainRenderLayout(const core::GridMap& grid,
                                                const TerrainRenderOptions& options = {});
 
+// An overlay for a map viewer: one RGBA pixel per cell, row 0 the cell row of largest y (north
+// up), unknown cells transparent, values coloured over [lo, hi] (traversability: 0..1). Whoever
+// draws it places it at the grid's origin and size. InvalidArgument for a missing layer or
+// hi <= lo.
+StatusOr<std::string> RenderGridOverlayPng(const core::GridMap& grid, const std::string& layer,
+                                           TerrainColouring colouring, double lo, double hi);
+
 // PNG bytes of the render. InvalidArgument for bad options, a missing layer, or an image larger
 // than 16384 px on a side (lower pixels_per_cell).
 StatusOr<std::string> RenderGridPng(const core::GridMap& grid, const std::string& layer,

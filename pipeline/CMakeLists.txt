@@ -24,6 +24,7 @@ exo_library(exo_pipeline
     room_prototypes.cc
     terrain/depth_projector.cc
     terrain/elevation_map.cc
+    terrain/accessibility.cc
     terrain/reachability.cc
     terrain/room_fusion.cc
     terrain/terrain_mapper.cc

@@ -1,3 +1,16 @@
+# The web viewer (issue 10), compiled into the server.
+set(EXO_UI_FILES
+  ${PROJECT_SOURCE_DIR}/clients/web/index.html
+  ${PROJECT_SOURCE_DIR}/clients/web/app.js
+  ${PROJECT_SOURCE_DIR}/clients/web/viewer.css)
+add_custom_command(
+  OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/ui_assets.cc
+  COMMAND ${CMAKE_COMMAND} -DOUT=${CMAKE_CURRENT_BINARY_DIR}/ui_assets.cc "-DFILES=${EXO_UI_FILES}"
+          -P ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+  DEPENDS ${EXO_UI_FILES} ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+  COMMENT "Embedding the web viewer's files"
+  VERBATIM)
+
 exo_library(exo_server
   SOURCES
     auth.cc
@@ -15,7 +28,10 @@ exo_library(exo_server
     relocaliser_cache.cc
     session_routes.cc
     version_routes.cc
+    version_edit.cc
+    viewer_routes.cc
     terrain_view.cc
+    ${CMAKE_CURRENT_BINARY_DIR}/ui_assets.cc
   PUBLIC_DEPS exo_core exo_storage exo_place exo_pipeline
   PRIVATE_DEPS exo_api exo_eval PkgConfig::HTTPLIB Threads::Threads OpenSSL::Crypto
     nlohmann_json::nlohmann_json opencv_imgcodecs)
@@ -28,3 +44,4 @@ exo_test(server_test
 exo_test(relocalisation_index_test ONE_PROCESS
   SOURCES relocalisation_index_test.cc
   DEPS exo_server exo_pipeline exo_place exo_storage opencv_core)
+

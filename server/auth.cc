@@ -109,6 +109,10 @@ Status CheckAction(const storage::TokenRecord& token, Action action) {
       allowed |= token.kind == TokenKind::kDevice;
       what = "relocalise";
       break;
+    case Action::kAnnotate:
+      allowed |= token.kind == TokenKind::kClinician;
+      what = "correct maps and patient profiles";
+      break;
     case Action::kMerge:
       what = "run merge jobs";
       break;

@@ -23,6 +23,7 @@ enum class Action {
   kReadMap,     // Clinician of the home, admin.
   kUpload,      // Device of the home, admin.
   kRelocalise,  // Device of the home, admin.
+  kAnnotate,    // Clinician of the home, admin: correct room labels, set the patient profile.
   kMerge,       // Admin.
   kOperate,     // Admin: metrics.
 };

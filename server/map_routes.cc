@@ -1,7 +1,11 @@
 // The read routes of maps: the map list, a map's versions and content, rooms, room terrain and
 // keyframe images.
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <optional>
+#include <utility>
+#include <vector>
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
@@ -18,6 +22,23 @@ namespace exo::server::internal {
 namespace {
 
 StatusOr<int64_t> MapId(const httplib::Request& req) { return ParseId(req.matches[1], "map id"); }
+
+// The 2nd and 98th percentiles of a grid's known heights (0, 0 when none is known).
+std::pair<double, double> HeightRange(const core::GridMap& grid) {
+  if (!grid.HasLayer(pipeline::terrain::kElevation)) return {0.0, 0.0};
+  const core::GridMap::Layer& h = grid.layer(pipeline::terrain::kElevation);
+  std::vector<float> known;
+  for (Eigen::Index k = 0; k < h.size(); ++k) {
+    if (std::isfinite(h.data()[k])) known.push_back(h.data()[k]);
+  }
+  if (known.empty()) return {0.0, 0.0};
+  auto at = [&](double q) {
+    auto it = known.begin() + static_cast<std::ptrdiff_t>(q * (known.size() - 1));
+    std::nth_element(known.begin(), it, known.end());
+    return static_cast<double>(*it);
+  };
+  return {at(0.02), at(0.98)};
+}
 
 class MapRoutes {
  public:
@@ -65,10 +86,19 @@ class MapRoutes {
     return Status::Ok();
   }
 
+  // A version never changes, so its room list (whose height ranges need every room's grid) is
+  // kept with the rendered terrain.
   Status GetRooms(const httplib::Request& req, httplib::Response& res) {
     EXO_ASSIGN_OR_RETURN(int64_t map_id, MapId(req));
     EXO_ASSIGN_OR_RETURN(std::optional<int64_t> version_id, ParseVersionParam(req));
     EXO_ASSIGN_OR_RETURN(storage::VersionRecord version, store_->GetVersion(map_id, version_id));
+    const std::string key = "rooms/" + std::to_string(map_id) + "/" + std::to_string(version.id) +
+                            "/" + req.get_header_value("Accept");
+    if (std::shared_ptr<const CachedResponse> hit = cache_->Find(key)) {
+      res.status = 200;
+      res.set_content(hit->body, hit->content_type.c_str());
+      return Status::Ok();
+    }
     EXO_ASSIGN_OR_RETURN(std::vector<storage::RoomRecord> rooms,
                          store_->ListRooms(map_id, version.id));
     api::v1::RoomList list;
@@ -84,9 +114,16 @@ class MapRoutes {
         room->set_terrain_url("/v1/maps/" + std::to_string(map_id) + "/rooms/" +
                               std::to_string(r.room_id) +
                               "/terrain?version=" + std::to_string(version.id));
+        EXO_ASSIGN_OR_RETURN(core::GridMap grid,
+                             store_->GetRoomTerrain(map_id, version.id, r.room_id));
+        const auto [low, high] = HeightRange(grid);
+        room->set_terrain_low_m(low);
+        room->set_terrain_high_m(high);
       }
     }
     Reply(req, res, list);
+    cache_->Put(key, std::make_shared<const CachedResponse>(
+                         CachedResponse{res.body, res.get_header_value("Content-Type")}));
     return Status::Ok();
   }
 
@@ -100,7 +137,13 @@ class MapRoutes {
     EXO_ASSIGN_OR_RETURN(std::string layer,
                          ParseChoiceParam(req, "layer", {"elevation", "traversability"}));
     EXO_ASSIGN_OR_RETURN(std::string format,
-                         ParseChoiceParam(req, "format", {"png", "ply", "grid"}));
+                         ParseChoiceParam(req, "format", {"png", "ply", "grid", "overlay"}));
+    // format=overlay: elevation is coloured over [min, max] (a viewer gives one floor's range).
+    EXO_ASSIGN_OR_RETURN(double low, ParseDoubleParam(req, "min", 0.0, -100.0, 100.0));
+    EXO_ASSIGN_OR_RETURN(double high, ParseDoubleParam(req, "max", 1.0, -100.0, 100.0));
+    if (format == "overlay" && !(high > low)) {
+      return InvalidArgumentError("query parameters: max must be above min");
+    }
     EXO_ASSIGN_OR_RETURN(std::string score,
                          ParseChoiceParam(req, "score", {"probability", "margin"}));
     terrain::StepTraversabilityOptions step;
@@ -114,16 +157,18 @@ class MapRoutes {
     EXO_ASSIGN_OR_RETURN(storage::VersionRecord version, store_->GetVersion(map_id, version_id));
     char parameters[96];
     std::snprintf(parameters, sizeof(parameters), "%.6g/%.6g", step.stride_m, step.step_height_m);
-    const std::string key = std::to_string(map_id) + "/" + std::to_string(version.id) + "/" +
-                            std::to_string(room_id) + "/" + layer + "/" + format + "/" + score +
-                            "/" + parameters + "/" +
-                            (format == "grid" ? req.get_header_value("Accept") : "");
+    const std::string key =
+        std::to_string(map_id) + "/" + std::to_string(version.id) + "/" + std::to_string(room_id) +
+        "/" + layer + "/" + format + "/" + score + "/" + parameters + "/" +
+        (format == "grid" ? req.get_header_value("Accept") : "") +
+        (format == "overlay" ? std::to_string(low) + "/" + std::to_string(high) : "");
     if (std::shared_ptr<const CachedResponse> hit = cache_->Find(key)) {
       res.status = 200;
       res.set_content(hit->body, hit->content_type.c_str());
       return Status::Ok();
     }
-    EXO_RETURN_IF_ERROR(RenderTerrain(req, res, map_id, version.id, room_id, layer, format, step));
+    EXO_RETURN_IF_ERROR(
+        RenderTerrain(req, res, map_id, version.id, room_id, layer, format, step, low, high));
     cache_->Put(key, std::make_shared<const CachedResponse>(
                          CachedResponse{res.body, res.get_header_value("Content-Type")}));
     return Status::Ok();
@@ -132,7 +177,8 @@ class MapRoutes {
   Status RenderTerrain(const httplib::Request& req, httplib::Response& res, int64_t map_id,
                        int64_t version_id, int32_t room_id, const std::string& layer,
                        const std::string& format,
-                       const pipeline::terrain::StepTraversabilityOptions& step) {
+                       const pipeline::terrain::StepTraversabilityOptions& step, double low,
+                       double high) {
     namespace terrain = pipeline::terrain;
     EXO_ASSIGN_OR_RETURN(RoomTerrain room, LoadRoomTerrain(store_, map_id, version_id, room_id));
     const bool traversability = layer == "traversability";
@@ -146,6 +192,12 @@ class MapRoutes {
                            RenderRoomTerrain(store_, map_id, room,
                                              traversability ? std::optional(step) : std::nullopt));
       res.set_content(std::move(picture.png), "image/png");
+    } else if (format == "overlay") {
+      EXO_ASSIGN_OR_RETURN(
+          std::string png,
+          RenderRoomOverlay(store_, map_id, room,
+                            traversability ? std::optional(step) : std::nullopt, low, high));
+      res.set_content(std::move(png), "image/png");
     } else {
       const core::GridMap* shown = &room.grid;
       std::string shown_layer = terrain::kElevation;

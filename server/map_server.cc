@@ -247,6 +247,7 @@ class MapServer::Impl {
     internal::AddRelocaliseRoutes(router_, &relocalisers_, &metrics_,
                                   options_.max_concurrent_relocalisations);
     internal::AddMergeRoutes(router_, store_, &merges_);
+    internal::AddViewerRoutes(router_, store_, &responses_);
     // Unmatched routes and httplib's own rejections (too large, bad request) get an Error body.
     server_.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
       const int code = res.status;

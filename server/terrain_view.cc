@@ -84,6 +84,18 @@ StatusOr<TerrainPicture> RenderRoomTerrain(
   return out;
 }
 
+StatusOr<std::string> RenderRoomOverlay(
+    storage::MapStore* store, int64_t map_id, const RoomTerrain& room,
+    const std::optional<terrain::StepTraversabilityOptions>& step, double low, double high) {
+  if (!step) {
+    return eval::RenderGridOverlayPng(room.grid, terrain::kElevation,
+                                      eval::TerrainColouring::kElevation, low, high);
+  }
+  EXO_ASSIGN_OR_RETURN(core::GridMap t, ComputeRoomTraversability(store, map_id, room, *step));
+  return eval::RenderGridOverlayPng(t, terrain::kTraversability,
+                                    eval::TerrainColouring::kTraversability, 0.0, 1.0);
+}
+
 std::string RoomTerrainPly(const RoomTerrain& room, size_t* triangles) {
   const core::TriangleMesh mesh = core::GridToMesh(room.grid, terrain::kElevation);
   if (triangles != nullptr) *triangles = mesh.triangles.size();

@@ -47,6 +47,13 @@ StatusOr<TerrainPicture> RenderRoomTerrain(
     const std::optional<pipeline::terrain::StepTraversabilityOptions>& step,
     int pixels_per_cell = 0);
 
+// The same as an overlay for a map viewer (eval::RenderGridOverlayPng): elevation coloured over
+// [low, high], or this patient's traversability over 0..1.
+StatusOr<std::string> RenderRoomOverlay(
+    storage::MapStore* store, int64_t map_id, const RoomTerrain& terrain,
+    const std::optional<pipeline::terrain::StepTraversabilityOptions>& step, double low,
+    double high);
+
 // The room's elevation as a binary PLY triangle mesh (map frame); *triangles gets their count.
 std::string RoomTerrainPly(const RoomTerrain& terrain, size_t* triangles = nullptr);
 

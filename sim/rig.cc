@@ -101,7 +101,9 @@ core::ImuNoise AlphasenseImuNoise() {
 
 }  // namespace
 
-std::vector<std::string> RigNames() { return {"default", "wide3", "wide2", "narrow3", "narrow2"}; }
+std::vector<std::string> RigNames() {
+  return {"default", "wide3", "wide2", "narrow3", "narrow2", "rgbd"};
+}
 
 StatusOr<RigSpec> MakeRig(std::string_view name) {
   RigSpec rig;
@@ -110,6 +112,8 @@ StatusOr<RigSpec> MakeRig(std::string_view name) {
   if (name == "default") {
     rig.cameras = GlobalShutterCameras(/*wide=*/true, 3);
     for (RigCamera& cam : RgbdCameras()) rig.cameras.push_back(cam);
+  } else if (name == "rgbd") {
+    rig.cameras = RgbdCameras();
   } else if (name == "wide3" || name == "wide2" || name == "narrow3" || name == "narrow2") {
     rig.cameras = GlobalShutterCameras(name[0] == 'w', name.back() - '0');
   } else {

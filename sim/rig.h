@@ -37,7 +37,8 @@ struct RigSpec {
 
 // "default" (3 wide cameras + IMU + 2 RGB-D) and the camera-study variants "wide3", "wide2",
 // "narrow3", "narrow2" (global-shutter cameras + IMU only; paper Table I: wide = 92.4 x 126 deg,
-// narrow = 64 x 90 deg, H x V).
+// narrow = 64 x 90 deg, H x V), and "rgbd" (the two RGB-D cameras + IMU: enough to map from
+// ground-truth poses at a third of the default's rendering time).
 std::vector<std::string> RigNames();
 StatusOr<RigSpec> MakeRig(std::string_view name);
 

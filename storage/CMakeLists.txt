@@ -5,6 +5,7 @@ exo_library(exo_storage
     internal/schema.cc
     internal/sqlite_db.cc
     internal/store_ops.cc
+    internal/store_profiles.cc
     internal/store_read.cc
     internal/store_jobs.cc
     internal/store_tokens.cc

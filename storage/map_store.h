@@ -157,6 +157,14 @@ struct AuditEntry {
   std::string details_json = "{}";
 };
 
+// A home's patient: the stride and step height (s*, h*) traversability is computed for.
+struct PatientProfile {
+  double stride_m = 0.20;       // (0, 1] m.
+  double step_height_m = 0.20;  // [0.01, 0.5] m.
+  double updated_at_s = 0.0;    // Unix time; set by the store.
+  std::string updated_by;       // Audit actor of who set it; set by the caller.
+};
+
 // Who may call the server (server/auth.h decides what each kind may do).
 enum class TokenKind { kDevice, kClinician, kAdmin };
 const char* TokenKindName(TokenKind kind);  // "device", "clinician", "admin".
@@ -286,6 +294,13 @@ class MapStore : public core::MapSink {
   virtual Status AppendAudit(const AuditEntry& entry) = 0;
   // Newest first; map_id nullopt = all maps.
   virtual StatusOr<std::vector<AuditEntry>> ListAudit(std::optional<int64_t> map_id, int limit) = 0;
+
+  // --- Patient profiles
+  // --------------------------------------------------------------------------- NotFound when the
+  // map has none yet (or the map does not exist).
+  virtual StatusOr<PatientProfile> GetPatientProfile(int64_t map_id) = 0;
+  // Sets (replaces) the map's profile and audits it; InvalidArgument naming the value out of range.
+  virtual Status SetPatientProfile(int64_t map_id, const PatientProfile& profile) = 0;
 
   // --- Access tokens ---------------------------------------------------------------------------
   // AlreadyExists when the hash is taken; InvalidArgument for a spec that breaks the rules above.

@@ -1,6 +1,8 @@
 #include <sqlite3.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -460,6 +462,47 @@ TEST_F(SqliteMapStoreTest, TokensAreStoredByHashWithTheirHomesAndCanBeRevoked) {
   ASSERT_EQ(audit->size(), 3u);
   EXPECT_EQ(audit->at(0).action, "token.revoke");
   for (const AuditEntry& e : *audit) EXPECT_EQ(e.details_json.find("aaaa"), std::string::npos);
+}
+
+TEST_F(SqliteMapStoreTest, PatientProfileIsSetPerHomeReplacedAndAudited) {
+  auto store = Open();
+  auto session = store->BeginSession("flat", {});
+  ASSERT_TRUE(session.ok());
+  const int64_t map_id = store->FindMap("flat")->id;
+  EXPECT_EQ(store->GetPatientProfile(map_id).status().code(), StatusCode::kNotFound);
+  ASSERT_TRUE(
+      store
+          ->SetPatientProfile(
+              map_id, {.stride_m = 0.3, .step_height_m = 0.12, .updated_by = "clinician:2:dr-lee"})
+          .ok());
+  ASSERT_TRUE(
+      store
+          ->SetPatientProfile(
+              map_id, {.stride_m = 0.25, .step_height_m = 0.1, .updated_by = "clinician:2:dr-lee"})
+          .ok());
+  StatusOr<PatientProfile> profile = store->GetPatientProfile(map_id);
+  ASSERT_TRUE(profile.ok()) << profile.status().ToString();
+  EXPECT_DOUBLE_EQ(profile->stride_m, 0.25);
+  EXPECT_DOUBLE_EQ(profile->step_height_m, 0.1);
+  EXPECT_EQ(profile->updated_by, "clinician:2:dr-lee");
+  EXPECT_GT(profile->updated_at_s, 1.7e9);
+  EXPECT_EQ(CountRows("patient_profiles"), 1);
+  // Out of range, NaN, nobody, no such map: refused, the stored profile unchanged.
+  for (const PatientProfile& bad : std::vector<PatientProfile>{
+           {.stride_m = 0.0, .step_height_m = 0.1, .updated_by = "x"},
+           {.stride_m = 0.2, .step_height_m = 0.6, .updated_by = "x"},
+           {.stride_m = std::nan(""), .step_height_m = 0.1, .updated_by = "x"},
+           {.stride_m = 0.2, .step_height_m = 0.1, .updated_by = ""}}) {
+    EXPECT_EQ(store->SetPatientProfile(map_id, bad).code(), StatusCode::kInvalidArgument);
+  }
+  EXPECT_EQ(store->SetPatientProfile(map_id + 7, {.updated_by = "x"}).code(),
+            StatusCode::kNotFound);
+  EXPECT_DOUBLE_EQ(store->GetPatientProfile(map_id)->step_height_m, 0.1);
+  auto audit = store->ListAudit(map_id, 10);
+  ASSERT_TRUE(audit.ok());
+  EXPECT_EQ(std::count_if(audit->begin(), audit->end(),
+                          [](const AuditEntry& e) { return e.action == "profile.set"; }),
+            2);
 }
 
 }  // namespace

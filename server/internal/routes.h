@@ -33,6 +33,10 @@ void AddRelocaliseRoutes(Router& router, RelocaliserCache* cache, RequestMetrics
 // GET /v1/jobs/{id}. Jobs run on `worker`.
 void AddMergeRoutes(Router& router, storage::MapStore* store, MergeWorker* worker);
 
+// viewer_routes.cc: GET/PUT /v1/maps/{id}/profile, PUT .../rooms/{r}/label (a new version),
+// GET .../accessibility (answers kept in `cache`), and the web viewer's files at /ui/.
+void AddViewerRoutes(Router& router, storage::MapStore* store, ResponseCache* cache);
+
 }  // namespace exo::server::internal
 
 #endif  // EXO_SERVER_INTERNAL_ROUTES_H_

@@ -197,6 +197,18 @@ CREATE TABLE token_maps (
   PRIMARY KEY (token_id, map_name)
 ) WITHOUT ROWID;
 )sql"},
+      {4, "patient profiles: each home's stride and step height, set by its clinicians",
+       R"sql(
+-- The patient of a home (one per map): what the exoskeleton can step over, which traversability
+-- and the accessibility report use. Absent until a clinician sets it.
+CREATE TABLE patient_profiles (
+  map_id INTEGER PRIMARY KEY REFERENCES maps(id),
+  stride_m REAL NOT NULL CHECK (stride_m > 0 AND stride_m <= 1),
+  step_height_m REAL NOT NULL CHECK (step_height_m >= 0.01 AND step_height_m <= 0.5),
+  updated_at REAL NOT NULL,
+  updated_by TEXT NOT NULL
+);
+)sql"},
   };
   return migrations;
 }

@@ -98,6 +98,8 @@ class SqliteMapStore final : public MapStore {
   StatusOr<std::vector<AuditEntry>> ListAudit(std::optional<int64_t> map_id, int limit) override;
 
   // Access tokens.
+  StatusOr<PatientProfile> GetPatientProfile(int64_t map_id) override;
+  Status SetPatientProfile(int64_t map_id, const PatientProfile& profile) override;
   StatusOr<TokenRecord> CreateToken(const TokenSpec& spec) override;
   StatusOr<TokenRecord> FindToken(const std::string& secret_hash) override;
   StatusOr<std::vector<TokenRecord>> ListTokens() override;
