@@ -16,6 +16,7 @@ PACKAGES=(
   python3-protobuf python3-requests  # tests/python: a client from api/exosense.proto
   nginx-light  # deploy/nginx: the server behind a real nginx (tests/nginx)
   python3-open3d  # bench/odometry.sh's baseline (Open3D RGB-D odometry); /usr/bin/python3
+  chromium  # tests/web: the web viewer in a real headless browser (/usr/bin/chromium)
 )
 
 missing=()
@@ -34,6 +35,18 @@ if [ "${#missing[@]}" -gt 0 ]; then
   fi
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+# The web viewer's test driver (playwright-core, pinned by clients/web/package-lock.json) from the
+# npm registry, with the machine's Node.js (20 or later). The viewer itself needs no packages.
+if ! command -v npm >/dev/null 2>&1; then
+  echo "setup: need Node.js 20+ with npm for the web viewer's browser tests (tests/web)" >&2
+  exit 1
+fi
+if [ ! -f clients/web/node_modules/.package-lock.json ] ||
+   [ clients/web/package-lock.json -nt clients/web/node_modules/.package-lock.json ]; then
+  echo "setup: npm ci (clients/web)"
+  npm ci --prefix clients/web --no-audit --no-fund --loglevel=error
 fi
 
 if [ ! -f "$BUILD_DIR/build.ninja" ] || [ "$#" -gt 0 ]; then

@@ -57,3 +57,15 @@ add_dependencies(merge_test exosense)
 # Four simulations with the full rig: ~1 min in release, ~4 min under ASan alone, more beside the
 # other tests; past ctest's 600 s default only if the machine is badly overloaded.
 set_tests_properties(merge_test PROPERTIES TIMEOUT 900)
+
+# The clinician web viewer (issue 10) in Debian's chromium, driven by playwright-core from
+# clients/web/node_modules (scripts/setup.sh runs npm ci): a simulated two-floor home is mapped,
+# served, and browsed; screenshots go to tests/artefacts/viewer in the build folder. The browser
+# exercises the viewer and the server's routes, which the sanitizer build's own tests cover, so it
+# runs in the release build only (its simulation takes ~10x longer under the sanitizers).
+if(NOT EXO_SANITIZE)
+  add_test(NAME ViewerBrowserTest
+    COMMAND node ${CMAKE_CURRENT_SOURCE_DIR}/web/viewer_test.mjs $<TARGET_FILE:exosense>
+            ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/artefacts/viewer)
+  set_tests_properties(ViewerBrowserTest PROPERTIES TIMEOUT 600)
+endif()

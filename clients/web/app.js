@@ -70,7 +70,7 @@ function showMessage(text, kind = "error") {
 }
 
 function fail(error) {
-  console.error(error);
+  if (!(error instanceof ApiError)) console.error(error);  // A bug here, not the server's answer.
   showMessage(error.message || String(error));
   if (error.status === 401) logout(false);
 }
@@ -579,9 +579,11 @@ async function computeReport() {
   }
   const note = document.createElement("p");
   note.className = "hint";
-  note.textContent = "A room is reachable when the patient can get within half a metre of a place the " +
-    "recording walked through in it, over floor they can step on (and stairs whose steps are within " +
-    "their step height). Computed in " + report.compute_s.toFixed(2) + " s.";
+  note.textContent = "A room is reachable when the patient can walk onto at least a quarter of a square " +
+    "metre of its own floor (the floor nearest to where the recording walked in it), over cells they " +
+    "can step on, climbing only stairs whose steps are within their step height; \"partly\" when some " +
+    "places the recording walked through in it stay out of reach. A stairwell's own floor is mostly " +
+    "its stairs. Computed in " + report.compute_s.toFixed(2) + " s.";
   box.append(intro, table, blocking, note);
   await drawFloor();
 }
