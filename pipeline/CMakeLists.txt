@@ -59,9 +59,9 @@ exo_test(odometry_frontend_test ONE_PROCESS
   SOURCES odometry/odometry_test.cc
   DEPS exo_pipeline exo_sim exo_eval opencv_imgcodecs)
 
-# Terrain: elevation map, room fusion, traversability on hand-made grids.
+# Terrain: elevation map, room fusion, traversability, accessibility on hand-made grids.
 exo_test(terrain_test
-  SOURCES terrain/terrain_test.cc
+  SOURCES terrain/terrain_test.cc terrain/accessibility_test.cc
   DEPS exo_pipeline opencv_core)
 
 # Pose graph (issue 7): hand-made graphs, runs in well under a second.

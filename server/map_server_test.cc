@@ -425,7 +425,12 @@ TEST_F(MapServerTest, OpenApiDocumentMatchesTheRoutes) {
   }
   for (const MapServer::Route& route : server_->Routes()) {
     served.insert(route.method + " " + RouteShape(route.pattern));
-    if (!route.needs_token) EXPECT_EQ(route.pattern, "/healthz");
+    // Public: liveness and the web viewer's files (whose API calls carry the token).
+    if (!route.needs_token) {
+      EXPECT_TRUE(route.pattern == "/healthz" || route.pattern == "/" ||
+                  route.pattern.rfind("/ui", 0) == 0)
+          << route.pattern;
+    }
   }
   EXPECT_EQ(documented, served);
 }

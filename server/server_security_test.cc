@@ -181,6 +181,15 @@ TEST_F(ServerSecurityTest, AuthMatrixOverEveryRoute) {
       {"POST", "/v1/maps/1/merges", "{}", 401, 403, 403, 401, kRan, 403},
       {"GET", "/v1/maps/1/jobs", "", 401, 403, 403, 401, kRan, 403},
       {"GET", "/v1/jobs/" + std::to_string(job_), "", 401, 403, 403, 401, kRan, 403},
+      {"GET", "/v1/maps/1/profile", "", 401, 403, kRan, 401, kRan, 403},
+      {"PUT", "/v1/maps/1/profile", R"({"stride_m":0.2,"step_height_m":0.15})", 401, 403, kRan, 401,
+       kRan, 403},
+      {"PUT", "/v1/maps/1/rooms/0/label", R"({"label":"kitchen"})", 401, 403, kRan, 401, kRan, 403},
+      {"GET", "/v1/maps/1/accessibility", "", 401, 403, kRan, 401, kRan, 403},
+      {"GET", "/", "", kRan, kRan, kRan, kRan, kRan, kRan},
+      {"GET", "/ui", "", kRan, kRan, kRan, kRan, kRan, kRan},
+      {"GET", "/ui/", "", kRan, kRan, kRan, kRan, kRan, kRan},
+      {"GET", "/ui/app.js", "", kRan, kRan, kRan, kRan, kRan, kRan},
   };
   // Every route the server has is in the table.
   for (const MapServer::Route& served : server_->Routes()) {
