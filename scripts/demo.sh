@@ -35,6 +35,7 @@ echo
 echo "Tokens (shown once; the store keeps their hashes):"
 echo "  clinician: $CLINICIAN"
 echo "  device:    $DEVICE"
+echo "  web viewer: http://127.0.0.1:$PORT/ui/ (paste the clinician token)"
 echo "  curl -H \"Authorization: Bearer $CLINICIAN\" http://127.0.0.1:$PORT/v1/maps"
 echo "  build/bin/exosense relocalize --server http://127.0.0.1:$PORT --token $DEVICE \\"
 echo "    --map demo-home --dataset $DATASET --depth-factor $DEPTH_FACTOR --frames 900:1000 --every 10"

@@ -18,7 +18,8 @@ int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std
   FlagSet flags(
       "serve",
       "Serves a map store over HTTP (protobuf or JSON by Accept header) until SIGINT or\n"
-      "SIGTERM. Every route but /healthz needs a bearer token (`exosense token create`).");
+      "SIGTERM. Every route but /healthz and the web viewer's files (/ui/) needs a bearer token\n"
+      "(`exosense token create`).");
   flags.AddString("db", &db, "map store file", true);
   flags.AddString("host", &host, "address to bind");
   flags.AddInt("port", &port, "port to bind; 0 lets the OS choose");

@@ -140,6 +140,10 @@ async function openHome(mapId, versionId) {
     api(`/v1/maps/${mapId}/profile`),
   ]);
   if (seq !== state.loadSeq) return;
+  if (!detail.version) {
+    throw new ApiError(404, `The home "${detail.summary.name}" has no map yet: upload and commit a ` +
+      "session first.");
+  }
   const changedHome = state.mapId !== mapId;
   state.mapId = mapId;
   state.versionId = versionId;
@@ -450,6 +454,8 @@ function renderVersions() {
   }
   const ol = $("timeline");
   ol.replaceChildren();
+  // What each version changed, from its first parent: the newest 20 are fetched at once.
+  let diffs = 0;
   for (const v of [...versions].reverse()) {
     const li = document.createElement("li");
     if (state.detail.version && v.id === state.detail.version.id) li.className = "current";
@@ -466,7 +472,9 @@ function renderVersions() {
     changes.dataset.version = v.id;
     li.append(head, desc, changes);
     const parent = (v.parent_ids || [])[0];
-    if (parent) {
+    if (parent && diffs++ >= 20) {
+      changes.textContent = `Changes not loaded (only the 20 newest versions are compared); see GET /v1/maps/${state.mapId}/versions/${parent}/diff/${v.id}.`;
+    } else if (parent) {
       api(`/v1/maps/${state.mapId}/versions/${parent}/diff/${v.id}`).then((d) => {
         const parts = [];
         if ((d.added_keyframe_ids || []).length) parts.push(`${d.added_keyframe_ids.length} keyframes added`);
