@@ -28,6 +28,31 @@ thread_local std::optional<std::chrono::steady_clock::time_point> request_starte
 constexpr char kSoftwareVersion[] = "0.1.0";
 constexpr size_t kMaxHeaders = 64;
 
+// cpp-httplib 0.11.4 compresses text and JSON answers with brotli at quality 11 whenever the client
+// accepts "br", as browsers do: 1.5 s of CPU for a 1.2 MB map of 1,000 keyframes, 40 ms for the
+// viewer's 27 KB script. With "br" taken out of Accept-Encoding it uses gzip instead: 35 ms for
+// that map, a seventh of its bytes (measured with curl, 2026-12-19). The request is the library's
+// own mutable object, handed to handlers as const.
+void PreferGzipToBrotli(const httplib::Request& req) {
+  auto it = req.headers.find("Accept-Encoding");
+  if (it == req.headers.end() || it->second.find("br") == std::string::npos) return;
+  std::string kept;
+  size_t start = 0;
+  while (start <= it->second.size()) {
+    size_t end = it->second.find(',', start);
+    if (end == std::string::npos) end = it->second.size();
+    std::string coding = it->second.substr(start, end - start);
+    const size_t first = coding.find_first_not_of(' ');
+    coding = first == std::string::npos ? "" : coding.substr(first);
+    if (!coding.empty() && coding.substr(0, coding.find_first_of(" ;")) != "br") {
+      kept += (kept.empty() ? "" : ", ") + coding;
+    }
+    start = end + 1;
+  }
+  const_cast<httplib::Request&>(req).headers.erase(it);
+  if (!kept.empty()) const_cast<httplib::Request&>(req).headers.emplace("Accept-Encoding", kept);
+}
+
 // Guards against weaknesses of cpp-httplib 0.11.4 that later releases fixed, applied before the
 // library reads a body (the pre-routing handler runs between the headers and the body):
 //  - multi-range `Range` requests make it build one copy of the body per range (OOM with
@@ -213,6 +238,7 @@ class MapServer::Impl {
     server_.set_tcp_nodelay(true);
     server_.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
       request_started = std::chrono::steady_clock::now();
+      PreferGzipToBrotli(req);
       if (RejectUnsafeRequest(req, res, options_.max_body_bytes)) {
         CloseAfter(res);
         return httplib::Server::HandlerResponse::Handled;

@@ -93,9 +93,9 @@ TEST_F(ViewerRoutesTest, PatientProfileDefaultsThenIsStoredAndBadValuesChangeNot
   EXPECT_FALSE(saved.is_default());
   EXPECT_DOUBLE_EQ(saved.step_height_m(), 0.12);
   EXPECT_NE(saved.updated_by().find("dr-lee"), std::string::npos);
-  for (const char* bad : {R"({"stride_m": 0.25, "step_height_m": 0.9})",
-                          R"({"stride_m": 0, "step_height_m": 0.1})", R"({"stride_m": "x"})",
-                          R"({"stride_m": 0.2, "step_height_m": "NaN"})", "[]"}) {
+  for (const char* bad :
+       {R"({"stride_m": 0.25, "step_height_m": 0.9})", R"({"stride_m": 0, "step_height_m": 0.1})",
+        R"({"stride_m": "x"})", R"({"stride_m": 0.2, "step_height_m": "NaN"})", "[]"}) {
     auto r = client_->Put(base_ + "/profile", bad, "application/json");
     ASSERT_TRUE(r);
     EXPECT_EQ(r->status, 400) << bad << ": " << r->body;
@@ -151,8 +151,9 @@ TEST_F(ViewerRoutesTest, AccessibilityDefaultsToTheProfileAndTheFirstRoom) {
   ASSERT_EQ(low.rooms_size(), 1);
   EXPECT_TRUE(low.rooms(0).reachable());
   EXPECT_EQ(low.blocking_size(), 0);
-  ASSERT_TRUE(store_->SetPatientProfile(map_id_, {.stride_m = 0.1, .step_height_m = 0.35,
-                                                  .updated_by = "test"})
+  ASSERT_TRUE(store_
+                  ->SetPatientProfile(
+                      map_id_, {.stride_m = 0.1, .step_height_m = 0.35, .updated_by = "test"})
                   .ok());
   auto high = Json<api::v1::AccessibilityReport>(client_->Get(base_ + "/accessibility?start=0"));
   EXPECT_DOUBLE_EQ(high.step_height_m(), 0.35);
@@ -179,8 +180,8 @@ TEST_F(ViewerRoutesTest, OverlaysArePixelPerCellWithUnknownCellsTransparent) {
     ASSERT_TRUE(r);
     ASSERT_EQ(r->status, 200) << r->body;
     EXPECT_EQ(r->get_header_value("Content-Type"), "image/png");
-    const cv::Mat image = cv::imdecode(std::vector<uchar>(r->body.begin(), r->body.end()),
-                                       cv::IMREAD_UNCHANGED);
+    const cv::Mat image =
+        cv::imdecode(std::vector<uchar>(r->body.begin(), r->body.end()), cv::IMREAD_UNCHANGED);
     ASSERT_EQ(image.type(), CV_8UC4) << layer;
     EXPECT_EQ(image.cols, 80);
     EXPECT_EQ(image.rows, 40);
@@ -216,6 +217,16 @@ TEST_F(ViewerRoutesTest, TheViewerIsServedWithoutATokenFromFilesCompiledIn) {
     EXPECT_TRUE(r->status == 404 || r->status == 401) << path << ": " << r->status;
     EXPECT_EQ(r->body.find("SQLite"), std::string::npos) << path;
   }
+  // Browsers accept brotli, which the library would spend 40 ms on for the script: gzip instead.
+  anyone.set_decompress(false);
+  auto packed = anyone.Get("/ui/app.js", {{"Accept-Encoding", "gzip, deflate, br"}});
+  ASSERT_TRUE(packed);
+  EXPECT_EQ(packed->get_header_value("Content-Encoding"), "gzip");
+  EXPECT_LT(packed->body.size(), script->body.size() / 2);
+  auto br_only = anyone.Get("/ui/app.js", {{"Accept-Encoding", "br"}});
+  ASSERT_TRUE(br_only);
+  EXPECT_EQ(br_only->get_header_value("Content-Encoding"), "");
+  EXPECT_EQ(br_only->body, script->body);
   // The API still needs a token.
   auto maps = anyone.Get("/v1/maps");
   ASSERT_TRUE(maps);

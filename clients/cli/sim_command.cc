@@ -23,7 +23,8 @@ int RunSimCommand(const std::vector<std::string>& args, std::ostream& out, std::
   flags.AddString("scene", &options.scene, "built-in scene name or scene JSON file");
   flags.AddInt("seed", &seed, "seed of the sensor noise");
   flags.AddDouble("duration", &options.duration_s, "seconds to simulate; 0 = the whole route");
-  flags.AddString("rig", &options.rig, "rig: default, wide3, wide2, narrow3, narrow2, rgbd (RGB-D + IMU only)");
+  flags.AddString("rig", &options.rig,
+                  "rig: default, wide3, wide2, narrow3, narrow2, rgbd (RGB-D + IMU only)");
   flags.AddInt("session", &options.session, "which of the scene's routes to walk (0-based)");
   flags.AddString("out", &options.out_dir, "output folder (must not exist or be empty)", true);
   flags.AddDouble("speed", &options.gait.speed_m_s, "walking speed [m/s]");

@@ -38,7 +38,8 @@ AccessibilityOptions Patient(double step_height_m) {
 // strip at x = 2. The walker went from the hall into the bedroom.
 std::vector<AccessibilityRoom> TwoRooms() {
   auto floor = [](double x, double y) { return Walled(y, (x > 1.95 && x < 2.05) ? 0.05 : 0.0); };
-  AccessibilityRoom hall{.room_id = 0, .label = "corridor", .floor = 0, .terrain = Grid(0.0, 2.4, floor)};
+  AccessibilityRoom hall{
+      .room_id = 0, .label = "corridor", .floor = 0, .terrain = Grid(0.0, 2.4, floor)};
   AccessibilityRoom bedroom{
       .room_id = 1, .label = "bedroom", .floor = 0, .terrain = Grid(1.6, 4.5, floor)};
   for (double x = 0.4; x < 1.9; x += 0.3) hall.walked.emplace_back(x, 1.0, 0.5);
@@ -86,10 +87,10 @@ std::vector<AccessibilityRoom> Stairs() {
   };
   AccessibilityRoom stairs{
       .room_id = 3, .label = "stairs", .floor = 0, .terrain = Grid(0.0, 4.0, stairwell)};
-  AccessibilityRoom upper{.room_id = 4,
-                          .label = "bedroom",
-                          .floor = 1,
-                          .terrain = Grid(3.0, 6.0, [](double, double y) { return Walled(y, 0.8); })};
+  AccessibilityRoom upper{
+      .room_id = 4, .label = "bedroom", .floor = 1, .terrain = Grid(3.0, 6.0, [](double, double y) {
+                                                      return Walled(y, 0.8);
+                                                    })};
   for (double x = 0.3; x < 3.5; x += 0.3) {
     stairs.walked.emplace_back(x, 1.0, stairwell(x, 1.0) + 0.5);
   }

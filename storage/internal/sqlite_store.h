@@ -29,6 +29,8 @@ void BindPose(Statement& stmt, int first, const core::SE3& T);  // tx ty tz qx q
 core::SE3 ColumnPose(const Statement& stmt, int first);
 // InvalidArgument naming `what` unless `text` is valid JSON.
 Status ValidateJson(const std::string& text, const std::string& what);
+// NotFound ("map N does not exist") unless the map exists.
+Status RequireMap(Connection* db, int64_t map_id);
 
 // A read snapshot: all statements between construction and destruction see one committed state.
 class ReadSnapshot {

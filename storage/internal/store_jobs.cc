@@ -14,10 +14,7 @@ StatusOr<int64_t> SqliteMapStore::CreateJob(int64_t map_id, const std::string& k
   EXO_ASSIGN_OR_RETURN(WriteAccess access, AcquireWriter());
   Connection* db = access.db();
   EXO_ASSIGN_OR_RETURN(Transaction transaction, Transaction::Begin(db));
-  EXO_ASSIGN_OR_RETURN(Statement map, db->Prepare("SELECT 1 FROM maps WHERE id = ?"));
-  map.Bind(1, map_id);
-  EXO_ASSIGN_OR_RETURN(bool found, map.Step());
-  if (!found) return NotFoundError("map " + std::to_string(map_id) + " does not exist");
+  EXO_RETURN_IF_ERROR(RequireMap(db, map_id));
   const double now = NowUnixSeconds();
   EXO_RETURN_IF_ERROR(
       db->Run("INSERT INTO jobs (map_id, kind, state, parameters, created_at, updated_at) "

@@ -40,10 +40,7 @@ Status SqliteMapStore::SetPatientProfile(int64_t map_id, const PatientProfile& p
   EXO_ASSIGN_OR_RETURN(WriteAccess access, AcquireWriter());
   Connection* db = access.db();
   EXO_ASSIGN_OR_RETURN(Transaction transaction, Transaction::Begin(db));
-  EXO_ASSIGN_OR_RETURN(Statement map, db->Prepare("SELECT 1 FROM maps WHERE id = ?"));
-  map.Bind(1, map_id);
-  EXO_ASSIGN_OR_RETURN(bool found, map.Step());
-  if (!found) return NotFoundError("map " + std::to_string(map_id) + " does not exist");
+  EXO_RETURN_IF_ERROR(RequireMap(db, map_id));
   EXO_RETURN_IF_ERROR(db->Run(
       "INSERT INTO patient_profiles (map_id, stride_m, step_height_m, updated_at, updated_by) "
       "VALUES (?, ?, ?, ?, ?) ON CONFLICT (map_id) DO UPDATE SET stride_m = excluded.stride_m, "

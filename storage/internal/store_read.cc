@@ -198,10 +198,7 @@ StatusOr<std::vector<SessionRecord>> SqliteMapStore::QuerySessions(Connection* d
 StatusOr<std::vector<SessionRecord>> SqliteMapStore::ListSessions(int64_t map_id) {
   EXO_ASSIGN_OR_RETURN(auto reader, AcquireReader());
   ReadSnapshot snapshot(reader->get());
-  EXO_ASSIGN_OR_RETURN(Statement map, reader->get()->Prepare("SELECT 1 FROM maps WHERE id = ?"));
-  map.Bind(1, map_id);
-  EXO_ASSIGN_OR_RETURN(bool exists, map.Step());
-  if (!exists) return NotFoundError("map " + std::to_string(map_id) + " does not exist");
+  EXO_RETURN_IF_ERROR(RequireMap(reader->get(), map_id));
   return QuerySessions(reader->get(), "WHERE s.map_id = ?", map_id);
 }
 
@@ -261,10 +258,7 @@ StatusOr<std::vector<core::ImuSample>> SqliteMapStore::GetSessionImu(int64_t ses
 
 StatusOr<int64_t> SqliteMapStore::ResolveVersion(Connection* db, int64_t map_id,
                                                  std::optional<int64_t> version_id) {
-  EXO_ASSIGN_OR_RETURN(Statement map, db->Prepare("SELECT 1 FROM maps WHERE id = ?"));
-  map.Bind(1, map_id);
-  EXO_ASSIGN_OR_RETURN(bool map_exists, map.Step());
-  if (!map_exists) return NotFoundError("map " + std::to_string(map_id) + " does not exist");
+  EXO_RETURN_IF_ERROR(RequireMap(db, map_id));
   if (version_id) {
     EXO_ASSIGN_OR_RETURN(Statement stmt,
                          db->Prepare("SELECT 1 FROM versions WHERE id = ? AND map_id = ?"));
@@ -327,10 +321,7 @@ StatusOr<std::vector<VersionRecord>> QueryVersions(Connection* db, int64_t map_i
 StatusOr<std::vector<VersionRecord>> SqliteMapStore::ListVersions(int64_t map_id) {
   EXO_ASSIGN_OR_RETURN(auto reader, AcquireReader());
   ReadSnapshot snapshot(reader->get());
-  EXO_ASSIGN_OR_RETURN(Statement map, reader->get()->Prepare("SELECT 1 FROM maps WHERE id = ?"));
-  map.Bind(1, map_id);
-  EXO_ASSIGN_OR_RETURN(bool map_exists, map.Step());
-  if (!map_exists) return NotFoundError("map " + std::to_string(map_id) + " does not exist");
+  EXO_RETURN_IF_ERROR(RequireMap(reader->get(), map_id));
   return QueryVersions(reader->get(), map_id, std::nullopt);
 }
 

@@ -384,6 +384,14 @@ Status ValidateJson(const std::string& text, const std::string& what) {
   return Status::Ok();
 }
 
+Status RequireMap(Connection* db, int64_t map_id) {
+  EXO_ASSIGN_OR_RETURN(Statement map, db->Prepare("SELECT 1 FROM maps WHERE id = ?"));
+  map.Bind(1, map_id);
+  EXO_ASSIGN_OR_RETURN(bool found, map.Step());
+  if (!found) return NotFoundError("map " + std::to_string(map_id) + " does not exist");
+  return Status::Ok();
+}
+
 StatusOr<std::pair<int64_t, std::string>> SqliteMapStore::SessionMapAndState(Connection* db,
                                                                              int64_t session_id) {
   EXO_ASSIGN_OR_RETURN(Statement stmt,

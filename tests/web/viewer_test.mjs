@@ -29,21 +29,25 @@ fs.mkdirSync(work, { recursive: true });
 const run = (...args) => execFileSync(binary, args, { encoding: "utf8", stdio: ["ignore", "pipe", "inherit"] });
 const log = (...a) => console.log("[viewer_test]", ...a);
 
-// ---- The simulated home ------------------------------------------------------------------------
-const sequence = path.join(work, "home-2floor");
+// ---- The simulated homes -----------------------------------------------------------------------
+// All three built-in homes in one store: home-2floor first (map 1, the one browsed), then the two
+// small ones whose reports are checked through the API.
+const HOMES = ["home-2floor", "flat-small", "lab-stairs"];
 const db = path.join(work, "viewer.db");
 if (!fs.existsSync(path.join(work, "mapped"))) {
-  fs.rmSync(sequence, { recursive: true, force: true });
   fs.rmSync(db, { force: true });
-  log("simulating home-2floor (RGB-D rig) ...");
-  run("sim", "--scene", "home-2floor", "--rig", "rgbd", "--speed", "1.0", "--no-point-cloud",
-    "--quiet", "--out", sequence);
-  log("mapping it from ground-truth poses ...");
-  run("map", "--dataset", sequence, "--db", db, "--map", "home-2floor", "--poses", "groundtruth",
-    "--quiet");
+  for (const home of HOMES) {
+    const sequence = path.join(work, home);
+    fs.rmSync(sequence, { recursive: true, force: true });
+    log(`simulating ${home} (RGB-D rig) and mapping it from ground-truth poses ...`);
+    run("sim", "--scene", home, "--rig", "rgbd", "--speed", "1.0", "--no-point-cloud", "--quiet",
+      "--out", sequence);
+    run("map", "--dataset", sequence, "--db", db, "--map", home, "--poses", "groundtruth", "--quiet");
+  }
   fs.writeFileSync(path.join(work, "mapped"), "");
 }
-const scene = JSON.parse(fs.readFileSync(path.join(sequence, "scene.json"), "utf8"));
+const sceneOf = (home) => JSON.parse(fs.readFileSync(path.join(work, home, "scene.json"), "utf8"));
+const scene = sceneOf("home-2floor");
 const newToken = (...flags) => run("token", "create", "--db", db, ...flags).trim().split("\n").pop();
 const clinician = newToken("--kind", "clinician", "--map", "home-2floor", "--name", "dr-viewer");
 const tokenId = (name) => {
@@ -54,7 +58,7 @@ const tokenId = (name) => {
 // Ground truth from the scene: rooms joined by doors whose threshold is within h*; a stairwell
 // counts as reached only when its stairs can be climbed (rise within h*), and only then do its
 // doors on other floors lead on. Rooms are named by type and floor, as the mapped rooms are.
-function groundTruthReachable(startName, stepHeight) {
+function groundTruthReachable(scene, startName, stepHeight) {
   const climbable = new Map();
   for (const r of scene.rooms) {
     const stairs = scene.stairs.filter((s) => s.floor === r.floor &&
@@ -98,9 +102,50 @@ function startServer() {
 }
 
 const { server, base } = await startServer();
+const admin = newToken("--kind", "admin", "--name", "viewer-test-admin");
+const getJson = async (url, token = admin) => {
+  const r = await fetch(base + url, { headers: { Authorization: "Bearer " + token, Accept: "application/json" } });
+  assert.equal(r.status, 200, `${url}: ${r.status}`);
+  return r.json();
+};
 const browser = await chromium.launch({ executablePath: CHROMIUM, args: ["--no-sandbox"] });
 let failed = false;
 try {
+  // The two small homes through the API, against their scenes: flat-small's kitchen is behind a
+  // 2 cm threshold; lab-stairs' platform is up four 16 cm steps, in the same room.
+  const maps = (await getJson("/v1/maps")).maps;
+  const mapId = (name) => maps.find((m) => m.name === name).id;
+  for (const [home, start, steps] of [["flat-small", "living", [0.015, 0.1]], ["lab-stairs", "lab", [0.12, 0.25]]]) {
+    const homeScene = sceneOf(home);
+    const homeRooms = (await getJson(`/v1/maps/${mapId(home)}/rooms`)).rooms;
+    for (const step of steps) {
+      const report = await getJson(`/v1/maps/${mapId(home)}/accessibility?step=${step}`);
+      const truth = groundTruthReachable(homeScene, start, step);
+      for (const r of report.rooms) {
+        const room = homeRooms.find((x) => x.room_id === r.room_id);
+        assert.equal(Boolean(r.reachable), truth.get(`${room.label}/${room.floor || 0}`),
+          `${home}, h* ${step}: ${room.label} reachable`);
+      }
+      // What stops the patient: the threshold or the first riser, measured within 1 cm / 3 cm.
+      const blockers = (report.blocking || []).map((b) => b.height_m);
+      const thresholds = homeScene.doors.map((d) => d.threshold_m || 0).filter((t) => t > step);
+      const risers = homeScene.stairs.map((st) => st.rise_m).filter((r) => r > step);
+      for (const t of thresholds) {
+        assert.ok(blockers.some((b) => Math.abs(b - t) <= 0.01), `${home}, h* ${step}: a ${t} m threshold blocks (${blockers})`);
+      }
+      for (const r of risers) {
+        assert.ok(blockers.some((b) => Math.abs(b - r) <= 0.03), `${home}, h* ${step}: ${r} m risers block (${blockers})`);
+      }
+      if (!thresholds.length && !risers.length) assert.deepEqual(blockers, [], `${home}, h* ${step}: nothing blocks`);
+      if (home === "lab-stairs") {
+        // One room: the platform's places are reached only by a patient who can climb.
+        assert.equal(Boolean(report.rooms[0].complete), risers.length === 0, `lab-stairs, h* ${step}: complete`);
+      }
+      log(`${home}, h* ${step}: ${report.rooms.filter((r) => r.reachable).length} of ${report.rooms.length} rooms, ` +
+        `blocking ${JSON.stringify(blockers.map((b) => Number(b.toFixed(3))))}`);
+    }
+  }
+
   const context = await browser.newContext({ viewport: { width: 1366, height: 900 } });
   const page = await context.newPage();
   const consoleErrors = [];
@@ -182,7 +227,7 @@ try {
     const rows = await page.$$eval("#report-rooms tbody tr", (trs) => trs.map((tr) => ({
       room: Number(tr.dataset.room), reachable: tr.dataset.reachable === "yes",
     })));
-    const truth = groundTruthReachable("living", step);
+    const truth = groundTruthReachable(scene, "living", step);
     assert.equal(rows.length, rooms.rooms.length);
     for (const row of rows) {
       const room = rooms.rooms.find((r) => r.room_id === row.room);
