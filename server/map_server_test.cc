@@ -261,9 +261,11 @@ TEST_F(MapServerTest, MetricsCountRequestsByRouteAndStatus) {
   const std::string last = "exosense_http_requests_total{method=\"GET\",route=\"/{id}\"";
   httplib::Result metrics = client_->Get("/metrics");
   const std::string bad_ids = "route=\"/v1/maps/{id}\",status=\"400\"} 2";
+  const std::string good_ids = "route=\"/v1/maps/{id}\",status=\"200\"} 2";
   auto complete = [&] {
     return metrics->body.find(last) != std::string::npos &&
-           metrics->body.find(bad_ids) != std::string::npos;
+           metrics->body.find(bad_ids) != std::string::npos &&
+           metrics->body.find(good_ids) != std::string::npos;
   };
   for (int i = 0; i < 100 && metrics && !complete(); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));

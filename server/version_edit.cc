@@ -25,6 +25,15 @@ StatusOr<RelabelResult> RelabelRoom(storage::MapStore* store, int64_t map_id,
                                     const std::string& label, const std::string& actor) {
   EXO_RETURN_IF_ERROR(ValidateRoomLabel(label));
   EXO_ASSIGN_OR_RETURN(storage::VersionRecord parent, store->GetVersion(map_id, version_id));
+  // An edit goes on top of the latest version only: one made on an older version would become the
+  // latest without what came after it (a merge, another clinician's correction).
+  EXO_ASSIGN_OR_RETURN(storage::VersionRecord latest, store->GetVersion(map_id, std::nullopt));
+  if (latest.id != parent.id) {
+    return AbortedError("version " + std::to_string(parent.id) +
+                        " is not the latest version of map " + std::to_string(map_id) + " (" +
+                        std::to_string(latest.id) +
+                        " is): open the latest version and correct it there");
+  }
   EXO_ASSIGN_OR_RETURN(std::vector<storage::RoomRecord> rooms, store->ListRooms(map_id, parent.id));
   const auto room = std::find_if(rooms.begin(), rooms.end(), [&](const storage::RoomRecord& r) {
     return r.room_id == room_id;

@@ -22,7 +22,8 @@ struct RelabelResult {
 };
 
 // Writes a version whose parent is `version_id` (nullopt = latest) with room `room_id` labelled
-// `label`, and audits it as `actor`. NotFound for an unknown version or room.
+// `label`, and audits it as `actor`. NotFound for an unknown version or room; Aborted (409)
+// when `version_id` is not the latest (someone else wrote a version since it was read).
 StatusOr<RelabelResult> RelabelRoom(storage::MapStore* store, int64_t map_id,
                                     std::optional<int64_t> version_id, int32_t room_id,
                                     const std::string& label, const std::string& actor);

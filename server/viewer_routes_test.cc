@@ -132,6 +132,12 @@ TEST_F(ViewerRoutesTest, ALabelCorrectionIsANewEditVersionAndTheOldOneStays) {
     ASSERT_TRUE(r);
     EXPECT_EQ(r->status, 400) << bad << ": " << r->body;
   }
+  // Correcting an old version would drop what came after it from the latest: refused.
+  auto stale = client_->Put(base_ + "/rooms/0/label", R"({"label": "larder", "version_id": 1})",
+                            "application/json");
+  ASSERT_TRUE(stale);
+  EXPECT_EQ(stale->status, 409) << stale->body;
+  EXPECT_NE(stale->body.find("not the latest"), std::string::npos);
   auto unknown = client_->Put(base_ + "/rooms/5/label", R"({"label": "x"})", "application/json");
   ASSERT_TRUE(unknown);
   EXPECT_EQ(unknown->status, 404) << unknown->body;
@@ -175,7 +181,7 @@ TEST_F(ViewerRoutesTest, OverlaysArePixelPerCellWithUnknownCellsTransparent) {
   EXPECT_NEAR(rooms.rooms(0).terrain_low_m(), 0.0, 1e-6);
   EXPECT_NEAR(rooms.rooms(0).terrain_high_m(), 0.3, 1e-6);
   const std::string url = rooms.rooms(0).terrain_url() + "&format=overlay";
-  for (const std::string& layer : {"&layer=elevation&min=0&max=0.5", "&layer=traversability"}) {
+  for (const char* layer : {"&layer=elevation&min=0&max=0.5", "&layer=traversability"}) {
     auto r = client_->Get(url + layer);
     ASSERT_TRUE(r);
     ASSERT_EQ(r->status, 200) << r->body;

@@ -257,7 +257,8 @@ struct HeaderFlip {
   size_t offset;
   uint8_t mask;
 };
-const HeaderFlip kKnownBadHeaderFlips[] = {{47, 0xFF}, {60, 0xFF}, {63, 0x02}, {63, 0x03}};
+// The user_version flips turn the current schema version (4) into 0 and 1.
+const HeaderFlip kKnownBadHeaderFlips[] = {{47, 0xFF}, {60, 0xFF}, {63, 0x04}, {63, 0x05}};
 
 TEST_F(ByteFlipTest, HeaderFieldFlipsAreRefusedReportedOrHarmless) {
   // Bytes 16-99 of the header: page size, format versions, counters, schema cookie, encoding,

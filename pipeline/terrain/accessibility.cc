@@ -317,7 +317,14 @@ StatusOr<AccessibilityReport> Accessibility(const std::vector<AccessibilityRoom>
                                 " has no terrain to start from");
   }
 
-  // The start: the first place the walker stood in the start room that the patient can stand on.
+  // The start: the first place the walker stood in the start room that the patient can stand on
+  // (none: the patient reaches nothing, and the report says so).
+  const core::GridMap& start_terrain = rooms[start].terrain;
+  if (std::none_of(rooms[start].walked.begin(), rooms[start].walked.end(),
+                   [&](const Eigen::Vector3d& p) { return Inside(start_terrain, p.head<2>()); })) {
+    return InvalidArgumentError("room " + std::to_string(start_room_id) +
+                                ": no place the walker stood in it lies on its terrain");
+  }
   bool started = false;
   for (const Eigen::Vector3d& p : rooms[start].walked) {
     EXO_ASSIGN_OR_RETURN(
@@ -328,16 +335,11 @@ StatusOr<AccessibilityReport> Accessibility(const std::vector<AccessibilityRoom>
       break;
     }
   }
-  if (!started) {
-    return InvalidArgumentError("room " + std::to_string(start_room_id) +
-                                ": the patient cannot stand anywhere the walker stood in it");
-  }
-
   // Carry the reach across overlapping grids until it stops growing.
   AccessibilityReport report;
   report.start_room_id = start_room_id;
   std::vector<uint8_t> changed(rooms.size(), 0);
-  changed[start] = 1;
+  changed[start] = started;
   const int max_passes = 2 * static_cast<int>(rooms.size()) + 2;
   while (std::find(changed.begin(), changed.end(), 1) != changed.end() &&
          report.passes < max_passes) {

@@ -80,7 +80,8 @@ struct AccessibilityReport {
 };
 
 // InvalidArgument for bad options, an unknown start room, or a start room without terrain or
-// without a walked position on it.
+// without a walked position on it. A patient who cannot stand where the walker stood in the start
+// room reaches nothing: every room unreachable.
 StatusOr<AccessibilityReport> Accessibility(const std::vector<AccessibilityRoom>& rooms,
                                             int32_t start_room_id,
                                             const AccessibilityOptions& options = {});

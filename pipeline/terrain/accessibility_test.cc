@@ -125,6 +125,14 @@ TEST(AccessibilityTest, RefusesWhatItCannotStartFrom) {
   bad.max_barrier_m = 0.05;  // Below h*.
   EXPECT_EQ(Accessibility(rooms, 0, bad).status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(Accessibility(rooms, 0, Patient(-1)).status().code(), StatusCode::kInvalidArgument);
+  // A patient who cannot stand anywhere the walker did (the walker stood on the wall's top):
+  // nothing reached, no error.
+  std::vector<AccessibilityRoom> on_wall = rooms;
+  on_wall[0].walked = {{1.0, 0.05, 1.5}};
+  auto nowhere = Accessibility(on_wall, 0, Patient(0.1));
+  ASSERT_TRUE(nowhere.ok()) << nowhere.status().ToString();
+  EXPECT_FALSE(nowhere->rooms[0].reachable);
+  EXPECT_FALSE(nowhere->rooms[1].reachable);
   rooms[0].walked = {{10.0, 10.0, 0.5}};  // Nowhere on its grid.
   EXPECT_EQ(Accessibility(rooms, 0).status().code(), StatusCode::kInvalidArgument);
   rooms[0].terrain = core::GridMap();  // No terrain.
