@@ -539,6 +539,9 @@ async function computeReport() {
   const box = $("report");
   box.replaceChildren();
   const startRoom = state.rooms.find((r) => r.room_id === report.start_room_id);
+  const title = document.createElement("h3");
+  title.id = "report-title";
+  title.textContent = `${state.detail.summary.name}: accessibility on ${new Date().toLocaleString()}`;
   const intro = document.createElement("p");
   intro.textContent = `For a stride of ${report.stride_m.toFixed(2)} m and a step height of ` +
     `${report.step_height_m.toFixed(2)} m, starting in the ${startRoom ? startRoom.label.replace(/_/g, " ") : "room " + report.start_room_id}` +
@@ -592,7 +595,7 @@ async function computeReport() {
     "can step on, climbing only stairs whose steps are within their step height; \"partly\" when some " +
     "places the recording walked through in it stay out of reach. A stairwell's own floor is mostly " +
     "its stairs. Computed in " + report.compute_s.toFixed(2) + " s.";
-  box.append(intro, table, blocking, note);
+  box.append(title, intro, table, blocking, note);
   await drawFloor();
 }
 
