@@ -602,6 +602,16 @@ async function computeReport() {
 function drawReportMarks(group) {
   const report = state.report;
   if (!report) return;
+  // The start: where the recording first stood in the start room.
+  const startRoom = state.rooms.find((r) => r.room_id === report.start_room_id);
+  const ids = new Set((startRoom ? startRoom.keyframe_ids || [] : []).map(String));
+  const first = (state.detail.keyframes || []).filter((k) => ids.has(k.id))
+    .sort((a, b) => Number(a.session_id) - Number(b.session_id) || a.seq - b.seq)[0];
+  if (first && (startRoom.floor || 0) === state.floor) {
+    el("circle", { class: "start-marker", r: 0.15, cx: first.T_world_body.tx, cy: -first.T_world_body.ty }, group);
+    const t = el("text", { class: "blocking-label", x: first.T_world_body.tx, y: -first.T_world_body.ty - 0.22, "text-anchor": "middle" }, group);
+    t.textContent = "start";
+  }
   for (const [i, b] of (report.blocking || []).entries()) {
     if (b.floor !== state.floor) continue;
     el("rect", {

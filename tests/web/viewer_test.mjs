@@ -244,6 +244,7 @@ try {
   // The stairs' 20 cm risers (scene.json) stop this patient; measured within 3 cm.
   assert.ok(heights.some((h) => Math.abs(h - scene.stairs[0].rise_m) <= 0.03), "the stairs block");
   assert.ok(await page.locator("#marks rect.blocking").count() >= 1, "marked on the plan");
+  assert.equal(await page.locator("#marks circle.start-marker").count(), 1, "the start is marked");
   assert.match(await page.textContent("#report-title"), /^home-2floor: accessibility on /);
   await shot("05-report-h012");
   await page.emulateMedia({ media: "print" });
