@@ -94,11 +94,7 @@ class MapRoutes {
     EXO_ASSIGN_OR_RETURN(storage::VersionRecord version, store_->GetVersion(map_id, version_id));
     const std::string key = "rooms/" + std::to_string(map_id) + "/" + std::to_string(version.id) +
                             "/" + req.get_header_value("Accept");
-    if (std::shared_ptr<const CachedResponse> hit = cache_->Find(key)) {
-      res.status = 200;
-      res.set_content(hit->body, hit->content_type.c_str());
-      return Status::Ok();
-    }
+    if (ReplyFromCache(cache_, key, res)) return Status::Ok();
     EXO_ASSIGN_OR_RETURN(std::vector<storage::RoomRecord> rooms,
                          store_->ListRooms(map_id, version.id));
     api::v1::RoomList list;
@@ -122,8 +118,7 @@ class MapRoutes {
       }
     }
     Reply(req, res, list);
-    cache_->Put(key, std::make_shared<const CachedResponse>(
-                         CachedResponse{res.body, res.get_header_value("Content-Type")}));
+    KeepInCache(cache_, key, res);
     return Status::Ok();
   }
 
@@ -162,15 +157,10 @@ class MapRoutes {
         "/" + layer + "/" + format + "/" + score + "/" + parameters + "/" +
         (format == "grid" ? req.get_header_value("Accept") : "") +
         (format == "overlay" ? std::to_string(low) + "/" + std::to_string(high) : "");
-    if (std::shared_ptr<const CachedResponse> hit = cache_->Find(key)) {
-      res.status = 200;
-      res.set_content(hit->body, hit->content_type.c_str());
-      return Status::Ok();
-    }
+    if (ReplyFromCache(cache_, key, res)) return Status::Ok();
     EXO_RETURN_IF_ERROR(
         RenderTerrain(req, res, map_id, version.id, room_id, layer, format, step, low, high));
-    cache_->Put(key, std::make_shared<const CachedResponse>(
-                         CachedResponse{res.body, res.get_header_value("Content-Type")}));
+    KeepInCache(cache_, key, res);
     return Status::Ok();
   }
 

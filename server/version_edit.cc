@@ -61,7 +61,15 @@ StatusOr<RelabelResult> RelabelRoom(storage::MapStore* store, int64_t map_id,
   for (const storage::RoomRecord& r : rooms) {
     core::RoomData data{
         .room_id = r.room_id, .label = r.room_id == room_id ? label : r.label, .floor = r.floor};
-    for (int64_t id : r.keyframe_ids) data.keyframes.push_back(ref_of.at(id));
+    for (int64_t id : r.keyframe_ids) {
+      auto it = ref_of.find(id);
+      if (it == ref_of.end()) {
+        return DataLossError("room " + std::to_string(r.room_id) + " of version " +
+                             std::to_string(parent.id) + " names keyframe " + std::to_string(id) +
+                             ", which the version does not hold");
+      }
+      data.keyframes.push_back(it->second);
+    }
     if (r.terrain) {
       EXO_ASSIGN_OR_RETURN(data.terrain, store->GetRoomTerrain(map_id, parent.id, r.room_id));
     }

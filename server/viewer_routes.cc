@@ -77,14 +77,11 @@ Status PutRoomLabel(storage::MapStore* store, const httplib::Request& req, httpl
   return Status::Ok();
 }
 
-// The version's rooms with their terrain and walked positions, for the report.
-StatusOr<std::vector<terrain::AccessibilityRoom>> LoadAccessibilityRooms(storage::MapStore* store,
-                                                                         int64_t map_id,
-                                                                         int64_t version_id) {
-  EXO_ASSIGN_OR_RETURN(std::vector<storage::RoomRecord> records,
-                       store->ListRooms(map_id, version_id));
-  EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> keyframes,
-                       store->ListKeyframes(map_id, version_id));
+// The version's rooms (`records`, of its `keyframes`) with their terrain and walked positions.
+StatusOr<std::vector<terrain::AccessibilityRoom>> LoadAccessibilityRooms(
+    storage::MapStore* store, int64_t map_id, int64_t version_id,
+    const std::vector<storage::RoomRecord>& records,
+    const std::vector<storage::KeyframeRecord>& keyframes) {
   std::map<int64_t, const storage::KeyframeRecord*> by_id;
   for (const storage::KeyframeRecord& k : keyframes) by_id[k.id] = &k;
   std::vector<terrain::AccessibilityRoom> rooms;
@@ -147,12 +144,12 @@ class AccessibilityRoute {
     options.max_barrier_m = std::max(options.max_barrier_m, options.step.step_height_m);
     EXO_ASSIGN_OR_RETURN(std::vector<storage::RoomRecord> records,
                          store_->ListRooms(map_id, version.id));
+    EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> keyframes,
+                         store_->ListKeyframes(map_id, version.id));
     int32_t start = 0;
     if (req.has_param("start")) {
       EXO_ASSIGN_OR_RETURN(start, ParseRoomId(req.get_param_value("start")));
     } else {
-      EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> keyframes,
-                           store_->ListKeyframes(map_id, version.id));
       EXO_ASSIGN_OR_RETURN(start, DefaultStartRoom(records, keyframes));
     }
     if (std::none_of(records.begin(), records.end(),
@@ -166,14 +163,10 @@ class AccessibilityRoute {
     const std::string key = "access/" + std::to_string(map_id) + "/" + std::to_string(version.id) +
                             "/" + std::to_string(start) + "/" + parameters + "/" +
                             req.get_header_value("Accept");
-    if (std::shared_ptr<const CachedResponse> hit = cache_->Find(key)) {
-      res.status = 200;
-      res.set_content(hit->body, hit->content_type.c_str());
-      return Status::Ok();
-    }
+    if (ReplyFromCache(cache_, key, res)) return Status::Ok();
     const auto began = std::chrono::steady_clock::now();
     EXO_ASSIGN_OR_RETURN(std::vector<terrain::AccessibilityRoom> rooms,
-                         LoadAccessibilityRooms(store_, map_id, version.id));
+                         LoadAccessibilityRooms(store_, map_id, version.id, records, keyframes));
     EXO_ASSIGN_OR_RETURN(terrain::AccessibilityReport report,
                          terrain::Accessibility(rooms, start, options));
     api::v1::AccessibilityReport out;
@@ -210,8 +203,7 @@ class AccessibilityRoute {
     out.set_compute_s(
         std::chrono::duration<double>(std::chrono::steady_clock::now() - began).count());
     Reply(req, res, out);
-    cache_->Put(key, std::make_shared<const CachedResponse>(
-                         CachedResponse{res.body, res.get_header_value("Content-Type")}));
+    KeepInCache(cache_, key, res);
     return Status::Ok();
   }
 

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <chrono>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <utility>
 
 #include "storage/internal/schema.h"
@@ -32,6 +33,32 @@ core::SE3 ColumnPose(const Statement& stmt, int first) {
   const Eigen::Quaterniond q(stmt.ColumnDouble(first + 6), stmt.ColumnDouble(first + 3),
                              stmt.ColumnDouble(first + 4), stmt.ColumnDouble(first + 5));
   return core::SE3(q, t);
+}
+
+Status ValidateMapName(const std::string& name) {
+  if (name.empty() || name.size() > kMaxMapNameLength) {
+    return InvalidArgumentError("map name must be 1 to " + std::to_string(kMaxMapNameLength) +
+                                " characters, got " + std::to_string(name.size()));
+  }
+  for (unsigned char c : name) {
+    if (c < 0x20 || c == 0x7f) {
+      return InvalidArgumentError("map name must not contain control characters");
+    }
+  }
+  return Status::Ok();
+}
+
+Status ValidateJson(const std::string& text, const std::string& what) {
+  if (!nlohmann::json::accept(text)) return InvalidArgumentError(what + " is not valid JSON");
+  return Status::Ok();
+}
+
+Status RequireMap(Connection* db, int64_t map_id) {
+  EXO_ASSIGN_OR_RETURN(Statement map, db->Prepare("SELECT 1 FROM maps WHERE id = ?"));
+  map.Bind(1, map_id);
+  EXO_ASSIGN_OR_RETURN(bool found, map.Step());
+  if (!found) return NotFoundError("map " + std::to_string(map_id) + " does not exist");
+  return Status::Ok();
 }
 
 ReadSnapshot::ReadSnapshot(Connection* connection) : connection_(connection) {

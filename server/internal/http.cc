@@ -6,6 +6,7 @@
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
+#include "server/internal/response_cache.h"
 #include "server/map_server.h"
 
 namespace exo::server::internal {
@@ -30,6 +31,19 @@ void Reply(const httplib::Request& req, httplib::Response& res,
   } else {
     res.set_content(api::ToJson(message), kJsonType);
   }
+}
+
+bool ReplyFromCache(ResponseCache* cache, const std::string& key, httplib::Response& res) {
+  std::shared_ptr<const CachedResponse> hit = cache->Find(key);
+  if (!hit) return false;
+  res.status = 200;
+  res.set_content(hit->body, hit->content_type.c_str());
+  return true;
+}
+
+void KeepInCache(ResponseCache* cache, const std::string& key, const httplib::Response& res) {
+  cache->Put(key, std::make_shared<const CachedResponse>(
+                      CachedResponse{res.body, res.get_header_value("Content-Type")}));
 }
 
 void ReplyHttpError(const httplib::Request& req, httplib::Response& res, int http_status,

@@ -35,6 +35,12 @@ void ReplyHttpError(const httplib::Request& req, httplib::Response& res, int htt
                     std::string_view code, std::string message);
 void ReplyError(const httplib::Request& req, httplib::Response& res, const Status& status);
 
+class ResponseCache;
+// Answers with what `cache` keeps under `key` (200) and returns true, or returns false.
+bool ReplyFromCache(ResponseCache* cache, const std::string& key, httplib::Response& res);
+// Keeps `res`'s body and Content-Type under `key`, for ReplyFromCache.
+void KeepInCache(ResponseCache* cache, const std::string& key, const httplib::Response& res);
+
 // A decimal id from a route capture or query value (1..2^63-1).
 StatusOr<int64_t> ParseId(const std::string& text, std::string_view what);
 // A room id (0..2^31-1); past int32 is NotFound.
