@@ -29,6 +29,7 @@ include(cmake/exo_helpers.cmake)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
 find_package(Ceres REQUIRED)
+find_package(TBB REQUIRED)  # Tasks within one request (ORB's pyramid levels, decoding).
 find_package(SQLite3 REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(ZLIB REQUIRED)

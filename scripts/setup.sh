@@ -10,7 +10,7 @@ shift || true
 
 PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config clang-format curl ca-certificates
-  libeigen3-dev libopencv-dev libceres-dev libsqlite3-dev sqlite3 libssl-dev
+  libeigen3-dev libopencv-dev libtbb-dev libceres-dev libsqlite3-dev sqlite3 libssl-dev
   libcpp-httplib-dev nlohmann-json3-dev libprotobuf-dev protobuf-compiler
   libgtest-dev libgmock-dev libbenchmark-dev
   python3-protobuf python3-requests  # tests/python: a client from api/exosense.proto

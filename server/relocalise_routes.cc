@@ -94,22 +94,27 @@ Status Relocalise(RelocaliserCache* cache, RequestMetrics* metrics, Limit* limit
               const_cast<char*>(request.color().data())),
       cv::IMREAD_GRAYSCALE);  // All the relocaliser looks at; 1 ms less than decoding colour.
   if (color.empty()) return InvalidArgumentError("color: the image does not decode");
-  cv::Mat depth;
-  if (has_depth) {
-    depth = cv::imdecode(cv::Mat(1, static_cast<int>(request.depth().size()), CV_8U,
-                                 const_cast<char*>(request.depth().data())),
-                         cv::IMREAD_UNCHANGED);
-    if (depth.empty() || depth.type() != CV_16UC1) {
-      return InvalidArgumentError("depth: the image does not decode as 16-bit");
-    }
-  }
+  const auto t_colour = std::chrono::steady_clock::now();
+  double depth_ms = 0.0;
   pipeline::place::RelocalisationQuery query;
   query.color = &color;
-  query.depth = has_depth ? &depth : nullptr;
+  if (has_depth) {  // Decoded on another core while the colour image's features are detected.
+    query.decode_depth = [&request, &depth_ms]() -> StatusOr<cv::Mat> {
+      const auto t = std::chrono::steady_clock::now();
+      cv::Mat depth = cv::imdecode(cv::Mat(1, static_cast<int>(request.depth().size()), CV_8U,
+                                           const_cast<char*>(request.depth().data())),
+                                   cv::IMREAD_UNCHANGED);
+      depth_ms =
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
+      if (depth.empty() || depth.type() != CV_16UC1) {
+        return InvalidArgumentError("depth: the image does not decode as 16-bit");
+      }
+      return depth;
+    };
+  }
   query.depth_scale_m = has_depth ? request.depth_scale_m() : 1e-3;
   query.intrinsics = intrinsics;
   query.prior_T_world_camera = prior;
-  const auto t_localise = std::chrono::steady_clock::now();
   EXO_ASSIGN_OR_RETURN(pipeline::place::RelocalisationResult result,
                        index->relocaliser->Localise(query));
   const auto t_done = std::chrono::steady_clock::now();
@@ -126,8 +131,9 @@ Status Relocalise(RelocaliserCache* cache, RequestMetrics* metrics, Limit* limit
   auto ms = [](auto a, auto b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
   out.set_elapsed_ms(ms(t0, std::chrono::steady_clock::now()));
   out.set_wait_ms(ms(t_wait, t_decode));
-  out.set_decode_ms(ms(t_decode, t_localise));
-  out.set_localise_ms(ms(t_localise, t_done));
+  // Decoding's CPU time (the depth's overlaps localising), and the rest.
+  out.set_decode_ms(ms(t_decode, t_colour) + depth_ms);
+  out.set_localise_ms(ms(t_colour, t_done));
   metrics->RecordRelocalisation(result.localised ? "localised" : "not_localised");
   Reply(req, res, out);
   return Status::Ok();

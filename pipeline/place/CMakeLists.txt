@@ -8,7 +8,7 @@ exo_library(exo_place
     relocaliser.cc
     vocabulary.cc
   PUBLIC_DEPS exo_core
-  PRIVATE_DEPS opencv_core opencv_features2d opencv_imgproc opencv_calib3d)
+  PRIVATE_DEPS opencv_core opencv_features2d opencv_imgproc opencv_calib3d TBB::tbb)
 # Hamming distances are most of the work (vocabulary descent, matching): without -mpopcnt GCC
 # calls libgcc's software popcount (29% of a relocalisation in perf). Every x86-64 CPU since
 # 2008 (Nehalem, K10) has POPCNT.
@@ -20,4 +20,4 @@ target_compile_definitions(exo_place PRIVATE
 
 exo_test(place_test
   SOURCES place_test.cc
-  DEPS exo_place exo_pipeline opencv_core opencv_imgcodecs)
+  DEPS exo_place exo_pipeline opencv_core opencv_features2d opencv_imgcodecs)

@@ -6,6 +6,7 @@
 #include <limits>
 #include <string>
 
+#include <tbb/task_group.h>
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
@@ -78,10 +79,8 @@ Status FeatureOptions::Validate() const {
   return Status::Ok();
 }
 
-StatusOr<std::vector<Feature>> ExtractFeatures(const cv::Mat& image, const cv::Mat& depth,
-                                               double depth_scale_m,
-                                               const core::CameraModel& camera,
-                                               const FeatureOptions& options) {
+StatusOr<std::vector<Feature>> DetectFeatures(const cv::Mat& image, const core::CameraModel& camera,
+                                              const FeatureOptions& options) {
   EXO_RETURN_IF_ERROR(options.Validate());
   if (image.empty() || image.depth() != CV_8U || (image.channels() != 1 && image.channels() != 3)) {
     return InvalidArgumentError("features: the image must be 8-bit grey or BGR");
@@ -92,53 +91,113 @@ StatusOr<std::vector<Feature>> ExtractFeatures(const cv::Mat& image, const cv::M
                                 std::to_string(camera.width()) + "x" +
                                 std::to_string(camera.height()));
   }
-  int depth_factor = 0;
-  if (!depth.empty()) {
-    if (depth.type() != CV_16UC1) return InvalidArgumentError("features: depth must be 16-bit");
-    if (!(depth_scale_m > 0.0 && std::isfinite(depth_scale_m))) {
-      return InvalidArgumentError("features: depth scale must be finite and > 0");
-    }
-    depth_factor = image.cols / depth.cols;
-    if (depth_factor < 1 || depth.cols * depth_factor != image.cols ||
-        depth.rows * depth_factor != image.rows) {
-      return InvalidArgumentError("features: depth " + std::to_string(depth.cols) + "x" +
-                                  std::to_string(depth.rows) +
-                                  " is not the image size divided by an integer");
-    }
-  }
-
   cv::Mat grey;
   if (image.channels() == 3) {
     cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
   } else {
     grey = image;
   }
-  cv::Ptr<cv::ORB> orb = cv::ORB::create(
-      options.max_features, static_cast<float>(options.scale_factor), options.pyramid_levels, 31, 0,
-      2, cv::ORB::HARRIS_SCORE, 31, options.fast_threshold);
-  std::vector<cv::KeyPoint> keypoints;
-  cv::Mat descriptors;
-  orb->detectAndCompute(grey, cv::noArray(), keypoints, descriptors);
+
+  // OpenCV's ORB, one pyramid level at a time: each level's ORB runs as a task as soon as the
+  // level is resized, so the levels share the cores (cv::ORB does them one after another). The
+  // result is cv::ORB's own, keypoint for keypoint and bit for bit (features_test checks): the
+  // levels are resized from the previous one with INTER_LINEAR_EXACT at cv::ORB's sizes, each
+  // level keeps cv::ORB's share of the features, and detection, Harris ranking, orientation,
+  // smoothing and descriptors are cv::ORB's on that level.
+  const int levels = options.pyramid_levels;
+  const int budget = options.max_features;
+  // cv::ORB keeps its float scale factor in a double: (double)1.2f, not 1.2.
+  const double scale_factor = static_cast<float>(options.scale_factor);
+  std::vector<int> per_level(static_cast<size_t>(levels));
+  {  // cv::ORB's split of the budget (a geometric series), in its float arithmetic.
+    const float factor = static_cast<float>(1.0 / scale_factor);
+    float desired = budget * (1 - factor) /
+                    (1 - static_cast<float>(std::pow(double{factor}, double{1.0 * levels})));
+    int sum = 0;
+    for (int level = 0; level + 1 < levels; ++level) {
+      per_level[level] = cvRound(desired);
+      sum += per_level[level];
+      desired *= factor;
+    }
+    per_level[levels - 1] = std::max(budget - sum, 0);
+  }
+  struct Level {
+    cv::Mat image;
+    float scale = 1.0f;
+    std::vector<cv::KeyPoint> keypoints;
+    cv::Mat descriptors;
+  };
+  std::vector<Level> pyramid(static_cast<size_t>(levels));
+  auto detect = [&](int level) {
+    Level& l = pyramid[level];
+    if (per_level[level] == 0) return;
+    cv::Ptr<cv::ORB> orb =
+        cv::ORB::create(per_level[level], static_cast<float>(scale_factor), 1, 31, 0, 2,
+                        cv::ORB::HARRIS_SCORE, 31, options.fast_threshold);
+    orb->detectAndCompute(l.image, cv::noArray(), l.keypoints, l.descriptors);
+    for (cv::KeyPoint& k : l.keypoints) {
+      k.octave = level;
+      k.pt *= l.scale;
+    }
+  };
+  tbb::task_group tasks;
+  pyramid[0].image = grey;
+  tasks.run([&] { detect(0); });
+  for (int level = 1; level < levels; ++level) {
+    Level& l = pyramid[level];
+    l.scale = static_cast<float>(std::pow(scale_factor, level));
+    const cv::Size size(cvRound(grey.cols / l.scale), cvRound(grey.rows / l.scale));
+    cv::resize(pyramid[level - 1].image, l.image, size, 0, 0, cv::INTER_LINEAR_EXACT);
+    tasks.run([&, level] { detect(level); });
+  }
+  tasks.wait();
 
   std::vector<Feature> features;
-  features.reserve(keypoints.size());
-  for (size_t i = 0; i < keypoints.size(); ++i) {
-    Feature f;
-    f.uv = Eigen::Vector2f(keypoints[i].pt.x, keypoints[i].pt.y);
-    f.octave = keypoints[i].octave;
-    std::memcpy(f.descriptor.data(), descriptors.ptr<uint8_t>(static_cast<int>(i)), 32);
-    if (depth_factor > 0) {
-      const int dx = static_cast<int>(f.uv.x()) / depth_factor;
-      const int dy = static_cast<int>(f.uv.y()) / depth_factor;
-      const float z = PatchDepth(depth, dx, dy, depth_scale_m, options);
-      Eigen::Vector3d bearing;
-      if (std::isfinite(z) && camera.Unproject(f.uv.cast<double>(), &bearing) &&
-          bearing.z() > 1e-6) {
-        f.p_cam = (bearing / bearing.z() * z).cast<float>();
-      }
+  features.reserve(static_cast<size_t>(budget));
+  for (const Level& l : pyramid) {
+    for (size_t i = 0; i < l.keypoints.size(); ++i) {
+      Feature f;
+      f.uv = Eigen::Vector2f(l.keypoints[i].pt.x, l.keypoints[i].pt.y);
+      f.octave = l.keypoints[i].octave;
+      std::memcpy(f.descriptor.data(), l.descriptors.ptr<uint8_t>(static_cast<int>(i)), 32);
+      features.push_back(f);
     }
-    features.push_back(f);
   }
+  return features;
+}
+
+Status AddFeaturePoints(const cv::Mat& depth, double depth_scale_m, const core::CameraModel& camera,
+                        const FeatureOptions& options, std::vector<Feature>* features) {
+  if (depth.empty()) return Status::Ok();
+  if (depth.type() != CV_16UC1) return InvalidArgumentError("features: depth must be 16-bit");
+  if (!(depth_scale_m > 0.0 && std::isfinite(depth_scale_m))) {
+    return InvalidArgumentError("features: depth scale must be finite and > 0");
+  }
+  const int depth_factor = camera.width() / depth.cols;
+  if (depth_factor < 1 || depth.cols * depth_factor != camera.width() ||
+      depth.rows * depth_factor != camera.height()) {
+    return InvalidArgumentError("features: depth " + std::to_string(depth.cols) + "x" +
+                                std::to_string(depth.rows) +
+                                " is not the image size divided by an integer");
+  }
+  for (Feature& f : *features) {
+    const int dx = static_cast<int>(f.uv.x()) / depth_factor;
+    const int dy = static_cast<int>(f.uv.y()) / depth_factor;
+    const float z = PatchDepth(depth, dx, dy, depth_scale_m, options);
+    Eigen::Vector3d bearing;
+    if (std::isfinite(z) && camera.Unproject(f.uv.cast<double>(), &bearing) && bearing.z() > 1e-6) {
+      f.p_cam = (bearing / bearing.z() * z).cast<float>();
+    }
+  }
+  return Status::Ok();
+}
+
+StatusOr<std::vector<Feature>> ExtractFeatures(const cv::Mat& image, const cv::Mat& depth,
+                                               double depth_scale_m,
+                                               const core::CameraModel& camera,
+                                               const FeatureOptions& options) {
+  EXO_ASSIGN_OR_RETURN(std::vector<Feature> features, DetectFeatures(image, camera, options));
+  EXO_RETURN_IF_ERROR(AddFeaturePoints(depth, depth_scale_m, camera, options, &features));
   return features;
 }
 

@@ -61,6 +61,14 @@ StatusOr<std::vector<Feature>> ExtractFeatures(const cv::Mat& image, const cv::M
                                                const core::CameraModel& camera,
                                                const FeatureOptions& options);
 
+// The two halves of ExtractFeatures, for a caller that decodes the depth image meanwhile:
+// keypoints and descriptors only (no 3D points), then the 3D points from `depth` (as above;
+// empty = none).
+StatusOr<std::vector<Feature>> DetectFeatures(const cv::Mat& image, const core::CameraModel& camera,
+                                              const FeatureOptions& options);
+Status AddFeaturePoints(const cv::Mat& depth, double depth_scale_m, const core::CameraModel& camera,
+                        const FeatureOptions& options, std::vector<Feature>* features);
+
 // "orb-v1": little-endian u32 count, then per feature u16 u*8, u16 v*8, u8 octave, 3 x i16 point
 // [mm] (INT16_MIN = none), 32 descriptor bytes (43 bytes per feature).
 inline constexpr char kFeatureCodec[] = "orb-v1";

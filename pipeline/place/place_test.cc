@@ -1,6 +1,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <memory>
 #include <random>
@@ -9,6 +10,7 @@
 #include <gtest/gtest.h>
 #include <Eigen/Geometry>
 #include <opencv2/core.hpp>
+#include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include "pipeline/place/features.h"
@@ -119,6 +121,43 @@ TEST(FeaturesTest, DepthGivesCameraFramePointsAndBadInputIsAnError) {
   StatusOr<std::vector<Feature>> none = ExtractFeatures(black, depth, 1e-3, **camera, {});
   ASSERT_TRUE(none.ok());
   EXPECT_TRUE(none->empty());
+}
+
+// DetectFeatures runs cv::ORB one pyramid level per task; its features must be cv::ORB's own
+// (multi-level, in one call), or maps stored before and queries after would not match.
+TEST(FeaturesTest, LevelByLevelDetectionIsOpenCvsOrbBitForBit) {
+  StatusOr<std::unique_ptr<core::CameraModel>> camera =
+      core::CreateCameraModel(core::CameraIntrinsics::Pinhole(640, 480, 525, 525, 320, 240));
+  ASSERT_TRUE(camera.ok());
+  for (const char* frame : {"000000", "000300", "000930"}) {
+    const cv::Mat grey =
+        cv::imread(kKitchen + "/rgb/frame-" + frame + ".color.jpg", cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(grey.empty()) << frame;
+    for (const FeatureOptions& options : {FeatureOptions{}, FeatureOptions{.max_features = 500,
+                                                            .pyramid_levels = 4,
+                                                            .scale_factor = 1.5,
+                                                            .fast_threshold = 12}}) {
+      cv::Ptr<cv::ORB> orb = cv::ORB::create(
+          options.max_features, static_cast<float>(options.scale_factor), options.pyramid_levels,
+          31, 0, 2, cv::ORB::HARRIS_SCORE, 31, options.fast_threshold);
+      std::vector<cv::KeyPoint> keypoints;
+      cv::Mat descriptors;
+      orb->detectAndCompute(grey, cv::noArray(), keypoints, descriptors);
+      StatusOr<std::vector<Feature>> features = DetectFeatures(grey, **camera, options);
+      ASSERT_TRUE(features.ok()) << features.status().message();
+      ASSERT_EQ(features->size(), keypoints.size()) << frame;
+      ASSERT_GT(keypoints.size(), 400u) << frame;
+      for (size_t i = 0; i < keypoints.size(); ++i) {
+        const Feature& f = (*features)[i];
+        ASSERT_EQ(f.uv.x(), keypoints[i].pt.x) << frame << " feature " << i;
+        ASSERT_EQ(f.uv.y(), keypoints[i].pt.y) << frame << " feature " << i;
+        ASSERT_EQ(f.octave, keypoints[i].octave) << frame << " feature " << i;
+        ASSERT_EQ(std::memcmp(f.descriptor.data(), descriptors.ptr(static_cast<int>(i)), 32), 0)
+            << frame << " feature " << i;
+        EXPECT_FALSE(f.has_point());
+      }
+    }
+  }
 }
 
 // 20 well-separated centres, 50 noisy copies of each spread over 10 images.

@@ -6,6 +6,7 @@
 #include <limits>
 #include <string>
 
+#include <tbb/task_group.h>
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 #include <opencv2/calib3d.hpp>
@@ -77,41 +78,79 @@ core::SE3 FromRvecTvec(const cv::Mat& rvec, const cv::Mat& tvec) {
                    Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
 }
 
-void ToRvecTvec(const core::SE3& T_camera_world, cv::Mat* rvec, cv::Mat* tvec) {
-  const Eigen::Matrix3d R = T_camera_world.RotationMatrix();
-  cv::Matx33d M;
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) M(r, c) = R(r, c);
+// Levenberg-Marquardt on the normalised image plane (identity intrinsics): the T_camera_world
+// that minimises the squared distances between the projections of p_world[i] and normalised[i]
+// over i in `subset`, from `T_camera_world`. The same cost as cv::solvePnPRefineLM, which it
+// replaced: that one takes cv::projectPoints' Jacobians, intrinsics and distortion included, at
+// every step and was a third of a relocalisation's time (perf, issue 8); this takes 2x6 Jacobians.
+core::SE3 RefinePose(const std::vector<Eigen::Vector3d>& p_world,
+                     const std::vector<Eigen::Vector2d>& normalised, const std::vector<int>& subset,
+                     core::SE3 T_camera_world) {
+  auto cost = [&](const core::SE3& T) {
+    double sum = 0.0;
+    for (int i : subset) {
+      const Eigen::Vector3d p = T * p_world[static_cast<size_t>(i)];
+      if (!(p.z() > 1e-9)) return std::numeric_limits<double>::infinity();
+      sum += (p.head<2>() / p.z() - normalised[static_cast<size_t>(i)]).squaredNorm();
+    }
+    return sum;
+  };
+  double current = cost(T_camera_world);
+  double lambda = 1e-3;
+  for (int iteration = 0; iteration < 20 && std::isfinite(current); ++iteration) {
+    // Left perturbation T <- Exp([rho; phi]) T: d(p_c)/d(xi) = [I, -[p_c]x].
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+    core::Vector6d g = core::Vector6d::Zero();
+    for (int i : subset) {
+      const Eigen::Vector3d p = T_camera_world * p_world[static_cast<size_t>(i)];
+      const double iz = 1.0 / p.z();
+      const Eigen::Vector2d r = p.head<2>() * iz - normalised[static_cast<size_t>(i)];
+      Eigen::Matrix<double, 2, 6> J;
+      const double x = p.x() * iz, y = p.y() * iz;
+      J << iz, 0.0, -x * iz, -x * y, 1.0 + x * x, -y,  //
+          0.0, iz, -y * iz, -(1.0 + y * y), x * y, x;
+      H.noalias() += J.transpose() * J;
+      g.noalias() += J.transpose() * r;
+    }
+    bool stepped = false;
+    core::Vector6d step = core::Vector6d::Zero();
+    for (int attempt = 0; attempt < 8 && !stepped; ++attempt) {
+      Eigen::Matrix<double, 6, 6> A = H;
+      A.diagonal() *= 1.0 + lambda;
+      step = -A.ldlt().solve(g);
+      const core::SE3 candidate = core::SE3::Exp(step) * T_camera_world;
+      const double next = cost(candidate);
+      if (next < current) {
+        const double gain = current - next;
+        T_camera_world = candidate;
+        current = next;
+        lambda = std::max(lambda * 0.1, 1e-9);
+        stepped = true;
+        if (gain <= 1e-12 * next) return T_camera_world;  // Converged.
+      } else {
+        lambda *= 10.0;
+      }
+    }
+    if (!stepped || step.norm() < 1e-12) break;
   }
-  cv::Rodrigues(M, *rvec);
-  const Eigen::Vector3d& t = T_camera_world.translation();
-  *tvec = (cv::Mat_<double>(3, 1) << t.x(), t.y(), t.z());
+  return T_camera_world;
 }
 
-// Levenberg-Marquardt refinement of a PnP pose (rvec, tvec: camera from world) on `inliers`,
-// re-selection of the inliers with the refined pose, and a second refinement. Returns the inliers
-// and sets the pose.
-std::vector<int> RefineFix(const core::CameraModel& camera, const std::vector<cv::Point3d>& object,
-                           const std::vector<cv::Point2d>& image,
+// Refinement of a PnP pose (camera from world) on `inliers`, re-selection of the inliers with the
+// refined pose, and a second refinement. Returns the inliers and sets the pose.
+std::vector<int> RefineFix(const core::CameraModel& camera,
                            const std::vector<Eigen::Vector3d>& p_world,
+                           const std::vector<Eigen::Vector2d>& normalised,
                            const std::vector<Eigen::Vector2d>& uv, double threshold_px,
-                           std::vector<int> inliers, cv::Mat rvec, cv::Mat tvec,
+                           std::vector<int> inliers, core::SE3 T_camera_world,
                            core::SE3* T_world_camera) {
-  const cv::Mat identity = cv::Mat::eye(3, 3, CV_64F);
   for (int round = 0; round < 2 && inliers.size() >= 6; ++round) {
-    std::vector<cv::Point3d> in_object;
-    std::vector<cv::Point2d> in_image;
-    for (int i : inliers) {
-      in_object.push_back(object[static_cast<size_t>(i)]);
-      in_image.push_back(image[static_cast<size_t>(i)]);
-    }
-    cv::solvePnPRefineLM(in_object, in_image, identity, cv::noArray(), rvec, tvec);
-    const core::SE3 T_cw = FromRvecTvec(rvec, tvec);
-    *T_world_camera = T_cw.Inverse();
+    T_camera_world = RefinePose(p_world, normalised, inliers, T_camera_world);
+    *T_world_camera = T_camera_world.Inverse();
     inliers.clear();
     for (size_t i = 0; i < p_world.size(); ++i) {
       Eigen::Vector2d projected;
-      if (camera.Project(T_cw * p_world[i], &projected) &&
+      if (camera.Project(T_camera_world * p_world[i], &projected) &&
           (projected - uv[i]).norm() <= threshold_px) {
         inliers.push_back(static_cast<int>(i));
       }
@@ -288,27 +327,21 @@ void Relocaliser::RefineWithLocalMap(const core::CameraModel& camera,
       }
     }
   }
-  std::vector<cv::Point3d> object;
-  std::vector<cv::Point2d> image;
   std::vector<Eigen::Vector3d> p_world;
-  std::vector<Eigen::Vector2d> uv;
+  std::vector<Eigen::Vector2d> normalised, uv;
   std::vector<int> all;
   for (size_t q = 0; q < features.size(); ++q) {
     if (best_distance[q] > options_.max_descriptor_distance) continue;
-    const Eigen::Vector3d& p = best_point[q];
     const Eigen::Vector3d& b = bearings[q];
-    all.push_back(static_cast<int>(object.size()));
-    object.emplace_back(p.x(), p.y(), p.z());
-    image.emplace_back(b.x() / b.z(), b.y() / b.z());
-    p_world.push_back(p);
+    all.push_back(static_cast<int>(p_world.size()));
+    p_world.push_back(best_point[q]);
+    normalised.push_back(b.head<2>() / b.z());
     uv.push_back(features[q].uv.cast<double>());
   }
-  if (static_cast<int>(object.size()) <= fix->inliers) return;  // Nothing gained.
-  cv::Mat rvec, tvec;
-  ToRvecTvec(T_camera_world, &rvec, &tvec);
+  if (static_cast<int>(p_world.size()) <= fix->inliers) return;  // Nothing gained.
   core::SE3 refined = fix->T_world_camera;
   const std::vector<int> inliers = RefineFix(
-      camera, object, image, p_world, uv, options_.ransac_threshold_px, all, rvec, tvec, &refined);
+      camera, p_world, normalised, uv, options_.ransac_threshold_px, all, T_camera_world, &refined);
   if (static_cast<int>(inliers.size()) <= fix->inliers) return;
   // Accept the refinement only when it stays near the verified fix (it starts there).
   const core::SE3 d = fix->T_world_camera.Inverse() * refined;
@@ -325,7 +358,7 @@ void Relocaliser::RefineWithLocalMap(const core::CameraModel& camera,
   Eigen::VectorXd residuals;
   if (!Reproject(camera, refined, in_world, in_uv, &residuals)) return;
   fix->T_world_camera = refined;
-  fix->matches = static_cast<int>(object.size());
+  fix->matches = static_cast<int>(p_world.size());
   fix->inliers = static_cast<int>(inliers.size());
   fix->rms_px = std::sqrt(residuals.squaredNorm() / static_cast<double>(in_world.size()));
   fix->covariance = FixCovariance(camera, refined, in_world, in_uv);
@@ -337,10 +370,29 @@ StatusOr<RelocalisationResult> Relocaliser::Localise(const RelocalisationQuery& 
   EXO_ASSIGN_OR_RETURN(std::unique_ptr<core::CameraModel> camera,
                        core::CreateCameraModel(query.intrinsics));
   const auto t0 = Clock::now();
-  static const cv::Mat kNoDepth;
-  EXO_ASSIGN_OR_RETURN(std::vector<Feature> features,
-                       ExtractFeatures(*query.color, query.depth ? *query.depth : kNoDepth,
-                                       query.depth_scale_m, *camera, options_.features));
+  cv::Mat decoded;
+  Status decoding;
+  tbb::task_group side;
+  if (query.decode_depth) {
+    side.run([&] {
+      StatusOr<cv::Mat> depth = query.decode_depth();
+      if (depth.ok()) {
+        decoded = std::move(*depth);
+      } else {
+        decoding = depth.status();
+      }
+    });
+  }
+  StatusOr<std::vector<Feature>> detected =
+      DetectFeatures(*query.color, *camera, options_.features);
+  side.wait();
+  EXO_RETURN_IF_ERROR(decoding);
+  EXO_ASSIGN_OR_RETURN(std::vector<Feature> features, std::move(detected));
+  const cv::Mat* depth = query.decode_depth ? &decoded : query.depth;
+  if (depth != nullptr) {
+    EXO_RETURN_IF_ERROR(
+        AddFeaturePoints(*depth, query.depth_scale_m, *camera, options_.features, &features));
+  }
   const std::vector<uint32_t> words = QuantiseFeatures(*vocabulary_, features);
   const double extract_ms = MsSince(t0);
   EXO_ASSIGN_OR_RETURN(
@@ -498,13 +550,14 @@ StatusOr<RelocalisationResult> Relocaliser::LocaliseWith(
     std::vector<cv::Point3d> object;
     std::vector<cv::Point2d> image;
     std::vector<Eigen::Vector3d> p_world;
-    std::vector<Eigen::Vector2d> uv;
+    std::vector<Eigen::Vector2d> normalised, uv;
     for (const Match& match : matches) {
       const Eigen::Vector3d p = kf.T_world_camera * kf.features[match.map].p_cam.cast<double>();
       const Eigen::Vector3d& b = query_bearing[match.query];
       object.emplace_back(p.x(), p.y(), p.z());
       image.emplace_back(b.x() / b.z(), b.y() / b.z());
       p_world.push_back(p);
+      normalised.push_back(b.head<2>() / b.z());
       uv.push_back(features[match.query].uv.cast<double>());
     }
     cv::Mat rvec, tvec;
@@ -524,8 +577,8 @@ StatusOr<RelocalisationResult> Relocaliser::LocaliseWith(
       verified.push_back(v);
       continue;
     }
-    inliers = RefineFix(*camera, object, image, p_world, uv, options_.ransac_threshold_px, inliers,
-                        rvec, tvec, &v.T_world_camera);
+    inliers = RefineFix(*camera, p_world, normalised, uv, options_.ransac_threshold_px, inliers,
+                        FromRvecTvec(rvec, tvec), &v.T_world_camera);
     v.inliers = static_cast<int>(inliers.size());
     std::vector<Eigen::Vector3d> in_world;
     std::vector<Eigen::Vector2d> in_uv;

@@ -8,6 +8,7 @@
 #ifndef EXO_PIPELINE_PLACE_RELOCALISER_H_
 #define EXO_PIPELINE_PLACE_RELOCALISER_H_
 
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -78,6 +79,9 @@ struct MapKeyframe {
 struct RelocalisationQuery {
   const cv::Mat* color = nullptr;  // 8-bit grey or BGR, the size of `intrinsics`.
   const cv::Mat* depth = nullptr;  // 16-bit registered depth or null/empty (then no depth gate).
+  // Instead of `depth`: decodes it, on another core while the colour image's features are
+  // detected (the server decodes a PNG meanwhile). Its error is the query's.
+  std::function<StatusOr<cv::Mat>()> decode_depth;
   double depth_scale_m = 1e-3;
   core::CameraIntrinsics intrinsics;
   std::optional<core::SE3> prior_T_world_camera;  // Restricts candidates to prior_radius_m.
