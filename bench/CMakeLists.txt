@@ -26,7 +26,7 @@ exo_warnings(exo_graph_bench)
 # Relocalisation latency (issue 7): one 7-Scenes query against maps of 1,000 to 10,000 keyframes.
 add_executable(exo_reloc_bench reloc_bench.cc)
 set_target_properties(exo_reloc_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
-target_link_libraries(exo_reloc_bench PRIVATE exo_pipeline exo_place benchmark::benchmark opencv_core)
+target_link_libraries(exo_reloc_bench PRIVATE exo_pipeline exo_place benchmark::benchmark opencv_core opencv_imgproc)
 target_compile_definitions(exo_reloc_bench PRIVATE EXO_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 exo_warnings(exo_reloc_bench)
 
@@ -34,7 +34,7 @@ exo_warnings(exo_reloc_bench)
 add_executable(exo_server_load server_load.cc)
 set_target_properties(exo_server_load PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 target_link_libraries(exo_server_load PRIVATE exo_server exo_api exo_pipeline exo_place exo_storage
-  PkgConfig::HTTPLIB nlohmann_json::nlohmann_json Threads::Threads)
+  PkgConfig::HTTPLIB nlohmann_json::nlohmann_json Threads::Threads opencv_imgcodecs opencv_imgproc)
 target_compile_definitions(exo_server_load PRIVATE EXO_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 exo_warnings(exo_server_load)
 

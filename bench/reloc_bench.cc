@@ -3,7 +3,8 @@
 // RedKitchen frames 0-700, every 10th frame a keyframe (71) at its ground-truth pose, colour
 // intrinsics 525 px; padded to N keyframes with copies placed 20 m away and more whose
 // descriptors have 40 of 256 bits flipped (distinct places with a realistic word distribution).
-// Queries: frames 922-966 (the revisit), which must still localise against the true copy.
+// Queries: frames 922-966 (the revisit), which must still localise against the true copy, within
+// 5 cm and 3 degrees of the ground truth; their depth at full, half or quarter resolution.
 #include <benchmark/benchmark.h>
 
 #include <cstdio>
@@ -12,6 +13,7 @@
 #include <string>
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/place/relocaliser.h"
@@ -25,6 +27,8 @@ struct Data {
   std::shared_ptr<const Vocabulary> vocabulary;
   std::vector<MapKeyframe> base;
   std::vector<core::RgbdFrame> queries;
+  std::vector<core::SE3> truth;                          // Of each query.
+  std::vector<cv::Mat> half_depth, quarter_depth;  // Every 2nd / 4th pixel of each query's.
 };
 
 const Data& LoadData() {
@@ -56,6 +60,14 @@ const Data& LoadData() {
     for (size_t i = 922; i <= 966; i += 4) {
       StatusOr<core::RgbdFrame> frame = LoadRgbdFrame(stream, i);
       if (!frame.ok()) std::abort();
+      StatusOr<core::SE3> pose = core::InterpolatePose(sequence->groundtruth, frame->timestamp_s);
+      if (!pose.ok()) std::abort();
+      d.truth.push_back(*pose);
+      for (auto [factor, out] : {std::pair{2, &d.half_depth}, std::pair{4, &d.quarter_depth}}) {
+        cv::Mat small;
+        cv::resize(frame->depth, small, frame->depth.size() / factor, 0, 0, cv::INTER_NEAREST);
+        out->push_back(small);
+      }
       d.queries.push_back(std::move(*frame));
     }
     return d;
@@ -91,34 +103,47 @@ std::unique_ptr<Relocaliser> MakeMap(size_t keyframes) {
 void BM_Relocalise(benchmark::State& state) {
   const Data& d = LoadData();
   const std::unique_ptr<Relocaliser> map = MakeMap(static_cast<size_t>(state.range(0)));
-  size_t q = 0, localised = 0, queries = 0;
-  double extract = 0.0, search = 0.0, verify = 0.0, refine = 0.0;
+  const int depth_factor = static_cast<int>(state.range(1));
+  size_t q = 0, localised = 0, queries = 0, accurate = 0;
+  double extract = 0.0, search = 0.0, verify = 0.0, refine = 0.0, verified = 0.0;
   for (auto _ : state) {
-    const core::RgbdFrame& frame = d.queries[q++ % d.queries.size()];
+    const size_t i = q++ % d.queries.size();
+    const core::RgbdFrame& frame = d.queries[i];
     RelocalisationQuery query;
     query.color = &frame.color;
-    query.depth = &frame.depth;
+    query.depth = depth_factor == 4   ? &d.quarter_depth[i]
+                  : depth_factor == 2 ? &d.half_depth[i]
+                                      : &frame.depth;
     query.depth_scale_m = frame.depth_scale_m;
     query.intrinsics = frame.intrinsics;
     StatusOr<RelocalisationResult> r = map->Localise(query);
     if (!r.ok()) std::abort();
     localised += r->localised && r->keyframe.session_id == 1;  // The true copy.
+    const core::SE3 error = d.truth[i].Inverse() * r->T_world_camera;
+    accurate += r->localised && error.translation().norm() <= 0.05 &&
+                core::RotationAngle(error.rotation()) <= 3.0 * M_PI / 180.0;
     ++queries;
     extract += r->extract_ms;
     search += r->search_ms;
     verify += r->verify_ms;
     refine += r->refine_ms;
+    verified += r->candidates_verified;
   }
   state.counters["localised_true"] = static_cast<double>(localised) / queries;
+  state.counters["within_5cm_3deg"] = static_cast<double>(accurate) / queries;
   state.counters["extract_ms"] = extract / queries;
   state.counters["search_ms"] = search / queries;
   state.counters["verify_ms"] = verify / queries;
   state.counters["refine_ms"] = refine / queries;
+  state.counters["verified"] = verified / queries;  // Candidates through PnP per query.
 }
+// Arguments: keyframes, and the query's depth resolution (1 = 640x480, 2 = half, 4 = quarter).
 BENCHMARK(BM_Relocalise)
-    ->Arg(1000)
-    ->Arg(2000)
-    ->Arg(10000)
+    ->Args({1000, 1})
+    ->Args({1000, 2})
+    ->Args({1000, 4})
+    ->Args({2000, 1})
+    ->Args({10000, 1})
     ->Unit(benchmark::kMillisecond)
     ->MinTime(2.0);
 

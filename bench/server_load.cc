@@ -23,6 +23,8 @@
 #include <vector>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
@@ -90,7 +92,8 @@ struct Fixture {
   fs::path dir;
   std::unique_ptr<storage::MapStore> store;
   int64_t map_id = 0, version_id = 0, keyframe_id = 0;
-  std::vector<std::string> queries;  // RelocaliseRequest bytes.
+  std::vector<std::string> queries;       // RelocaliseRequest bytes.
+  std::vector<std::string> half_queries;  // The same with the depth at half resolution.
   std::vector<std::string> devices, clinicians;
   std::string uploader, upload_jpeg;
 };
@@ -183,6 +186,13 @@ void Build(Fixture* f, size_t keyframes) {
     q.set_depth_scale_m(1e-3);
     *q.mutable_intrinsics() = api::ToProto(*so.tum_intrinsics);
     f->queries.push_back(api::ToBinary(q));
+    const cv::Mat depth = cv::imread(kKitchen + name, cv::IMREAD_UNCHANGED);
+    cv::Mat half;
+    cv::resize(depth, half, depth.size() / 2, 0, 0, cv::INTER_NEAREST);
+    std::vector<uint8_t> png;
+    if (!cv::imencode(".png", half, png)) Die("cannot encode a half-resolution depth image");
+    q.set_depth(std::string(png.begin(), png.end()));
+    f->half_queries.push_back(api::ToBinary(q));
   }
   f->upload_jpeg = base.front().jpeg;
   auto token = [&](storage::TokenKind kind, const std::string& name) {
@@ -234,11 +244,12 @@ struct ServerSide {
 };
 
 // One relocalisation; ok = 200 and localised on the true copy (the first 71 keyframes' area).
-void Relocalise(httplib::Client* c, const Fixture& f, size_t q, Series* series,
-                std::atomic<int64_t>* localised, ServerSide* server_side) {
+void Relocalise(httplib::Client* c, const Fixture& f, const std::vector<std::string>& queries,
+                size_t q, Series* series, std::atomic<int64_t>* localised,
+                ServerSide* server_side) {
   const auto t0 = Clock::now();
   auto r = c->Post("/v1/maps/" + std::to_string(f.map_id) + "/relocalise", {{"Accept", kPb}},
-                   f.queries[q % f.queries.size()], kPb);
+                   queries[q % queries.size()], kPb);
   const double ms = Since(t0);
   const bool ok = r && r->status == 200;
   if (ok) {
@@ -253,7 +264,7 @@ void Relocalise(httplib::Client* c, const Fixture& f, size_t q, Series* series,
 
 // Devices relocalising for `seconds`: closed loop (rate 0) or each at `rate` Hz.
 nlohmann::json RelocalisationLoad(const Fixture& f, int port, double seconds, double rate,
-                                  Series* series, std::atomic<bool>* stop = nullptr) {
+                                  Series* series, const std::vector<std::string>& queries) {
   std::atomic<int64_t> localised{0};
   ServerSide server_side;
   const auto end = Clock::now() + std::chrono::duration<double>(seconds);
@@ -264,9 +275,9 @@ nlohmann::json RelocalisationLoad(const Fixture& f, int port, double seconds, do
       std::mt19937 rng(static_cast<unsigned>(d));
       std::uniform_real_distribution<double> jitter(0.8, 1.2);
       auto next = Clock::now() + std::chrono::milliseconds(37 * d);
-      for (size_t q = d; Clock::now() < end && !(stop && *stop); ++q) {
+      for (size_t q = d; Clock::now() < end; ++q) {
         if (rate > 0) std::this_thread::sleep_until(next);
-        Relocalise(c.get(), f, q, series, &localised, &server_side);
+        Relocalise(c.get(), f, queries, q, series, &localised, &server_side);
         next += std::chrono::duration_cast<Clock::duration>(
             std::chrono::duration<double>(jitter(rng) / std::max(rate, 1e-9)));
       }
@@ -322,14 +333,20 @@ int main(int argc, char** argv) {
   }
   {
     Series s;
-    report["A_closed_loop"] = RelocalisationLoad(f, port, phase_s, 0.0, &s);
+    report["A_closed_loop"] = RelocalisationLoad(f, port, phase_s, 0.0, &s, f.queries);
     std::fprintf(stderr, "A closed loop: %s\n", report["A_closed_loop"].dump().c_str());
   }
   {
     Series s;
-    report["A_open_loop"] = RelocalisationLoad(f, port, phase_s, rate, &s);
+    report["A_open_loop"] = RelocalisationLoad(f, port, phase_s, rate, &s, f.queries);
     report["A_open_loop"]["rate_hz_per_device"] = rate;
     std::fprintf(stderr, "A open loop: %s\n", report["A_open_loop"].dump().c_str());
+  }
+  {
+    Series s;
+    report["A_open_loop_half_depth"] = RelocalisationLoad(f, port, phase_s, rate, &s, f.half_queries);
+    std::fprintf(stderr, "A open loop, depth at half resolution: %s\n",
+                 report["A_open_loop_half_depth"].dump().c_str());
   }
   {
     auto c = Client(port, f.clinicians[0]);
@@ -353,9 +370,9 @@ int main(int argc, char** argv) {
   }
   if (mixed_s > 0) {
     Series devices, browsing, upload;
-    std::atomic<bool> stop{false};
     std::thread reloc([&] {
-      report["C_mixed"]["relocalise"] = RelocalisationLoad(f, port, mixed_s, rate, &devices);
+      report["C_mixed"]["relocalise"] =
+          RelocalisationLoad(f, port, mixed_s, rate, &devices, f.queries);
     });
     std::vector<std::thread> clinicians;
     for (size_t k = 0; k < f.clinicians.size(); ++k) {

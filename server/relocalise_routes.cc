@@ -20,7 +20,9 @@ namespace {
 
 constexpr int kMaxImageSide = 4096;
 
-// Checks an image's header against the size the request declares, before any decoding.
+// Checks an image's header against the size the request declares, before any decoding: the
+// colour image is width x height; the depth image that, or half or a quarter of it (the
+// relocaliser reads depth only around the features, and a device can send a quarter of the bytes).
 Status CheckImage(const std::string& bytes, std::string_view what, int width, int height,
                   bool depth) {
   EXO_ASSIGN_OR_RETURN(core::ImageHeader header, core::ReadImageHeader(bytes, what));
@@ -29,10 +31,15 @@ Status CheckImage(const std::string& bytes, std::string_view what, int width, in
                                 std::to_string(header.height) + ", larger than " +
                                 std::to_string(kMaxImageSide) + " pixels a side");
   }
-  if (header.width != width || header.height != height) {
+  bool size_ok = header.width == width && header.height == height;
+  for (int factor : {2, 4}) {
+    size_ok |= depth && header.width * factor == width && header.height * factor == height;
+  }
+  if (!size_ok) {
     return InvalidArgumentError(std::string(what) + " is " + std::to_string(header.width) + " x " +
                                 std::to_string(header.height) + " but the intrinsics say " +
-                                std::to_string(width) + " x " + std::to_string(height));
+                                std::to_string(width) + " x " + std::to_string(height) +
+                                (depth ? " (depth may also be 1/2 or 1/4 of that)" : ""));
   }
   if (depth && (header.format != "png" || header.bit_depth != 16 || header.channels != 1)) {
     return InvalidArgumentError(std::string(what) + " must be a 16-bit single-channel PNG");

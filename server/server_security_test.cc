@@ -414,6 +414,8 @@ TEST_F(ServerSecurityTest, BadInputSuite) {
        "JPEG"},
       {"colour size differs from intrinsics", "POST", relocalise, pb, query(Png(320, 240, 8, 2)),
        400, "intrinsics say 640 x 480"},
+      {"depth neither the colour's size nor 1/2 or 1/4 of it", "POST", relocalise, pb,
+       query(Png(640, 480, 8, 2), Png(640, 240, 16, 0)), 400, "1/2 or 1/4"},
       {"8-bit depth", "POST", relocalise, pb, query(Png(640, 480, 8, 2), Png(640, 480, 8, 0)), 400,
        "16-bit"},
       {"PNG that does not decode", "POST", relocalise, pb, query(Png(640, 480, 8, 2)), 400,

@@ -1,6 +1,6 @@
 exo_test(e2e_test
   SOURCES e2e_map_serve_test.cc e2e_server_flow_test.cc
-  DEPS exo_api exo_pipeline PkgConfig::HTTPLIB nlohmann_json::nlohmann_json opencv_imgcodecs)
+  DEPS exo_api exo_pipeline PkgConfig::HTTPLIB nlohmann_json::nlohmann_json opencv_imgcodecs opencv_imgproc)
 # The end-to-end test runs the real CLI binary.
 add_dependencies(e2e_test exosense)
 

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
@@ -202,6 +203,28 @@ TEST_F(EndToEndTest, MapThenServeOverRealSocket) {
   const Eigen::Vector3d position(answer.t_world_body().tx(), answer.t_world_body().ty(),
                                  answer.t_world_body().tz());
   EXPECT_LT((position - expected_position).norm(), 0.05);
+  // The same frame with its depth at half resolution (every other pixel), as a device may send it
+  // (a quarter of the bytes): localised as well, within the same 5 cm.
+  const std::string depth_png = query.depth();
+  const cv::Mat full = cv::imdecode(cv::Mat(1, static_cast<int>(depth_png.size()), CV_8UC1,
+                                            const_cast<char*>(depth_png.data())),
+                                    cv::IMREAD_UNCHANGED);
+  cv::Mat half;
+  cv::resize(full, half, cv::Size(full.cols / 2, full.rows / 2), 0, 0, cv::INTER_NEAREST);
+  std::vector<uint8_t> half_png;
+  ASSERT_TRUE(cv::imencode(".png", half, half_png));
+  query.set_depth(std::string(half_png.begin(), half_png.end()));
+  auto half_fix = client.Post(relocalise, {{"Accept", "application/x-protobuf"}},
+                              api::ToBinary(query), "application/x-protobuf");
+  ASSERT_TRUE(half_fix);
+  ASSERT_EQ(half_fix->status, 200) << half_fix->body;
+  ASSERT_TRUE(api::FromBinary(half_fix->body, &answer).ok());
+  ASSERT_TRUE(answer.localised()) << answer.reason();
+  EXPECT_LT((Eigen::Vector3d(answer.t_world_body().tx(), answer.t_world_body().ty(),
+                             answer.t_world_body().tz()) -
+             expected_position)
+                .norm(),
+            0.05);
   // The device may not read the map itself.
   auto device_read = client.Get("/v1/maps/" + std::to_string(map_id));
   ASSERT_TRUE(device_read);
