@@ -27,7 +27,7 @@ struct Data {
   std::shared_ptr<const Vocabulary> vocabulary;
   std::vector<MapKeyframe> base;
   std::vector<core::RgbdFrame> queries;
-  std::vector<core::SE3> truth;                          // Of each query.
+  std::vector<core::SE3> truth;                    // Of each query.
   std::vector<cv::Mat> half_depth, quarter_depth;  // Every 2nd / 4th pixel of each query's.
 };
 

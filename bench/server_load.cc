@@ -1,7 +1,7 @@
 // Load on the map server over HTTP/protobuf (issue 8 targets), with its own load generator:
 //   A. relocalisation, 640x480 7-Scenes queries, map of 1,000 keyframes, 8 device clients:
 //      closed loop (each sends the next query when the last is answered) and open loop (each at
-//      --rate Hz); p50/p99 latency, throughput;
+//      --rate Hz), then open loop with the depth at half resolution; p50/p99 latency, throughput;
 //   B. map summary (GET /v1/maps/{id}, 1,000 keyframes) and a room's terrain PNG: p50, one client;
 //   C. mixed, --mixed-s seconds: 8 devices relocalising (open loop), 2 clinicians browsing, 1
 //      device uploading a session; every error counted.
@@ -344,7 +344,8 @@ int main(int argc, char** argv) {
   }
   {
     Series s;
-    report["A_open_loop_half_depth"] = RelocalisationLoad(f, port, phase_s, rate, &s, f.half_queries);
+    report["A_open_loop_half_depth"] =
+        RelocalisationLoad(f, port, phase_s, rate, &s, f.half_queries);
     std::fprintf(stderr, "A open loop, depth at half resolution: %s\n",
                  report["A_open_loop_half_depth"].dump().c_str());
   }

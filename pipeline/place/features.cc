@@ -100,7 +100,7 @@ StatusOr<std::vector<Feature>> DetectFeatures(const cv::Mat& image, const core::
 
   // OpenCV's ORB, one pyramid level at a time: each level's ORB runs as a task as soon as the
   // level is resized, so the levels share the cores (cv::ORB does them one after another). The
-  // result is cv::ORB's own, keypoint for keypoint and bit for bit (features_test checks): the
+  // result is cv::ORB's own, keypoint for keypoint and bit for bit (place_test checks it): the
   // levels are resized from the previous one with INTER_LINEAR_EXACT at cv::ORB's sizes, each
   // level keeps cv::ORB's share of the features, and detection, Harris ranking, orientation,
   // smoothing and descriptors are cv::ORB's on that level.
