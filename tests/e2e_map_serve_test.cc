@@ -206,9 +206,9 @@ TEST_F(EndToEndTest, MapThenServeOverRealSocket) {
   // The same frame with its depth at half resolution (every other pixel), as a device may send it
   // (a quarter of the bytes): localised as well, within the same 5 cm.
   const std::string depth_png = query.depth();
-  const cv::Mat full = cv::imdecode(cv::Mat(1, static_cast<int>(depth_png.size()), CV_8UC1,
-                                            const_cast<char*>(depth_png.data())),
-                                    cv::IMREAD_UNCHANGED);
+  const cv::Mat full = cv::imdecode(
+      cv::Mat(1, static_cast<int>(depth_png.size()), CV_8UC1, const_cast<char*>(depth_png.data())),
+      cv::IMREAD_UNCHANGED);
   cv::Mat half;
   cv::resize(full, half, cv::Size(full.cols / 2, full.rows / 2), 0, 0, cv::INTER_NEAREST);
   std::vector<uint8_t> half_png;
