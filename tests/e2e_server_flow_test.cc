@@ -100,17 +100,24 @@ TEST(ServerFlowTest, SimulatedSessionIsPushedRelocalisedAgainstAndBrowsed) {
   // Relocalisation over HTTP: session 0's frames between keyframes are found (within 5 cm and
   // 3 degrees, the relocaliser's 7-Scenes figure); session 1, elsewhere in the flat, gets "not
   // localised" and never a wrong fix.
-  auto relocalise = [&](const std::string& dataset, const std::string& log) {
-    const testing::CommandResult r = run(
-        {"relocalize", "--server", url, "--token", LastLine(device.out), "--map", "flat",
-         "--dataset", dataset, "--rgbd-sensor", "rgbd_d435i", "--every", "3", "--json", "--quiet"},
-        log);
+  auto relocalise = [&](const std::string& dataset, const std::string& log,
+                        const std::string& send_depth = "1") {
+    const testing::CommandResult r =
+        run({"relocalize", "--server", url, "--token", LastLine(device.out), "--map", "flat",
+             "--dataset", dataset, "--rgbd-sensor", "rgbd_d435i", "--every", "3", "--send-depth",
+             send_depth, "--json", "--quiet"},
+            log);
     EXPECT_EQ(r.exit_code, 0) << r.out;
     return nlohmann::json::parse(r.out)["summary"];
   };
   const nlohmann::json own = relocalise(path("s0"), "reloc0.log");
   EXPECT_GE(own["localised"].get<int>(), own["queried"].get<int>() * 8 / 10) << own.dump();
   EXPECT_EQ(own["within_5cm_3deg"], own["localised"]) << own.dump();
+  // The same with the depth sent at half resolution (a quarter of the bytes): as many fixes
+  // within one in ten, all of them within 5 cm and 3 degrees.
+  const nlohmann::json half = relocalise(path("s0"), "reloc0-half.log", "2");
+  EXPECT_GE(half["localised"].get<int>(), own["localised"].get<int>() * 9 / 10) << half.dump();
+  EXPECT_EQ(half["within_5cm_3deg"], half["localised"]) << half.dump();
   const nlohmann::json other = relocalise(path("s1"), "reloc1.log");
   EXPECT_EQ(other.value("wrong_over_25cm_5deg", 0), 0) << other.dump();
 

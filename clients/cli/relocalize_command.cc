@@ -13,6 +13,8 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <ostream>
 #include <sstream>
 
@@ -51,6 +53,7 @@ struct MapQueryFlags {
                                              rgbd_sensor, intrinsics, room_labeller, server, token;
   double depth_factor = 5000.0;
   int every = 1;
+  int send_depth = 1;  // With --server: the depth is sent at 1/send_depth of its resolution.
   int candidates = 5;
   bool json = false, quiet = false;
   pipeline::place::RelocaliserOptions options;
@@ -61,6 +64,9 @@ struct MapQueryFlags {
                      "ask a map server instead of a local store, e.g. http://127.0.0.1:8080, "
                      "through the device client (the frames' image files are sent as they are)");
     flags->AddString("token", &token, "with --server: a device token (default: $EXOSENSE_TOKEN)");
+    flags->AddInt("send-depth", &send_depth,
+                  "with --server: send the depth at 1/1, 1/2 or 1/4 of its resolution (every "
+                  "n-th pixel, as a 16-bit PNG: a quarter of the bytes at 2)");
     flags->AddString("map", &map_name, "map name", true);
     flags->AddString("dataset", &dataset, "dataset folder (TUM, EuRoC or exosense layout)", true);
     flags->AddString("frames", &frames, "frames A:B of the RGB-D stream (A: = to the end)");
@@ -89,6 +95,7 @@ struct MapQuery {
   std::unique_ptr<client::DeviceClient> client;
   int64_t remote_map_id = 0;
   int64_t remote_version_id = 0;  // 0 = latest.
+  int send_depth = 1;             // The depth is sent at 1/send_depth of its resolution.
   std::unique_ptr<storage::MapStore> store;
   std::unique_ptr<pipeline::place::Relocaliser> relocaliser;
   std::shared_ptr<const pipeline::rooms::RoomLabeler> room_labeler;  // Null: every room.
@@ -132,7 +139,15 @@ StatusOr<RelocalisationResult> RelocaliseRemote(const MapQuery& q, size_t i,
   api::v1::RelocaliseRequest request;
   request.set_version_id(q.remote_version_id);
   request.set_color(read(record.image_path));
-  if (!record.depth_path.empty()) request.set_depth(read(record.depth_path));
+  if (q.send_depth > 1 && !frame.depth.empty()) {
+    cv::Mat small;
+    cv::resize(frame.depth, small, frame.depth.size() / q.send_depth, 0, 0, cv::INTER_NEAREST);
+    std::vector<uint8_t> png;
+    if (!cv::imencode(".png", small, png)) return InternalError("cannot encode the depth as PNG");
+    request.set_depth(std::string(png.begin(), png.end()));
+  } else if (!record.depth_path.empty()) {
+    request.set_depth(read(record.depth_path));
+  }
   request.set_depth_scale_m(frame.depth_scale_m);
   *request.mutable_intrinsics() = api::ToProto(frame.intrinsics);
   EXO_ASSIGN_OR_RETURN(api::v1::RelocaliseResult answer,
@@ -187,6 +202,11 @@ int OpenMapQuery(const std::string& command, MapQueryFlags& f, std::ostream& err
     err << prefix << "give a local store (--db) or a map server (--server), not both\n";
     return 2;
   }
+  if (f.send_depth != 1 && (f.server.empty() || (f.send_depth != 2 && f.send_depth != 4))) {
+    err << prefix << "--send-depth is 1, 2 or 4, and only with --server\n";
+    return 2;
+  }
+  q->send_depth = f.send_depth;
   if (!f.server.empty()) {
     if (!f.room_labeller.empty()) {
       err << prefix << "--room-labeller works on a local store only\n";

@@ -122,6 +122,12 @@ TEST_F(RelocalizeCommandTest, BadInputGetsClearErrors) {
                 {"--db", Db(), "--map", "kitchen", "--dataset", kKitchen, "--frames", "9:3"}),
             2);
   EXPECT_NE(err_.str().find("--frames"), std::string::npos) << err_.str();
+  for (const char* send_depth : {"2", "3"}) {  // Local stores read the depth as it is; 3 never.
+    EXPECT_EQ(Run(&RunRelocalizeCommand, {"--db", Db(), "--map", "kitchen", "--dataset", kKitchen,
+                                          "--send-depth", send_depth}),
+              2);
+    EXPECT_NE(err_.str().find("--send-depth is 1, 2 or 4"), std::string::npos) << err_.str();
+  }
   EXPECT_EQ(Run(&RunRelocalizeCommand, {"--db", Db(), "--map", "nosuch", "--dataset", kKitchen}),
             1);
   EXPECT_EQ(Run(&RunRelocalizeCommand, {"--db", Db(), "--map", "plain", "--dataset", kKitchen}), 1);
