@@ -8,7 +8,8 @@
 // The map: 7-Scenes RedKitchen frames 0-700, every 10th a keyframe at its ground-truth pose with
 // its ORB features, padded to 1,000 with copies 20 m apart whose descriptors have 40 of 256 bits
 // flipped (as bench/reloc_bench.cc); queries: frames 922-966, the revisit.
-//   build/bench/exo_server_load [--mixed-s 300] [--phase-s 30] [--rate 2] [--json FILE]
+//   build/bench/exo_server_load [--mixed-s 300] [--phase-s 30] [--rate 2] [--reloc-slots CORES]
+//                               [--json FILE]
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -297,6 +298,7 @@ nlohmann::json RelocalisationLoad(const Fixture& f, int port, double seconds, do
 int main(int argc, char** argv) {
   using namespace exo;
   double mixed_s = 300, phase_s = 30, rate = 2.0;
+  int reloc_slots = server::DefaultConcurrency();
   std::string json_path;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
@@ -306,6 +308,8 @@ int main(int argc, char** argv) {
       phase_s = std::stod(argv[i + 1]);
     else if (flag == "--rate")
       rate = std::stod(argv[i + 1]);
+    else if (flag == "--reloc-slots")
+      reloc_slots = std::stoi(argv[i + 1]);
     else if (flag == "--json")
       json_path = argv[i + 1];
     else
@@ -318,12 +322,14 @@ int main(int argc, char** argv) {
   server::ServerOptions options;
   options.port = 0;
   options.rate_limit_per_s = 1e6;  // Phase B sends 1,000 requests/s from one clinician.
+  options.max_concurrent_relocalisations = reloc_slots;
   server::MapServer server(f.store.get(), options);
   if (Status s = server.Start(); !s.ok()) Die(s.ToString());
   const int port = server.port();
   nlohmann::json report;
   report["hardware_threads"] = std::thread::hardware_concurrency();
   report["map_keyframes"] = 1000;
+  report["relocalisation_slots"] = reloc_slots;
   {  // Warm: the first query loads the index.
     auto c = Client(port, f.devices[0]);
     const auto t0 = Clock::now();
