@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "api/exosense.pb.h"
 #include "pipeline/terrain/accessibility.h"
@@ -144,13 +145,14 @@ class AccessibilityRoute {
     options.max_barrier_m = std::max(options.max_barrier_m, options.step.step_height_m);
     EXO_ASSIGN_OR_RETURN(std::vector<storage::RoomRecord> records,
                          store_->ListRooms(map_id, version.id));
-    EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> keyframes,
-                         store_->ListKeyframes(map_id, version.id));
+    // Listed for the default start room or a report not in the cache, not for a cached answer.
+    std::optional<std::vector<storage::KeyframeRecord>> keyframes;
     int32_t start = 0;
     if (req.has_param("start")) {
       EXO_ASSIGN_OR_RETURN(start, ParseRoomId(req.get_param_value("start")));
     } else {
-      EXO_ASSIGN_OR_RETURN(start, DefaultStartRoom(records, keyframes));
+      EXO_ASSIGN_OR_RETURN(keyframes, store_->ListKeyframes(map_id, version.id));
+      EXO_ASSIGN_OR_RETURN(start, DefaultStartRoom(records, *keyframes));
     }
     if (std::none_of(records.begin(), records.end(),
                      [&](const storage::RoomRecord& r) { return r.room_id == start; })) {
@@ -165,8 +167,11 @@ class AccessibilityRoute {
                             req.get_header_value("Accept");
     if (ReplyFromCache(cache_, key, res)) return Status::Ok();
     const auto began = std::chrono::steady_clock::now();
+    if (!keyframes) {
+      EXO_ASSIGN_OR_RETURN(keyframes, store_->ListKeyframes(map_id, version.id));
+    }
     EXO_ASSIGN_OR_RETURN(std::vector<terrain::AccessibilityRoom> rooms,
-                         LoadAccessibilityRooms(store_, map_id, version.id, records, keyframes));
+                         LoadAccessibilityRooms(store_, map_id, version.id, records, *keyframes));
     EXO_ASSIGN_OR_RETURN(terrain::AccessibilityReport report,
                          terrain::Accessibility(rooms, start, options));
     api::v1::AccessibilityReport out;

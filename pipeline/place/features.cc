@@ -111,8 +111,8 @@ StatusOr<std::vector<Feature>> DetectFeatures(const cv::Mat& image, const core::
   std::vector<int> per_level(static_cast<size_t>(levels));
   {  // cv::ORB's split of the budget (a geometric series), in its float arithmetic.
     const float factor = static_cast<float>(1.0 / scale_factor);
-    float desired = budget * (1 - factor) /
-                    (1 - static_cast<float>(std::pow(double{factor}, double{1.0 * levels})));
+    float desired =
+        budget * (1 - factor) / (1 - static_cast<float>(std::pow(double{factor}, levels)));
     int sum = 0;
     for (int level = 0; level + 1 < levels; ++level) {
       per_level[level] = cvRound(desired);
