@@ -13,7 +13,9 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -51,6 +53,10 @@ std::string ReadFile(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   return std::string(std::istreambuf_iterator<char>(in), {});
 }
+
+constexpr char kUsage[] =
+    "usage: exo_server_load [--mixed-s 300] [--phase-s 30] [--rate 2] [--reloc-slots CORES] "
+    "[--json FILE]";
 
 [[noreturn]] void Die(const std::string& what) {
   std::fprintf(stderr, "exo_server_load: %s\n", what.c_str());
@@ -300,21 +306,34 @@ int main(int argc, char** argv) {
   double mixed_s = 300, phase_s = 30, rate = 2.0;
   int reloc_slots = server::DefaultConcurrency();
   std::string json_path;
-  for (int i = 1; i + 1 < argc; i += 2) {
+  const auto number = [](const std::string& flag, const char* text) {
+    char* end = nullptr;
+    const double value = std::strtod(text, &end);
+    if (end == text || *end != '\0' || !std::isfinite(value) || value < 0)
+      Die(flag + " needs a non-negative number, not '" + text + "'");
+    return value;
+  };
+  for (int i = 1; i < argc; i += 2) {
     const std::string flag = argv[i];
+    if (flag == "--help") {
+      std::printf("%s\n", kUsage);
+      return 0;
+    }
+    if (i + 1 == argc) Die(flag + " needs a value\n" + kUsage);
     if (flag == "--mixed-s")
-      mixed_s = std::stod(argv[i + 1]);
+      mixed_s = number(flag, argv[i + 1]);
     else if (flag == "--phase-s")
-      phase_s = std::stod(argv[i + 1]);
+      phase_s = number(flag, argv[i + 1]);
     else if (flag == "--rate")
-      rate = std::stod(argv[i + 1]);
+      rate = number(flag, argv[i + 1]);
     else if (flag == "--reloc-slots")
-      reloc_slots = std::stoi(argv[i + 1]);
+      reloc_slots = std::max(1, static_cast<int>(number(flag, argv[i + 1])));
     else if (flag == "--json")
       json_path = argv[i + 1];
     else
-      Die("unknown flag " + flag);
+      Die("unknown flag " + flag + "\n" + kUsage);
   }
+  if (rate <= 0) Die("--rate must be above 0 Hz");
   Fixture f;
   const auto t_build = Clock::now();
   Build(&f, 1000);
