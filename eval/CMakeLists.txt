@@ -1,4 +1,4 @@
-# DESIGN.md lists eval as depending on core only. The trajectory plot (trajectory_plot.cc) and the
+# DESIGN.md lists eval as depending on core only. The plots (trajectory, line, room map) and the
 # terrain renders (terrain_render.cc) also need OpenCV imgproc (drawing) and imgcodecs (PNG
 # encoding); core already pulls in opencv_core, so these two are linked PRIVATE as an
 # implementation detail and no OpenCV type appears in eval's headers.
@@ -6,7 +6,10 @@ exo_library(exo_eval
   SOURCES
     association.cc
     ate.cc
+    internal/plot_util.cc
+    line_plot.cc
     point_index.cc
+    room_map_plot.cc
     rpe.cc
     terrain_eval.cc
     terrain_render.cc
@@ -18,6 +21,7 @@ exo_library(exo_eval
 exo_test(eval_test
   SOURCES
     ate_test.cc
+    line_plot_test.cc
     rpe_test.cc
     terrain_eval_test.cc
     terrain_render_test.cc

@@ -1,15 +1,13 @@
 #include "eval/trajectory_plot.h"
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
-#include <cstdio>
-#include <cstring>
-#include <fstream>
 #include <limits>
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <vector>
+
+#include "eval/internal/plot_util.h"
 
 namespace exo::eval {
 namespace {
@@ -25,48 +23,20 @@ constexpr int kRightMarginPx = 24;
 constexpr int kColourBarMarginPx = 100;
 constexpr double kPadding = 1.1;  // Data extent * 1.1 fits the area: 5% free on each side.
 
-constexpr int kFont = cv::FONT_HERSHEY_SIMPLEX;
-constexpr double kFontScale = 0.45;
-const cv::Scalar kTextColour(60, 60, 60);
-const cv::Scalar kGridColour(232, 232, 232);
-const cv::Scalar kFrameColour(120, 120, 120);
-
-cv::Scalar ToScalar(Rgb c) { return cv::Scalar(c.b, c.g, c.r); }  // OpenCV images are BGR.
+using internal::FormatTick;
+using internal::kFrameColour;
+using internal::kGridColour;
+using internal::kTextColour;
+using internal::NiceStep;
+using internal::PutText;
+using internal::TextSize;
+using internal::ToScalar;
 
 bool IsFinite(const Eigen::Vector3d& p) { return std::isfinite(p.x()) && std::isfinite(p.y()); }
 
 cv::Point ToPoint(const Eigen::Vector2d& pixel) {
   return cv::Point(static_cast<int>(std::lround(pixel.x())),
                    static_cast<int>(std::lround(pixel.y())));
-}
-
-// 1, 2 or 5 times a power of ten, the smallest not below `value`.
-double NiceStep(double value) {
-  if (!(value > 0.0) || !std::isfinite(value)) return 1.0;
-  const double power = std::pow(10.0, std::floor(std::log10(value)));
-  for (double m : {1.0, 2.0, 5.0}) {
-    if (m * power >= value * (1 - 1e-9)) return m * power;
-  }
-  return 10.0 * power;
-}
-
-// "%.{d}f" with as many decimals as the step needs.
-std::string FormatMetres(double value, double step) {
-  const int decimals = std::max(0, -static_cast<int>(std::floor(std::log10(step) + 1e-9)));
-  char buffer[64];
-  std::snprintf(buffer, sizeof(buffer), "%.*f", decimals,
-                std::abs(value) < 0.5 * step ? 0.0 : value);
-  return buffer;
-}
-
-void PutText(cv::Mat& image, const std::string& text, cv::Point origin, double scale = kFontScale,
-             const cv::Scalar& colour = kTextColour) {
-  cv::putText(image, text, origin, kFont, scale, colour, 1, cv::LINE_AA);
-}
-
-cv::Size TextSize(const std::string& text, double scale = kFontScale) {
-  int baseline = 0;
-  return cv::getTextSize(text, kFont, scale, 1, &baseline);
 }
 
 void DrawStartMarker(cv::Mat& image, cv::Point at, const cv::Scalar& colour) {
@@ -108,14 +78,14 @@ void DrawAxes(cv::Mat& image, const PlotLayout& layout) {
     const int col = ToPoint(layout.ToPixel(Eigen::Vector2d(x, 0))).x;
     cv::line(image, {col, top_left.y}, {col, bottom_right.y}, kGridColour, 1);
     cv::line(image, {col, bottom_right.y}, {col, bottom_right.y + 5}, kFrameColour, 1);
-    const std::string label = FormatMetres(x, step);
+    const std::string label = FormatTick(x, step);
     PutText(image, label, {col - TextSize(label).width / 2, bottom_right.y + 20});
   }
   for (double y = std::ceil(min_m.y() / step) * step; y <= max_m.y(); y += step) {
     const int row = ToPoint(layout.ToPixel(Eigen::Vector2d(0, y))).y;
     cv::line(image, {top_left.x, row}, {bottom_right.x, row}, kGridColour, 1);
     cv::line(image, {top_left.x - 5, row}, {top_left.x, row}, kFrameColour, 1);
-    const std::string label = FormatMetres(y, step);
+    const std::string label = FormatTick(y, step);
     PutText(image, label, {top_left.x - 9 - TextSize(label).width, row + 5});
   }
   cv::rectangle(image, top_left, bottom_right, kFrameColour, 1);
@@ -133,7 +103,7 @@ void DrawScaleBar(cv::Mat& image, const PlotLayout& layout) {
   const int right = layout.right_px() - 16;
   const int row = layout.bottom_px() - 16;
   const int left = right - length_px;
-  const std::string label = FormatMetres(length_m, length_m) + " m";
+  const std::string label = FormatTick(length_m, length_m) + " m";
   const cv::Size text = TextSize(label);
   cv::rectangle(image, {left - 6, row - text.height - 16}, {right + 6, row + 8},
                 ToScalar(kPlotBackgroundRgb), cv::FILLED);
@@ -143,7 +113,17 @@ void DrawScaleBar(cv::Mat& image, const PlotLayout& layout) {
   PutText(image, label, {(left + right - text.width) / 2, row - 9});
 }
 
-void DrawLegend(cv::Mat& image, int left, int row, bool by_error) {
+constexpr Rgb kMarkerRgb{255, 127, 14};
+
+void DrawTriangle(cv::Mat& image, cv::Point at, const cv::Scalar& colour) {
+  const std::vector<cv::Point> corners = {at + cv::Point(0, -6), at + cv::Point(5, 4),
+                                          at + cv::Point(-5, 4)};
+  cv::fillConvexPoly(image, corners, colour, cv::LINE_AA);
+  cv::polylines(image, corners, true, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+}
+
+void DrawLegend(cv::Mat& image, int left, int row, bool by_error,
+                const TrajectoryPlotInput& input) {
   int x = left;
   auto swatch = [&](const std::string& label, auto draw) {
     draw(cv::Point(x, row));
@@ -154,7 +134,7 @@ void DrawLegend(cv::Mat& image, int left, int row, bool by_error) {
   swatch("ground truth", [&](cv::Point at) {
     cv::line(image, at, at + cv::Point(26, 0), ToScalar(kPlotGroundTruthRgb), 2, cv::LINE_AA);
   });
-  swatch(by_error ? "estimate (aligned), by error" : "estimate (aligned)", [&](cv::Point at) {
+  swatch(by_error ? input.estimate_label + ", by error" : input.estimate_label, [&](cv::Point at) {
     if (!by_error) {
       cv::line(image, at, at + cv::Point(26, 0), ToScalar(kPlotEstimateRgb), 2, cv::LINE_AA);
       return;
@@ -167,6 +147,10 @@ void DrawLegend(cv::Mat& image, int left, int row, bool by_error) {
   swatch("start",
          [&](cv::Point at) { DrawStartMarker(image, at + cv::Point(13, 0), kTextColour); });
   swatch("end", [&](cv::Point at) { DrawEndMarker(image, at + cv::Point(13, 0), kTextColour); });
+  if (!input.markers_m.empty()) {
+    swatch(input.markers_label,
+           [&](cv::Point at) { DrawTriangle(image, at + cv::Point(13, 0), ToScalar(kMarkerRgb)); });
+  }
 }
 
 void DrawColourBar(cv::Mat& image, const PlotLayout& layout, double max_error,
@@ -243,7 +227,7 @@ PlotLayout ComputePlotLayout(const TrajectoryPlotInput& input,
 
   Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
   Eigen::Vector2d hi = -lo;
-  for (const auto* path : {&input.groundtruth_m, &input.estimate_m}) {
+  for (const auto* path : {&input.groundtruth_m, &input.estimate_m, &input.markers_m}) {
     for (const Eigen::Vector3d& p : *path) {
       if (!IsFinite(p)) continue;
       lo = lo.cwiseMin(p.head<2>());
@@ -297,45 +281,21 @@ Status WriteTrajectoryPlot(const std::string& path, const TrajectoryPlotInput& i
   DrawPath(image, layout, input.estimate_m, est_colours, options.line_thickness_px);
   DrawEndpoints(image, layout, input.groundtruth_m, ToScalar(kPlotGroundTruthRgb));
   DrawEndpoints(image, layout, input.estimate_m, ToScalar(kPlotEstimateRgb));
+  for (const Eigen::Vector3d& m : input.markers_m) {
+    if (IsFinite(m))
+      DrawTriangle(image, ToPoint(layout.ToPixel(m.head<2>())), ToScalar(kMarkerRgb));
+  }
   DrawScaleBar(image, layout);
 
   int row = kTopPadPx;
   if (!options.title.empty()) {
-    const double scale = 0.6;
-    // A title wider than the image (long file paths) loses its start, marked by "...": the
-    // file names at the end are what tells plots apart.
-    std::string title = options.title;
-    for (size_t cut = 1;
-         TextSize(title, scale).width > options.width_px - 20 && cut < options.title.size();
-         ++cut) {
-      title = "..." + options.title.substr(cut);
-    }
-    PutText(image, title, {(options.width_px - TextSize(title, scale).width) / 2, row + 20}, scale,
-            cv::Scalar(0, 0, 0));
+    internal::PutTitle(image, options.title, row + 20);
     row += kTitleHeightPx;
   }
-  DrawLegend(image, layout.left_px(), row + kLegendHeightPx / 2, by_error);
+  DrawLegend(image, layout.left_px(), row + kLegendHeightPx / 2, by_error, input);
   if (by_error) DrawColourBar(image, layout, max_error, input.error_label);
 
-  // Encode in memory and write ourselves: PNG whatever the file's extension, and an error that
-  // names the file and the reason.
-  std::vector<uchar> png;
-  try {
-    if (!cv::imencode(".png", image, png)) {
-      return InternalError("trajectory plot: PNG encoding failed for '" + path + "'");
-    }
-  } catch (const cv::Exception& e) {
-    return InternalError("trajectory plot: PNG encoding failed for '" + path + "': " + e.what());
-  }
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) {
-    return InvalidArgumentError("cannot open plot '" + path +
-                                "' for writing: " + std::strerror(errno));
-  }
-  out.write(reinterpret_cast<const char*>(png.data()), static_cast<std::streamsize>(png.size()));
-  out.close();
-  if (!out) return DataLossError("error writing plot '" + path + "'");
-  return Status::Ok();
+  return internal::WritePng(path, image, "plot");
 }
 
 }  // namespace exo::eval

@@ -46,7 +46,12 @@ struct TrajectoryPlotInput {
   // error / max error (segments take the mean of their two ends; NaN ends draw in
   // kPlotUnknownErrorRgb) and a colour bar is added.
   std::vector<double> estimate_error_m;
-  std::string error_label = "error [m]";  // Colour bar title.
+  std::string error_label = "error [m]";              // Colour bar title.
+  std::string estimate_label = "estimate (aligned)";  // The estimate's legend entry.
+  // Positions drawn as orange triangles (e.g. accepted relocalisation fixes), in the same frame;
+  // when there are any, the legend lists them as `markers_label`.
+  std::vector<Eigen::Vector3d> markers_m;
+  std::string markers_label = "fixes";
 };
 
 // World x-y [m] to image pixels (column right, row down), equal scale on both axes.
@@ -68,8 +73,9 @@ class PlotLayout {
   Eigen::Vector2d centre_m_ = Eigen::Vector2d::Zero();
 };
 
-// The layout WriteTrajectoryPlot uses: all finite positions of both trajectories fit the data area
-// with 5% padding, centred; a degenerate extent (one point, nothing finite) shows 1 m around it.
+// The layout WriteTrajectoryPlot uses: all finite positions of both trajectories and the markers
+// fit the data area with 5% padding, centred; a degenerate extent (one point, nothing finite) shows
+// 1 m around it.
 PlotLayout ComputePlotLayout(const TrajectoryPlotInput& input,
                              const TrajectoryPlotOptions& options = {});
 

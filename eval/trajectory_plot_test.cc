@@ -99,6 +99,18 @@ TEST_F(TrajectoryPlotTest, StraightLinesAreDrawnWhereTheLayoutPutsThem) {
       0);
 }
 
+TEST_F(TrajectoryPlotTest, MarkersAreOrangeTrianglesAndWidenTheLayout) {
+  TrajectoryPlotInput input = TwoParallelLines();
+  input.markers_m = {{5.0, 3.0, 0.0}};  // Above both lines: the layout must reach y = 3.
+  ASSERT_TRUE(WriteTrajectoryPlot(Path("markers.png"), input).ok());
+  const cv::Mat image = cv::imread(Path("markers.png"), cv::IMREAD_COLOR);
+  const PlotLayout layout = ComputePlotLayout(input);
+  const Eigen::Vector2d at = layout.ToPixel({5.0, 3.0});
+  EXPECT_GT(at.y(), layout.top_px());
+  EXPECT_TRUE(ColourNear(image, at, Rgb{255, 127, 14}));
+  EXPECT_FALSE(ColourNear(image, layout.ToPixel({5.0, 2.0}), Rgb{255, 127, 14}, 60));
+}
+
 TEST_F(TrajectoryPlotTest, ColourByErrorRampsAlongTheEstimate) {
   TrajectoryPlotInput input = TwoParallelLines();
   for (size_t k = 0; k < input.estimate_m.size(); ++k) input.estimate_error_m.push_back(0.01 * k);
