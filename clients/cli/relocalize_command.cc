@@ -431,7 +431,7 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
 
 int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
   MapQueryFlags f;
-  std::string output, poses = "odometry";
+  std::string output, fixes_output, poses = "odometry";
   double mapped_radius_m = 1.0;
   pipeline::place::LocaliserOptions localiser_options;
   FlagSet flags(
@@ -445,6 +445,7 @@ int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, 
       "the fused trajectory's error.");
   f.Add(&flags);
   flags.AddString("out", &output, "fused trajectory file to write (TUM)", true);
+  flags.AddString("fixes", &fixes_output, "also write the accepted fixes' body poses here (TUM)");
   flags.AddString(
       "poses", &poses,
       "odometry: the visual-inertial odometry run on the dataset; groundtruth; or a TUM "
@@ -506,7 +507,7 @@ int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, 
   pipeline::place::Localiser localiser(localiser_options);
   const auto progress =
       f.quiet ? std::function<void(size_t, size_t)>() : ProgressPrinter(err, "localize");
-  core::Trajectory fused;
+  core::Trajectory fused, accepted_fixes;
   size_t frames = 0, offered = 0, accepted = 0, wrong = 0, rejected_by_odometry = 0;
   size_t accepted_in_mapped = 0;
   double walked_m = 0.0, walked_mapped_m = 0.0;
@@ -550,6 +551,7 @@ int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, 
     }
     if (u.fix_accepted) {
       ++accepted;
+      accepted_fixes.push_back({t, *fix});
       accepted_in_mapped += in_mapped ? 1 : 0;
       if (gt) {
         const core::SE3 d = gt->Inverse() * *fix;
@@ -566,6 +568,12 @@ int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, 
     err << "exosense localize: " << s.message() << "\n";
     return 1;
   }
+  if (!fixes_output.empty()) {
+    if (Status s = core::WriteTumTrajectory(fixes_output, accepted_fixes); !s.ok()) {
+      err << "exosense localize: --fixes: " << s.message() << "\n";
+      return 1;
+    }
+  }
   nlohmann::json summary = {{"map", f.map_name},
                             {"version", q.index.version_id},
                             {"keyframes_indexed", q.index.indexed},
@@ -577,6 +585,7 @@ int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, 
                             {"not_localised_reasons", reasons},
                             {"median_ms", Median(ms_all)},
                             {"out", output}};
+  if (!fixes_output.empty()) summary["fixes"] = fixes_output;
   if (!fused_errors.empty() || walked_m > 0.0) {
     double sq = 0.0;
     for (double e : fused_errors) sq += e * e;

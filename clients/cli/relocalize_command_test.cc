@@ -98,9 +98,10 @@ TEST_F(RelocalizeCommandTest, RelocalizesMappedFramesNearGroundTruthAndRefusesOt
 
 TEST_F(RelocalizeCommandTest, LocalizeWritesTheFusedTrajectoryWithoutWrongFixes) {
   const std::string traj = (*dir_ / "loc.txt").string();
-  ASSERT_EQ(Run(&RunLocalizeCommand,
-                {"--db", Db(), "--map", "kitchen", "--dataset", kKitchen, "--frames", "0:400",
-                 "--every", "20", "--poses", "groundtruth", "--out", traj, "--json"}),
+  const std::string fixes = (*dir_ / "fixes.txt").string();
+  ASSERT_EQ(Run(&RunLocalizeCommand, {"--db", Db(), "--map", "kitchen", "--dataset", kKitchen,
+                                      "--frames", "0:400", "--every", "20", "--poses",
+                                      "groundtruth", "--out", traj, "--fixes", fixes, "--json"}),
             0)
       << err_.str();
   const auto j = nlohmann::json::parse(out_.str());
@@ -111,6 +112,14 @@ TEST_F(RelocalizeCommandTest, LocalizeWritesTheFusedTrajectoryWithoutWrongFixes)
   StatusOr<core::Trajectory> written = core::ReadTumTrajectory(traj);
   ASSERT_TRUE(written.ok()) << written.status().message();
   EXPECT_EQ(written->size(), j["localised_frames"].get<size_t>());
+  // One body pose per accepted fix, each within 25 cm of the fused pose at its time.
+  StatusOr<core::Trajectory> fix_poses = core::ReadTumTrajectory(fixes);
+  ASSERT_TRUE(fix_poses.ok()) << fix_poses.status().message();
+  EXPECT_EQ(fix_poses->size(), j["fixes_accepted"].get<size_t>());
+  for (const core::StampedPose& p : *fix_poses) {
+    StatusOr<core::SE3> fused = core::InterpolatePose(*written, p.timestamp_s);
+    if (fused.ok()) EXPECT_LT((fused->translation() - p.T_world_body.translation()).norm(), 0.25);
+  }
 }
 
 TEST_F(RelocalizeCommandTest, BadInputGetsClearErrors) {
