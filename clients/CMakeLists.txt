@@ -20,6 +20,9 @@ exo_library(exo_clients
     cli/progress.cc
     cli/push_command.cc
     cli/relocalize_command.cc
+    cli/report_command.cc
+    cli/report_experiments.cc
+    cli/report_service.cc
     cli/serve_command.cc
     cli/sim_command.cc
     cli/store_access.cc

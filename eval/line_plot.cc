@@ -118,7 +118,11 @@ Status WriteLinePlot(const std::string& path, const std::vector<LineSeries>& ser
   int x = left;
   for (const LineSeries& s : series) {
     const cv::Point at(x, row + 15);
-    cv::line(image, at, at + cv::Point(26, 0), ToScalar(s.colour), 2, cv::LINE_AA);
+    for (int k = 0; k < 26; k += s.dashed ? 12 : 26) {
+      cv::line(image, at + cv::Point(k, 0),
+               at + cv::Point(std::min(26, k + (s.dashed ? 7 : 26)), 0), ToScalar(s.colour), 2,
+               cv::LINE_AA);
+    }
     x += 34;
     PutText(image, s.label, {x, row + 20});
     x += TextSize(s.label).width + 22;

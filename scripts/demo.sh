@@ -1,42 +1,92 @@
 #!/usr/bin/env bash
-# The demo: set up and build, map a dataset (default: 7-Scenes RedKitchen from ../shared/data)
-# into a fresh map store with the poses of the pipeline's own odometry (RGB-D only here), and serve
-# it on localhost.
-#   scripts/demo.sh [DATASET_DIR]      (PORT=8080 by default)
+# The demo: the whole product on a simulated two-floor home.
+#   1. simulate two walks through home-2floor (sessions 0 and 1: other routes, same home);
+#   2. map the first with the pipeline's own visual-inertial odometry into the server's store;
+#   3. serve it, with tokens for the unit (device), a clinician and an admin;
+#   4. map the second walk on "the unit" (its own store) and upload it through the device client;
+#   5. merge the uploaded session into the home's map (a server job);
+#   6. relocalise frames of the second walk over HTTP ("where am I?");
+#   7. print the clinician's web viewer link, and keep serving until Ctrl-C.
+#   scripts/demo.sh            (PORT=8080, DURATION=60 seconds per walk; about 6 minutes)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-DATASET="${1:-../shared/data/7scenes-redkitchen}"
 PORT="${PORT:-8080}"
-DEPTH_FACTOR="${DEPTH_FACTOR:-1000}"   # 7-Scenes depth is in millimetres; TUM uses 5000.
-
-if [ ! -d "$DATASET" ]; then
-  cat >&2 <<MSG
-demo: dataset folder '$DATASET' not found.
-The demo needs an RGB-D sequence: the 7-Scenes RedKitchen copy in
-../shared/data/7scenes-redkitchen (beside the project root), or any TUM RGB-D folder
-(rgb.txt, depth.txt, groundtruth.txt) given as the first argument, with DEPTH_FACTOR=5000.
-MSG
-  exit 1
-fi
+DURATION="${DURATION:-60}"
+EXO=build/bin/exosense
+W=build/demo
 
 scripts/setup.sh build
-mkdir -p build/demo
-DB=build/demo/exosense.db
-rm -f "$DB" "$DB-wal" "$DB-shm"   # A fresh store each run: the demo is repeatable.
-build/bin/exosense map --dataset "$DATASET" --db "$DB" --map demo-home --poses odometry \
-  --depth-factor "$DEPTH_FACTOR"
-# Who may call the server: a clinician reads the home, the unit relocalises and uploads.
-CLINICIAN=$(build/bin/exosense token create --db "$DB" --kind clinician --map demo-home \
-  --name demo-clinician | tail -1)
-DEVICE=$(build/bin/exosense token create --db "$DB" --kind device --map demo-home \
-  --name demo-unit | tail -1)
-echo
-echo "Tokens (shown once; the store keeps their hashes):"
-echo "  clinician: $CLINICIAN"
-echo "  device:    $DEVICE"
-echo "  web viewer: http://127.0.0.1:$PORT/ui/ (paste the clinician token)"
-echo "  curl -H \"Authorization: Bearer $CLINICIAN\" http://127.0.0.1:$PORT/v1/maps"
-echo "  build/bin/exosense relocalize --server http://127.0.0.1:$PORT --token $DEVICE \\"
-echo "    --map demo-home --dataset $DATASET --depth-factor $DEPTH_FACTOR --frames 900:1000 --every 10"
-exec build/bin/exosense serve --db "$DB" --port "$PORT"
+rm -rf "$W"   # A fresh home each run: the demo is repeatable.
+mkdir -p "$W"
+step() { printf '\n== %s\n' "$*"; }
+field() { python3 -c "import json, sys; print(json.load(open(sys.argv[1]))$2)" "$1"; }
+
+step "1/7 simulating two ${DURATION} s walks through home-2floor (default rig: 3 fisheye cameras, 2 RGB-D, IMU)"
+for session in 0 1; do
+  "$EXO" sim --scene home-2floor --session "$session" --duration "$DURATION" \
+    --out "$W/walk$session" --no-point-cloud --json > "$W/walk$session.json"
+  echo "walk $session: $(field "$W/walk$session.json" '["path_length_m"]') m"
+done
+
+step "2/7 mapping walk 0 with the pipeline's own odometry into the server's store"
+"$EXO" map --dataset "$W/walk0" --db "$W/server.db" --map home --poses odometry --json \
+  > "$W/map0.json"
+MAP_ID=$(field "$W/map0.json" '["map_id"]')
+echo "home: $(field "$W/map0.json" '["keyframes"]') keyframes, $(field "$W/map0.json" '["rooms"]') rooms"
+
+step "3/7 serving $W/server.db on http://127.0.0.1:$PORT/"
+token() { "$EXO" token create --db "$W/server.db" "$@" | tail -1; }
+DEVICE=$(token --kind device --map home --name demo-unit)
+CLINICIAN=$(token --kind clinician --map home --name demo-clinician)
+ADMIN=$(token --kind admin --name demo-admin)
+"$EXO" serve --db "$W/server.db" --port "$PORT" --port-file "$W/port" > "$W/serve.log" 2>&1 &
+SERVER=$!
+trap 'kill "$SERVER" 2>/dev/null || true' EXIT
+for _ in $(seq 100); do
+  [ -s "$W/port" ] && break
+  kill -0 "$SERVER" 2>/dev/null || { cat "$W/serve.log" >&2; exit 1; }
+  sleep 0.1
+done
+URL="http://127.0.0.1:$(cat "$W/port")"
+curl -fsS "$URL/healthz" > /dev/null
+
+step "4/7 the unit maps walk 1 onboard and uploads it through the device client (resumable)"
+"$EXO" map --dataset "$W/walk1" --db "$W/unit.db" --map home --poses odometry --quiet > /dev/null
+"$EXO" push --db "$W/unit.db" --map home --server "$URL" --token "$DEVICE" --json > "$W/push.json"
+SESSION=$(field "$W/push.json" '["remote_session_id"]')
+echo "uploaded as session $SESSION (version $(field "$W/push.json" '["version_id"]'))"
+
+step "5/7 merging session $SESSION into the home's map (POST /v1/maps/$MAP_ID/merges)"
+curl -fsS -X POST -H "Authorization: Bearer $ADMIN" -H "Content-Type: application/json" \
+  -d "{\"session_id\": $SESSION}" "$URL/v1/maps/$MAP_ID/merges" > "$W/job.json"
+JOB=$(field "$W/job.json" '["id"]')
+for _ in $(seq 600); do
+  curl -fsS -H "Authorization: Bearer $ADMIN" -H "Accept: application/json" "$URL/v1/jobs/$JOB" \
+    > "$W/job.json"
+  STATE=$(field "$W/job.json" '["state"]')
+  [ "$STATE" = succeeded ] || [ "$STATE" = failed ] && break
+  sleep 1
+done
+if [ "$STATE" = succeeded ]; then
+  echo "merged: version $(field "$W/job.json" '["result_version_id"]')"
+else
+  echo "merge $STATE: $(field "$W/job.json" '["error"]')" >&2
+fi
+
+step "6/7 relocalising every 30th frame of walk 1 over HTTP"
+"$EXO" relocalize --server "$URL" --token "$DEVICE" --map home --dataset "$W/walk1" --every 30 \
+  --send-depth 2 --quiet | tail -1
+
+step "7/7 ready"
+cat <<MSG
+Clinician's web viewer (the link logs in; the token leaves the address bar at once):
+  $URL/ui/#token=$CLINICIAN
+Tokens (shown once; the store keeps their hashes):
+  device:    $DEVICE
+  clinician: $CLINICIAN
+  admin:     $ADMIN
+  curl -H "Authorization: Bearer $CLINICIAN" $URL/v1/maps
+Serving until Ctrl-C (log: $W/serve.log).
+MSG
+wait "$SERVER"

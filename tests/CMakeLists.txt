@@ -69,3 +69,15 @@ if(NOT EXO_SANITIZE)
             ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/artefacts/viewer)
   set_tests_properties(ViewerBrowserTest PROPERTIES TIMEOUT 600)
 endif()
+
+# `exosense report --mode quick` (issue 11): every experiment of the paper through the real binary,
+# ~5 minutes in release. Its commands are the CLI's, which the sanitizer build's own tests cover;
+# under the sanitizers the simulations alone would take ~10x longer, so release only.
+if(NOT EXO_SANITIZE)
+  exo_test(report_test ONE_PROCESS
+    SOURCES e2e_report_test.cc
+    DEPS nlohmann_json::nlohmann_json opencv_imgcodecs)
+  target_include_directories(report_test PRIVATE ${PROJECT_SOURCE_DIR})
+  add_dependencies(report_test exosense)
+  set_tests_properties(report_test PROPERTIES TIMEOUT 1200)
+endif()

@@ -40,6 +40,8 @@ const std::vector<Command>& Commands() {
        &RunLocalizeCommand},
       {"rooms", "learn the built-in room labeller's prototypes from a labelled recording",
        &RunRoomsCommand},
+      {"report", "the paper's experiments (Exp A-F) and the product's figures as one report",
+       &RunReportCommand},
       {"vocab", "train or describe the place-recognition vocabulary", &RunVocabCommand},
   };
   return commands;

@@ -58,6 +58,9 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
 // `exosense localize`: localisation mode over a sequence against a stored map version.
 int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 
+// `exosense report`: the paper's experiments and the product's own figures as one report.
+int RunReportCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
+
 // `exosense vocab`: train the place-recognition vocabulary from image folders; describe one.
 int RunVocabCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 

@@ -118,7 +118,9 @@ TEST_F(RelocalizeCommandTest, LocalizeWritesTheFusedTrajectoryWithoutWrongFixes)
   EXPECT_EQ(fix_poses->size(), j["fixes_accepted"].get<size_t>());
   for (const core::StampedPose& p : *fix_poses) {
     StatusOr<core::SE3> fused = core::InterpolatePose(*written, p.timestamp_s);
-    if (fused.ok()) EXPECT_LT((fused->translation() - p.T_world_body.translation()).norm(), 0.25);
+    if (fused.ok()) {
+      EXPECT_LT((fused->translation() - p.T_world_body.translation()).norm(), 0.25);
+    }
   }
 }
 

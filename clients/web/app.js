@@ -640,7 +640,19 @@ function setLayer(layer) {
   }
 }
 
+// A link of the form /ui/#token=SECRET (printed by scripts/demo.sh) logs in at once. The
+// fragment never reaches the server or its logs, and it is dropped from the address bar and
+// the history before anything else runs.
+function takeTokenFromLink() {
+  const match = location.hash.match(/^#token=([A-Za-z0-9_-]+)$/);
+  if (!match) return;
+  state.token = match[1];
+  sessionStorage.setItem("exo-token", state.token);
+  history.replaceState(null, "", location.pathname + location.search + "#/");
+}
+
 window.addEventListener("DOMContentLoaded", () => {
+  takeTokenFromLink();
   $("login-form").addEventListener("submit", (e) => {
     e.preventDefault();
     state.token = $("token").value.trim();

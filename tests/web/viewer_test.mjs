@@ -293,9 +293,13 @@ try {
   assert.match(await page.textContent("#message"), /no longer valid.*revoked/);
   await shot("11-token-revoked");
 
+  // A link with the token in its fragment (scripts/demo.sh prints one) logs in, and the token
+  // leaves the address bar at once.
+  await page.goto(base + "/ui/#token=" + newToken("--kind", "clinician", "--map", "home-2floor", "--name", "dr-two"));
+  await page.waitForSelector("#homes a");
+  assert.ok(!page.url().includes("token="), `the token is gone from the address bar (${page.url()})`);
+
   // The server goes away: the viewer says it cannot reach it.
-  await page.fill("#token", newToken("--kind", "clinician", "--map", "home-2floor", "--name", "dr-two"));
-  await page.click("#login-form button[type=submit]");
   await page.click("#homes a");
   await overlaysDrawn(onFloor(0).length);
   server.kill("SIGTERM");
