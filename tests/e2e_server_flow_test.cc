@@ -144,6 +144,21 @@ TEST(ServerFlowTest, SimulatedSessionIsPushedRelocalisedAgainstAndBrowsed) {
   ASSERT_TRUE(refused);
   EXPECT_EQ(refused->status, 403);
 
+  // A second unit pushes its own session 1, which the server stores as its session 2: the
+  // commit's rooms and poses must name the server's session, not the unit's.
+  ASSERT_EQ(run({"map", "--dataset", path("s1"), "--db", path("device2.db"), "--map", "flat",
+                 "--rgbd-sensor", "rgbd_d435i", "--poses", "groundtruth", "--quiet"},
+                "map2.log")
+                .exit_code,
+            0);
+  std::vector<std::string> push_second = push;
+  push_second[2] = path("device2.db");
+  const testing::CommandResult pushed_second = run(push_second, "push3.log");
+  ASSERT_EQ(pushed_second.exit_code, 0) << pushed_second.out;
+  const nlohmann::json third = nlohmann::json::parse(pushed_second.out);
+  EXPECT_NE(third["remote_session_id"], first["remote_session_id"]);
+  EXPECT_GT(third["version_id"].get<int64_t>(), first["version_id"].get<int64_t>());
+
   EXPECT_EQ(server.StopWith(SIGTERM), 0);
   fs::remove_all(dir);
 }

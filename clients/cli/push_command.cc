@@ -247,6 +247,13 @@ int RunPushCommand(const std::vector<std::string>& args, std::ostream& out, std:
     }
     progress(i + 1, plan->chunks.size());
   }
+  // The plan names this store's session; the server numbers its sessions itself.
+  for (core::RoomData& room : plan->commit.rooms) {
+    for (core::KeyframeRef& ref : room.keyframes) ref.session_id = remote_session;
+  }
+  for (core::VersionContent::Pose& pose : plan->commit.session_poses) {
+    pose.keyframe.session_id = remote_session;
+  }
   StatusOr<int64_t> version = sink.CommitSession(remote_session, plan->commit);
   if (!version.ok()) {
     err << "exosense push: commit: " << version.status().message()

@@ -220,7 +220,7 @@ int RunReportCommand(const std::vector<std::string>& args, std::ostream& out, st
   flags.AddString("mode", &mode, "quick or full");
   flags.AddString("only", &only,
                   "comma-separated experiments to run (A,B,C,D,E,F,merge,"
-                  "relocalisation; F and merge run C first); default: all");
+                  "relocalisation); default: all");
   flags.AddString("data", &data_dir,
                   "shared data folder with 7scenes-redkitchen (default: $EXO_SHARED_DATA_DIR or "
                   "../shared/data)");
@@ -252,7 +252,6 @@ int RunReportCommand(const std::vector<std::string>& args, std::ostream& out, st
     }
     wanted.insert(id);
   }
-  if (wanted.count("F") || wanted.count("merge")) wanted.insert("C");  // They use C's map.
 
   namespace fs = std::filesystem;
   std::error_code ec;
@@ -295,11 +294,15 @@ int RunReportCommand(const std::vector<std::string>& args, std::ostream& out, st
   }
   const fs::path report_md = fs::path(out_dir) / "report.md";
   const fs::path report_json = fs::path(out_dir) / "report.json";
-  std::ofstream(report_md) << md.str();
-  std::ofstream(report_json) << numbers.dump(2) << "\n";
-  if (!std::ofstream(report_md, std::ios::app) || !std::ofstream(report_json, std::ios::app)) {
-    err << "exosense report: cannot write '" << report_md.string() << "'\n";
-    return 1;
+  for (const auto& [path, text] :
+       {std::pair{report_md, md.str()}, std::pair{report_json, numbers.dump(2) + "\n"}}) {
+    std::ofstream file(path, std::ios::trunc);
+    file << text;
+    file.close();
+    if (!file) {
+      err << "exosense report: cannot write '" << path.string() << "'\n";
+      return 1;
+    }
   }
   if (!keep_work) fs::remove_all(fs::path(out_dir) / "work", ec);
   out << "wrote " << report_md.string() << " and " << report_json.string() << " ("
