@@ -7,7 +7,7 @@
 #   5. merge the uploaded session into the home's map (a server job);
 #   6. relocalise frames of the second walk over HTTP ("where am I?");
 #   7. print the clinician's web viewer link, and keep serving until Ctrl-C.
-#   scripts/demo.sh            (PORT=8080, DURATION=60 seconds per walk; about 6 minutes)
+#   scripts/demo.sh            (PORT=8080, DURATION=60 seconds per walk; about 7 minutes)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -76,7 +76,12 @@ fi
 
 step "6/7 relocalising every 30th frame of walk 1 over HTTP"
 "$EXO" relocalize --server "$URL" --token "$DEVICE" --map home --dataset "$W/walk1" --every 30 \
-  --send-depth 2 --quiet | tail -1
+  --send-depth 2 --json --quiet > "$W/relocalize.json"
+# The map's frame is walk 0's odometry frame, not the simulator's, so the error against the
+# simulator's ground truth that `relocalize` also reports does not apply here.
+echo "$(field "$W/relocalize.json" '["summary"]["localised"]') of" \
+  "$(field "$W/relocalize.json" '["summary"]["queried"]') frames localised; median round trip" \
+  "$(field "$W/relocalize.json" '["summary"]["median_ms"]') ms"
 
 step "7/7 ready"
 cat <<MSG

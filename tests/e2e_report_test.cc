@@ -91,7 +91,7 @@ TEST_F(ReportTest, EveryExperimentRanAndEveryLinkedFigureIsAPng) {
     cv::minMaxLoc(grey, &lo, &hi);
     EXPECT_GT(hi - lo, 100) << (*it)[1];
   }
-  EXPECT_EQ(figures, 6);  // B CPU, C rooms, D error map, E curves and outcome, F path.
+  EXPECT_EQ(figures, 8);  // B CPU; C rooms; D before, after, errors; E curves, outcome; F path.
   // The work folder (simulations, stores) is removed without --keep-work.
   EXPECT_FALSE(fs::exists(*dir_ / "r" / "work"));
 }

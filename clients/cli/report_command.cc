@@ -176,6 +176,17 @@ const std::vector<Experiment>& Experiments() {
   return experiments;
 }
 
+// An experiment reads its commands' JSON; output it did not expect fails the experiment, not
+// the report.
+StatusOr<Section> RunExperiment(const Experiment& e, const report::Context& context) {
+  try {
+    return e.run(context);
+  } catch (const nlohmann::json::exception& x) {
+    return InternalError(std::string("a command's output lacked what the experiment reads: ") +
+                         x.what());
+  }
+}
+
 std::string Now() {
   const std::time_t t = std::time(nullptr);
   char buffer[64];
@@ -213,9 +224,10 @@ int RunReportCommand(const std::vector<std::string>& args, std::ostream& out, st
       "  C multi-floor map by room type (Fig. 7)  D terrain error before/after fusion (Table III)\n"
       "  E traversability P/R/F (Fig. 10)      F localisation in a prior map (Fig. 11)\n"
       "  merge of two sessions; relocalisation latency in process and over HTTP.\n"
-      "quick: short walks and ground-truth poses where the paper's point is not the odometry\n"
-      "(about 5 minutes on 2 cores); full: the walks of BENCHMARKS.md with the pipeline's own\n"
-      "odometry (about 25 minutes). Exits 1 when an experiment failed (the report says which).");
+      "quick: short walks, and the RGB-D rig with ground-truth poses where the experiment is not\n"
+      "about odometry (about 5 minutes on 2 cores); full: the walks of BENCHMARKS.md with the\n"
+      "full rig, the stairs mapped with the pipeline's own odometry (about 25 minutes).\n"
+      "Exits 1 when an experiment failed (the report says which and why).");
   flags.AddString("out", &out_dir, "folder to write the report into (created)", true);
   flags.AddString("mode", &mode, "quick or full");
   flags.AddString("only", &only,
@@ -277,7 +289,7 @@ int RunReportCommand(const std::vector<std::string>& args, std::ostream& out, st
   for (const Experiment& e : Experiments()) {
     if (!wanted.empty() && !wanted.count(e.id)) continue;
     const auto start = std::chrono::steady_clock::now();
-    StatusOr<Section> section = e.run(context);
+    StatusOr<Section> section = RunExperiment(e, context);
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (!section.ok()) {

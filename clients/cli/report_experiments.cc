@@ -1,6 +1,7 @@
 // Exp A-E of `exosense report` (report.h): odometry on the simulator's rigs, the multi-floor map,
 // terrain accuracy and traversability. The paper's numbers beside ours are from its Tables I-III
 // and Sec. V-E.
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <memory>
@@ -11,6 +12,8 @@
 #include "clients/cli/report.h"
 #include "eval/line_plot.h"
 #include "eval/room_map_plot.h"
+#include "eval/terrain_render.h"
+#include "pipeline/terrain/room_fusion.h"
 #include "pipeline/terrain/traversability.h"
 #include "storage/map_store.h"
 
@@ -39,6 +42,61 @@ StatusOr<Json> RunOdometry(const Context& c, const std::string& what, const std:
   std::vector<std::string> args = {"--dataset", dataset, "--out", out, "--json", "--quiet"};
   args.insert(args.end(), extra.begin(), extra.end());
   return c.Run(what, &RunOdometryCommand, args);
+}
+
+// Fig. 8: the submap of the keyframe half-way through the walk, placed in the map, and the room's
+// fused terrain over the same cells, in one elevation colour range (d-before.png, d-after.png).
+Status WriteFusionFigures(const Context& c, const StairsMap& stairs) {
+  namespace terrain = pipeline::terrain;
+  EXO_ASSIGN_OR_RETURN(std::unique_ptr<storage::MapStore> store,
+                       storage::OpenSqliteMapStore(stairs.db));
+  EXO_ASSIGN_OR_RETURN(storage::MapSummary map, store->FindMap("lab"));
+  EXO_ASSIGN_OR_RETURN(storage::VersionRecord version, store->GetVersion(map.id, std::nullopt));
+  EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> keyframes,
+                       store->ListKeyframes(map.id, version.id));
+  EXO_ASSIGN_OR_RETURN(std::vector<storage::RoomRecord> rooms,
+                       store->ListRooms(map.id, version.id));
+  std::vector<const storage::KeyframeRecord*> with_submap;
+  for (const storage::KeyframeRecord& k : keyframes) {
+    if (k.has_submap) with_submap.push_back(&k);
+  }
+  const auto room = std::find_if(rooms.begin(), rooms.end(), [](const storage::RoomRecord& r) {
+    return r.terrain.has_value();
+  });
+  if (with_submap.empty() || room == rooms.end()) {
+    return FailedPreconditionError("Exp D: the stairs map has no submap or no room terrain");
+  }
+  const storage::KeyframeRecord& k = *with_submap[with_submap.size() / 2];
+  EXO_ASSIGN_OR_RETURN(core::GridMap submap, store->GetSubmap(map.id, k.id));
+  const core::GridMap input =
+      terrain::FusionInput(submap, terrain::RoomFusionOptions{}.max_variance_m2);
+  EXO_ASSIGN_OR_RETURN(core::GridMap before, terrain::FuseSubmaps({{&input, k.T_world_body}}));
+  EXO_ASSIGN_OR_RETURN(core::GridMap fused,
+                       store->GetRoomTerrain(map.id, version.id, room->room_id));
+  core::GridMap after(before.resolution_m(), before.size_x(), before.size_y(), before.origin_m());
+  after.AddLayer(terrain::kElevation);
+  std::vector<float> common;  // Heights known in both, for one colour range.
+  for (int j = 0; j < after.size_y(); ++j) {
+    for (int i = 0; i < after.size_x(); ++i) {
+      const float z = fused.ValueAt(terrain::kElevation, after.CellCenter({i, j}));
+      after.layer(terrain::kElevation)(i, j) = z;
+      if (std::isfinite(z) && std::isfinite(before.layer(terrain::kElevation)(i, j))) {
+        common.push_back(z);
+      }
+    }
+  }
+  eval::TerrainRenderOptions render;
+  if (common.size() > 50) {  // 2nd to 98th percentile: the steps, not a stray wall top.
+    std::sort(common.begin(), common.end());
+    render.min_value = common[common.size() / 50];
+    render.max_value = common[common.size() - 1 - common.size() / 50];
+  }
+  render.pixels_per_cell = std::clamp(600 / std::max({after.size_x(), after.size_y(), 1}), 1, 8);
+  render.label = "elevation [m], before fusion";
+  EXO_RETURN_IF_ERROR(
+      eval::WriteGridPng(c.Figure("d-before.png"), before, terrain::kElevation, render));
+  render.label = "elevation [m], after fusion";
+  return eval::WriteGridPng(c.Figure("d-after.png"), after, terrain::kElevation, render);
 }
 
 }  // namespace
@@ -197,6 +255,7 @@ StatusOr<Section> MultiFloorMap(const Context& c) {
 
 StatusOr<Section> TerrainAccuracy(const Context& c) {
   EXO_ASSIGN_OR_RETURN(StairsMap stairs, EnsureStairsMap(c));
+  EXO_RETURN_IF_ERROR(WriteFusionFigures(c, stairs));
   Section s{"D", "Exp D: terrain reconstruction error (Table III, Fig. 8-9)", "", Json::object()};
   EXO_ASSIGN_OR_RETURN(Json t, c.Run("Exp D: terrain against the scene's mesh", &RunEvalCommand,
                                      {"terrain", "--dataset", stairs.sim.dir, "--db", stairs.db,
@@ -229,7 +288,13 @@ StatusOr<Section> TerrainAccuracy(const Context& c) {
                Number(Json(100 * t["overall"]["horizontal"]["mean_m"].get<double>()), 2) +
                " cm, 90% " +
                Number(Json(100 * t["overall"]["horizontal"]["p90_m"].get<double>()), 2) +
-               " cm.\n\n![error map](" + Context::FigureLink("d-error.png") + ")\n";
+               " cm.\n\nFig. 8: the submap of the keyframe half-way through the walk (left, before "
+               "fusion) and the room's fused terrain, the median of all submaps, over the same "
+               "cells (right):\n\n![before fusion](" +
+               Context::FigureLink("d-before.png") + ") ![after fusion](" +
+               Context::FigureLink("d-after.png") +
+               ")\n\nFig. 9: mean error per cell (top view):\n\n![error map](" +
+               Context::FigureLink("d-error.png") + ")\n";
   return s;
 }
 
