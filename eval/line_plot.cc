@@ -115,7 +115,7 @@ Status WriteLinePlot(const std::string& path, const std::vector<LineSeries>& ser
     internal::PutTitle(image, options.title, row + 20);
     row += 30;
   }
-  int x = left;
+  int x = std::max(left, 8 + TextSize(options.y_label).width + 24);  // Right of the y label.
   for (const LineSeries& s : series) {
     const cv::Point at(x, row + 15);
     for (int k = 0; k < 26; k += s.dashed ? 12 : 26) {

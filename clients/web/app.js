@@ -91,6 +91,7 @@ function logout(clearMessage = true) {
 }
 
 async function route() {
+  takeTokenFromLink();  // Also when only the fragment changed (no new page load).
   const match = location.hash.match(/^#\/homes\/(\d+)(?:\/v\/(\d+))?/);
   if (!state.token) {
     $("crumb").textContent = "";
@@ -652,7 +653,6 @@ function takeTokenFromLink() {
 }
 
 window.addEventListener("DOMContentLoaded", () => {
-  takeTokenFromLink();
   $("login-form").addEventListener("submit", (e) => {
     e.preventDefault();
     state.token = $("token").value.trim();
