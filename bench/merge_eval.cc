@@ -24,32 +24,9 @@
 
 namespace {
 
-using exo::StatusOr;
-
 int Fail(const std::string& message) {
   std::cerr << "exo_merge_eval: " << message << "\n";
   return 1;
-}
-
-// Positions of a session's keyframes and of the ground truth at their times.
-struct Pairs {
-  std::vector<Eigen::Vector3d> estimated, truth;
-  size_t kept = 0, absorbed = 0;
-};
-
-StatusOr<Pairs> PairUp(exo::storage::MapStore* store, int64_t map_id, int64_t version,
-                       int64_t session, const exo::core::Trajectory& groundtruth) {
-  EXO_ASSIGN_OR_RETURN(std::vector<exo::server::SessionKeyframePose> poses,
-                       exo::server::SessionPosesInVersion(store, map_id, version, session));
-  Pairs pairs;
-  for (const exo::server::SessionKeyframePose& p : poses) {
-    StatusOr<exo::core::SE3> truth = exo::core::InterpolatePose(groundtruth, p.timestamp_s);
-    if (!truth.ok()) continue;
-    pairs.estimated.push_back(p.T_world_body.translation());
-    pairs.truth.push_back(truth->translation());
-    (p.absorbed ? pairs.absorbed : pairs.kept) += 1;
-  }
-  return pairs;
 }
 
 }  // namespace
@@ -87,7 +64,8 @@ int main(int argc, char** argv) {
   if (!summary.ok()) return Fail(summary.status().message());
   auto truth = exo::core::ReadTumTrajectory(groundtruth);
   if (!truth.ok()) return Fail(truth.status().message());
-  auto pairs = PairUp(store->get(), summary->id, version, session, *truth);
+  auto pairs =
+      exo::server::SessionPositionsAgainst(store->get(), summary->id, version, session, *truth);
   if (!pairs.ok()) return Fail(pairs.status().message());
   if (pairs->estimated.empty()) return Fail("no keyframe of the session matches ground truth");
 
@@ -96,9 +74,10 @@ int main(int argc, char** argv) {
   if (frame_session > 0) {
     auto frame_truth = exo::core::ReadTumTrajectory(frame_groundtruth);
     if (!frame_truth.ok()) return Fail(frame_truth.status().message());
-    auto frame = PairUp(store->get(), summary->id, version, frame_session, *frame_truth);
+    auto frame = exo::server::SessionPositionsAgainst(store->get(), summary->id, version,
+                                                      frame_session, *frame_truth);
     if (!frame.ok()) return Fail(frame.status().message());
-    auto aligned = exo::eval::AlignYawTranslation(frame->estimated, frame->truth);
+    auto aligned = exo::eval::AlignYawTranslation(frame->estimated, frame->reference);
     if (!aligned.ok()) return Fail(aligned.status().message());
     T_gt_map = aligned->T_target_source;
     frame_rmse = aligned->rmse_m;
@@ -106,7 +85,7 @@ int main(int argc, char** argv) {
   std::vector<double> errors;
   double sum2 = 0.0;
   for (size_t k = 0; k < pairs->estimated.size(); ++k) {
-    const double e = (T_gt_map * pairs->estimated[k] - pairs->truth[k]).norm();
+    const double e = (T_gt_map * pairs->estimated[k] - pairs->reference[k]).norm();
     errors.push_back(e);
     sum2 += e * e;
   }

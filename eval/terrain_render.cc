@@ -1,16 +1,14 @@
 #include "eval/terrain_render.h"
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
-#include <fstream>
 #include <limits>
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <vector>
+
+#include "eval/internal/plot_util.h"
 
 namespace exo::eval {
 namespace {
@@ -233,27 +231,13 @@ StatusOr<std::string> RenderGridPng(const core::GridMap& grid, const std::string
     PutText(image, Format(length_m) + " m", {left, row + 18});
   }
 
-  std::vector<uchar> png;
-  try {
-    if (!cv::imencode(".png", image, png))
-      return InternalError("terrain render: PNG encoding failed");
-  } catch (const cv::Exception& e) {
-    return InternalError(std::string("terrain render: PNG encoding failed: ") + e.what());
-  }
-  return std::string(png.begin(), png.end());
+  return internal::EncodePng(image, "terrain render");
 }
 
 Status WriteGridPng(const std::string& path, const core::GridMap& grid, const std::string& layer,
                     const TerrainRenderOptions& options) {
   EXO_ASSIGN_OR_RETURN(const std::string png, RenderGridPng(grid, layer, options));
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) {
-    return InvalidArgumentError("cannot open '" + path + "' for writing: " + std::strerror(errno));
-  }
-  out.write(png.data(), static_cast<std::streamsize>(png.size()));
-  out.close();
-  if (!out) return DataLossError("error writing '" + path + "'");
-  return Status::Ok();
+  return internal::WriteFile(path, png, "terrain render");
 }
 
 StatusOr<std::string> RenderGridOverlayPng(const core::GridMap& grid, const std::string& layer,
@@ -278,15 +262,7 @@ StatusOr<std::string> RenderGridOverlayPng(const core::GridMap& grid, const std:
       row[i] = cv::Vec4b(c.b, c.g, c.r, 255);
     }
   }
-  std::vector<uchar> png;
-  try {
-    if (!cv::imencode(".png", image, png)) {
-      return InternalError("terrain overlay: PNG encoding failed");
-    }
-  } catch (const cv::Exception& e) {
-    return InternalError(std::string("terrain overlay: PNG encoding failed: ") + e.what());
-  }
-  return std::string(png.begin(), png.end());
+  return internal::EncodePng(image, "terrain overlay");
 }
 
 }  // namespace exo::eval

@@ -495,4 +495,20 @@ StatusOr<std::vector<SessionKeyframePose>> SessionPosesInVersion(storage::MapSto
   return list;
 }
 
+StatusOr<SessionPositionPairs> SessionPositionsAgainst(storage::MapStore* store, int64_t map_id,
+                                                       int64_t version_id, int64_t session_id,
+                                                       const core::Trajectory& reference) {
+  EXO_ASSIGN_OR_RETURN(std::vector<SessionKeyframePose> poses,
+                       SessionPosesInVersion(store, map_id, version_id, session_id));
+  SessionPositionPairs pairs;
+  for (const SessionKeyframePose& p : poses) {
+    StatusOr<core::SE3> at = core::InterpolatePose(reference, p.timestamp_s);
+    if (!at.ok()) continue;
+    pairs.estimated.push_back(p.T_world_body.translation());
+    pairs.reference.push_back(at->translation());
+    (p.absorbed ? pairs.absorbed : pairs.kept) += 1;
+  }
+  return pairs;
+}
+
 }  // namespace exo::server

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "core/status.h"
+#include "core/trajectory.h"
 #include "pipeline/merge/session_merge.h"
 #include "pipeline/place/relocaliser.h"
 #include "storage/map_store.h"
@@ -88,6 +89,16 @@ struct SessionKeyframePose {
 StatusOr<std::vector<SessionKeyframePose>> SessionPosesInVersion(storage::MapStore* store,
                                                                  int64_t map_id, int64_t version_id,
                                                                  int64_t session_id);
+
+// Those keyframes' positions beside a reference trajectory's (e.g. the simulator's ground truth)
+// at their timestamps, for accuracy figures; keyframes outside its span are left out.
+struct SessionPositionPairs {
+  std::vector<Eigen::Vector3d> estimated, reference;
+  size_t kept = 0, absorbed = 0;
+};
+StatusOr<SessionPositionPairs> SessionPositionsAgainst(storage::MapStore* store, int64_t map_id,
+                                                       int64_t version_id, int64_t session_id,
+                                                       const core::Trajectory& reference);
 
 }  // namespace exo::server
 

@@ -23,7 +23,6 @@ class Context {
   Context(std::string out_dir, bool full, std::string data_dir, std::ostream* progress);
 
   bool full() const { return full_; }
-  const std::string& out_dir() const { return out_dir_; }
   // The shared data folder (7-Scenes, EuRoC); may lack any of them.
   const std::string& data_dir() const { return data_dir_; }
   // OUT/work/NAME: simulations, stores and trajectories (removed at the end unless kept).
@@ -36,6 +35,10 @@ class Context {
   // A non-zero exit is an error carrying the command's own message. Shows `what` as progress.
   StatusOr<Json> Run(const std::string& what, CommandFn command,
                      const std::vector<std::string>& args) const;
+  // As Run, once per report: the JSON is kept as work/KEY.json and a later call with the same key
+  // returns it without running the command again (simulations and maps shared by experiments).
+  StatusOr<Json> RunOnce(const std::string& key, const std::string& what, CommandFn command,
+                         const std::vector<std::string>& args) const;
   // As Run, for a command whose output is text: returns its stdout.
   StatusOr<std::string> RunText(const std::string& what, CommandFn command,
                                 const std::vector<std::string>& args) const;
@@ -51,7 +54,6 @@ class Context {
 // One experiment's part of the report: Markdown (tables with the paper's figures beside ours,
 // figure links) and its numbers for report.json.
 struct Section {
-  std::string id;     // "A", "B", ..., "merge", "relocalisation".
   std::string title;  // Heading.
   std::string markdown;
   Json numbers = Json::object();
@@ -60,8 +62,9 @@ struct Section {
 // A Markdown table.
 std::string Table(const std::vector<std::string>& header,
                   const std::vector<std::vector<std::string>>& rows);
-// A number with `decimals` digits, or "n/a" for a missing JSON value.
-std::string Number(const Json& value, int decimals);
+// A number times `scale` (100 for metres as centimetres or fractions as percent) with `decimals`
+// digits, or "n/a" for a missing JSON value.
+std::string Number(const Json& value, int decimals, double scale = 1.0);
 
 // A simulated walk, written once per report into the work folder and shared by the experiments
 // that need it.
@@ -84,7 +87,7 @@ StatusOr<SimRun> Simulate(const Context& c, const Walk& walk, const std::string&
 // s with the default rig. `second` is session 1 of the same home (another route), unmapped.
 struct HomeMap {
   SimRun base, second;
-  std::string db, poses;
+  std::string db;
   int64_t version_id = 0;
   int keyframes = 0;
 };

@@ -66,6 +66,18 @@ StatusOr<Json> Context::Run(const std::string& what, CommandFn command,
   return j;
 }
 
+StatusOr<Json> Context::RunOnce(const std::string& key, const std::string& what, CommandFn command,
+                                const std::vector<std::string>& args) const {
+  const std::string kept = Work(key + ".json");
+  if (fs::exists(kept)) {
+    Json j = Json::parse(std::ifstream(kept), nullptr, false);
+    if (!j.is_discarded()) return j;
+  }
+  EXO_ASSIGN_OR_RETURN(Json j, Run(what, command, args));
+  std::ofstream(kept) << j.dump();
+  return j;
+}
+
 std::string Table(const std::vector<std::string>& header,
                   const std::vector<std::vector<std::string>>& rows) {
   std::string s = "|";
@@ -81,9 +93,9 @@ std::string Table(const std::vector<std::string>& header,
   return s + "\n";
 }
 
-std::string Number(const Json& value, int decimals) {
+std::string Number(const Json& value, int decimals, double scale) {
   if (!value.is_number()) return "n/a";
-  return FormatFixed(value.get<double>(), decimals);
+  return FormatFixed(scale * value.get<double>(), decimals);
 }
 
 StatusOr<SimRun> Simulate(const Context& c, const Walk& walk, const std::string& rig, int session,
@@ -91,23 +103,18 @@ StatusOr<SimRun> Simulate(const Context& c, const Walk& walk, const std::string&
   const std::string name = walk.scene + "-" + rig + "-" + FormatFixed(walk.seconds, 0) + "s-s" +
                            std::to_string(session) + (point_cloud ? "-pc" : "");
   SimRun run{c.Work(name), walk, rig, session, 0.0};
-  const std::string summary = c.Work(name + ".sim.json");
-  Json j;
-  if (fs::exists(summary)) {
-    std::ifstream(summary) >> j;
-  } else {
-    std::vector<std::string> args = {"--out",      run.dir,
-                                     "--scene",    walk.scene,
-                                     "--duration", FormatFixed(walk.seconds, 1),
-                                     "--rig",      rig,
-                                     "--session",  std::to_string(session),
-                                     "--json",     "--quiet"};
-    if (!point_cloud) args.push_back("--no-point-cloud");
-    EXO_ASSIGN_OR_RETURN(j, c.Run("simulating " + walk.scene + " " + FormatFixed(walk.seconds, 0) +
-                                      " s, rig " + rig + ", session " + std::to_string(session),
-                                  &RunSimCommand, args));
-    std::ofstream(summary) << j.dump();
-  }
+  std::vector<std::string> args = {"--out",      run.dir,
+                                   "--scene",    walk.scene,
+                                   "--duration", FormatFixed(walk.seconds, 1),
+                                   "--rig",      rig,
+                                   "--session",  std::to_string(session),
+                                   "--json",     "--quiet"};
+  if (!point_cloud) args.push_back("--no-point-cloud");
+  EXO_ASSIGN_OR_RETURN(Json j,
+                       c.RunOnce(name,
+                                 "simulating " + walk.scene + " " + FormatFixed(walk.seconds, 0) +
+                                     " s, rig " + rig + ", session " + std::to_string(session),
+                                 &RunSimCommand, args));
   run.path_m = j.value("path_length_m", 0.0);
   return run;
 }
@@ -116,23 +123,15 @@ StatusOr<HomeMap> EnsureHomeMap(const Context& c) {
   const Walk walk{"home-2floor", c.full() ? 120.0 : 60.0};
   const std::string rig = c.full() ? "default" : "rgbd";
   HomeMap home;
-  // Ground truth in both modes: the prior map's frame is then the simulator's, which Exp F's
-  // wrong-fix count and the merge's ATE need; Exp A and B measure the odometry.
-  home.poses = "ground truth";
   EXO_ASSIGN_OR_RETURN(home.base, Simulate(c, walk, rig, 0, false));
   EXO_ASSIGN_OR_RETURN(home.second, Simulate(c, walk, rig, 1, false));
   home.db = c.Work("home.db");
-  const std::string summary = c.Work("home.map.json");
-  Json j;
-  if (fs::exists(summary)) {
-    std::ifstream(summary) >> j;
-  } else {
-    EXO_ASSIGN_OR_RETURN(
-        j, c.Run("mapping home-2floor session 0 (" + home.poses + ")", &RunMapCommand,
-                 {"--dataset", home.base.dir, "--db", home.db, "--map", "home", "--poses",
-                  "groundtruth", "--json", "--quiet"}));
-    std::ofstream(summary) << j.dump();
-  }
+  // Ground truth in both modes: the prior map's frame is then the simulator's, which Exp F's
+  // wrong-fix count and the merge's ATE need; Exp A and B measure the odometry.
+  EXO_ASSIGN_OR_RETURN(
+      Json j, c.RunOnce("home.map", "mapping home-2floor session 0 (ground truth)", &RunMapCommand,
+                        {"--dataset", home.base.dir, "--db", home.db, "--map", "home", "--poses",
+                         "groundtruth", "--json", "--quiet"}));
   home.version_id = j["version_id"].get<int64_t>();
   home.keyframes = j["keyframes"].get<int>();
   return home;
@@ -144,13 +143,11 @@ StatusOr<StairsMap> EnsureStairsMap(const Context& c) {
   EXO_ASSIGN_OR_RETURN(stairs.sim,
                        Simulate(c, {"lab-stairs", 30.0}, c.full() ? "default" : "rgbd", 0, true));
   stairs.db = c.Work("stairs.db");
-  if (!fs::exists(c.Work("stairs.map.json"))) {
-    EXO_ASSIGN_OR_RETURN(
-        Json j, c.Run("mapping lab-stairs (" + stairs.poses + ")", &RunMapCommand,
-                      {"--dataset", stairs.sim.dir, "--db", stairs.db, "--map", "lab", "--poses",
-                       c.full() ? "odometry" : "groundtruth", "--json", "--quiet"}));
-    std::ofstream(c.Work("stairs.map.json")) << j.dump();
-  }
+  EXO_RETURN_IF_ERROR(
+      c.RunOnce("stairs.map", "mapping lab-stairs (" + stairs.poses + ")", &RunMapCommand,
+                {"--dataset", stairs.sim.dir, "--db", stairs.db, "--map", "lab", "--poses",
+                 c.full() ? "odometry" : "groundtruth", "--json", "--quiet"})
+          .status());
   return stairs;
 }
 

@@ -4,12 +4,12 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <memory>
 #include <set>
 
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
 #include "clients/cli/report.h"
+#include "clients/cli/store_access.h"
 #include "eval/line_plot.h"
 #include "eval/room_map_plot.h"
 #include "eval/terrain_render.h"
@@ -48,9 +48,9 @@ StatusOr<Json> RunOdometry(const Context& c, const std::string& what, const std:
 // fused terrain over the same cells, in one elevation colour range (d-before.png, d-after.png).
 Status WriteFusionFigures(const Context& c, const StairsMap& stairs) {
   namespace terrain = pipeline::terrain;
-  EXO_ASSIGN_OR_RETURN(std::unique_ptr<storage::MapStore> store,
-                       storage::OpenSqliteMapStore(stairs.db));
-  EXO_ASSIGN_OR_RETURN(storage::MapSummary map, store->FindMap("lab"));
+  EXO_ASSIGN_OR_RETURN(StoreMap opened, OpenMapForReading(stairs.db, "lab"));
+  storage::MapStore* store = opened.store.get();
+  const storage::MapSummary& map = opened.map;
   EXO_ASSIGN_OR_RETURN(storage::VersionRecord version, store->GetVersion(map.id, std::nullopt));
   EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> keyframes,
                        store->ListKeyframes(map.id, version.id));
@@ -112,7 +112,7 @@ StatusOr<Section> CameraStudy(const Context& c) {
                                   {"narrow3", "64° x 90°", 3, "0.61 m / 3.57°"},
                                   {"wide2", "92.4° x 126°", 2, "0.34 m / 2.38°"},
                                   {"wide3", "92.4° x 126°", 3, "0.11 m / 2.70°"}};
-  Section s{"A", "Exp A: camera configuration study (Table I)", "", Json::object()};
+  Section s{"Exp A: camera configuration study (Table I)"};
   std::vector<std::vector<std::string>> rows;
   for (const Rig& rig : kRigs) {
     EXO_ASSIGN_OR_RETURN(SimRun sim, Simulate(c, walk, rig.name, 0, false));
@@ -134,7 +134,7 @@ StatusOr<Section> CameraStudy(const Context& c) {
 
 StatusOr<Section> Odometry(const Context& c) {
   const Walk walk = c.full() ? Walk{"home-2floor", 120} : Walk{"flat-small", 12};
-  Section s{"B", "Exp B: odometry accuracy and CPU use (Table II, Fig. 6)", "", Json::object()};
+  Section s{"Exp B: odometry accuracy and CPU use (Table II, Fig. 6)"};
   EXO_ASSIGN_OR_RETURN(SimRun sim, Simulate(c, walk, "default", 0, false));
   const std::string trajectory = c.Work("b-odometry.txt");
   EXO_ASSIGN_OR_RETURN(Json odo,
@@ -201,33 +201,25 @@ StatusOr<Section> Odometry(const Context& c) {
 
 StatusOr<Section> MultiFloorMap(const Context& c) {
   EXO_ASSIGN_OR_RETURN(HomeMap home, EnsureHomeMap(c));
-  Section s{"C", "Exp C: multi-floor map coloured by room type (Fig. 7)", "", Json::object()};
+  Section s{"Exp C: multi-floor map coloured by room type (Fig. 7)"};
   EXO_ASSIGN_OR_RETURN(
       Json rooms_eval,
       c.Run("Exp C: room labels against the simulator's", &RunEvalCommand,
             {"rooms", "--db", home.db, "--map", "home", "--version",
              std::to_string(home.version_id), "--dataset", home.base.dir, "--json"}));
-  EXO_ASSIGN_OR_RETURN(std::unique_ptr<storage::MapStore> store,
-                       storage::OpenSqliteMapStore(home.db));
-  EXO_ASSIGN_OR_RETURN(storage::MapSummary map, store->FindMap("home"));
+  EXO_ASSIGN_OR_RETURN(StoreMap opened, OpenMapForReading(home.db, "home"));
   EXO_ASSIGN_OR_RETURN(std::vector<storage::RoomRecord> rooms,
-                       store->ListRooms(map.id, home.version_id));
+                       opened.store->ListRooms(opened.map.id, home.version_id));
   std::vector<core::GridMap> grids;
-  grids.reserve(rooms.size());
+  grids.reserve(rooms.size());  // No reallocation: the entries point into it.
   std::vector<eval::RoomMapEntry> entries;
   std::set<int> floors;
   for (const storage::RoomRecord& room : rooms) {
     floors.insert(room.floor);
     if (!room.terrain) continue;
-    EXO_ASSIGN_OR_RETURN(core::GridMap grid,
-                         store->GetRoomTerrain(map.id, home.version_id, room.room_id));
-    grids.push_back(std::move(grid));
-  }
-  size_t g = 0;
-  for (const storage::RoomRecord& room : rooms) {
-    if (room.terrain) {
-      entries.push_back({&grids[g++], pipeline::terrain::kElevation, room.label, room.floor});
-    }
+    EXO_ASSIGN_OR_RETURN(grids.emplace_back(), opened.store->GetRoomTerrain(
+                                                   opened.map.id, home.version_id, room.room_id));
+    entries.push_back({&grids.back(), pipeline::terrain::kElevation, room.label, room.floor});
   }
   eval::RoomMapPlotOptions plot;
   plot.title = "Exp C: home-2floor, each room's fused terrain coloured by its type";
@@ -239,32 +231,30 @@ StatusOr<Section> MultiFloorMap(const Context& c) {
                {"path_m", home.base.path_m},
                {"room_label_correct", rooms_eval["correct"]},
                {"floor_correct", rooms_eval["floor_correct"]}};
-  s.markdown =
-      "`home-2floor` (two floors joined by a staircase), " +
-      FormatFixed(home.base.walk.seconds, 0) + " s walk of " + FormatFixed(home.base.path_m, 1) +
-      " m, rig `" + home.base.rig + "`, poses: " + home.poses + ". " +
-      std::to_string(home.keyframes) + " keyframes in " + std::to_string(rooms.size()) +
-      " rooms on " + std::to_string(floors.size()) + " floors; keyframes in the right room " +
-      Number(Json(100.0 * rooms_eval["correct"].get<double>()), 1) + "%, on the right floor " +
-      Number(Json(100.0 * rooms_eval["floor_correct"].get<double>()), 1) +
-      "% (room labels: the simulator's, as `exosense map --rooms auto`). The paper "
-      "shows this figure for its sequence H4 without a number.\n\n![rooms by type](" +
-      Context::FigureLink("c-rooms.png") + ")\n";
+  s.markdown = "`home-2floor` (two floors joined by a staircase), " +
+               FormatFixed(home.base.walk.seconds, 0) + " s walk of " +
+               FormatFixed(home.base.path_m, 1) + " m, rig `" + home.base.rig +
+               "`, poses: ground truth. " + std::to_string(home.keyframes) + " keyframes in " +
+               std::to_string(rooms.size()) + " rooms on " + std::to_string(floors.size()) +
+               " floors; keyframes in the right room " + Number(rooms_eval["correct"], 1, 100) +
+               "%, on the right floor " + Number(rooms_eval["floor_correct"], 1, 100) +
+               "% (room labels: the simulator's, as `exosense map --rooms auto`). The paper "
+               "shows this figure for its sequence H4 without a number.\n\n![rooms by type](" +
+               Context::FigureLink("c-rooms.png") + ")\n";
   return s;
 }
 
 StatusOr<Section> TerrainAccuracy(const Context& c) {
   EXO_ASSIGN_OR_RETURN(StairsMap stairs, EnsureStairsMap(c));
   EXO_RETURN_IF_ERROR(WriteFusionFigures(c, stairs));
-  Section s{"D", "Exp D: terrain reconstruction error (Table III, Fig. 8-9)", "", Json::object()};
+  Section s{"Exp D: terrain reconstruction error (Table III, Fig. 8-9)"};
   EXO_ASSIGN_OR_RETURN(Json t, c.Run("Exp D: terrain against the scene's mesh", &RunEvalCommand,
                                      {"terrain", "--dataset", stairs.sim.dir, "--db", stairs.db,
                                       "--map", "lab", "--region", "stairs", "--submaps",
                                       "--error-map", c.Figure("d-error.png"), "--json"}));
   const auto row = [](const std::string& name, const Json& stats) -> std::vector<std::string> {
-    return {name, "2", Number(Json(100 * stats["mean_m"].get<double>()), 2),
-            Number(Json(100 * stats["max_m"].get<double>()), 2),
-            Number(Json(100 * stats["p90_m"].get<double>()), 2)};
+    return {name, "2", Number(stats["mean_m"], 2, 100), Number(stats["max_m"], 2, 100),
+            Number(stats["p90_m"], 2, 100)};
   };
   const Json& after = t["overall"]["all"];
   std::vector<std::vector<std::string>> rows = {
@@ -285,9 +275,8 @@ StatusOr<Section> TerrainAccuracy(const Context& c) {
                Table({"terrain", "res. [cm]", "mean [cm]", "max [cm]", "90% [cm]"}, rows) +
                "On horizontal faces alone (treads, landings; the paper's Fig. 9 says to ignore "
                "the near-vertical ones): mean " +
-               Number(Json(100 * t["overall"]["horizontal"]["mean_m"].get<double>()), 2) +
-               " cm, 90% " +
-               Number(Json(100 * t["overall"]["horizontal"]["p90_m"].get<double>()), 2) +
+               Number(t["overall"]["horizontal"]["mean_m"], 2, 100) + " cm, 90% " +
+               Number(t["overall"]["horizontal"]["p90_m"], 2, 100) +
                " cm.\n\nFig. 8: the submap of the keyframe half-way through the walk (left, before "
                "fusion) and the room's fused terrain, the median of all submaps, over the same "
                "cells (right):\n\n![before fusion](" +
@@ -300,8 +289,7 @@ StatusOr<Section> TerrainAccuracy(const Context& c) {
 
 StatusOr<Section> Traversability(const Context& c) {
   EXO_ASSIGN_OR_RETURN(StairsMap stairs, EnsureStairsMap(c));
-  Section s{"E", "Exp E: traversability, step height against normals (Fig. 10)", "",
-            Json::object()};
+  Section s{"Exp E: traversability, step height against normals (Fig. 10)"};
   EXO_ASSIGN_OR_RETURN(
       Json t, c.Run("Exp E: traversability against the scene's labels", &RunEvalCommand,
                     {"traversability", "--dataset", stairs.sim.dir, "--db", stairs.db, "--map",

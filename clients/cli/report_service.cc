@@ -7,6 +7,7 @@
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
 #include "clients/cli/report.h"
+#include "clients/cli/store_access.h"
 #include "core/trajectory.h"
 #include "eval/trajectory_plot.h"
 #include "server/map_server.h"
@@ -28,7 +29,7 @@ std::vector<Eigen::Vector3d> Positions(const core::Trajectory& trajectory) {
 
 StatusOr<Section> Localisation(const Context& c) {
   EXO_ASSIGN_OR_RETURN(HomeMap home, EnsureHomeMap(c));
-  Section s{"F", "Exp F: localisation in a prior map (Fig. 11)", "", Json::object()};
+  Section s{"Exp F: localisation in a prior map (Fig. 11)"};
   const std::string fused = c.Work("f-fused.txt"), fixes = c.Work("f-fixes.txt");
   EXO_ASSIGN_OR_RETURN(
       Json j,
@@ -83,7 +84,7 @@ StatusOr<Section> Localisation(const Context& c) {
 
 StatusOr<Section> Merge(const Context& c) {
   EXO_ASSIGN_OR_RETURN(HomeMap home, EnsureHomeMap(c));
-  Section s{"merge", "Beyond the paper: two sessions of the home merged", "", Json::object()};
+  Section s{"Beyond the paper: two sessions of the home merged"};
   EXO_ASSIGN_OR_RETURN(
       Json job,
       c.Run("merge: session 1 (its own odometry) into the map of session 0", &RunMergeCommand,
@@ -94,23 +95,19 @@ StatusOr<Section> Merge(const Context& c) {
   const int64_t session = r["inputs"]["session_id"].get<int64_t>();
   // Session 1's keyframes in the merged version against the simulator's ground truth: the base
   // was mapped from ground truth, so the map frame is the simulator's.
-  EXO_ASSIGN_OR_RETURN(std::unique_ptr<storage::MapStore> store,
-                       storage::OpenSqliteMapStore(home.db));
-  EXO_ASSIGN_OR_RETURN(storage::MapSummary map, store->FindMap("home"));
-  EXO_ASSIGN_OR_RETURN(std::vector<server::SessionKeyframePose> poses,
-                       server::SessionPosesInVersion(store.get(), map.id, version, session));
+  EXO_ASSIGN_OR_RETURN(StoreMap opened, OpenMapForReading(home.db, "home"));
   EXO_ASSIGN_OR_RETURN(core::Trajectory truth,
                        core::ReadTumTrajectory(home.second.dir + "/groundtruth.txt"));
+  EXO_ASSIGN_OR_RETURN(
+      server::SessionPositionPairs pairs,
+      server::SessionPositionsAgainst(opened.store.get(), opened.map.id, version, session, truth));
   double sum2 = 0, max_error = 0;
-  size_t n = 0;
-  for (const server::SessionKeyframePose& p : poses) {
-    StatusOr<core::SE3> t = core::InterpolatePose(truth, p.timestamp_s);
-    if (!t.ok()) continue;
-    const double e = (t->translation() - p.T_world_body.translation()).norm();
+  for (size_t k = 0; k < pairs.estimated.size(); ++k) {
+    const double e = (pairs.estimated[k] - pairs.reference[k]).norm();
     sum2 += e * e;
     max_error = std::max(max_error, e);
-    ++n;
   }
+  const size_t n = pairs.estimated.size();
   if (n == 0) return InternalError("merge: no keyframe of session 1 has ground truth");
   const double ate = std::sqrt(sum2 / n);
   s.numbers = {{"version_id", version},
@@ -147,8 +144,7 @@ StatusOr<Section> Merge(const Context& c) {
 }
 
 StatusOr<Section> RelocalisationService(const Context& c) {
-  Section s{"relocalisation", "Beyond the paper: relocalisation latency, in process and over HTTP",
-            "", Json::object()};
+  Section s{"Beyond the paper: relocalisation latency, in process and over HTTP"};
   const std::string kitchen = (fs::path(c.data_dir()) / "7scenes-redkitchen").string();
   if (!fs::exists(fs::path(kitchen) / "groundtruth.txt")) {
     s.markdown = "Skipped: 7-Scenes RedKitchen is not in `" + c.data_dir() + "` (--data).\n";

@@ -53,26 +53,31 @@ void PutTitle(cv::Mat& image, const std::string& text, int baseline_row) {
           cv::Scalar(0, 0, 0));
 }
 
-Status WritePng(const std::string& path, const cv::Mat& image, const std::string& what) {
-  // Encode in memory and write ourselves: PNG whatever the file's extension, and an error that
-  // names the file and the reason.
+StatusOr<std::string> EncodePng(const cv::Mat& image, const std::string& what) {
   std::vector<uchar> png;
   try {
-    if (!cv::imencode(".png", image, png)) {
-      return InternalError(what + ": PNG encoding failed for '" + path + "'");
-    }
+    if (!cv::imencode(".png", image, png)) return InternalError(what + ": PNG encoding failed");
   } catch (const cv::Exception& e) {
-    return InternalError(what + ": PNG encoding failed for '" + path + "': " + e.what());
+    return InternalError(what + ": PNG encoding failed: " + e.what());
   }
+  return std::string(png.begin(), png.end());
+}
+
+Status WriteFile(const std::string& path, const std::string& bytes, const std::string& what) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   if (!out) {
     return InvalidArgumentError("cannot open " + what + " '" + path +
                                 "' for writing: " + std::strerror(errno));
   }
-  out.write(reinterpret_cast<const char*>(png.data()), static_cast<std::streamsize>(png.size()));
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
   out.close();
   if (!out) return DataLossError("error writing " + what + " '" + path + "'");
   return Status::Ok();
+}
+
+Status WritePng(const std::string& path, const cv::Mat& image, const std::string& what) {
+  EXO_ASSIGN_OR_RETURN(const std::string png, EncodePng(image, what));
+  return WriteFile(path, png, what);
 }
 
 }  // namespace exo::eval::internal

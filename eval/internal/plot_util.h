@@ -32,9 +32,14 @@ cv::Size TextSize(const std::string& text, double scale = kFontScale);
 // `text` centred on the image's top row band, its start cut ("...") to fit the width.
 void PutTitle(cv::Mat& image, const std::string& text, int baseline_row);
 
-// Encodes `image` as PNG and writes it to `path` (created or truncated), whatever its extension.
-// InvalidArgument naming `what` and the path when it cannot be opened, DataLoss when writing
-// fails, Internal when encoding fails.
+// `image` as PNG bytes; Internal naming `what` when encoding fails.
+StatusOr<std::string> EncodePng(const cv::Mat& image, const std::string& what);
+
+// Writes `bytes` to `path` (created or truncated). InvalidArgument naming `what` and the path when
+// it cannot be opened, DataLoss when writing fails.
+Status WriteFile(const std::string& path, const std::string& bytes, const std::string& what);
+
+// EncodePng then WriteFile: PNG whatever the path's extension.
 Status WritePng(const std::string& path, const cv::Mat& image, const std::string& what);
 
 }  // namespace exo::eval::internal
