@@ -15,6 +15,8 @@ exo_library(exo_clients
     cli/eval_traversability_command.cc
     cli/flags.cc
     cli/map_command.cc
+    cli/mapper_flags.cc
+    cli/run_command.cc
     cli/merge_command.cc
     cli/odometry_command.cc
     cli/progress.cc

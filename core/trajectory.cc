@@ -112,22 +112,25 @@ StatusOr<Trajectory> ReadTumTrajectory(const std::string& path) {
   return ParseTumTrajectory(contents.str(), path);
 }
 
-std::string FormatTumTrajectory(const Trajectory& trajectory) {
-  std::string out = "# timestamp tx ty tz qx qy qz qw\n";
+std::string FormatTumPose(const StampedPose& pose) {
   char buffer[512];
-  for (const StampedPose& pose : trajectory) {
-    // The timestamp in the shortest fixed form that reads back to the same double, so that
-    // timestamps still match other files exactly (%.9f would print representation noise).
-    const auto [end, ec] =
-        std::to_chars(buffer, buffer + 64, pose.timestamp_s, std::chars_format::fixed);
-    if (ec != std::errc()) continue;  // Cannot happen for finite timestamps below 1e50.
-    out.append(buffer, end);
-    const Eigen::Vector3d& t = pose.T_world_body.translation();
-    const Eigen::Quaterniond& q = pose.T_world_body.rotation();
-    const int n = std::snprintf(buffer, sizeof(buffer), " %.9f %.9f %.9f %.9f %.9f %.9f %.9f\n",
-                                t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w());
-    if (n > 0) out.append(buffer, std::min<size_t>(static_cast<size_t>(n), sizeof(buffer) - 1));
-  }
+  // The timestamp in the shortest fixed form that reads back to the same double, so that
+  // timestamps still match other files exactly (%.9f would print representation noise).
+  const auto [end, ec] =
+      std::to_chars(buffer, buffer + 64, pose.timestamp_s, std::chars_format::fixed);
+  if (ec != std::errc()) return {};  // Cannot happen for finite timestamps below 1e50.
+  std::string out(buffer, end);
+  const Eigen::Vector3d& t = pose.T_world_body.translation();
+  const Eigen::Quaterniond& q = pose.T_world_body.rotation();
+  const int n = std::snprintf(buffer, sizeof(buffer), " %.9f %.9f %.9f %.9f %.9f %.9f %.9f\n",
+                              t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w());
+  if (n > 0) out.append(buffer, std::min<size_t>(static_cast<size_t>(n), sizeof(buffer) - 1));
+  return out;
+}
+
+std::string FormatTumTrajectory(const Trajectory& trajectory) {
+  std::string out = kTumHeader;
+  for (const StampedPose& pose : trajectory) out += FormatTumPose(pose);
   return out;
 }
 

@@ -29,6 +29,9 @@ StatusOr<Trajectory> ParseTumTrajectory(const std::string& text, const std::stri
 // creates or truncates the file.
 Status WriteTumTrajectory(const std::string& path, const Trajectory& trajectory);
 std::string FormatTumTrajectory(const Trajectory& trajectory);
+// One line of that format (with its newline), e.g. for a pose stream; and the header line.
+std::string FormatTumPose(const StampedPose& pose);
+inline constexpr char kTumHeader[] = "# timestamp tx ty tz qx qy qz qw\n";
 
 // Pose at time t by interpolation between the two neighbouring samples. Fails with OutOfRange when
 // t lies outside [first, last] by more than `tolerance_s`, or when the neighbouring samples are

@@ -9,6 +9,8 @@ exo_library(exo_pipeline
     graph/odometry_edges.cc
     graph/pose_graph.cc
     keyframe_selector.cc
+    live/live_loop.cc
+    live/sensor_source.cc
     merge/internal/merge_terrain.cc
     merge/session_merge.cc
     keyframe_encoder.cc
@@ -22,6 +24,7 @@ exo_library(exo_pipeline
     odometry/window_estimator.cc
     offline_mapper.cc
     room_prototypes.cc
+    session_writer.cc
     terrain/depth_projector.cc
     terrain/elevation_map.cc
     terrain/accessibility.cc

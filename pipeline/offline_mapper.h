@@ -87,6 +87,10 @@ struct OfflineMapperOptions {
   size_t first_frame = 0;
   size_t end_frame = 0;
   size_t keyframes_per_chunk = 16;  // Keyframes per atomic chunk. Default: 16.
+  // Whether the version records the pose graph's edges besides the optimised poses. The map
+  // server's session upload takes poses and rooms only (its merge jobs build the graph): false
+  // for a sink that streams to it. Default: true.
+  bool commit_graph_edges = true;
   // Called after each frame with (frames done, total frames); may be empty.
   std::function<void(size_t, size_t)> progress;
 

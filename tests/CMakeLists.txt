@@ -81,3 +81,10 @@ if(NOT EXO_SANITIZE)
   add_dependencies(report_test exosense)
   set_tests_properties(report_test PROPERTIES TIMEOUT 1200)
 endif()
+
+# The live loop (issue 24): live/batch equivalence, slow stages, a stream that stops, a server
+# outage while streaming. One process: the simulated walk is shared; three cases run in real time
+# (5 s each).
+exo_test(live_loop_test ONE_PROCESS
+  SOURCES live_loop_test.cc
+  DEPS exo_pipeline exo_place exo_sim exo_storage exo_server exo_device_client)

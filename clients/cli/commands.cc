@@ -21,6 +21,8 @@ void PrintUsage(std::ostream& out) {
 const std::vector<Command>& Commands() {
   static const std::vector<Command> commands = {
       {"map", "map a recorded dataset into a map store", &RunMapCommand},
+      {"run", "the onboard loop, live: a recording at sensor rate into a store or the server",
+       &RunRunCommand},
       {"odometry", "estimate a sequence's trajectory with the visual-inertial odometry",
        &RunOdometryCommand},
       {"merge", "fold a session (or another version) of a home into its map as a new version",

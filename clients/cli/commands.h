@@ -24,6 +24,8 @@ struct Command {
 
 // `exosense map`: map a recorded dataset into a map store.
 int RunMapCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
+// `exosense run`: the onboard loop, live, over a recording replayed at its timestamps.
+int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 // `exosense merge`: fold a session (or another version) of a home into a base version.
 int RunMergeCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err);
 // `exosense serve`: serve a map store over HTTP until SIGINT/SIGTERM.

@@ -22,16 +22,12 @@ namespace {
 
 double CpuSeconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
 
-// A selected camera stream with its tracker.
+// A selected camera stream with its tracker. A right camera is matched against its left
+// camera's features; tracked itself only while the left sees too little (kMinStereoTracks).
 struct CameraInput {
-  const SensorStream* stream = nullptr;
+  VisualInertialOdometry::Input input;
   int estimator_index = 0;
   std::unique_ptr<FeatureTracker> tracker;
-  bool rgbd = false;
-  int stereo_right = -1;  // Index (into inputs) of the right camera whose images it matches.
-  // Matched against its left camera's features; tracked itself only while the left sees too
-  // little (kMinStereoTracks).
-  bool is_right = false;
   core::SE3 last_T_world_camera;
   bool has_last = false;
 };
@@ -47,62 +43,26 @@ double FocalPx(const core::CameraIntrinsics& intrinsics) {
 
 using FrameSets = std::map<double, std::vector<std::pair<int, size_t>>>;
 
-// The decoded images of one camera of a frame set.
-struct LoadedCamera {
-  cv::Mat grey;
-  cv::Mat depth;  // RGB-D with use_depth; else empty.
-  double depth_scale_m = 0.0;
-  cv::Mat right_grey;  // The stereo partner's image, when the camera has one.
-};
-
 struct LoadedSet {
   Status status;
-  std::vector<LoadedCamera> cameras;  // In the order of the frame set's members.
+  std::vector<CameraImages> cameras;  // In the order of the frame set's members.
 };
-
-LoadedSet LoadFrameSet(const std::vector<CameraInput>& inputs,
-                       const std::vector<std::pair<int, size_t>>& members, bool use_depth) {
-  LoadedSet set;
-  for (const auto& [input_index, frame_index] : members) {
-    const CameraInput& in = inputs[input_index];
-    LoadedCamera camera;
-    if (in.rgbd) {
-      StatusOr<core::RgbdFrame> frame = LoadRgbdFrame(*in.stream, frame_index);
-      if (!frame.ok()) return {frame.status(), {}};
-      cv::cvtColor(frame->color, camera.grey, cv::COLOR_BGR2GRAY);
-      if (use_depth) {
-        camera.depth = frame->depth;
-        camera.depth_scale_m = frame->depth_scale_m;
-      }
-    } else {
-      StatusOr<cv::Mat> grey = LoadGreyImage(*in.stream, frame_index);
-      if (!grey.ok()) return {grey.status(), {}};
-      camera.grey = *std::move(grey);
-    }
-    if (in.stereo_right >= 0) {
-      StatusOr<cv::Mat> right = LoadGreyImage(*inputs[in.stereo_right].stream, frame_index);
-      if (!right.ok()) return {right.status(), {}};
-      camera.right_grey = *std::move(right);
-    }
-    set.cameras.push_back(std::move(camera));
-  }
-  return set;
-}
 
 // Decodes frame sets on a thread of its own, a few ahead of the estimator, so that reading the
 // dataset (PNG/JPEG decoding: a live camera does not need it) overlaps the processing.
 class Prefetcher {
  public:
-  Prefetcher(const std::vector<CameraInput>& inputs, const FrameSets& sets, bool use_depth)
-      : thread_([this, &inputs, &sets, use_depth] {
+  Prefetcher(const VisualInertialOdometry& odometry, const FrameSets& sets, bool use_depth)
+      : thread_([this, &odometry, &sets, use_depth] {
           for (const auto& [timestamp, members] : sets) {
             LoadedSet set;
-            try {
-              set = LoadFrameSet(inputs, members, use_depth);
-            } catch (const cv::Exception& e) {  // Never let it end the thread (and process).
-              set.status =
-                  DataLossError("could not read the frames at t = " + std::to_string(timestamp) +
-                                " s: " + e.what());
+            for (const auto& [input, index] : members) {
+              StatusOr<CameraImages> images = LoadCameraImages(odometry, input, index, use_depth);
+              if (!images.ok()) {
+                set.status = images.status();
+                break;
+              }
+              set.cameras.push_back(*std::move(images));
             }
             std::unique_lock<std::mutex> lock(mutex_);
             space_.wait(lock, [this] { return stop_ || queue_.size() < kDepth; });
@@ -144,7 +104,7 @@ StatusOr<CameraObservations> TrackAlone(CameraInput& in, int input_index, const 
                                         const cv::Mat& depth, double depth_scale_m,
                                         double timestamp, const core::SE3& T_world_body,
                                         bool use_imu, std::vector<TrackedFeature>* features) {
-  const core::SE3 T_world_camera = T_world_body * in.stream->sensor.T_body_sensor;
+  const core::SE3 T_world_camera = T_world_body * in.input.stream->sensor.T_body_sensor;
   std::optional<Eigen::Matrix3d> R_prev_cur;
   if (in.has_last && use_imu) {
     R_prev_cur = (in.last_T_world_camera.rotation().inverse() * T_world_camera.rotation())
@@ -180,7 +140,7 @@ constexpr size_t kMinStereoTracks = 20;
 // partner's (matched against the camera's features, or tracked alone while the camera sees too
 // little). Updates only these cameras' trackers and pose memories.
 StatusOr<std::vector<CameraObservations>> TrackCamera(std::vector<CameraInput>& inputs,
-                                                      int input_index, const LoadedCamera& images,
+                                                      int input_index, const CameraImages& images,
                                                       double timestamp,
                                                       const core::SE3& T_world_body, bool use_imu) {
   CameraInput& in = inputs[input_index];
@@ -190,21 +150,21 @@ StatusOr<std::vector<CameraObservations>> TrackCamera(std::vector<CameraInput>& 
                        TrackAlone(in, input_index, images.grey, images.depth, images.depth_scale_m,
                                   timestamp, T_world_body, use_imu, &features));
   out.push_back(std::move(camera));
-  if (in.stereo_right < 0) return out;
-  CameraInput& right = inputs[in.stereo_right];
+  if (in.input.stereo_right < 0 || images.right_grey.empty()) return out;
+  CameraInput& right = inputs[in.input.stereo_right];
   if (features.size() < kMinStereoTracks) {
     std::vector<TrackedFeature> right_features;
     EXO_ASSIGN_OR_RETURN(CameraObservations right_alone,
-                         TrackAlone(right, in.stereo_right, images.right_grey, cv::Mat(), 0.0,
+                         TrackAlone(right, in.input.stereo_right, images.right_grey, cv::Mat(), 0.0,
                                     timestamp, T_world_body, use_imu, &right_features));
     out.push_back(std::move(right_alone));
     return out;
   }
   const core::SE3 T_left_right =
-      in.stream->sensor.T_body_sensor.Inverse() * right.stream->sensor.T_body_sensor;
+      in.input.stream->sensor.T_body_sensor.Inverse() * right.input.stream->sensor.T_body_sensor;
   EXO_ASSIGN_OR_RETURN(std::vector<StereoMatch> matches,
                        MatchStereo(features, images.grey, images.right_grey, T_left_right,
-                                   right.stream->sensor.intrinsics));
+                                   right.input.stream->sensor.intrinsics));
   CameraObservations right_obs{right.estimator_index, {}};
   for (size_t k = 0; k < matches.size(); ++k) {
     if (!matches[k].found) continue;
@@ -219,9 +179,32 @@ StatusOr<std::vector<CameraObservations>> TrackCamera(std::vector<CameraInput>& 
 
 }  // namespace
 
-StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOptions& options) {
-  if (options.frame_stride < 1) return InvalidArgumentError("frame_stride must be >= 1");
-  std::vector<CameraInput> inputs;
+struct VisualInertialOdometry::Impl {
+  OdometryOptions options;
+  std::vector<CameraInput> cameras;
+  std::vector<Input> inputs;
+  const SensorStream* imu = nullptr;
+  std::unique_ptr<WindowEstimator> estimator;
+  double track_s = 0.0;
+  double estimate_s = 0.0;
+};
+
+VisualInertialOdometry::VisualInertialOdometry(std::unique_ptr<Impl> impl)
+    : impl_(std::move(impl)) {}
+VisualInertialOdometry::~VisualInertialOdometry() = default;
+
+const std::vector<VisualInertialOdometry::Input>& VisualInertialOdometry::inputs() const {
+  return impl_->inputs;
+}
+const SensorStream* VisualInertialOdometry::imu() const { return impl_->imu; }
+double VisualInertialOdometry::track_s() const { return impl_->track_s; }
+double VisualInertialOdometry::estimate_s() const { return impl_->estimate_s; }
+
+StatusOr<std::unique_ptr<VisualInertialOdometry>> VisualInertialOdometry::Create(
+    const Sequence& sequence, const OdometryOptions& options) {
+  auto impl = std::make_unique<Impl>();
+  impl->options = options;
+  std::vector<CameraInput>& inputs = impl->cameras;
   std::vector<EstimatorCamera> cameras;
   for (const SensorStream& stream : sequence.streams) {
     if (stream.sensor.kind == SensorKind::kImu) continue;
@@ -231,8 +214,8 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
     }
     if (stream.frames.empty()) continue;
     CameraInput input;
-    input.stream = &stream;
-    input.rgbd = stream.sensor.kind == SensorKind::kRgbd;
+    input.input.stream = &stream;
+    input.input.rgbd = stream.sensor.kind == SensorKind::kRgbd;
     FeatureTrackerOptions tracker_options;
     tracker_options.max_features = options.max_features_per_camera;
     tracker_options.first_id = 1;
@@ -249,7 +232,7 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
   }
   for (const std::string& name : options.cameras) {
     if (std::none_of(inputs.begin(), inputs.end(),
-                     [&](const CameraInput& in) { return in.stream->sensor.name == name; })) {
+                     [&](const CameraInput& in) { return in.input.stream->sensor.name == name; })) {
       return InvalidArgumentError(sequence.root + ": no camera stream named '" + name + "'");
     }
   }
@@ -257,22 +240,95 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
   // A stereo pair: cam0 + cam1 (EuRoC, the simulator's front pair) with identical frame times.
   for (size_t l = 0; l < inputs.size(); ++l) {
     for (size_t r = 0; r < inputs.size(); ++r) {
-      const SensorStream* left = inputs[l].stream;
-      const SensorStream* right = inputs[r].stream;
+      const SensorStream* left = inputs[l].input.stream;
+      const SensorStream* right = inputs[r].input.stream;
       if (left->sensor.name == "cam0" && right->sensor.name == "cam1" &&
           left->frames.size() == right->frames.size()) {
-        inputs[l].stereo_right = static_cast<int>(r);
-        inputs[r].is_right = true;
+        inputs[l].input.stereo_right = static_cast<int>(r);
+        inputs[r].input.is_right = true;
       }
     }
   }
+  for (const CameraInput& in : inputs) impl->inputs.push_back(in.input);
 
-  const SensorStream* imu = options.use_imu ? sequence.FindFirst(SensorKind::kImu) : nullptr;
-  if (imu != nullptr && imu->imu.empty()) imu = nullptr;
+  impl->imu = options.use_imu ? sequence.FindFirst(SensorKind::kImu) : nullptr;
+  if (impl->imu != nullptr && impl->imu->imu.empty()) impl->imu = nullptr;
   WindowEstimatorOptions estimator_options = options.estimator;
-  estimator_options.use_imu = imu != nullptr;
-  if (imu != nullptr) estimator_options.imu_noise = imu->sensor.imu_noise;
-  WindowEstimator estimator(cameras, estimator_options);
+  estimator_options.use_imu = impl->imu != nullptr;
+  if (impl->imu != nullptr) estimator_options.imu_noise = impl->imu->sensor.imu_noise;
+  impl->options.estimator = estimator_options;
+  impl->estimator = std::make_unique<WindowEstimator>(cameras, estimator_options);
+  return std::unique_ptr<VisualInertialOdometry>(new VisualInertialOdometry(std::move(impl)));
+}
+
+void VisualInertialOdometry::AddImu(const core::ImuSample& sample) {
+  impl_->estimator->AddImu(sample);
+}
+
+StatusOr<EstimatorState> VisualInertialOdometry::AddFrameSet(
+    double timestamp_s, const std::vector<CameraImages>& images) {
+  using Clock = std::chrono::steady_clock;
+  Impl& s = *impl_;
+  const auto track_start = Clock::now();
+  const bool use_imu = s.options.estimator.use_imu;
+  const core::SE3 T_world_body = s.estimator->PredictPose(timestamp_s);
+  std::vector<CameraObservations> observations;
+  for (const CameraImages& camera : images) {
+    if (camera.input < 0 || camera.input >= static_cast<int>(s.cameras.size()) ||
+        s.cameras[camera.input].input.is_right) {
+      return InvalidArgumentError("frame set at t = " + std::to_string(timestamp_s) +
+                                  ": no tracked camera input " + std::to_string(camera.input));
+    }
+    EXO_ASSIGN_OR_RETURN(
+        std::vector<CameraObservations> tracked,
+        TrackCamera(s.cameras, camera.input, camera, timestamp_s, T_world_body, use_imu));
+    for (CameraObservations& obs : tracked) observations.push_back(std::move(obs));
+  }
+  const auto estimate_start = Clock::now();
+  s.track_s += std::chrono::duration<double>(estimate_start - track_start).count();
+  EstimatorState state = s.estimator->AddFrame(timestamp_s, observations);
+  s.estimate_s += std::chrono::duration<double>(Clock::now() - estimate_start).count();
+  // Trackers predict from the refined pose next time.
+  for (const CameraImages& camera : images) {
+    CameraInput& in = s.cameras[camera.input];
+    in.last_T_world_camera = state.T_world_body * in.input.stream->sensor.T_body_sensor;
+  }
+  return state;
+}
+
+StatusOr<CameraImages> LoadCameraImages(const VisualInertialOdometry& odometry, int input,
+                                        size_t index, bool use_depth) {
+  const VisualInertialOdometry::Input& in = odometry.inputs().at(static_cast<size_t>(input));
+  CameraImages camera;
+  camera.input = input;
+  try {
+    if (in.rgbd) {
+      EXO_ASSIGN_OR_RETURN(core::RgbdFrame frame, LoadRgbdFrame(*in.stream, index));
+      cv::cvtColor(frame.color, camera.grey, cv::COLOR_BGR2GRAY);
+      if (use_depth) {
+        camera.depth = frame.depth;
+        camera.depth_scale_m = frame.depth_scale_m;
+      }
+    } else {
+      EXO_ASSIGN_OR_RETURN(camera.grey, LoadGreyImage(*in.stream, index));
+    }
+    if (in.stereo_right >= 0) {
+      EXO_ASSIGN_OR_RETURN(camera.right_grey,
+                           LoadGreyImage(*odometry.inputs()[in.stereo_right].stream, index));
+    }
+  } catch (const cv::Exception& e) {  // Never let it end a reader thread (and the process).
+    return DataLossError("could not read frame " + std::to_string(index) + " of " +
+                         in.stream->sensor.name + ": " + e.what());
+  }
+  return camera;
+}
+
+StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOptions& options) {
+  if (options.frame_stride < 1) return InvalidArgumentError("frame_stride must be >= 1");
+  EXO_ASSIGN_OR_RETURN(std::unique_ptr<VisualInertialOdometry> odometry,
+                       VisualInertialOdometry::Create(sequence, options));
+  const std::vector<VisualInertialOdometry::Input>& inputs = odometry->inputs();
+  const SensorStream* imu = odometry->imu();
 
   // Frame sets: every distinct timestamp of the selected (non-right) streams.
   FrameSets frame_sets;
@@ -286,7 +342,7 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
 
   OdometryResult result;
   result.stats.used_imu = imu != nullptr;
-  for (const CameraInput& in : inputs) result.stats.cameras.push_back(in.stream->sensor.name);
+  for (const auto& in : inputs) result.stats.cameras.push_back(in.stream->sensor.name);
   using Clock = std::chrono::steady_clock;
   const auto seconds_since = [](Clock::time_point t) {
     return std::chrono::duration<double>(Clock::now() - t).count();
@@ -296,36 +352,19 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
   double cpu_mark = cpu_start, wall_mark_t = frame_sets.begin()->first;
   size_t imu_next = 0;
   size_t done = 0;
-  Prefetcher prefetcher(inputs, frame_sets, options.use_depth);
+  Prefetcher prefetcher(*odometry, frame_sets, options.use_depth);
   for (const auto& [timestamp, members] : frame_sets) {
     const auto wait_start = Clock::now();
     LoadedSet loaded = prefetcher.Next();
     result.stats.load_wait_s += seconds_since(wait_start);
     if (!loaded.status.ok()) return loaded.status;
-    const auto process_start = Clock::now();
     // IMU up to a little beyond the frame, so that the interval to it is covered.
     while (imu != nullptr && imu_next < imu->imu.size() &&
            imu->imu[imu_next].timestamp_s <= timestamp + 0.02) {
-      estimator.AddImu(imu->imu[imu_next++]);
+      odometry->AddImu(imu->imu[imu_next++]);
     }
-    const core::SE3 T_world_body = estimator.PredictPose(timestamp);
-    std::vector<CameraObservations> observations;
-    for (size_t m = 0; m < members.size(); ++m) {
-      EXO_ASSIGN_OR_RETURN(std::vector<CameraObservations> camera,
-                           TrackCamera(inputs, members[m].first, loaded.cameras[m], timestamp,
-                                       T_world_body, estimator_options.use_imu));
-      for (CameraObservations& obs : camera) observations.push_back(std::move(obs));
-    }
-    const auto estimate_start = Clock::now();
-    result.stats.track_s += seconds_since(process_start);
-    EstimatorState state = estimator.AddFrame(timestamp, observations);
-    result.stats.estimate_s += seconds_since(estimate_start);
+    EXO_ASSIGN_OR_RETURN(EstimatorState state, odometry->AddFrameSet(timestamp, loaded.cameras));
     if (state.keyframe) ++result.stats.keyframes;
-    // Trackers predict from the refined pose next time.
-    for (const auto& [input_index, frame_index] : members) {
-      inputs[input_index].last_T_world_camera =
-          state.T_world_body * inputs[input_index].stream->sensor.T_body_sensor;
-    }
     result.trajectory.push_back({timestamp, state.T_world_body});
     if (state.degraded) ++result.stats.degraded_frames;
     result.states.push_back(std::move(state));
@@ -340,6 +379,8 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
     if (options.progress) options.progress(done, frame_sets.size());
   }
   result.stats.frames = done;
+  result.stats.track_s = odometry->track_s();
+  result.stats.estimate_s = odometry->estimate_s();
   result.stats.wall_s = seconds_since(wall_start);
   result.stats.cpu_s = CpuSeconds() - cpu_start;
   result.stats.sequence_s = frame_sets.rbegin()->first - frame_sets.begin()->first;

@@ -11,8 +11,11 @@
 #define EXO_PIPELINE_ODOMETRY_ODOMETRY_H_
 
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
+
+#include <opencv2/core/mat.hpp>
 
 #include "core/status.h"
 #include "core/trajectory.h"
@@ -59,6 +62,60 @@ struct OdometryResult {
   std::vector<EstimatorState> states;
   OdometryStats stats;
 };
+
+// The images of one camera of a frame set, decoded (as a driver delivers them).
+struct CameraImages {
+  int input = 0;  // Index into VisualInertialOdometry::inputs().
+  cv::Mat grey;   // CV_8UC1. An RGB-D camera's colour converted to grey.
+  cv::Mat depth;  // RGB-D with use_depth: CV_16UC1; else empty.
+  double depth_scale_m = 0.0;
+  cv::Mat right_grey;  // The stereo partner's image of the same index, when the camera has one.
+};
+
+// The odometry one frame set at a time, for a live loop or a recording (RunOdometry below).
+// A frame set is the images of every tracked camera that share one timestamp; the IMU samples
+// come between frame sets. Not thread-safe: one caller feeds it in time order.
+class VisualInertialOdometry {
+ public:
+  // A camera stream of the sequence it tracks.
+  struct Input {
+    const SensorStream* stream = nullptr;
+    bool rgbd = false;
+    // The right camera of a stereo pair (cam0 + cam1 with as many frames): its images come with
+    // the left camera's frame set as CameraImages::right_grey, never as a member of its own.
+    bool is_right = false;
+    int stereo_right = -1;  // Of a left camera: the index of its right camera; else -1.
+  };
+
+  // The streams come from `sequence` (only their sensor descriptions are read; `sequence` must
+  // outlive the odometry). Fails naming a camera of `options` that the sequence lacks.
+  static StatusOr<std::unique_ptr<VisualInertialOdometry>> Create(const Sequence& sequence,
+                                                                  const OdometryOptions& options);
+  ~VisualInertialOdometry();
+
+  const std::vector<Input>& inputs() const;
+  const SensorStream* imu() const;  // The IMU used, or null.
+
+  // IMU samples in time order. Before a frame set at t, feed every sample up to the second one
+  // at or after t (the estimator interpolates between the neighbours of t); more do no harm.
+  void AddImu(const core::ImuSample& sample);
+  // One frame set at `timestamp_s` (strictly increasing), the members in input order. Fails
+  // only on a programming error (an input out of range) or an image the tracker cannot take.
+  StatusOr<EstimatorState> AddFrameSet(double timestamp_s, const std::vector<CameraImages>& images);
+
+  // Wall time spent in AddFrameSet: feature tracking (and stereo matching), and the estimator.
+  double track_s() const;
+  double estimate_s() const;
+
+ private:
+  struct Impl;
+  explicit VisualInertialOdometry(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+// Decodes frame `index` of input `input` (and its stereo partner's) as AddFrameSet takes it.
+StatusOr<CameraImages> LoadCameraImages(const VisualInertialOdometry& odometry, int input,
+                                        size_t index, bool use_depth);
 
 StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOptions& options);
 

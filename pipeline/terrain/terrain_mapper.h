@@ -5,6 +5,8 @@
 #define EXO_PIPELINE_TERRAIN_TERRAIN_MAPPER_H_
 
 #include <string>
+
+#include <opencv2/core/mat.hpp>
 #include <vector>
 
 #include "core/grid_map.h"
@@ -40,9 +42,21 @@ class TerrainMapper {
   static StatusOr<TerrainMapper> Create(const Sequence& sequence, const core::Trajectory& poses,
                                         const TerrainMapperOptions& options = {});
 
+  // For a live loop: the sequence's RGB-D streams (their sensor descriptions only), with depth
+  // frames arriving through Integrate at the poses they come with.
+  static StatusOr<TerrainMapper> CreateLive(const Sequence& sequence,
+                                            const TerrainMapperOptions& options = {});
+
   // Integrates, in time order, every depth frame up to and including time `t_s` not yet
-  // integrated. A frame that cannot be decoded fails naming its file.
+  // integrated. A frame that cannot be decoded fails naming its file. Not for a live mapper.
   Status AdvanceTo(double t_s);
+
+  // The index of RGB-D stream `sensor_name` among those integrated, or -1 (not RGB-D, or not
+  // selected by TerrainMapperOptions::sensors).
+  int StreamIndex(const std::string& sensor_name) const;
+  // Integrates one depth image (CV_16UC1) of stream `stream` (StreamIndex) taken at body pose
+  // T_world_body. Frames in time order.
+  Status Integrate(int stream, const cv::Mat& depth, const core::SE3& T_world_body);
 
   // The submap of a node at T_world_body (ElevationMap::Submap; cells more than the depth
   // options' max_height_above_sensor_m above the node are another floor's and left out).
@@ -57,12 +71,11 @@ class TerrainMapper {
     size_t stream;  // Index into streams_.
     size_t index;   // Frame of that stream.
   };
-  TerrainMapper(const Sequence& sequence, const core::Trajectory& poses,
-                const TerrainMapperOptions& options)
-      : sequence_(&sequence), poses_(&poses), options_(options), map_(options.map) {}
+  TerrainMapper(const core::Trajectory* poses, const TerrainMapperOptions& options)
+      : poses_(poses), options_(options), map_(options.map) {}
+  Status AddStreams(const Sequence& sequence);
 
-  const Sequence* sequence_;
-  const core::Trajectory* poses_;
+  const core::Trajectory* poses_;  // Null for a live mapper.
   TerrainMapperOptions options_;
   ElevationMap map_;
   std::vector<const SensorStream*> streams_;

@@ -1,0 +1,426 @@
+// `exosense run`: the onboard loop, live (pipeline/live/live_loop.h), over a recording replayed
+// at its timestamps, into a local store or streamed to the map server.
+#include <signal.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <numeric>
+#include <thread>
+
+#include "clients/cli/commands.h"
+#include "clients/cli/flags.h"
+#include "clients/cli/mapper_flags.h"
+#include "clients/device/device_client.h"
+#include "core/json_forms.h"
+#include "core/trajectory.h"
+#include "eval/terrain_render.h"
+#include "pipeline/live/live_loop.h"
+#include "pipeline/live/sensor_source.h"
+#include "storage/map_store.h"
+
+namespace exo::cli {
+namespace {
+
+namespace fs = std::filesystem;
+using pipeline::live::LiveResult;
+using pipeline::live::LiveStatus;
+using pipeline::live::Quantile;
+using pipeline::live::TerrainWindow;
+
+std::atomic<bool> g_stop{false};
+extern "C" void OnStopSignal(int) { g_stop.store(true); }
+
+// Replaces `path` by `bytes` atomically (a reader sees the old file or the new one, never half).
+Status ReplaceFile(const std::string& path, const std::string& bytes) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) return InvalidArgumentError("cannot write '" + tmp + "'");
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    if (!out) return DataLossError("error writing '" + tmp + "'");
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) return DataLossError("cannot rename '" + tmp + "': " + ec.message());
+  return Status::Ok();
+}
+
+// The pose stream: one TUM line per pose, flushed as written (a reader tails the file).
+class PoseWriter {
+ public:
+  static StatusOr<std::unique_ptr<PoseWriter>> Open(const std::string& path) {
+    std::FILE* file = std::fopen(path.c_str(), "w");
+    if (file == nullptr) return InvalidArgumentError("--pose-out: cannot write '" + path + "'");
+    std::fputs(core::kTumHeader, file);
+    std::fflush(file);
+    return std::unique_ptr<PoseWriter>(new PoseWriter(file));
+  }
+  ~PoseWriter() { std::fclose(file_); }
+  void Write(double t, const core::SE3& T_world_body) {
+    const std::string line = core::FormatTumPose({t, T_world_body});
+    std::fwrite(line.data(), 1, line.size(), file_);
+    std::fflush(file_);
+  }
+
+ private:
+  explicit PoseWriter(std::FILE* file) : file_(file) {}
+  std::FILE* file_;
+};
+
+// The terrain window stream (README "The live loop"): DIR/window.png (traversability, one RGBA
+// pixel per cell, row 0 the cells of largest y (the body's left), columns along x (ahead),
+// unknown cells transparent: eval::RenderGridOverlayPng) and
+// DIR/window.json (its time, pose and geometry), each replaced atomically at every refresh, and
+// DIR/windows.csv with one line per refresh.
+class WindowWriter {
+ public:
+  static StatusOr<std::unique_ptr<WindowWriter>> Open(const std::string& dir) {
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    auto writer = std::unique_ptr<WindowWriter>(new WindowWriter(dir));
+    writer->log_.open(dir + "/windows.csv", std::ios::trunc);
+    if (ec || !writer->log_) {
+      return InvalidArgumentError("--terrain-out: cannot write into '" + dir + "'");
+    }
+    writer->log_ << "t_s,age_ms,known_cells,traversable_cells\n";
+    return writer;
+  }
+  void Write(const TerrainWindow& window) {
+    const core::GridMap::Layer& t = window.grid.layer(pipeline::terrain::kTraversability);
+    size_t known = 0, traversable = 0;
+    for (int i = 0; i < t.size(); ++i) {
+      const float v = t.data()[i];
+      if (std::isnan(v)) continue;
+      ++known;
+      if (v >= 0.5f) ++traversable;
+    }
+    StatusOr<std::string> png =
+        eval::RenderGridOverlayPng(window.grid, pipeline::terrain::kTraversability,
+                                   eval::TerrainColouring::kTraversability, 0.0, 1.0);
+    const double age_ms =
+        1e3 *
+        std::chrono::duration<double>(pipeline::live::Clock::now() - window.frame_arrival).count();
+    nlohmann::json meta = {{"t_s", window.timestamp_s},
+                           {"T_world_body", core::PoseToJson(window.T_world_body)},
+                           {"frame", "body, gravity-aligned (x ahead, z up)"},
+                           {"resolution_m", window.grid.resolution_m()},
+                           {"size", {window.grid.size_x(), window.grid.size_y()}},
+                           {"origin_m", {window.grid.origin_m().x(), window.grid.origin_m().y()}},
+                           {"known_cells", known},
+                           {"traversable_cells", traversable}};
+    if (png.ok() && ReplaceFile(dir_ + "/window.png", *png).ok()) {
+      (void)ReplaceFile(dir_ + "/window.json", meta.dump());
+    }
+    log_ << window.timestamp_s << "," << age_ms << "," << known << "," << traversable << "\n";
+  }
+
+ private:
+  explicit WindowWriter(std::string dir) : dir_(std::move(dir)) {}
+  std::string dir_;
+  std::ofstream log_;
+};
+
+std::string StatusLine(const LiveStatus& s) {
+  char line[320];
+  std::snprintf(line, sizeof(line),
+                "run %6.1f s sensor / %6.1f s wall (%.2fx) | sets %zu | dropped %zu, depth %zu | "
+                "keyframes %zu (+%zu deferred) | queued cam %zu depth %zu kf %zu sink %zu | "
+                "window %.1f Hz | chunks %zu",
+                s.sensor_time_s, s.wall_s, s.wall_s > 0 ? s.sensor_time_s / s.wall_s : 0.0,
+                s.frame_sets, s.frames_dropped, s.depth_dropped, s.keyframes, s.keyframes_deferred,
+                s.camera_queued, s.depth_queued, s.keyframes_queued, s.sink_pending, s.window_hz,
+                s.chunks_sent);
+  return line;
+}
+
+nlohmann::json StatusJson(const LiveStatus& s) {
+  return {{"sensor_time_s", s.sensor_time_s},
+          {"wall_s", s.wall_s},
+          {"frame_sets", s.frame_sets},
+          {"frames_dropped", s.frames_dropped},
+          {"depth_dropped", s.depth_dropped},
+          {"keyframes", s.keyframes},
+          {"keyframes_deferred", s.keyframes_deferred},
+          {"chunks_sent", s.chunks_sent},
+          {"camera_queued", s.camera_queued},
+          {"depth_queued", s.depth_queued},
+          {"keyframes_queued", s.keyframes_queued},
+          {"sink_pending", s.sink_pending},
+          {"window_hz", s.window_hz}};
+}
+
+double Ms(double seconds) { return std::isnan(seconds) ? seconds : 1e3 * seconds; }
+
+nlohmann::json SummaryJson(const LiveResult& r, double rate) {
+  nlohmann::json streams = nlohmann::json::array();
+  size_t dropped = 0;
+  for (const pipeline::live::StreamCounts& s : r.streams) {
+    streams.push_back({{"name", s.name},
+                       {"delivered", s.delivered},
+                       {"used", s.used},
+                       {"dropped", s.dropped},
+                       {"late", s.late},
+                       {"error", s.error}});
+    dropped += s.dropped + s.late;
+  }
+  const double window_mean_period =
+      r.window_period_s.empty()
+          ? NAN
+          : std::accumulate(r.window_period_s.begin(), r.window_period_s.end(), 0.0) /
+                static_cast<double>(r.window_period_s.size());
+  const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
+  return {{"session_id", r.map.session_id},
+          {"version_id", r.map.version_id},
+          {"rate", rate == 0.0 ? nlohmann::json("max") : nlohmann::json(rate)},
+          {"stopped", r.stopped},
+          {"frames", r.map.frames},
+          {"frames_without_pose", r.map.frames_without_pose},
+          {"frame_sets", r.frame_sets},
+          {"degraded_frame_sets", r.degraded},
+          {"keyframes", r.map.keyframe_frames.size()},
+          {"keyframe_frames", r.map.keyframe_frames},
+          {"keyframes_deferred", r.keyframes_deferred},
+          {"chunks_sent", r.chunks_sent},
+          {"rooms", r.map.rooms},
+          {"loops",
+           {{"candidates", r.map.loops.candidates},
+            {"accepted", r.map.loops.accepted},
+            {"rejected", r.map.loops.rejected}}},
+          {"streams", streams},
+          {"frames_dropped", dropped},
+          {"depth_dropped", r.depth_dropped},
+          {"queue_high",
+           {{"camera", r.camera_queue_high},
+            {"depth", r.depth_queue_high},
+            {"keyframes", r.keyframe_queue_high}}},
+          {"pose_latency_ms",
+           {{"p50", Ms(Quantile(r.pose_latency_s, 0.5))},
+            {"p90", Ms(Quantile(r.pose_latency_s, 0.9))},
+            {"p99", Ms(Quantile(r.pose_latency_s, 0.99))},
+            {"max", Ms(Quantile(r.pose_latency_s, 1.0))}}},
+          {"window",
+           {{"refreshes", r.window_age_s.size()},
+            {"hz", std::isnan(window_mean_period) ? 0.0 : 1.0 / window_mean_period},
+            {"period_p99_ms", Ms(Quantile(r.window_period_s, 0.99))},
+            {"age_p50_ms", Ms(Quantile(r.window_age_s, 0.5))},
+            {"age_p99_ms", Ms(Quantile(r.window_age_s, 0.99))}}},
+          {"terrain",
+           {{"depth_frames", r.map.terrain.frames}, {"measurements", r.map.terrain.measurements}}},
+          {"wall_s", r.wall_s},
+          {"cpu_s", r.cpu_s},
+          {"cpu_percent_of_cores", r.wall_s > 0 ? 100.0 * r.cpu_s / r.wall_s / cores : 0.0},
+          {"sequence_s", r.sequence_s},
+          {"realtime_factor", r.wall_s > 0 ? r.sequence_s / r.wall_s : 0.0},
+          {"warnings", r.map.warnings}};
+}
+
+}  // namespace
+
+int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
+  std::string dataset, db, server, token, queue, map_name,
+      rate_text = "1", pose_out, terrain_out, status_json, cameras, device = "exosense-run";
+  bool json = false, quiet = false;
+  pipeline::live::LiveLoopOptions options;
+  FlagSet flags(
+      "run",
+      "The onboard loop, live: replays a recording at its timestamps (each stream on its own\n"
+      "thread, as drivers deliver frames) through odometry, the terrain window around the body,\n"
+      "keyframes and the store or server, as the unit runs while the patient walks. Stages\n"
+      "that fall behind drop frames by rule and count them (README, 'The live loop').");
+  flags.AddString("dataset", &dataset, "recording to replay", true);
+  flags.AddString("rate", &rate_text,
+                  "replay speed: 1 (real time), 2, any factor > 0, or max (as fast as the loop "
+                  "takes them: nothing dropped, the same map as `exosense map`)");
+  flags.AddString("db", &db, "local map store to write the session into");
+  flags.AddString("server", &server, "or: map server URL to stream the session to");
+  flags.AddString("token", &token, "device token for --server (default: $EXOSENSE_TOKEN)");
+  flags.AddString("queue", &queue,
+                  "with --server: offline queue directory for chunks while the server is away "
+                  "(default: DATASET-named folder under the system's temp dir)");
+  flags.AddString("map", &map_name, "map (home) name; created when missing", true);
+  flags.AddString("device", &device, "device name recorded with the session");
+  flags.AddString("cameras", &cameras, "odometry: camera streams to track, a,b,... (default all)");
+  MapperFlags mapper(&flags, &options.mapper);
+  flags.AddString("pose-out", &pose_out, "pose stream: TUM file, one line per pose, flushed");
+  flags.AddString("terrain-out", &terrain_out,
+                  "terrain window stream: DIR/window.png + window.json replaced at each refresh, "
+                  "DIR/windows.csv one line per refresh");
+  flags.AddDouble("window", &options.window_m, "side of the terrain window around the body [m]");
+  flags.AddDouble("stride", &options.traversability.stride_m, "patient's stride s* [m]");
+  flags.AddDouble("step", &options.traversability.step_height_m, "patient's step height h* [m]");
+  flags.AddString("status-json", &status_json, "the latest status as JSON, replaced every second");
+  flags.AddBool("json", &json, "print the final summary as JSON");
+  flags.AddBool("quiet", &quiet, "no status line on stderr");
+  if (Status s = flags.Parse(args); !s.ok()) {
+    err << "exosense run: " << s.message() << "\n";
+    return 2;
+  }
+  if (flags.help_requested()) {
+    out << flags.Usage();
+    return 0;
+  }
+  pipeline::live::ReplayOptions replay;
+  if (rate_text == "max") {
+    replay.rate = 0.0;
+  } else {
+    char* end = nullptr;
+    replay.rate = std::strtod(rate_text.c_str(), &end);
+    if (end == rate_text.c_str() || *end != '\0' || !(replay.rate > 0.0) ||
+        !std::isfinite(replay.rate)) {
+      err << "exosense run: --rate must be a factor > 0 or max, got '" << rate_text << "'\n";
+      return 2;
+    }
+  }
+  if (db.empty() == server.empty()) {
+    err << "exosense run: give exactly one of --db (local store) and --server\n";
+    return 2;
+  }
+  if (!queue.empty() && server.empty()) {
+    err << "exosense run: --queue needs --server\n";
+    return 2;
+  }
+  if (Status s = mapper.Resolve(dataset, false); !s.ok()) {
+    err << "exosense run: " << s.message() << "\n";
+    return s.code() == StatusCode::kInvalidArgument ? 2 : 1;
+  }
+  options.mapper.device = device;
+  for (size_t start = 0; !cameras.empty() && start <= cameras.size();) {
+    const size_t comma = std::min(cameras.find(',', start), cameras.size());
+    options.odometry.cameras.push_back(cameras.substr(start, comma - start));
+    start = comma + 1;
+  }
+  if (Status s = options.Validate(); !s.ok()) {
+    err << "exosense run: " << s.message() << "\n";
+    return 2;
+  }
+  StatusOr<pipeline::Sequence> sequence = mapper.OpenDataset(dataset);
+  if (!sequence.ok()) {
+    err << "exosense run: " << sequence.status().message() << "\n";
+    return 1;
+  }
+  for (const std::string& warning : sequence->warnings) err << "warning: " << warning << "\n";
+  // With an IMU the odometry's world is gravity-aligned (z up): keyframe turns are headings.
+  if (options.odometry.use_imu && sequence->FindFirst(pipeline::SensorKind::kImu) != nullptr) {
+    mapper.UseGravityAlignedOdometry();
+  }
+
+  std::unique_ptr<storage::MapStore> store;
+  std::unique_ptr<client::DeviceClient> client;
+  std::unique_ptr<core::MapSink> http_sink;
+  core::MapSink* sink = nullptr;
+  if (!db.empty()) {
+    StatusOr<std::unique_ptr<storage::MapStore>> opened = storage::OpenSqliteMapStore(db);
+    if (!opened.ok()) {
+      err << "exosense run: " << opened.status().message() << "\n";
+      return 1;
+    }
+    store = *std::move(opened);
+    sink = store.get();
+  } else {
+    client::DeviceClientOptions client_options;
+    client_options.server = server;
+    client_options.token = token;
+    if (token.empty() && std::getenv("EXOSENSE_TOKEN") != nullptr) {
+      client_options.token = std::getenv("EXOSENSE_TOKEN");
+    }
+    // A chunk waits on disk rather than hold the sink for long: a few quick attempts.
+    client_options.max_attempts = 3;
+    client_options.timeout_s = 10.0;
+    StatusOr<std::unique_ptr<client::DeviceClient>> created =
+        client::DeviceClient::Create(client_options);
+    if (!created.ok()) {
+      err << "exosense run: " << created.status().message() << "\n";
+      return 2;
+    }
+    client = *std::move(created);
+    if (queue.empty()) {
+      queue = (fs::temp_directory_path() /
+               ("exosense-run-queue-" + fs::path(sequence->root).filename().string()))
+                  .string();
+    }
+    http_sink = std::make_unique<client::HttpMapSink>(client.get(), queue);
+    options.mapper.commit_graph_edges = false;  // The upload takes poses and rooms.
+    sink = http_sink.get();
+  }
+
+  std::unique_ptr<PoseWriter> poses;
+  if (!pose_out.empty()) {
+    StatusOr<std::unique_ptr<PoseWriter>> opened = PoseWriter::Open(pose_out);
+    if (!opened.ok()) {
+      err << "exosense run: " << opened.status().message() << "\n";
+      return 2;
+    }
+    poses = *std::move(opened);
+    options.on_pose = [&](double t, const pipeline::EstimatorState& state) {
+      poses->Write(t, state.T_world_body);
+    };
+  }
+  std::unique_ptr<WindowWriter> windows;
+  if (!terrain_out.empty()) {
+    StatusOr<std::unique_ptr<WindowWriter>> opened = WindowWriter::Open(terrain_out);
+    if (!opened.ok()) {
+      err << "exosense run: " << opened.status().message() << "\n";
+      return 2;
+    }
+    windows = *std::move(opened);
+    options.on_window = [&](const TerrainWindow& window) { windows->Write(window); };
+  }
+  options.on_status = [&](const LiveStatus& status) {
+    if (!quiet) err << StatusLine(status) << "\n";
+    if (!status_json.empty()) (void)ReplaceFile(status_json, StatusJson(status).dump());
+  };
+
+  StatusOr<std::unique_ptr<pipeline::live::SensorSource>> source =
+      pipeline::live::CreateReplaySource(*sequence, replay);
+  if (!source.ok()) {
+    err << "exosense run: " << source.status().message() << "\n";
+    return 2;
+  }
+  g_stop.store(false);
+  options.stop = &g_stop;
+  struct sigaction action {
+  }, old_int{}, old_term{};
+  action.sa_handler = OnStopSignal;
+  sigaction(SIGINT, &action, &old_int);
+  sigaction(SIGTERM, &action, &old_term);
+  StatusOr<LiveResult> result = pipeline::live::RunLive(**source, map_name, options, sink);
+  sigaction(SIGINT, &old_int, nullptr);
+  sigaction(SIGTERM, &old_term, nullptr);
+  if (!result.ok()) {
+    err << "exosense run: " << result.status().message() << "\n";
+    return 1;
+  }
+  nlohmann::json summary = SummaryJson(*result, replay.rate);
+  summary["map"] = map_name;
+  if (store) {
+    summary["db"] = db;
+    if (StatusOr<storage::MapSummary> m = store->FindMap(map_name); m.ok()) {
+      summary["map_id"] = m->id;
+    }
+  } else {
+    summary["server"] = server;
+    summary["retries"] = client->retries();
+  }
+  if (json) {
+    out << summary.dump(2) << "\n";
+  } else {
+    for (const std::string& warning : result->map.warnings) err << "warning: " << warning << "\n";
+    out << "ran " << FormatFixed(result->sequence_s, 1) << " s of sensor data in "
+        << FormatFixed(result->wall_s, 1) << " s (" << summary["frame_sets"] << " frame sets, "
+        << summary["frames_dropped"] << " frames dropped): " << summary["keyframes"]
+        << " keyframes, " << result->map.rooms << " rooms -> session " << result->map.session_id
+        << ", version " << result->map.version_id << "; pose latency p50 "
+        << FormatFixed(summary["pose_latency_ms"]["p50"].get<double>(), 1) << " ms, p99 "
+        << FormatFixed(summary["pose_latency_ms"]["p99"].get<double>(), 1) << " ms\n";
+  }
+  return 0;
+}
+
+}  // namespace exo::cli

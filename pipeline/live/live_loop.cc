@@ -1,0 +1,836 @@
+#include "pipeline/live/live_loop.h"
+
+#include <algorithm>
+#include <cmath>
+#include <condition_variable>
+#include <ctime>
+#include <deque>
+#include <limits>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include <opencv2/imgproc.hpp>
+
+#include "pipeline/graph/loop_closer.h"
+#include "pipeline/keyframe_selector.h"
+#include "pipeline/live/internal/bounded_queue.h"
+#include "pipeline/session_writer.h"
+#include "pipeline/terrain/terrain_mapper.h"
+
+namespace exo::pipeline::live {
+namespace {
+
+double CpuSeconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
+double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
+
+// What the odometry thread hands the terrain stage: a depth frame at its pose, or a keyframe's
+// request for its submap (a marker, never dropped).
+struct DepthItem {
+  bool marker = false;
+  int terrain_stream = -1;  // TerrainMapper::StreamIndex.
+  cv::Mat depth;
+  core::SE3 T_world_body;
+  double timestamp_s = 0.0;
+  Clock::time_point arrival;
+  int32_t seq = -1;  // Markers: the keyframe.
+};
+
+struct KeyframeItem {
+  core::RgbdFrame frame;
+  core::SE3 T_world_body;
+  int32_t seq = 0;
+};
+
+// An RGB-D frame of a frame set that still waits for its pose (a stream the odometry does not
+// track: its pose is interpolated between the states around it).
+struct PendingFrame {
+  SensorPacket packet;
+};
+
+// Keyframes (from the keyframe stage) and their submaps (from the terrain stage) meet here and
+// leave in keyframe order, each once both halves are in.
+class Joiner {
+ public:
+  explicit Joiner(bool with_submaps) : with_submaps_(with_submaps) {}
+
+  void AddKeyframe(int32_t seq, core::KeyframeData keyframe) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    entries_[seq].keyframe = std::move(keyframe);
+    ready_.notify_all();
+  }
+  void AddSubmap(int32_t seq, core::SubmapData submap) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    entries_[seq].submap = std::move(submap);
+    ready_.notify_all();
+  }
+  // The producers are done (normally or not): what is complete still leaves, then Next ends.
+  void KeyframesDone() { SetDone(&keyframes_done_); }
+  void SubmapsDone() { SetDone(&submaps_done_); }
+
+  // The next keyframe in order with its submap; waits. Empty once the producers are done and
+  // nothing complete is left.
+  std::optional<std::pair<core::KeyframeData, std::optional<core::SubmapData>>> Next() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    for (;;) {
+      auto it = entries_.find(next_);
+      if (it != entries_.end() && it->second.keyframe &&
+          (!with_submaps_ || it->second.submap || submaps_done_)) {
+        auto out = std::make_pair(*std::move(it->second.keyframe), std::move(it->second.submap));
+        entries_.erase(it);
+        ++next_;
+        return out;
+      }
+      if (keyframes_done_ && (!with_submaps_ || submaps_done_)) return std::nullopt;
+      ready_.wait(lock);
+    }
+  }
+  size_t pending() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return entries_.size();
+  }
+
+ private:
+  struct Entry {
+    std::optional<core::KeyframeData> keyframe;
+    std::optional<core::SubmapData> submap;
+  };
+  void SetDone(bool* flag) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    *flag = true;
+    ready_.notify_all();
+  }
+  const bool with_submaps_;
+  mutable std::mutex mutex_;
+  std::condition_variable ready_;
+  std::map<int32_t, Entry> entries_;  // Guarded by mutex_, as are the three below.
+  int32_t next_ = 0;
+  bool keyframes_done_ = false;
+  bool submaps_done_ = false;
+};
+
+class Loop final : public SensorReceiver {
+ public:
+  Loop(SensorSource& source, const LiveLoopOptions& options, core::MapSink* sink)
+      : source_(source),
+        rig_(source.rig()),
+        options_(options),
+        paced_(source.paced()),
+        writer_(options.mapper, sink),
+        depth_queue_(options.depth_queue, paced_, [](const DepthItem& d) { return !d.marker; }),
+        keyframe_queue_(options.keyframe_queue, paced_),
+        joiner_(options.mapper.terrain),
+        selector_(options.mapper.keyframes) {}
+
+  StatusOr<LiveResult> Run(const std::string& map_name);
+
+  void Deliver(SensorPacket packet) override;
+  void EndOfStream(int stream, const Status& status) override;
+
+ private:
+  enum class Role { kIgnored, kImu, kMember, kRight, kPoseOnly };
+  struct StreamState {
+    Role role = Role::kIgnored;
+    int input = -1;  // kMember: the odometry input; kRight: the left camera's input.
+    std::deque<SensorPacket> queue;
+    double watermark = -std::numeric_limits<double>::infinity();
+    Clock::time_point last_arrival;
+    bool ended = false;
+    StreamCounts counts;
+  };
+
+  Status Setup(const std::string& map_name);
+  void Fail(const Status& status);
+  bool failed() const {
+    std::lock_guard<std::mutex> lock(fail_mutex_);
+    return !error_.ok();
+  }
+
+  // Odometry stage.
+  void OdometryThread();
+  bool NextFrameSet(std::unique_lock<std::mutex>& lock, double* t, Clock::time_point* first);
+  bool CaughtUp(double t, Clock::time_point first_arrival, Clock::time_point now) const;
+  void TakeFrameSet(double t, std::vector<SensorPacket>* set, std::map<int, SensorPacket>* rights,
+                    std::vector<core::ImuSample>* imu);
+  Status ProcessFrameSet(double t, Clock::time_point first_arrival, std::vector<SensorPacket> set,
+                         std::map<int, SensorPacket> rights,
+                         const std::vector<core::ImuSample>& imu);
+  void ResolvePending(const core::Trajectory& around,
+                      std::vector<std::pair<SensorPacket, core::SE3>>* posed);
+  void RouteRgbd(std::vector<std::pair<SensorPacket, core::SE3>> frames);
+  // Later stages.
+  void TerrainThread();
+  void PublishWindow(const core::SE3& T_world_body, double t, Clock::time_point arrival);
+  void KeyframeThread();
+  void SinkThread();
+  LiveStatus Snapshot() const;
+
+  SensorSource& source_;
+  const Sequence& rig_;
+  const LiveLoopOptions& options_;
+  const bool paced_;
+  const Clock::time_point start_ = Clock::now();
+  std::unique_ptr<VisualInertialOdometry> odometry_;
+  std::optional<terrain::TerrainMapper> terrain_;
+  std::optional<graph::LoopCloser> loop_closer_;
+  SessionWriter writer_;
+  int mapped_stream_ = -1;           // Index into rig_.streams.
+  std::vector<int> terrain_stream_;  // Per rig stream: TerrainMapper::StreamIndex, or -1.
+
+  // Input side: guarded by in_mutex_.
+  mutable std::mutex in_mutex_;
+  std::condition_variable in_ready_;  // Something arrived or ended (the odometry thread waits).
+  std::condition_variable in_space_;  // A queue has room (paced producers wait).
+  std::vector<StreamState> streams_;
+  double processed_t_ = -std::numeric_limits<double>::infinity();
+  bool closing_ = false;
+
+  internal::BoundedQueue<DepthItem> depth_queue_;
+  internal::BoundedQueue<KeyframeItem> keyframe_queue_;
+  Joiner joiner_;
+
+  // Owned by the odometry thread until it ends.
+  KeyframeSelector selector_;
+  int32_t next_seq_ = 0;
+  std::optional<EstimatorState> last_state_;
+  std::vector<PendingFrame> pending_;
+
+  // Results, guarded by result_mutex_.
+  mutable std::mutex result_mutex_;
+  LiveResult result_;
+  double first_pose_t_ = std::numeric_limits<double>::quiet_NaN();
+  double last_pose_t_ = 0.0;
+  size_t windows_in_period_ = 0;
+  Clock::time_point last_window_;
+
+  mutable std::mutex fail_mutex_;
+  Status error_;  // The first stage error, guarded by fail_mutex_.
+  std::condition_variable done_;
+  bool sink_done_ = false;  // Guarded by fail_mutex_.
+};
+
+Status Loop::Setup(const std::string& map_name) {
+  EXO_ASSIGN_OR_RETURN(odometry_, VisualInertialOdometry::Create(rig_, options_.odometry));
+  const OfflineMapperOptions& mapper = options_.mapper;
+  for (size_t k = 0; k < rig_.streams.size(); ++k) {
+    const SensorStream& s = rig_.streams[k];
+    if (s.sensor.kind == SensorKind::kRgbd &&
+        (mapper.rgbd_sensor.empty() ? mapped_stream_ < 0 : s.sensor.name == mapper.rgbd_sensor)) {
+      mapped_stream_ = static_cast<int>(k);
+    }
+  }
+  if (mapped_stream_ < 0) {
+    return FailedPreconditionError(
+        rig_.root + ": no RGB-D stream" +
+        (mapper.rgbd_sensor.empty() ? std::string() : " named '" + mapper.rgbd_sensor + "'") +
+        " to map (mapping needs colour + depth)");
+  }
+  if (mapper.terrain) {
+    StatusOr<terrain::TerrainMapper> created =
+        terrain::TerrainMapper::CreateLive(rig_, mapper.terrain_mapper);
+    if (!created.ok()) return created.status().WithContext("terrain");
+    terrain_.emplace(*std::move(created));
+  }
+  streams_.resize(rig_.streams.size());
+  terrain_stream_.assign(rig_.streams.size(), -1);
+  const auto& inputs = odometry_->inputs();
+  for (size_t k = 0; k < rig_.streams.size(); ++k) {
+    const SensorStream& s = rig_.streams[k];
+    StreamState& state = streams_[k];
+    state.counts.name = s.sensor.name;
+    if (terrain_) terrain_stream_[k] = terrain_->StreamIndex(s.sensor.name);
+    if (&s == odometry_->imu()) {
+      state.role = Role::kImu;
+      continue;
+    }
+    for (size_t i = 0; i < inputs.size(); ++i) {
+      if (inputs[i].stream != &s) continue;
+      state.input = static_cast<int>(i);
+      state.role = inputs[i].is_right ? Role::kRight : Role::kMember;
+    }
+    if (state.role == Role::kRight) {
+      for (size_t i = 0; i < inputs.size(); ++i) {
+        if (inputs[i].stereo_right == state.input) state.input = static_cast<int>(i);
+      }
+    }
+    if (state.role == Role::kIgnored && s.sensor.kind == SensorKind::kRgbd &&
+        (terrain_stream_[k] >= 0 || static_cast<int>(k) == mapped_stream_)) {
+      state.role = Role::kPoseOnly;
+    }
+  }
+  if (mapper.loop_closure && mapper.vocabulary) {
+    loop_closer_.emplace(mapper.vocabulary, mapper.loop_closure_options);
+  }
+  core::SessionInfo info;
+  info.device = mapper.device;
+  info.source = rig_.root;
+  info.sensor_config = SensorConfigJson(rig_);
+  info.pose_source = "odometry";
+  const SensorStream& mapped = rig_.streams[static_cast<size_t>(mapped_stream_)];
+  info.start_time_s = mapped.frames.empty() ? 0.0 : mapped.frames.front().timestamp_s;
+  EXO_RETURN_IF_ERROR(writer_.Begin(map_name, info));
+  result_.map.session_id = writer_.session_id();
+  result_.map.frames = mapped.frames.size();
+  return Status::Ok();
+}
+
+void Loop::Fail(const Status& status) {
+  {
+    std::lock_guard<std::mutex> lock(fail_mutex_);
+    if (error_.ok()) error_ = status;
+    done_.notify_all();
+  }
+  {
+    std::lock_guard<std::mutex> lock(in_mutex_);
+    closing_ = true;
+  }
+  in_ready_.notify_all();
+  in_space_.notify_all();
+  depth_queue_.Close();
+  keyframe_queue_.Close();
+  joiner_.KeyframesDone();
+  joiner_.SubmapsDone();
+}
+
+void Loop::Deliver(SensorPacket packet) {
+  std::unique_lock<std::mutex> lock(in_mutex_);
+  if (packet.stream < 0 || packet.stream >= static_cast<int>(streams_.size())) return;
+  StreamState& s = streams_[static_cast<size_t>(packet.stream)];
+  ++s.counts.delivered;
+  if (s.role == Role::kIgnored || closing_) return;
+  s.watermark = std::max(s.watermark, packet.timestamp_s);
+  s.last_arrival = packet.arrival;
+  if (s.role != Role::kImu) {
+    if (packet.timestamp_s <= processed_t_) {  // Its frame set has gone without it.
+      ++s.counts.late;
+      in_ready_.notify_all();
+      return;
+    }
+    if (paced_) {
+      in_space_.wait(lock, [&] { return closing_ || s.queue.size() < options_.camera_queue; });
+      if (closing_) return;
+    } else if (s.queue.size() >= options_.camera_queue) {
+      s.queue.pop_front();
+      ++s.counts.dropped;
+    }
+  }
+  s.queue.push_back(std::move(packet));
+  in_ready_.notify_all();
+}
+
+void Loop::EndOfStream(int stream, const Status& status) {
+  std::lock_guard<std::mutex> lock(in_mutex_);
+  if (stream < 0 || stream >= static_cast<int>(streams_.size())) return;
+  streams_[static_cast<size_t>(stream)].ended = true;
+  if (!status.ok()) streams_[static_cast<size_t>(stream)].counts.error = status.message();
+  in_ready_.notify_all();
+}
+
+bool Loop::CaughtUp(double t, Clock::time_point first_arrival, Clock::time_point now) const {
+  const bool waited_enough = !paced_ && Seconds(now - first_arrival) > options_.max_wait_s;
+  for (const StreamState& s : streams_) {
+    if (s.role == Role::kIgnored || s.ended || waited_enough) continue;
+    // A live stream silent for a second is not waited for (a driver that hangs).
+    if (!paced_ && s.watermark > -std::numeric_limits<double>::infinity() &&
+        Seconds(now - s.last_arrival) > 1.0) {
+      continue;
+    }
+    if (s.role == Role::kImu) {
+      // The estimator interpolates at t between its neighbours: two samples at or after t.
+      const size_t after = static_cast<size_t>(
+          std::count_if(s.queue.begin(), s.queue.end(),
+                        [t](const SensorPacket& p) { return p.timestamp_s >= t; }));
+      if (after < 2) return false;
+    } else if (s.watermark < t) {
+      return false;
+    }
+  }
+  return true;
+}
+
+bool Loop::NextFrameSet(std::unique_lock<std::mutex>& lock, double* t, Clock::time_point* first) {
+  for (;;) {
+    if (closing_) return false;
+    double next = std::numeric_limits<double>::infinity();
+    bool open = false;
+    for (const StreamState& s : streams_) {
+      if (s.role != Role::kMember && s.role != Role::kPoseOnly) continue;
+      if (!s.queue.empty()) next = std::min(next, s.queue.front().timestamp_s);
+      if (!s.ended || !s.queue.empty()) open = true;
+    }
+    if (!open) return false;
+    if (std::isfinite(next)) {
+      Clock::time_point arrival = Clock::time_point::max();
+      for (const StreamState& s : streams_) {
+        if ((s.role == Role::kMember || s.role == Role::kPoseOnly) && !s.queue.empty() &&
+            s.queue.front().timestamp_s == next) {
+          arrival = std::min(arrival, s.queue.front().arrival);
+        }
+      }
+      const Clock::time_point now = Clock::now();
+      if (CaughtUp(next, arrival, now)) {
+        *t = next;
+        *first = arrival;
+        return true;
+      }
+      in_ready_.wait_until(
+          lock, std::min(now + std::chrono::milliseconds(5),
+                         arrival + std::chrono::duration_cast<Clock::duration>(
+                                       std::chrono::duration<double>(options_.max_wait_s))));
+    } else {
+      in_ready_.wait_for(lock, std::chrono::milliseconds(20));
+    }
+  }
+}
+
+void Loop::TakeFrameSet(double t, std::vector<SensorPacket>* set,
+                        std::map<int, SensorPacket>* rights, std::vector<core::ImuSample>* imu) {
+  for (StreamState& s : streams_) {
+    if ((s.role == Role::kMember || s.role == Role::kPoseOnly) && !s.queue.empty() &&
+        s.queue.front().timestamp_s == t) {
+      set->push_back(std::move(s.queue.front()));
+      s.queue.pop_front();
+      ++s.counts.used;
+    }
+  }
+  for (StreamState& s : streams_) {
+    if (s.role == Role::kRight) {
+      // The partner of the left camera's frame of the same index, when it came.
+      for (const SensorPacket& left : *set) {
+        if (streams_[static_cast<size_t>(left.stream)].input != s.input) continue;
+        while (!s.queue.empty() && s.queue.front().index < left.index) s.queue.pop_front();
+        if (!s.queue.empty() && s.queue.front().index == left.index) {
+          rights->emplace(s.input, std::move(s.queue.front()));
+          s.queue.pop_front();
+          ++s.counts.used;
+        }
+      }
+    } else if (s.role == Role::kImu) {
+      // Every sample before t and the first two at or after it.
+      size_t after = 0;
+      while (!s.queue.empty() && after < 2) {
+        if (s.queue.front().timestamp_s >= t) ++after;
+        imu->push_back(s.queue.front().imu);
+        s.queue.pop_front();
+        ++s.counts.used;
+      }
+    }
+  }
+  processed_t_ = t;
+}
+
+void Loop::OdometryThread() {
+  for (;;) {
+    double t = 0.0;
+    Clock::time_point first;
+    std::vector<SensorPacket> set;
+    std::map<int, SensorPacket> rights;
+    std::vector<core::ImuSample> imu;
+    {
+      std::unique_lock<std::mutex> lock(in_mutex_);
+      if (!NextFrameSet(lock, &t, &first)) break;
+      TakeFrameSet(t, &set, &rights, &imu);
+    }
+    in_space_.notify_all();
+    if (options_.stage_hook) options_.stage_hook("odometry");
+    if (Status s = ProcessFrameSet(t, first, std::move(set), std::move(rights), imu); !s.ok()) {
+      Fail(s.WithContext("odometry at t = " + std::to_string(t) + " s"));
+      return;
+    }
+  }
+  // Frames after the last state: its pose within core::InterpolatePose's tolerance, else none.
+  if (last_state_) {
+    std::vector<std::pair<SensorPacket, core::SE3>> posed;
+    core::Trajectory last = {{last_state_->timestamp_s, last_state_->T_world_body}};
+    for (PendingFrame& p : pending_) {
+      if (StatusOr<core::SE3> pose = core::InterpolatePose(last, p.packet.timestamp_s); pose.ok()) {
+        posed.emplace_back(std::move(p.packet), *pose);
+      } else {
+        ++result_.map.frames_without_pose;
+      }
+    }
+    pending_.clear();
+    if (!posed.empty()) RouteRgbd(std::move(posed));
+  }
+  result_.map.frames_without_pose += pending_.size();
+  depth_queue_.Close();
+  keyframe_queue_.Close();
+}
+
+Status Loop::ProcessFrameSet(double t, Clock::time_point first_arrival,
+                             std::vector<SensorPacket> set, std::map<int, SensorPacket> rights,
+                             const std::vector<core::ImuSample>& imu) {
+  for (const core::ImuSample& sample : imu) odometry_->AddImu(sample);
+  std::vector<CameraImages> images;
+  std::vector<SensorPacket> pose_only;
+  std::vector<SensorPacket> tracked;
+  for (SensorPacket& packet : set) {
+    const StreamState& s = streams_[static_cast<size_t>(packet.stream)];
+    if (s.role == Role::kPoseOnly) {
+      pose_only.push_back(std::move(packet));
+      continue;
+    }
+    CameraImages camera;
+    camera.input = s.input;
+    if (packet.rgbd.color.empty()) {
+      camera.grey = packet.grey;
+    } else {
+      cv::cvtColor(packet.rgbd.color, camera.grey, cv::COLOR_BGR2GRAY);
+      if (options_.odometry.use_depth) {
+        camera.depth = packet.rgbd.depth;
+        camera.depth_scale_m = packet.rgbd.depth_scale_m;
+      }
+    }
+    if (auto right = rights.find(s.input); right != rights.end()) {
+      camera.right_grey = right->second.grey;
+    }
+    images.push_back(std::move(camera));
+    tracked.push_back(std::move(packet));
+  }
+  for (SensorPacket& packet : pose_only) pending_.push_back({std::move(packet)});
+  std::vector<std::pair<SensorPacket, core::SE3>> posed;
+  if (!images.empty()) {
+    // The estimator takes the members in input order (as RunOdometry's frame sets have them).
+    std::vector<size_t> order(images.size());
+    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+    std::sort(order.begin(), order.end(),
+              [&](size_t a, size_t b) { return images[a].input < images[b].input; });
+    std::vector<CameraImages> sorted;
+    for (size_t i : order) sorted.push_back(std::move(images[i]));
+    EXO_ASSIGN_OR_RETURN(EstimatorState state, odometry_->AddFrameSet(t, sorted));
+    if (options_.on_pose) options_.on_pose(t, state);
+    const double latency_s = Seconds(Clock::now() - first_arrival);
+    {
+      std::lock_guard<std::mutex> lock(result_mutex_);
+      result_.trajectory.push_back({t, state.T_world_body});
+      result_.pose_latency_s.push_back(latency_s);
+      ++result_.frame_sets;
+      if (state.degraded) ++result_.degraded;
+      if (std::isnan(first_pose_t_)) first_pose_t_ = t;
+      last_pose_t_ = t;
+    }
+    // Frames waiting for a pose get one between the previous state and this one.
+    core::Trajectory around;
+    if (last_state_) around.push_back({last_state_->timestamp_s, last_state_->T_world_body});
+    around.push_back({t, state.T_world_body});
+    ResolvePending(around, &posed);
+    for (SensorPacket& packet : tracked) {
+      if (!packet.rgbd.color.empty()) posed.emplace_back(std::move(packet), state.T_world_body);
+    }
+    last_state_ = std::move(state);
+  }
+  if (!posed.empty()) RouteRgbd(std::move(posed));
+  return Status::Ok();
+}
+
+void Loop::ResolvePending(const core::Trajectory& around,
+                          std::vector<std::pair<SensorPacket, core::SE3>>* posed) {
+  // As the batch mapper interpolates a recording's frames in the whole trajectory: these are the
+  // neighbours of every pending frame up to the newest state (core::InterpolatePose's rules).
+  std::vector<PendingFrame> still;
+  for (PendingFrame& p : pending_) {
+    const double tp = p.packet.timestamp_s;
+    if (tp > around.back().timestamp_s) {
+      still.push_back(std::move(p));
+      continue;
+    }
+    StatusOr<core::SE3> pose = core::InterpolatePose(around, tp);
+    if (pose.ok()) {
+      posed->emplace_back(std::move(p.packet), *pose);
+    } else {
+      ++result_.map.frames_without_pose;
+    }
+  }
+  pending_ = std::move(still);
+}
+
+void Loop::RouteRgbd(std::vector<std::pair<SensorPacket, core::SE3>> frames) {
+  // In time order, streams of one time in the rig's order (as TerrainMapper::AdvanceTo).
+  std::sort(frames.begin(), frames.end(), [](const auto& a, const auto& b) {
+    return std::make_pair(a.first.timestamp_s, a.first.stream) <
+           std::make_pair(b.first.timestamp_s, b.first.stream);
+  });
+  // Depth of every frame first: a keyframe's submap holds every depth frame up to its time.
+  for (const auto& [packet, T_world_body] : frames) {
+    const int terrain_stream = terrain_stream_[static_cast<size_t>(packet.stream)];
+    if (terrain_stream < 0 || packet.rgbd.depth.empty()) continue;
+    DepthItem item;
+    item.terrain_stream = terrain_stream;
+    item.depth = packet.rgbd.depth;
+    item.T_world_body = T_world_body;
+    item.timestamp_s = packet.timestamp_s;
+    item.arrival = packet.arrival;
+    depth_queue_.Push(std::move(item));
+  }
+  for (auto& [packet, T_world_body] : frames) {
+    if (packet.stream != mapped_stream_) continue;
+    if (!paced_ && keyframe_queue_.size() >= options_.keyframe_queue) {
+      std::lock_guard<std::mutex> lock(result_mutex_);
+      ++result_.keyframes_deferred;
+      continue;
+    }
+    if (!selector_.Consider(T_world_body)) continue;
+    const int32_t seq = next_seq_++;
+    {
+      std::lock_guard<std::mutex> lock(result_mutex_);
+      result_.map.keyframe_frames.push_back(packet.index);
+    }
+    if (terrain_) {
+      DepthItem marker;
+      marker.marker = true;
+      marker.T_world_body = T_world_body;
+      marker.timestamp_s = packet.timestamp_s;
+      marker.seq = seq;
+      depth_queue_.Push(std::move(marker));
+    }
+    keyframe_queue_.Push({std::move(packet.rgbd), T_world_body, seq});
+  }
+}
+
+void Loop::TerrainThread() {
+  while (std::optional<DepthItem> item = depth_queue_.Pop()) {
+    if (failed()) break;
+    if (options_.stage_hook) options_.stage_hook("terrain");
+    if (item->marker) {
+      joiner_.AddSubmap(item->seq, {item->seq, terrain_->Submap(item->T_world_body)});
+      continue;
+    }
+    if (Status s = terrain_->Integrate(item->terrain_stream, item->depth, item->T_world_body);
+        !s.ok()) {
+      Fail(s.WithContext("terrain at t = " + std::to_string(item->timestamp_s) + " s"));
+      break;
+    }
+    const Clock::time_point now = Clock::now();
+    if (options_.window_max_hz <= 0.0 ||
+        Seconds(now - last_window_) >= 1.0 / options_.window_max_hz) {
+      PublishWindow(item->T_world_body, item->timestamp_s, item->arrival);
+    }
+  }
+  joiner_.SubmapsDone();
+}
+
+void Loop::PublishWindow(const core::SE3& T_world_body, double t, Clock::time_point arrival) {
+  TerrainWindow window;
+  window.timestamp_s = t;
+  window.frame_arrival = arrival;
+  window.T_world_body = T_world_body;
+  core::GridMap elevation =
+      terrain_->map().Submap(T_world_body, options_.window_m,
+                             options_.mapper.terrain_mapper.depth.max_height_above_sensor_m);
+  StatusOr<core::GridMap> scored = terrain::StepTraversability(elevation, options_.traversability);
+  if (!scored.ok()) return;  // Options were validated: only an empty window, nothing to show.
+  window.grid = *std::move(scored);
+  (void)window.grid.SetLayer(terrain::kElevation, elevation.layer(terrain::kElevation));
+  if (options_.on_window) options_.on_window(window);
+  const Clock::time_point now = Clock::now();
+  std::lock_guard<std::mutex> lock(result_mutex_);
+  if (last_window_ != Clock::time_point()) {
+    result_.window_period_s.push_back(Seconds(now - last_window_));
+  }
+  result_.window_age_s.push_back(Seconds(now - arrival));
+  last_window_ = now;
+  ++windows_in_period_;
+}
+
+void Loop::KeyframeThread() {
+  const SensorInfo& sensor = rig_.streams[static_cast<size_t>(mapped_stream_)].sensor;
+  while (std::optional<KeyframeItem> item = keyframe_queue_.Pop()) {
+    if (failed()) break;
+    if (options_.stage_hook) options_.stage_hook("keyframes");
+    StatusOr<EncodedKeyframe> kf =
+        EncodeKeyframe(item->frame, sensor, item->seq, item->T_world_body, options_.mapper);
+    if (!kf.ok()) {
+      Fail(kf.status().WithContext("keyframe " + std::to_string(item->seq)));
+      break;
+    }
+    if (loop_closer_) {
+      Status added = loop_closer_->AddKeyframe(
+          {writer_.session_id(), item->seq}, item->T_world_body, kf->data.T_body_camera,
+          kf->data.intrinsics, std::move(kf->features), std::move(kf->words));
+      if (!added.ok()) {
+        Fail(added.WithContext("loop closure"));
+        break;
+      }
+    }
+    joiner_.AddKeyframe(item->seq, std::move(kf->data));
+  }
+  joiner_.KeyframesDone();
+}
+
+void Loop::SinkThread() {
+  while (auto next = joiner_.Next()) {
+    if (failed()) break;
+    if (options_.stage_hook) options_.stage_hook("sink");
+    if (Status s = writer_.Add(std::move(next->first), std::move(next->second)); !s.ok()) {
+      Fail(s.WithContext("sink"));
+      break;
+    }
+    std::lock_guard<std::mutex> lock(result_mutex_);
+    result_.chunks_sent = writer_.chunks_sent();
+  }
+  std::lock_guard<std::mutex> lock(fail_mutex_);
+  sink_done_ = true;
+  done_.notify_all();
+}
+
+LiveStatus Loop::Snapshot() const {
+  LiveStatus status;
+  status.wall_s = Seconds(Clock::now() - start_);
+  {
+    std::lock_guard<std::mutex> lock(in_mutex_);
+    for (const StreamState& s : streams_) {
+      status.frames_dropped += s.counts.dropped;
+      if (s.role != Role::kImu) status.camera_queued += s.queue.size();
+    }
+  }
+  {
+    std::lock_guard<std::mutex> lock(result_mutex_);
+    status.sensor_time_s = std::isnan(first_pose_t_) ? 0.0 : last_pose_t_ - first_pose_t_;
+    status.frame_sets = result_.frame_sets;
+    status.keyframes = result_.map.keyframe_frames.size();
+    status.keyframes_deferred = result_.keyframes_deferred;
+    status.chunks_sent = result_.chunks_sent;
+  }
+  status.depth_dropped = depth_queue_.dropped();
+  status.depth_queued = depth_queue_.size();
+  status.keyframes_queued = keyframe_queue_.size();
+  status.sink_pending = joiner_.pending();
+  return status;
+}
+
+StatusOr<LiveResult> Loop::Run(const std::string& map_name) {
+  const double cpu_start = CpuSeconds();
+  EXO_RETURN_IF_ERROR(Setup(map_name));
+  std::thread sink([this] { SinkThread(); });
+  std::thread keyframes([this] { KeyframeThread(); });
+  std::thread terrain;
+  if (terrain_) {
+    terrain = std::thread([this] { TerrainThread(); });
+  } else {
+    joiner_.SubmapsDone();
+  }
+  std::thread odometry([this] { OdometryThread(); });
+  if (Status started = source_.Start(this); !started.ok()) Fail(started);
+
+  // Wait for the sink to finish, reporting status and watching the stop flag meanwhile.
+  const auto period = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(std::max(0.05, options_.status_period_s)));
+  bool stop_requested = false;
+  Clock::time_point last_status = start_, next_status = start_ + period;
+  for (;;) {
+    {
+      std::unique_lock<std::mutex> lock(fail_mutex_);
+      done_.wait_until(lock, std::min(next_status, Clock::now() + std::chrono::milliseconds(100)),
+                       [this] { return sink_done_ || !error_.ok(); });
+      if (sink_done_ || !error_.ok()) break;
+    }
+    if (!stop_requested && options_.stop != nullptr && options_.stop->load()) {
+      stop_requested = true;
+      result_.stopped = true;
+      source_.Stop();  // Every stream ends; the stages drain and the sink finishes.
+    }
+    const Clock::time_point now = Clock::now();
+    if (now >= next_status) {
+      LiveStatus status = Snapshot();
+      {
+        std::lock_guard<std::mutex> lock(result_mutex_);
+        status.window_hz = windows_in_period_ / std::max(1e-3, Seconds(now - last_status));
+        windows_in_period_ = 0;
+      }
+      if (options_.on_status) options_.on_status(status);
+      last_status = now;
+      next_status = now + period;
+    }
+  }
+  source_.Stop();
+  odometry.join();
+  if (terrain.joinable()) terrain.join();
+  keyframes.join();
+  sink.join();
+  {
+    std::lock_guard<std::mutex> lock(fail_mutex_);
+    if (!error_.ok()) {
+      writer_.Abort();
+      return error_;
+    }
+  }
+  if (terrain_) result_.map.terrain = terrain_->stats();
+  // Commit; a server that is away is waited for (HttpMapSink keeps the chunks meanwhile).
+  const Clock::time_point commit_deadline =
+      Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                         std::chrono::duration<double>(options_.commit_retry_s));
+  const std::string parameters = MapperParametersJson(
+      options_.mapper, options_.mapper.keyframes, 0,
+      rig_.streams[static_cast<size_t>(mapped_stream_)].frames.size(), loop_closer_.has_value());
+  for (;;) {
+    StatusOr<int64_t> version = writer_.Commit(
+        loop_closer_ ? &*loop_closer_ : nullptr,
+        "session " + std::to_string(writer_.session_id()) + " from " + rig_.root + " (live)",
+        parameters, &result_.map.loops, &result_.map.rooms);
+    if (version.ok()) {
+      result_.map.version_id = *version;
+      break;
+    }
+    if (version.status().code() != StatusCode::kUnavailable || Clock::now() > commit_deadline) {
+      writer_.Abort();
+      return version.status().WithContext("commit");
+    }
+    std::this_thread::sleep_for(std::chrono::seconds(2));
+  }
+  result_.chunks_sent = writer_.chunks_sent();
+  result_.depth_dropped = depth_queue_.dropped();
+  result_.depth_queue_high = depth_queue_.high_water();
+  result_.keyframe_queue_high = keyframe_queue_.high_water();
+  for (StreamState& s : streams_) {
+    if (s.role == Role::kIgnored && s.counts.delivered == 0) continue;
+    result_.streams.push_back(s.counts);
+    if (!s.counts.error.empty()) {
+      result_.map.warnings.push_back("stream " + s.counts.name + " ended: " + s.counts.error);
+    }
+  }
+  result_.wall_s = Seconds(Clock::now() - start_);
+  result_.cpu_s = CpuSeconds() - cpu_start;
+  result_.sequence_s = std::isnan(first_pose_t_) ? 0.0 : last_pose_t_ - first_pose_t_;
+  return std::move(result_);
+}
+
+}  // namespace
+
+Status LiveLoopOptions::Validate() const {
+  if (odometry.frame_stride != 1) {
+    return InvalidArgumentError("the live loop uses every frame (odometry frame_stride 1)");
+  }
+  EXO_RETURN_IF_ERROR(mapper.Validate());
+  if (camera_queue == 0 || depth_queue == 0 || keyframe_queue == 0) {
+    return InvalidArgumentError("queue bounds must be >= 1");
+  }
+  if (!(max_wait_s >= 0.0)) return InvalidArgumentError("max_wait_s must be >= 0");
+  if (!(window_m >= 2 * mapper.terrain_mapper.map.resolution_m) ||
+      window_m * 0.7072 > 0.5 * mapper.terrain_mapper.map.length_m) {
+    return InvalidArgumentError("terrain window of " + std::to_string(window_m) +
+                                " m must span two cells and fit the rolling map at any heading");
+  }
+  EXO_RETURN_IF_ERROR(traversability.Validate());
+  if (!(window_max_hz >= 0.0)) return InvalidArgumentError("window_max_hz must be >= 0");
+  if (!(status_period_s > 0.0)) return InvalidArgumentError("status_period_s must be > 0");
+  if (!(commit_retry_s >= 0.0)) return InvalidArgumentError("commit_retry_s must be >= 0");
+  return Status::Ok();
+}
+
+StatusOr<LiveResult> RunLive(SensorSource& source, const std::string& map_name,
+                             const LiveLoopOptions& options, core::MapSink* sink) {
+  EXO_RETURN_IF_ERROR(options.Validate());
+  Loop loop(source, options, sink);
+  return loop.Run(map_name);
+}
+
+double Quantile(std::vector<double> values, double p) {
+  if (values.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::sort(values.begin(), values.end());
+  const double rank = std::ceil(std::clamp(p, 0.0, 1.0) * static_cast<double>(values.size()));
+  const size_t index = rank < 1.0 ? 0 : static_cast<size_t>(rank) - 1;
+  return values[std::min(index, values.size() - 1)];
+}
+
+}  // namespace exo::pipeline::live

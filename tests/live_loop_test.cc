@@ -1,0 +1,321 @@
+// The live loop (pipeline/live/live_loop.h) on a simulated walk with the default rig: at --rate
+// max it makes the batch mapper's map (same poses, keyframes and room terrain); in real time a
+// slow stage drops by its rule and counts it instead of stalling the pose path; a stream that
+// stops mid-walk ends cleanly; and a session streamed to a real server through HttpMapSink
+// loses nothing while the server is away.
+#include "pipeline/live/live_loop.h"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "clients/device/device_client.h"
+#include "pipeline/live/sensor_source.h"
+#include "pipeline/odometry/odometry.h"
+#include "pipeline/offline_mapper.h"
+#include "pipeline/place/vocabulary.h"
+#include "server/auth.h"
+#include "server/map_server.h"
+#include "sim/sequence_writer.h"
+#include "storage/map_store.h"
+
+namespace exo::pipeline::live {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Odometry on the front stereo pair and one RGB-D camera; the second RGB-D camera is not
+// tracked, so its depth reaches the terrain at interpolated poses.
+const std::vector<std::string> kCameras = {"cam0", "cam1", "rgbd_d435i"};
+// The RGB-D + IMU rig: cheap enough to keep real time under the sanitizers.
+const std::vector<std::string> kRgbdOnly = {"rgbd_d435i"};
+
+class LiveLoopTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(fs::temp_directory_path() /
+                        ("exo_live_loop_test_" + std::to_string(::getpid())));
+    fs::remove_all(*dir_);
+    sim::SimOptions options;
+    options.scene = "flat-small";
+    options.duration_s = 5.0;
+    options.point_cloud = false;
+    options.out_dir = (*dir_ / "seq").string();
+    ASSERT_TRUE(sim::SimulateSequence(options).ok());
+    auto sequence = OpenSequence(options.out_dir);
+    ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
+    sequence_ = new Sequence(*std::move(sequence));
+    auto vocabulary = place::Vocabulary::Load(place::DefaultVocabularyPath());
+    ASSERT_TRUE(vocabulary.ok()) << vocabulary.status().ToString();
+    vocabulary_ = new std::shared_ptr<const place::Vocabulary>(
+        std::make_shared<const place::Vocabulary>(*std::move(vocabulary)));
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*dir_);
+    delete dir_;
+    delete sequence_;
+    delete vocabulary_;
+  }
+
+  void SetUp() override {
+    const std::string name = ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    auto store = storage::OpenSqliteMapStore((*dir_ / (name + ".db")).string());
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    store_ = *std::move(store);
+  }
+
+  // The mapper as `exosense map` sets it up for an odometry with the IMU.
+  static OfflineMapperOptions Mapper() {
+    OfflineMapperOptions options;
+    options.vocabulary = *vocabulary_;
+    options.keyframes.up_world = Eigen::Vector3d::UnitZ();
+    options.keyframes_per_chunk = 4;
+    return options;
+  }
+
+  static LiveLoopOptions Live(const std::vector<std::string>& cameras) {
+    LiveLoopOptions options;
+    options.odometry.cameras = cameras;
+    options.mapper = Mapper();
+    options.status_period_s = 0.2;
+    return options;
+  }
+
+  StatusOr<LiveResult> RunAt(double rate, const LiveLoopOptions& options,
+                             const std::string& map = "live", core::MapSink* sink = nullptr,
+                             const std::string& stop_stream = {}, double stop_at_s = 0) {
+    ReplayOptions replay;
+    replay.rate = rate;
+    replay.stop_stream = stop_stream;
+    replay.stop_stream_at_s = stop_at_s;
+    EXO_ASSIGN_OR_RETURN(std::unique_ptr<SensorSource> source,
+                         CreateReplaySource(*sequence_, replay));
+    return RunLive(*source, map, options, sink != nullptr ? sink : store_.get());
+  }
+
+  static size_t Dropped(const LiveResult& r) {
+    size_t dropped = 0;
+    for (const StreamCounts& s : r.streams) dropped += s.dropped;
+    return dropped;
+  }
+
+  static double LargestGap(const core::Trajectory& trajectory) {
+    double gap = 0;
+    for (size_t i = 1; i < trajectory.size(); ++i) {
+      gap = std::max(gap, trajectory[i].timestamp_s - trajectory[i - 1].timestamp_s);
+    }
+    return gap;
+  }
+
+  static double EndOfRecording() {
+    double end = 0;
+    for (const SensorStream& s : sequence_->streams) {
+      if (!s.frames.empty()) end = std::max(end, s.frames.back().timestamp_s);
+    }
+    return end;
+  }
+
+  static fs::path* dir_;
+  static Sequence* sequence_;
+  static std::shared_ptr<const place::Vocabulary>* vocabulary_;
+  std::unique_ptr<storage::MapStore> store_;
+};
+
+fs::path* LiveLoopTest::dir_ = nullptr;
+Sequence* LiveLoopTest::sequence_ = nullptr;
+std::shared_ptr<const place::Vocabulary>* LiveLoopTest::vocabulary_ = nullptr;
+
+TEST_F(LiveLoopTest, AtMaxRateItMakesTheBatchMap) {
+  OdometryOptions odometry;
+  odometry.cameras = kCameras;
+  StatusOr<OdometryResult> estimated = RunOdometry(*sequence_, odometry);
+  ASSERT_TRUE(estimated.ok()) << estimated.status().ToString();
+  OfflineMapperOptions batch_options = Mapper();
+  batch_options.poses = estimated->trajectory;
+  batch_options.pose_source = "odometry";
+  StatusOr<OfflineMapResult> batch = MapSequence(*sequence_, "batch", batch_options, store_.get());
+  ASSERT_TRUE(batch.ok()) << batch.status().ToString();
+
+  StatusOr<LiveResult> live = RunAt(0.0, Live(kCameras));
+  ASSERT_TRUE(live.ok()) << live.status().ToString();
+
+  // Paced: nothing is dropped, every frame set is the batch odometry's, pose for pose.
+  EXPECT_EQ(Dropped(*live), 0u);
+  EXPECT_EQ(live->depth_dropped, 0u);
+  EXPECT_EQ(live->keyframes_deferred, 0u);
+  ASSERT_EQ(live->trajectory.size(), estimated->trajectory.size());
+  for (size_t i = 0; i < live->trajectory.size(); ++i) {
+    ASSERT_EQ(live->trajectory[i].timestamp_s, estimated->trajectory[i].timestamp_s);
+    ASSERT_LT((live->trajectory[i].T_world_body.translation() -
+               estimated->trajectory[i].T_world_body.translation())
+                  .norm(),
+              1e-9)
+        << "frame set " << i;
+  }
+  EXPECT_GT(batch->keyframe_frames.size(), 5u);
+  EXPECT_EQ(live->map.keyframe_frames, batch->keyframe_frames);
+  EXPECT_EQ(live->map.rooms, batch->rooms);
+  // The batch mapper integrates depth up to its last keyframe; the live loop goes on to the end
+  // of the walk for the terrain window: it has exactly the depth frames after that keyframe more.
+  const double last_keyframe_t =
+      sequence_->Find("rgbd_d435i")->frames[batch->keyframe_frames.back()].timestamp_s;
+  size_t after_last_keyframe = 0;
+  for (const char* name : {"rgbd_d435i", "rgbd_d455"}) {
+    for (const FrameRecord& f : sequence_->Find(name)->frames) {
+      after_last_keyframe += f.timestamp_s > last_keyframe_t ? 1 : 0;
+    }
+  }
+  EXPECT_EQ(live->map.terrain.frames, batch->terrain.frames + after_last_keyframe);
+  EXPECT_EQ(live->map.loops.accepted, batch->loops.accepted);
+
+  // The stored versions agree: keyframe poses, and every room's fused terrain cell for cell.
+  const int64_t live_map = store_->FindMap("live")->id, batch_map = store_->FindMap("batch")->id;
+  auto live_kfs = store_->ListKeyframes(live_map, std::nullopt);
+  auto batch_kfs = store_->ListKeyframes(batch_map, std::nullopt);
+  ASSERT_TRUE(live_kfs.ok() && batch_kfs.ok());
+  ASSERT_EQ(live_kfs->size(), batch_kfs->size());
+  for (size_t k = 0; k < live_kfs->size(); ++k) {
+    EXPECT_LT(
+        ((*live_kfs)[k].T_world_body.translation() - (*batch_kfs)[k].T_world_body.translation())
+            .norm(),
+        1e-9);
+    EXPECT_TRUE((*live_kfs)[k].has_submap);
+  }
+  auto live_rooms = store_->ListRooms(live_map, std::nullopt);
+  auto batch_rooms = store_->ListRooms(batch_map, std::nullopt);
+  ASSERT_TRUE(live_rooms.ok() && batch_rooms.ok());
+  ASSERT_EQ(live_rooms->size(), batch_rooms->size());
+  for (size_t r = 0; r < live_rooms->size(); ++r) {
+    auto a = store_->GetRoomTerrain(live_map, std::nullopt, (*live_rooms)[r].room_id);
+    auto b = store_->GetRoomTerrain(batch_map, std::nullopt, (*batch_rooms)[r].room_id);
+    ASSERT_EQ(a.ok(), b.ok());
+    if (!a.ok()) continue;
+    const auto& ea = a->layer("elevation");
+    const auto& eb = b->layer("elevation");
+    ASSERT_EQ(ea.size(), eb.size());
+    for (int i = 0; i < ea.size(); ++i) {
+      const float x = ea.data()[i], y = eb.data()[i];
+      ASSERT_TRUE((std::isnan(x) && std::isnan(y)) || x == y) << "room " << r << " cell " << i;
+    }
+  }
+}
+
+TEST_F(LiveLoopTest, InRealTimeASlowTerrainStageDropsDepthNotPoses) {
+  LiveLoopOptions options = Live(kRgbdOnly);
+  options.stage_hook = [](const char* stage) {
+    if (std::string(stage) == "terrain") {
+      std::this_thread::sleep_for(std::chrono::milliseconds(120));
+    }
+  };
+  StatusOr<LiveResult> live = RunAt(1.0, options);
+  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  // Two 15 Hz depth streams into a stage that takes 120 ms a frame: most depth is dropped...
+  EXPECT_GT(live->depth_dropped, live->map.terrain.frames);
+  // ... but no keyframe loses its submap (markers are never dropped) ...
+  auto keyframes = store_->ListKeyframes(store_->FindMap("live")->id, std::nullopt);
+  ASSERT_TRUE(keyframes.ok());
+  EXPECT_GT(keyframes->size(), 3u);
+  for (const storage::KeyframeRecord& k : *keyframes) EXPECT_TRUE(k.has_submap) << k.seq;
+  // ... and the pose path went on: poses up to the end of the walk, without a gap.
+  ASSERT_FALSE(live->trajectory.empty());
+  EXPECT_GT(live->trajectory.back().timestamp_s, EndOfRecording() - 0.5);
+  EXPECT_LT(LargestGap(live->trajectory), 0.5);
+}
+
+TEST_F(LiveLoopTest, InRealTimeASlowOdometryDropsOldFramesAndStaysCurrent) {
+  LiveLoopOptions options = Live(kRgbdOnly);
+  options.stage_hook = [](const char* stage) {
+    if (std::string(stage) == "odometry") {
+      std::this_thread::sleep_for(std::chrono::milliseconds(250));
+    }
+  };
+  StatusOr<LiveResult> live = RunAt(1.0, options);
+  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  // 250 ms a frame set against 15 Hz frames: the queue keeps the newest, the oldest go.
+  EXPECT_GT(Dropped(*live), 10u);
+  EXPECT_LT(live->frame_sets, 30u);
+  // Staying current: the last pose is of the walk's last moments, not seconds behind.
+  ASSERT_FALSE(live->trajectory.empty());
+  EXPECT_GT(live->trajectory.back().timestamp_s, EndOfRecording() - 1.0);
+  EXPECT_GT(live->map.version_id, 0);
+}
+
+TEST_F(LiveLoopTest, AnImuThatStopsMidWalkEndsItsStreamAndTheWalkGoesOn) {
+  StatusOr<LiveResult> live = RunAt(0.0, Live(kRgbdOnly), "live", nullptr, "imu0", 2.0);
+  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  // Without the IMU the frame sets after 2 s are degraded, not lost, and the session commits.
+  EXPECT_GT(live->degraded, 0u);
+  ASSERT_FALSE(live->trajectory.empty());
+  EXPECT_GT(live->trajectory.back().timestamp_s, EndOfRecording() - 0.2);
+  EXPECT_GT(live->map.version_id, 0);
+  for (const StreamCounts& s : live->streams) {
+    if (s.name == "imu0") {
+      EXPECT_LT(s.delivered, sequence_->Find("imu0")->imu.size());
+    }
+  }
+}
+
+TEST_F(LiveLoopTest, StreamsToAServerThatGoesAwayMidWalkAndLosesNothing) {
+  const std::string token = server::GenerateToken();
+  ASSERT_TRUE(store_
+                  ->CreateToken({.name = "unit",
+                                 .kind = storage::TokenKind::kDevice,
+                                 .map_names = {"home"},
+                                 .secret_hash = server::HashToken(token)})
+                  .ok());
+  std::unique_ptr<server::MapServer> server;
+  int port = 0;
+  auto start_server = [&] {
+    server::ServerOptions options;
+    options.port = port;
+    options.keep_alive_timeout_s = 1;
+    server = std::make_unique<server::MapServer>(store_.get(), options);
+    ASSERT_TRUE(server->Start().ok());
+    port = server->port();
+  };
+  start_server();
+  client::DeviceClientOptions client_options;
+  client_options.server = "http://127.0.0.1:" + std::to_string(port);
+  client_options.token = token;
+  client_options.max_attempts = 2;
+  client_options.backoff_initial_s = 0.01;
+  client_options.backoff_max_s = 0.02;
+  client_options.connect_timeout_s = 0.5;
+  auto client = client::DeviceClient::Create(client_options);
+  ASSERT_TRUE(client.ok()) << client.status().ToString();
+  client::HttpMapSink sink(client->get(), (*dir_ / "queue").string());
+
+  LiveLoopOptions options = Live(kRgbdOnly);
+  options.mapper.keyframes_per_chunk = 2;
+  options.mapper.commit_graph_edges = false;  // The server's upload takes poses and rooms.
+  // The server is away from 1.5 s to 3.5 s of the 5 s walk.
+  std::thread outage([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    server.reset();
+    std::this_thread::sleep_for(std::chrono::milliseconds(2000));
+    start_server();
+  });
+  StatusOr<LiveResult> live = RunAt(1.0, options, "home", &sink);
+  outage.join();
+  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  EXPECT_GT(client->get()->retries(), 0);  // The outage was seen.
+  EXPECT_EQ(sink.queued(live->map.session_id), 0u);
+  // The pose stream had no gap while the server was away.
+  EXPECT_LT(LargestGap(live->trajectory), 0.5);
+  // Every keyframe landed, in order, in the committed version.
+  auto keyframes = store_->ListKeyframes(store_->FindMap("home")->id, live->map.version_id);
+  ASSERT_TRUE(keyframes.ok()) << keyframes.status().ToString();
+  ASSERT_EQ(keyframes->size(), live->map.keyframe_frames.size());
+  for (size_t k = 0; k < keyframes->size(); ++k) {
+    EXPECT_EQ((*keyframes)[k].seq, static_cast<int32_t>(k));
+    EXPECT_TRUE((*keyframes)[k].has_submap);
+  }
+}
+
+}  // namespace
+}  // namespace exo::pipeline::live
