@@ -28,6 +28,7 @@ exo_library(exo_clients
     cli/serve_command.cc
     cli/sim_command.cc
     cli/store_access.cc
+    cli/truth_alignment.cc
     cli/rooms_command.cc
     cli/terrain_command.cc
     cli/token_command.cc

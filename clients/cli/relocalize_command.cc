@@ -2,8 +2,8 @@
 // version. relocalize answers "where am I?" for each frame on its own (the camera pose in the map
 // frame, TUM order, or why it was not localised); localize runs localisation mode over the whole
 // sequence (pipeline/place/localiser.h: fixes gated by the odometry, odometry between them) and
-// writes the fused body trajectory. With the dataset's ground truth (in the map's world frame, as
-// when the map was made with --poses groundtruth) both report each fix's error.
+// writes the fused body trajectory. With the dataset's ground truth both report each fix's error,
+// in the map's frame aligned to the truth's (truth_alignment.h).
 
 #include <algorithm>
 #include <chrono>
@@ -23,6 +23,7 @@
 #include "clients/cli/flags.h"
 #include "clients/cli/progress.h"
 #include "clients/cli/store_access.h"
+#include "clients/cli/truth_alignment.h"
 #include "clients/device/device_client.h"
 #include "core/trajectory.h"
 #include "pipeline/dataset/sequence.h"
@@ -103,6 +104,10 @@ struct MapQuery {
   pipeline::Sequence sequence;
   const pipeline::SensorStream* stream = nullptr;
   size_t first = 0, end = 0;
+  // Where the map's frame lies in the dataset's ground truth (truth_alignment.h): from the map's
+  // keyframes with --db, from the accepted fixes with --server; else why no score applies.
+  std::optional<TruthAlignment> truth;
+  std::string unscored;
 };
 
 int OpenDataset(const std::string& prefix, const MapQueryFlags& f,
@@ -254,7 +259,17 @@ int OpenMapQuery(const std::string& command, MapQueryFlags& f, std::ostream& err
         << " has no keyframe features (mapped with --vocabulary none?)\n";
     return 1;
   }
-  return OpenDataset(prefix, f, sequence_options, q, err);
+  if (int code = OpenDataset(prefix, f, sequence_options, q, err); code != 0) return code;
+  if (!q->sequence.groundtruth.empty()) {
+    StatusOr<TruthAlignment> truth =
+        AlignMapToTruth(q->store.get(), map->id, q->index.version_id, q->sequence);
+    if (truth.ok()) {
+      q->truth = *std::move(truth);
+    } else {
+      q->unscored = truth.status().message();
+    }
+  }
+  return 0;
 }
 
 int OpenDataset(const std::string& prefix, const MapQueryFlags& f,
@@ -308,13 +323,40 @@ StatusOr<RelocalisationResult> Relocalise(const MapQuery& q, size_t i, core::Rgb
   return r;
 }
 
-// The ground-truth pose of `sensor` (T_body_sensor; identity = the body) at t, when known.
+// The ground-truth pose of `sensor` (T_body_sensor; identity = the body) at t in the truth's
+// frame, when known.
 std::optional<core::SE3> GroundTruth(const pipeline::Sequence& sequence, double t,
                                      const core::SE3& T_body_sensor) {
   if (sequence.groundtruth.empty()) return std::nullopt;
   StatusOr<core::SE3> body = core::InterpolatePose(sequence.groundtruth, t);
   if (!body.ok()) return std::nullopt;
   return *body * T_body_sensor;
+}
+
+// Over --server the map's keyframes are not at hand: the truth alignment comes from the accepted
+// fixes themselves (robustly), when there are 3 or more.
+void AlignByFixes(const std::vector<std::pair<core::SE3, core::SE3>>& fix_and_truth, MapQuery* q) {
+  if (q->truth || !q->client || q->sequence.groundtruth.empty()) return;
+  std::vector<Eigen::Vector3d> in_map, in_truth;
+  for (const auto& [fix, gt] : fix_and_truth) {
+    in_map.push_back(fix.translation());
+    in_truth.push_back(gt.translation());
+  }
+  StatusOr<TruthAlignment> truth = FitMapToTruth(in_map, in_truth, true);
+  if (truth.ok()) {
+    q->truth = *std::move(truth);
+  } else {
+    q->unscored = "fewer than 3 fixes to align the map's frame to the ground truth by";
+  }
+}
+
+// The summary's account of the score's frame: the alignment, or why there is no score.
+void AddScoreBasis(const MapQuery& q, nlohmann::json* summary) {
+  if (q.truth) {
+    (*summary)["truth_alignment"] = q.truth->ToJson();
+  } else if (!q.sequence.groundtruth.empty()) {
+    (*summary)["score"] = "none: " + q.unscored;
+  }
 }
 
 }  // namespace
@@ -328,7 +370,9 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
       "version: bag-of-words candidates, descriptor matches with the keyframes' stored 3D\n"
       "points, PnP RANSAC and refinement, acceptance gates. Prints per frame the camera pose in\n"
       "the map frame (t tx ty tz qx qy qz qw) or the reason it was not localised, with timing;\n"
-      "with the dataset's ground truth (same world frame as the map), each fix's error.\n"
+      "with the dataset's ground truth, each fix's error in the map's frame aligned to the\n"
+      "truth's: by the map's keyframes against their recordings' ground truth (--db, when those\n"
+      "folders are at hand), or by the accepted fixes themselves (--server); else no score.\n"
       "Exit codes: 0 ok (whether or not frames localised), 1 a file or map could not be read,\n"
       "2 bad flags.");
   f.Add(&flags);
@@ -346,10 +390,12 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
   const auto progress =
       f.quiet ? std::function<void(size_t, size_t)>() : ProgressPrinter(err, "relocalize");
   nlohmann::json per_frame = nlohmann::json::array();
-  std::ostringstream text;
-  text << std::fixed;
-  size_t queried = 0, localised = 0, with_gt = 0, within = 0, wrong = 0;
-  std::vector<double> total_ms, position_errors;
+  std::vector<std::string> lines;  // Per frame, without the error and the time.
+  std::vector<double> total_ms;
+  // The fixes with the ground truth at their time (truth frame), and their frames' index.
+  std::vector<std::pair<core::SE3, core::SE3>> fix_and_truth;
+  std::vector<size_t> fix_entry;
+  size_t queried = 0, localised = 0;
   for (size_t i = q.first; i < q.end; i += static_cast<size_t>(f.every)) {
     if (progress) progress(i - q.first + 1, q.end - q.first);
     core::RgbdFrame frame;
@@ -371,7 +417,8 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
                             {"extract_ms", r->extract_ms},
                             {"search_ms", r->search_ms},
                             {"verify_ms", r->verify_ms}};
-    text << std::setprecision(6) << frame.timestamp_s << " frame " << i;
+    std::ostringstream text;
+    text << std::fixed << std::setprecision(6) << frame.timestamp_s << " frame " << i;
     if (r->localised) {
       ++localised;
       const core::SE3& T = r->T_world_camera;
@@ -391,23 +438,40 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
            << qr.w() << " inliers " << r->inliers;
       if (std::optional<core::SE3> gt =
               GroundTruth(q.sequence, frame.timestamp_s, q.stream->sensor.T_body_sensor)) {
-        const core::SE3 d = gt->Inverse() * T;
-        const double e_t = d.translation().norm();
-        const double e_r = AngleDeg(d.rotation());
-        ++with_gt;
-        within += e_t <= 0.05 && e_r <= 3.0;
-        wrong += e_t > 0.25 || e_r > 5.0;
-        position_errors.push_back(e_t);
-        entry["error_m"] = e_t;
-        entry["error_deg"] = e_r;
-        text << std::setprecision(3) << " error " << e_t << " m " << e_r << " deg";
+        fix_and_truth.emplace_back(T, *gt);
+        fix_entry.push_back(per_frame.size());
       }
     } else {
       entry["reason"] = r->reason;
       text << " not localised: " << r->reason;
     }
-    text << std::setprecision(1) << " (" << ms << " ms)\n";
+    lines.push_back(text.str());
     per_frame.push_back(std::move(entry));
+  }
+  // Scores, in the map's frame aligned to the truth's.
+  AlignByFixes(fix_and_truth, &q);
+  size_t within = 0, wrong = 0;
+  std::vector<double> position_errors;
+  std::vector<std::string> error_text(per_frame.size());
+  for (size_t k = 0; q.truth && k < fix_and_truth.size(); ++k) {
+    const core::SE3 d =
+        (q.truth->T_map_truth * fix_and_truth[k].second).Inverse() * fix_and_truth[k].first;
+    const double e_t = d.translation().norm();
+    const double e_r = AngleDeg(d.rotation());
+    within += e_t <= 0.05 && e_r <= 3.0;
+    wrong += e_t > 0.25 || e_r > 5.0;
+    position_errors.push_back(e_t);
+    nlohmann::json& entry = per_frame[fix_entry[k]];
+    entry["error_m"] = e_t;
+    entry["error_deg"] = e_r;
+    std::ostringstream text;
+    text << std::fixed << std::setprecision(3) << " error " << e_t << " m " << e_r << " deg";
+    error_text[fix_entry[k]] = text.str();
+  }
+  std::ostringstream text;
+  text << std::fixed << std::setprecision(1);
+  for (size_t k = 0; k < lines.size(); ++k) {
+    text << lines[k] << error_text[k] << " (" << total_ms[k] << " ms)\n";
   }
   nlohmann::json summary = {{"map", f.map_name},
                             {"version", q.index.version_id},
@@ -416,11 +480,12 @@ int RunRelocalizeCommand(const std::vector<std::string>& args, std::ostream& out
                             {"queried", queried},
                             {"localised", localised},
                             {"median_ms", Median(total_ms)}};
-  if (with_gt > 0) {
+  if (q.truth && !fix_and_truth.empty()) {
     summary["within_5cm_3deg"] = within;
     summary["wrong_over_25cm_5deg"] = wrong;
     summary["median_error_m"] = Median(position_errors);
   }
+  AddScoreBasis(q, &summary);
   if (f.json) {
     out << nlohmann::json{{"summary", summary}, {"frames", per_frame}}.dump(1) << "\n";
   } else {
@@ -440,7 +505,8 @@ int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, 
       "RGB-D frame is relocalised, fixes are accepted when they agree with the odometry (the\n"
       "first needs a second that agrees with it), and between fixes the odometry carries the\n"
       "pose. Writes the fused body trajectory (TUM) for the frames after the first correction.\n"
-      "With ground truth in the map's frame: accepted fixes per metre walked in mapped areas\n"
+      "With ground truth (aligned to the map's frame as relocalize aligns it): accepted fixes\n"
+      "per metre walked in mapped areas (--db only)\n"
       "(within --mapped-radius of a map keyframe), wrong accepted fixes (> 0.25 m or 5 deg), and\n"
       "the fused trajectory's error.");
   f.Add(&flags);
@@ -494,8 +560,9 @@ int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, 
     return 1;
   }
 
+  // The map keyframes' positions (with --db; over --server they are not at hand).
   std::vector<Eigen::Vector3d> map_positions;
-  for (size_t k = 0; k < q.relocaliser->size(); ++k) {
+  for (size_t k = 0; q.relocaliser && k < q.relocaliser->size(); ++k) {
     map_positions.push_back(q.relocaliser->keyframe(k).T_world_camera.translation());
   }
   auto mapped = [&](const Eigen::Vector3d& p) {
@@ -507,12 +574,17 @@ int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, 
   pipeline::place::Localiser localiser(localiser_options);
   const auto progress =
       f.quiet ? std::function<void(size_t, size_t)>() : ProgressPrinter(err, "localize");
+  // Per frame: the truth (its own frame) and, when there was one, the accepted fix and the fused
+  // pose; scored once the map's frame is aligned to the truth's.
+  struct Step {
+    std::optional<core::SE3> gt;
+    std::optional<core::SE3> fix;
+    std::optional<core::SE3> fused;
+  };
+  std::vector<Step> steps;
   core::Trajectory fused, accepted_fixes;
-  size_t frames = 0, offered = 0, accepted = 0, wrong = 0, rejected_by_odometry = 0;
-  size_t accepted_in_mapped = 0;
-  double walked_m = 0.0, walked_mapped_m = 0.0;
-  std::optional<Eigen::Vector3d> last_gt;
-  std::vector<double> fused_errors, fix_errors, ms_all;
+  size_t frames = 0, offered = 0, accepted = 0, rejected_by_odometry = 0;
+  std::vector<double> ms_all;
   std::map<std::string, size_t> reasons;
   for (size_t i = q.first; i < q.end; i += static_cast<size_t>(f.every)) {
     if (progress) progress(i - q.first + 1, q.end - q.first);
@@ -539,30 +611,44 @@ int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, 
     if (u.fix_offered && !u.fix_accepted && u.rejection.rfind("disagrees", 0) == 0) {
       ++rejected_by_odometry;
     }
-    const std::optional<core::SE3> gt = GroundTruth(q.sequence, t, core::SE3());
-    const bool in_mapped = gt && mapped(gt->translation());
-    if (gt) {
-      if (last_gt) {
-        const double step = (gt->translation() - *last_gt).norm();
-        walked_m += step;
-        if (in_mapped) walked_mapped_m += step;
-      }
-      last_gt = gt->translation();
-    }
+    Step step{GroundTruth(q.sequence, t, core::SE3()), std::nullopt, std::nullopt};
     if (u.fix_accepted) {
       ++accepted;
       accepted_fixes.push_back({t, *fix});
-      accepted_in_mapped += in_mapped ? 1 : 0;
-      if (gt) {
-        const core::SE3 d = gt->Inverse() * *fix;
-        fix_errors.push_back(d.translation().norm());
-        wrong += d.translation().norm() > 0.25 || AngleDeg(d.rotation()) > 5.0;
-      }
+      step.fix = fix;
     }
     if (u.localised) {
       fused.push_back({t, u.T_world_body});
-      if (gt) fused_errors.push_back((gt->translation() - u.T_world_body.translation()).norm());
+      step.fused = u.T_world_body;
     }
+    steps.push_back(step);
+  }
+  std::vector<std::pair<core::SE3, core::SE3>> fix_and_truth;
+  for (const Step& step : steps) {
+    if (step.fix && step.gt) fix_and_truth.emplace_back(*step.fix, *step.gt);
+  }
+  AlignByFixes(fix_and_truth, &q);
+  size_t wrong = 0, accepted_in_mapped = 0;
+  double walked_m = 0.0, walked_mapped_m = 0.0;
+  std::optional<Eigen::Vector3d> last_gt;
+  std::vector<double> fused_errors, fix_errors;
+  for (const Step& step : steps) {
+    if (!q.truth || !step.gt) continue;
+    const core::SE3 gt = q.truth->T_map_truth * *step.gt;  // In the map's frame.
+    const bool in_mapped = mapped(gt.translation());
+    if (last_gt) {
+      const double walked = (gt.translation() - *last_gt).norm();
+      walked_m += walked;
+      if (in_mapped) walked_mapped_m += walked;
+    }
+    last_gt = gt.translation();
+    if (step.fix) {
+      accepted_in_mapped += in_mapped ? 1 : 0;
+      const core::SE3 d = gt.Inverse() * *step.fix;
+      fix_errors.push_back(d.translation().norm());
+      wrong += d.translation().norm() > 0.25 || AngleDeg(d.rotation()) > 5.0;
+    }
+    if (step.fused) fused_errors.push_back((gt.translation() - step.fused->translation()).norm());
   }
   if (Status s = core::WriteTumTrajectory(output, fused); !s.ok()) {
     err << "exosense localize: " << s.message() << "\n";
@@ -590,15 +676,18 @@ int RunLocalizeCommand(const std::vector<std::string>& args, std::ostream& out, 
     double sq = 0.0;
     for (double e : fused_errors) sq += e * e;
     summary["walked_m"] = walked_m;
-    summary["walked_mapped_m"] = walked_mapped_m;
-    summary["accepted_in_mapped"] = accepted_in_mapped;
-    summary["metres_per_accepted_fix_mapped"] =
-        accepted_in_mapped > 0 ? walked_mapped_m / static_cast<double>(accepted_in_mapped) : -1.0;
+    if (!map_positions.empty()) {
+      summary["walked_mapped_m"] = walked_mapped_m;
+      summary["accepted_in_mapped"] = accepted_in_mapped;
+      summary["metres_per_accepted_fix_mapped"] =
+          accepted_in_mapped > 0 ? walked_mapped_m / static_cast<double>(accepted_in_mapped) : -1.0;
+    }
     summary["wrong_accepted_fixes"] = wrong;
     summary["median_fix_error_m"] = Median(fix_errors);
     summary["fused_rmse_m"] =
         fused_errors.empty() ? -1.0 : std::sqrt(sq / static_cast<double>(fused_errors.size()));
   }
+  AddScoreBasis(q, &summary);
   out << (f.json ? summary.dump(2) : summary.dump()) << "\n";
   return 0;
 }

@@ -96,6 +96,39 @@ TEST_F(RelocalizeCommandTest, RelocalizesMappedFramesNearGroundTruthAndRefusesOt
   EXPECT_NE(out_.str().find("summary: "), std::string::npos);
 }
 
+// A map in a frame of its own (as one built from odometry is): the kitchen's ground truth moved
+// 2 m and turned 90 degrees about the vertical. Scored against the raw truth every fix would be
+// 2 m off; relocalize first aligns the map's keyframes to their recording's truth (issue 24).
+TEST_F(RelocalizeCommandTest, AMapInAFrameOfItsOwnIsScoredAfterAligningItToTheTruth) {
+  StatusOr<core::Trajectory> truth = core::ReadTumTrajectory(kKitchen + "/groundtruth.txt");
+  ASSERT_TRUE(truth.ok()) << truth.status().message();
+  const core::SE3 T_map_truth(
+      Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitY())),
+      Eigen::Vector3d(2.0, 0.3, -1.0));
+  for (core::StampedPose& pose : *truth) pose.T_world_body = T_map_truth * pose.T_world_body;
+  const std::string moved = (*dir_ / "moved.txt").string();
+  ASSERT_TRUE(core::WriteTumTrajectory(moved, *truth).ok());
+  ASSERT_EQ(
+      Run(&RunMapCommand, {"--dataset", kKitchen, "--db", Db(), "--map", "moved", "--poses", moved,
+                           "--frames", "0:300", "--terrain", "off", "--loop-closure", "off"}),
+      0)
+      << err_.str();
+  ASSERT_EQ(Run(&RunRelocalizeCommand, {"--db", Db(), "--map", "moved", "--dataset", kKitchen,
+                                        "--frames", "100:300", "--every", "50", "--json"}),
+            0)
+      << err_.str();
+  const auto j = nlohmann::json::parse(out_.str());
+  const auto& summary = j["summary"];
+  ASSERT_TRUE(summary.contains("truth_alignment")) << summary.dump();
+  EXPECT_EQ(summary["truth_alignment"]["basis"], "keyframes");
+  EXPECT_LT(summary["truth_alignment"]["rms_m"].get<double>(), 1e-6);  // A rigid move only.
+  EXPECT_EQ(summary["localised"], summary["queried"]);
+  // The same fixes as against the kitchen map in the truth's own frame: within 5 cm / 3 degrees
+  // (the first test's bound), none wrong.
+  EXPECT_EQ(summary["within_5cm_3deg"], summary["localised"]) << summary.dump();
+  EXPECT_EQ(summary["wrong_over_25cm_5deg"], 0);
+}
+
 TEST_F(RelocalizeCommandTest, LocalizeWritesTheFusedTrajectoryWithoutWrongFixes) {
   const std::string traj = (*dir_ / "loc.txt").string();
   const std::string fixes = (*dir_ / "fixes.txt").string();
