@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <set>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -18,9 +19,11 @@
 #include "pipeline/live/sensor_source.h"
 #include "pipeline/odometry/odometry.h"
 #include "pipeline/offline_mapper.h"
+#include "pipeline/place/relocaliser.h"
 #include "pipeline/place/vocabulary.h"
 #include "server/auth.h"
 #include "server/map_server.h"
+#include "server/relocalisation_index.h"
 #include "sim/sequence_writer.h"
 #include "storage/map_store.h"
 
@@ -205,6 +208,21 @@ TEST_F(LiveLoopTest, AtMaxRateItMakesTheBatchMap) {
   }
 }
 
+// The two RGB-D cameras trigger together: their frames of one time are one frame set, however
+// their threads interleave (a stream waiting for room once looked delivered to the odometry).
+TEST_F(LiveLoopTest, FramesOfOneTimeFromTwoStreamsAreOneFrameSet) {
+  StatusOr<LiveResult> live = RunAt(0.0, Live({"rgbd_d435i", "rgbd_d455"}));
+  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  std::set<double> times;
+  for (const char* name : {"rgbd_d435i", "rgbd_d455"}) {
+    for (const FrameRecord& f : sequence_->Find(name)->frames) times.insert(f.timestamp_s);
+  }
+  EXPECT_EQ(live->frame_sets, times.size());
+  for (size_t i = 1; i < live->trajectory.size(); ++i) {
+    ASSERT_LT(live->trajectory[i - 1].timestamp_s, live->trajectory[i].timestamp_s) << i;
+  }
+}
+
 TEST_F(LiveLoopTest, InRealTimeASlowTerrainStageDropsDepthNotPoses) {
   LiveLoopOptions options = Live(kRgbdOnly);
   options.stage_hook = [](const char* stage) {
@@ -315,6 +333,77 @@ TEST_F(LiveLoopTest, StreamsToAServerThatGoesAwayMidWalkAndLosesNothing) {
     EXPECT_EQ((*keyframes)[k].seq, static_cast<int32_t>(k));
     EXPECT_TRUE((*keyframes)[k].has_submap);
   }
+}
+
+// Localisation mode against a prior map of the same home made from the ground truth: fixes are
+// fused while walking, and a slow relocaliser never holds the pose path.
+class LiveLocalisationTest : public LiveLoopTest {
+ protected:
+  void SetUp() override {
+    LiveLoopTest::SetUp();
+    OfflineMapperOptions prior = Mapper();
+    prior.terrain = false;
+    ASSERT_TRUE(MapSequence(*sequence_, "prior", prior, store_.get()).ok());
+    auto relocaliser = server::LoadRelocaliser(store_.get(), store_->FindMap("prior")->id,
+                                               std::nullopt, *vocabulary_, {});
+    ASSERT_TRUE(relocaliser.ok()) << relocaliser.status().ToString();
+    relocaliser_ = *std::move(relocaliser);
+  }
+
+  RelocaliseFn Relocalise(std::chrono::milliseconds delay = {}) {
+    return [this, delay](const core::RgbdFrame& frame,
+                         const core::SE3& T_body_camera) -> StatusOr<std::optional<core::SE3>> {
+      std::this_thread::sleep_for(delay);
+      place::RelocalisationQuery query;
+      query.color = &frame.color;
+      query.depth = &frame.depth;
+      query.depth_scale_m = frame.depth_scale_m;
+      query.intrinsics = frame.intrinsics;
+      EXO_ASSIGN_OR_RETURN(place::RelocalisationResult r, relocaliser_->Localise(query));
+      if (!r.localised) return std::optional<core::SE3>();
+      return std::optional<core::SE3>(r.T_world_camera * T_body_camera.Inverse());
+    };
+  }
+
+  std::unique_ptr<place::Relocaliser> relocaliser_;
+};
+
+TEST_F(LiveLocalisationTest, FixesAreFusedWhileWalking) {
+  LiveLoopOptions options = Live(kRgbdOnly);
+  options.relocalise = Relocalise();
+  StatusOr<LiveResult> live = RunAt(0.0, options);
+  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  const LocalisationCounts& l = live->localisation;
+  EXPECT_EQ(l.queries, live->map.keyframe_frames.size());
+  EXPECT_GE(l.accepted, l.queries / 2);
+  ASSERT_FALSE(l.map_poses.empty());
+  // The prior map's frame is the ground truth's: the fused poses are the 5 cm from it
+  // (RMSE), and no accepted fix is wrong (> 25 cm).
+  double sq = 0.0;
+  for (const core::StampedPose& p : l.map_poses) {
+    StatusOr<core::SE3> gt = core::InterpolatePose(sequence_->groundtruth, p.timestamp_s);
+    ASSERT_TRUE(gt.ok());
+    sq += (gt->translation() - p.T_world_body.translation()).squaredNorm();
+  }
+  EXPECT_LT(std::sqrt(sq / l.map_poses.size()), 0.05);
+  for (const core::StampedPose& fix : l.fixes) {
+    StatusOr<core::SE3> gt = core::InterpolatePose(sequence_->groundtruth, fix.timestamp_s);
+    ASSERT_TRUE(gt.ok());
+    EXPECT_LT((gt->translation() - fix.T_world_body.translation()).norm(), 0.25);
+  }
+}
+
+TEST_F(LiveLocalisationTest, ASlowRelocaliserNeverHoldsThePosePath) {
+  LiveLoopOptions options = Live(kRgbdOnly);
+  options.relocalise = Relocalise(std::chrono::milliseconds(700));
+  StatusOr<LiveResult> live = RunAt(1.0, options);
+  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  // Keyframes come faster than 700 ms answers: waiting queries are replaced by newer ones ...
+  EXPECT_GT(live->localisation.replaced, 0u);
+  EXPECT_LT(live->localisation.queries, live->map.keyframe_frames.size());
+  // ... and the poses went on meanwhile, to the end of the walk.
+  EXPECT_LT(LargestGap(live->trajectory), 0.5);
+  EXPECT_GT(live->trajectory.back().timestamp_s, EndOfRecording() - 0.5);
 }
 
 }  // namespace

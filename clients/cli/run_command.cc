@@ -14,6 +14,7 @@
 #include <numeric>
 #include <thread>
 
+#include "api/conversions.h"
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
 #include "clients/cli/mapper_flags.h"
@@ -23,7 +24,12 @@
 #include "eval/terrain_render.h"
 #include "pipeline/live/live_loop.h"
 #include "pipeline/live/sensor_source.h"
+#include "pipeline/place/relocaliser.h"
+#include "pipeline/place/vocabulary.h"
+#include "server/relocalisation_index.h"
 #include "storage/map_store.h"
+
+#include <opencv2/imgcodecs.hpp>
 
 namespace exo::cli {
 namespace {
@@ -57,7 +63,7 @@ class PoseWriter {
  public:
   static StatusOr<std::unique_ptr<PoseWriter>> Open(const std::string& path) {
     std::FILE* file = std::fopen(path.c_str(), "w");
-    if (file == nullptr) return InvalidArgumentError("--pose-out: cannot write '" + path + "'");
+    if (file == nullptr) return InvalidArgumentError("cannot write '" + path + "'");
     std::fputs(core::kTumHeader, file);
     std::fflush(file);
     return std::unique_ptr<PoseWriter>(new PoseWriter(file));
@@ -132,11 +138,11 @@ std::string StatusLine(const LiveStatus& s) {
   std::snprintf(line, sizeof(line),
                 "run %6.1f s sensor / %6.1f s wall (%.2fx) | sets %zu | dropped %zu, depth %zu | "
                 "keyframes %zu (+%zu deferred) | queued cam %zu depth %zu kf %zu sink %zu | "
-                "window %.1f Hz | chunks %zu",
+                "window %.1f Hz | chunks %zu | fixes %zu",
                 s.sensor_time_s, s.wall_s, s.wall_s > 0 ? s.sensor_time_s / s.wall_s : 0.0,
                 s.frame_sets, s.frames_dropped, s.depth_dropped, s.keyframes, s.keyframes_deferred,
                 s.camera_queued, s.depth_queued, s.keyframes_queued, s.sink_pending, s.window_hz,
-                s.chunks_sent);
+                s.chunks_sent, s.fixes_accepted);
   return line;
 }
 
@@ -153,7 +159,8 @@ nlohmann::json StatusJson(const LiveStatus& s) {
           {"depth_queued", s.depth_queued},
           {"keyframes_queued", s.keyframes_queued},
           {"sink_pending", s.sink_pending},
-          {"window_hz", s.window_hz}};
+          {"window_hz", s.window_hz},
+          {"fixes_accepted", s.fixes_accepted}};
 }
 
 double Ms(double seconds) { return std::isnan(seconds) ? seconds : 1e3 * seconds; }
@@ -221,12 +228,81 @@ nlohmann::json SummaryJson(const LiveResult& r, double rate) {
           {"warnings", r.map.warnings}};
 }
 
+// Localisation against a local store's map: its latest version, loaded once at the start.
+StatusOr<pipeline::live::RelocaliseFn> LocalRelocaliser(
+    storage::MapStore* store, const std::string& map_name,
+    std::shared_ptr<std::unique_ptr<pipeline::place::Relocaliser>>* keep) {
+  EXO_ASSIGN_OR_RETURN(storage::MapSummary map, store->FindMap(map_name));
+  EXO_ASSIGN_OR_RETURN(pipeline::place::Vocabulary vocabulary,
+                       pipeline::place::Vocabulary::Load(pipeline::place::DefaultVocabularyPath()));
+  EXO_ASSIGN_OR_RETURN(
+      std::unique_ptr<pipeline::place::Relocaliser> relocaliser,
+      server::LoadRelocaliser(
+          store, map.id, std::nullopt,
+          std::make_shared<const pipeline::place::Vocabulary>(std::move(vocabulary)), {}));
+  auto shared =
+      std::make_shared<std::unique_ptr<pipeline::place::Relocaliser>>(std::move(relocaliser));
+  *keep = shared;
+  return pipeline::live::RelocaliseFn(
+      [shared](const core::RgbdFrame& frame,
+               const core::SE3& T_body_camera) -> StatusOr<std::optional<core::SE3>> {
+        pipeline::place::RelocalisationQuery query;
+        query.color = &frame.color;
+        query.depth = &frame.depth;
+        query.depth_scale_m = frame.depth_scale_m;
+        query.intrinsics = frame.intrinsics;
+        EXO_ASSIGN_OR_RETURN(pipeline::place::RelocalisationResult r, (*shared)->Localise(query));
+        if (!r.localised) return std::optional<core::SE3>();
+        return std::optional<core::SE3>(r.T_world_camera * T_body_camera.Inverse());
+      });
+}
+
+// Localisation through the server, on a connection of its own (never behind a chunk upload):
+// the frame as a device sends it, colour JPEG and 16-bit depth PNG.
+StatusOr<pipeline::live::RelocaliseFn> RemoteRelocaliser(client::DeviceClientOptions options,
+                                                         const std::string& map_name) {
+  options.max_attempts = 1;  // A late answer is worth less than the next query.
+  options.timeout_s = 2.0;
+  EXO_ASSIGN_OR_RETURN(std::unique_ptr<client::DeviceClient> created,
+                       client::DeviceClient::Create(options));
+  std::shared_ptr<client::DeviceClient> client = std::move(created);
+  EXO_ASSIGN_OR_RETURN(api::v1::MapList maps, client->ListMaps());
+  int64_t map_id = 0;
+  for (const api::v1::MapSummary& m : maps.maps()) {
+    if (m.name() == map_name) map_id = m.id();
+  }
+  if (map_id == 0) {
+    return NotFoundError("--localize: the server has no map '" + map_name +
+                         "' this token may use to localise against");
+  }
+  return pipeline::live::RelocaliseFn(
+      [client, map_id](const core::RgbdFrame& frame,
+                       const core::SE3& T_body_camera) -> StatusOr<std::optional<core::SE3>> {
+        std::vector<uint8_t> jpeg, png;
+        if (!cv::imencode(".jpg", frame.color, jpeg, {cv::IMWRITE_JPEG_QUALITY, 90}) ||
+            !cv::imencode(".png", frame.depth, png)) {
+          return InternalError("cannot encode the query frame");
+        }
+        api::v1::RelocaliseRequest request;
+        request.set_color(std::string(jpeg.begin(), jpeg.end()));
+        request.set_depth(std::string(png.begin(), png.end()));
+        request.set_depth_scale_m(frame.depth_scale_m);
+        *request.mutable_intrinsics() = api::ToProto(frame.intrinsics);
+        EXO_ASSIGN_OR_RETURN(api::v1::RelocaliseResult answer, client->Relocalise(map_id, request));
+        if (!answer.localised()) return std::optional<core::SE3>();
+        // No T_body_camera was sent: the body the server answers for is the camera.
+        EXO_ASSIGN_OR_RETURN(core::SE3 T_map_camera, api::FromProto(answer.t_world_body()));
+        return std::optional<core::SE3>(T_map_camera * T_body_camera.Inverse());
+      });
+}
+
 }  // namespace
 
 int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
   std::string dataset, db, server, token, queue, map_name,
       rate_text = "1", pose_out, terrain_out, status_json, cameras, device = "exosense-run";
-  bool json = false, quiet = false;
+  std::string localize_db, map_pose_out, fixes_out;
+  bool json = false, quiet = false, localize = false;
   pipeline::live::LiveLoopOptions options;
   FlagSet flags(
       "run",
@@ -255,6 +331,14 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
   flags.AddDouble("window", &options.window_m, "side of the terrain window around the body [m]");
   flags.AddDouble("stride", &options.traversability.stride_m, "patient's stride s* [m]");
   flags.AddDouble("step", &options.traversability.step_height_m, "patient's step height h* [m]");
+  flags.AddBool("localize", &localize,
+                "localisation mode while walking: relocalise every keyframe (and degraded "
+                "frames) against the home's map as it was at the start (--server's, or "
+                "--localize-db's, default --db's), asynchronously, fusing accepted fixes");
+  flags.AddString("localize-db", &localize_db, "with --localize: the store to localise against");
+  flags.AddString("map-pose-out", &map_pose_out,
+                  "with --localize: the pose stream in the map's frame (TUM), once localised");
+  flags.AddString("fixes", &fixes_out, "with --localize: the accepted fixes' body poses (TUM)");
   flags.AddString("status-json", &status_json, "the latest status as JSON, replaced every second");
   flags.AddBool("json", &json, "print the final summary as JSON");
   flags.AddBool("quiet", &quiet, "no status line on stderr");
@@ -286,6 +370,10 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
     err << "exosense run: --queue needs --server\n";
     return 2;
   }
+  if (!localize && (!localize_db.empty() || !map_pose_out.empty() || !fixes_out.empty())) {
+    err << "exosense run: --localize-db, --map-pose-out and --fixes need --localize\n";
+    return 2;
+  }
   if (Status s = mapper.Resolve(dataset, false); !s.ok()) {
     err << "exosense run: " << s.message() << "\n";
     return s.code() == StatusCode::kInvalidArgument ? 2 : 1;
@@ -313,6 +401,7 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
 
   std::unique_ptr<storage::MapStore> store;
   std::unique_ptr<client::DeviceClient> client;
+  client::DeviceClientOptions client_options;
   std::unique_ptr<core::MapSink> http_sink;
   core::MapSink* sink = nullptr;
   if (!db.empty()) {
@@ -324,7 +413,6 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
     store = *std::move(opened);
     sink = store.get();
   } else {
-    client::DeviceClientOptions client_options;
     client_options.server = server;
     client_options.token = token;
     if (token.empty() && std::getenv("EXOSENSE_TOKEN") != nullptr) {
@@ -350,11 +438,49 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
     sink = http_sink.get();
   }
 
+  std::unique_ptr<storage::MapStore> localize_store;
+  std::shared_ptr<std::unique_ptr<pipeline::place::Relocaliser>> relocaliser;
+  if (localize) {
+    StatusOr<pipeline::live::RelocaliseFn> fn = InvalidArgumentError("");
+    if (!localize_db.empty() || server.empty()) {
+      storage::MapStore* from = store.get();
+      if (!localize_db.empty()) {
+        StatusOr<std::unique_ptr<storage::MapStore>> opened =
+            storage::OpenSqliteMapStore(localize_db);
+        if (!opened.ok()) {
+          err << "exosense run: --localize-db: " << opened.status().message() << "\n";
+          return 1;
+        }
+        localize_store = *std::move(opened);
+        from = localize_store.get();
+      }
+      fn = LocalRelocaliser(from, map_name, &relocaliser);
+    } else {
+      fn = RemoteRelocaliser(client_options, map_name);
+    }
+    if (!fn.ok()) {
+      err << "exosense run: --localize: " << fn.status().message() << "\n";
+      return 1;
+    }
+    options.relocalise = *std::move(fn);
+  }
+  std::unique_ptr<PoseWriter> map_poses;
+  if (!map_pose_out.empty()) {
+    StatusOr<std::unique_ptr<PoseWriter>> opened = PoseWriter::Open(map_pose_out);
+    if (!opened.ok()) {
+      err << "exosense run: --map-pose-out: " << opened.status().message() << "\n";
+      return 2;
+    }
+    map_poses = *std::move(opened);
+    options.on_map_pose = [&](double t, const core::SE3& T_map_body) {
+      map_poses->Write(t, T_map_body);
+    };
+  }
   std::unique_ptr<PoseWriter> poses;
   if (!pose_out.empty()) {
     StatusOr<std::unique_ptr<PoseWriter>> opened = PoseWriter::Open(pose_out);
     if (!opened.ok()) {
-      err << "exosense run: " << opened.status().message() << "\n";
+      err << "exosense run: --pose-out: " << opened.status().message() << "\n";
       return 2;
     }
     poses = *std::move(opened);
@@ -398,6 +524,24 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
     return 1;
   }
   nlohmann::json summary = SummaryJson(*result, replay.rate);
+  if (localize) {
+    const pipeline::live::LocalisationCounts& l = result->localisation;
+    summary["localisation"] = {{"queries", l.queries},
+                               {"replaced", l.replaced},
+                               {"errors", l.errors},
+                               {"fixes_offered", l.offered},
+                               {"fixes_accepted", l.accepted},
+                               {"map_poses", l.map_poses.size()},
+                               {"round_trip_ms",
+                                {{"p50", Ms(Quantile(l.round_trip_s, 0.5))},
+                                 {"p99", Ms(Quantile(l.round_trip_s, 0.99))}}}};
+    if (!fixes_out.empty()) {
+      if (Status s = core::WriteTumTrajectory(fixes_out, l.fixes); !s.ok()) {
+        err << "exosense run: --fixes: " << s.message() << "\n";
+        return 1;
+      }
+    }
+  }
   summary["map"] = map_name;
   if (store) {
     summary["db"] = db;

@@ -43,6 +43,12 @@ struct KeyframeItem {
   int32_t seq = 0;
 };
 
+struct QueryItem {
+  core::RgbdFrame frame;
+  core::SE3 T_odom_body;
+  Clock::time_point arrival;
+};
+
 // An RGB-D frame of a frame set that still waits for its pose (a stream the odometry does not
 // track: its pose is interpolated between the states around it).
 struct PendingFrame {
@@ -120,7 +126,9 @@ class Loop final : public SensorReceiver {
         writer_(options.mapper, sink),
         depth_queue_(options.depth_queue, paced_, [](const DepthItem& d) { return !d.marker; }),
         keyframe_queue_(options.keyframe_queue, paced_),
+        query_queue_(1, paced_),
         joiner_(options.mapper.terrain),
+        localiser_(options.localiser),
         selector_(options.mapper.keyframes) {}
 
   StatusOr<LiveResult> Run(const std::string& map_name);
@@ -156,6 +164,7 @@ class Loop final : public SensorReceiver {
   Status ProcessFrameSet(double t, Clock::time_point first_arrival, std::vector<SensorPacket> set,
                          std::map<int, SensorPacket> rights,
                          const std::vector<core::ImuSample>& imu);
+  void Query(const SensorPacket& packet, const core::SE3& T_odom_body);
   void ResolvePending(const core::Trajectory& around,
                       std::vector<std::pair<SensorPacket, core::SE3>>* posed);
   void RouteRgbd(std::vector<std::pair<SensorPacket, core::SE3>> frames);
@@ -163,6 +172,7 @@ class Loop final : public SensorReceiver {
   void TerrainThread();
   void PublishWindow(const core::SE3& T_world_body, double t, Clock::time_point arrival);
   void KeyframeThread();
+  void LocaliseThread();
   void SinkThread();
   LiveStatus Snapshot() const;
 
@@ -185,10 +195,19 @@ class Loop final : public SensorReceiver {
   std::vector<StreamState> streams_;
   double processed_t_ = -std::numeric_limits<double>::infinity();
   bool closing_ = false;
+  size_t camera_queue_high_ = 0;
 
   internal::BoundedQueue<DepthItem> depth_queue_;
   internal::BoundedQueue<KeyframeItem> keyframe_queue_;
+  internal::BoundedQueue<QueryItem> query_queue_;
   Joiner joiner_;
+
+  // Localisation mode: the localiser and its latest correction T_map_odom, guarded by
+  // localise_mutex_ (the pose path only reads the correction).
+  std::mutex localise_mutex_;
+  place::Localiser localiser_;
+  std::optional<core::SE3> T_map_odom_;
+  double last_query_t_ = -std::numeric_limits<double>::infinity();  // Odometry thread's.
 
   // Owned by the odometry thread until it ends.
   KeyframeSelector selector_;
@@ -289,6 +308,7 @@ void Loop::Fail(const Status& status) {
   in_space_.notify_all();
   depth_queue_.Close();
   keyframe_queue_.Close();
+  query_queue_.Close();
   joiner_.KeyframesDone();
   joiner_.SubmapsDone();
 }
@@ -299,23 +319,28 @@ void Loop::Deliver(SensorPacket packet) {
   StreamState& s = streams_[static_cast<size_t>(packet.stream)];
   ++s.counts.delivered;
   if (s.role == Role::kIgnored || closing_) return;
-  s.watermark = std::max(s.watermark, packet.timestamp_s);
-  s.last_arrival = packet.arrival;
   if (s.role != Role::kImu) {
-    if (packet.timestamp_s <= processed_t_) {  // Its frame set has gone without it.
-      ++s.counts.late;
-      in_ready_.notify_all();
-      return;
-    }
+    // Waiting first: the odometry reads the watermark as "this stream has delivered up to here",
+    // which holds only once the packet is in the queue.
     if (paced_) {
       in_space_.wait(lock, [&] { return closing_ || s.queue.size() < options_.camera_queue; });
       if (closing_) return;
-    } else if (s.queue.size() >= options_.camera_queue) {
+    }
+    if (packet.timestamp_s <= processed_t_) {  // Its frame set has gone without it.
+      ++s.counts.late;
+      s.watermark = std::max(s.watermark, packet.timestamp_s);
+      in_ready_.notify_all();
+      return;
+    }
+    if (!paced_ && s.queue.size() >= options_.camera_queue) {
       s.queue.pop_front();
       ++s.counts.dropped;
     }
   }
+  s.watermark = std::max(s.watermark, packet.timestamp_s);
+  s.last_arrival = packet.arrival;
   s.queue.push_back(std::move(packet));
+  if (s.role != Role::kImu) camera_queue_high_ = std::max(camera_queue_high_, s.queue.size());
   in_ready_.notify_all();
 }
 
@@ -456,6 +481,7 @@ void Loop::OdometryThread() {
   result_.map.frames_without_pose += pending_.size();
   depth_queue_.Close();
   keyframe_queue_.Close();
+  query_queue_.Close();
 }
 
 Status Loop::ProcessFrameSet(double t, Clock::time_point first_arrival,
@@ -500,10 +526,17 @@ Status Loop::ProcessFrameSet(double t, Clock::time_point first_arrival,
     for (size_t i : order) sorted.push_back(std::move(images[i]));
     EXO_ASSIGN_OR_RETURN(EstimatorState state, odometry_->AddFrameSet(t, sorted));
     if (options_.on_pose) options_.on_pose(t, state);
+    std::optional<core::SE3> T_map_body;
+    if (options_.relocalise) {
+      std::lock_guard<std::mutex> lock(localise_mutex_);
+      if (T_map_odom_) T_map_body = *T_map_odom_ * state.T_world_body;
+    }
+    if (T_map_body && options_.on_map_pose) options_.on_map_pose(t, *T_map_body);
     const double latency_s = Seconds(Clock::now() - first_arrival);
     {
       std::lock_guard<std::mutex> lock(result_mutex_);
       result_.trajectory.push_back({t, state.T_world_body});
+      if (T_map_body) result_.localisation.map_poses.push_back({t, *T_map_body});
       result_.pose_latency_s.push_back(latency_s);
       ++result_.frame_sets;
       if (state.degraded) ++result_.degraded;
@@ -570,7 +603,14 @@ void Loop::RouteRgbd(std::vector<std::pair<SensorPacket, core::SE3>> frames) {
       ++result_.keyframes_deferred;
       continue;
     }
-    if (!selector_.Consider(T_world_body)) continue;
+    const bool degraded = last_state_ && last_state_->degraded;
+    if (!selector_.Consider(T_world_body)) {
+      if (degraded && packet.timestamp_s - last_query_t_ >= options_.localize_degraded_interval_s) {
+        Query(packet, T_world_body);
+      }
+      continue;
+    }
+    Query(packet, T_world_body);
     const int32_t seq = next_seq_++;
     {
       std::lock_guard<std::mutex> lock(result_mutex_);
@@ -585,6 +625,49 @@ void Loop::RouteRgbd(std::vector<std::pair<SensorPacket, core::SE3>> frames) {
       depth_queue_.Push(std::move(marker));
     }
     keyframe_queue_.Push({std::move(packet.rgbd), T_world_body, seq});
+  }
+}
+
+void Loop::Query(const SensorPacket& packet, const core::SE3& T_odom_body) {
+  if (!options_.relocalise) return;
+  last_query_t_ = packet.timestamp_s;
+  const size_t before = query_queue_.dropped();
+  query_queue_.Push({packet.rgbd, T_odom_body, packet.arrival});
+  if (query_queue_.dropped() != before) {
+    std::lock_guard<std::mutex> lock(result_mutex_);
+    ++result_.localisation.replaced;
+  }
+}
+
+void Loop::LocaliseThread() {
+  const core::SE3& T_body_camera =
+      rig_.streams[static_cast<size_t>(mapped_stream_)].sensor.T_body_sensor;
+  while (std::optional<QueryItem> item = query_queue_.Pop()) {
+    if (failed()) break;
+    if (options_.stage_hook) options_.stage_hook("localise");
+    StatusOr<std::optional<core::SE3>> fix = options_.relocalise(item->frame, T_body_camera);
+    const double round_trip_s = Seconds(Clock::now() - item->arrival);
+    std::optional<place::LocaliserUpdate> update;
+    if (fix.ok()) {
+      std::lock_guard<std::mutex> lock(localise_mutex_);
+      update = localiser_.Step(item->T_odom_body, *fix);
+      if (update->localised) T_map_odom_ = update->T_world_body * item->T_odom_body.Inverse();
+    }
+    std::lock_guard<std::mutex> lock(result_mutex_);
+    LocalisationCounts& counts = result_.localisation;
+    ++counts.queries;
+    counts.round_trip_s.push_back(round_trip_s);
+    if (!fix.ok()) {
+      ++counts.errors;
+      continue;
+    }
+    if (update->fix_offered) ++counts.offered;
+    if (update->fix_accepted) {
+      ++counts.accepted;
+      counts.fixes.push_back({item->frame.timestamp_s, **fix});
+    } else if (update->fix_offered) {
+      counts.rejections.push_back(update->rejection);
+    }
   }
 }
 
@@ -691,6 +774,7 @@ LiveStatus Loop::Snapshot() const {
     status.keyframes = result_.map.keyframe_frames.size();
     status.keyframes_deferred = result_.keyframes_deferred;
     status.chunks_sent = result_.chunks_sent;
+    status.fixes_accepted = result_.localisation.accepted;
   }
   status.depth_dropped = depth_queue_.dropped();
   status.depth_queued = depth_queue_.size();
@@ -710,6 +794,8 @@ StatusOr<LiveResult> Loop::Run(const std::string& map_name) {
   } else {
     joiner_.SubmapsDone();
   }
+  std::thread localise;
+  if (options_.relocalise) localise = std::thread([this] { LocaliseThread(); });
   std::thread odometry([this] { OdometryThread(); });
   if (Status started = source_.Start(this); !started.ok()) Fail(started);
 
@@ -748,6 +834,7 @@ StatusOr<LiveResult> Loop::Run(const std::string& map_name) {
   if (terrain.joinable()) terrain.join();
   keyframes.join();
   sink.join();
+  if (localise.joinable()) localise.join();
   {
     std::lock_guard<std::mutex> lock(fail_mutex_);
     if (!error_.ok()) {
@@ -780,6 +867,7 @@ StatusOr<LiveResult> Loop::Run(const std::string& map_name) {
   }
   result_.chunks_sent = writer_.chunks_sent();
   result_.depth_dropped = depth_queue_.dropped();
+  result_.camera_queue_high = camera_queue_high_;
   result_.depth_queue_high = depth_queue_.high_water();
   result_.keyframe_queue_high = keyframe_queue_.high_water();
   for (StreamState& s : streams_) {
@@ -815,6 +903,10 @@ Status LiveLoopOptions::Validate() const {
   if (!(window_max_hz >= 0.0)) return InvalidArgumentError("window_max_hz must be >= 0");
   if (!(status_period_s > 0.0)) return InvalidArgumentError("status_period_s must be > 0");
   if (!(commit_retry_s >= 0.0)) return InvalidArgumentError("commit_retry_s must be >= 0");
+  if (!(localize_degraded_interval_s > 0.0)) {
+    return InvalidArgumentError("localize_degraded_interval_s must be > 0");
+  }
+  EXO_RETURN_IF_ERROR(localiser.Validate());
   return Status::Ok();
 }
 

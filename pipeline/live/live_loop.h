@@ -40,6 +40,7 @@
 #include "pipeline/live/sensor_source.h"
 #include "pipeline/odometry/odometry.h"
 #include "pipeline/offline_mapper.h"
+#include "pipeline/place/localiser.h"
 #include "pipeline/terrain/traversability.h"
 
 namespace exo::pipeline::live {
@@ -54,6 +55,13 @@ struct TerrainWindow {
   core::GridMap grid;
 };
 
+// Localisation mode: where the body is in a prior map, from one RGB-D frame of the mapped camera
+// (whose extrinsics are T_body_camera). Called on the localisation thread, so it may take a
+// server's round trip. Returns the body's pose in the map (T_map_body), nullopt when the frame
+// was not localised, or an error (counted; the loop goes on without that answer).
+using RelocaliseFn = std::function<StatusOr<std::optional<core::SE3>>(
+    const core::RgbdFrame& frame, const core::SE3& T_body_camera)>;
+
 // A snapshot of the loop while it runs.
 struct LiveStatus {
   double sensor_time_s = 0.0;  // Of the newest pose, from the first packet.
@@ -67,8 +75,9 @@ struct LiveStatus {
   size_t camera_queued = 0;  // Frames waiting for the odometry, all streams.
   size_t depth_queued = 0;
   size_t keyframes_queued = 0;
-  size_t sink_pending = 0;  // Keyframes encoded, not yet in a sent chunk.
-  double window_hz = 0.0;   // Terrain window refreshes over the last status period.
+  size_t sink_pending = 0;    // Keyframes encoded, not yet in a sent chunk.
+  size_t fixes_accepted = 0;  // Localisation mode.
+  double window_hz = 0.0;     // Terrain window refreshes over the last status period.
 };
 
 struct LiveLoopOptions {
@@ -88,12 +97,23 @@ struct LiveLoopOptions {
   double status_period_s = 1.0;  // Default: 1 s.
   // How long a commit the sink cannot deliver (server away) is retried. Default: 120 s.
   double commit_retry_s = 120.0;
+  // Localisation mode, when set: a query for every keyframe, and for the mapped camera's frames
+  // while the odometry is degraded (at most one per localize_degraded_interval_s). One query
+  // waits at most: a newer one replaces it (a paced source waits instead). Fixes are fused with
+  // the odometry as `exosense localize` fuses them (place::Localiser); the pose path never waits
+  // for an answer, it applies the latest accepted correction.
+  RelocaliseFn relocalise;
+  double localize_degraded_interval_s = 0.5;  // Default: 0.5 s.
+  place::LocaliserOptions localiser;
   // Set from anywhere (e.g. a signal handler) to end the walk: the source is stopped and what
   // arrived so far is committed. May be null.
   const std::atomic<bool>* stop = nullptr;
 
   // Called on the odometry thread with each pose (keep it short: it is the pose path).
   std::function<void(double timestamp_s, const EstimatorState& state)> on_pose;
+  // Localisation mode: called on the odometry thread with each pose in the map frame, once a
+  // correction exists (the latest one composed with the odometry pose).
+  std::function<void(double timestamp_s, const core::SE3& T_map_body)> on_map_pose;
   // Called on the terrain thread with each window refresh.
   std::function<void(const TerrainWindow& window)> on_window;
   // Called on RunLive's thread every status_period_s.
@@ -112,6 +132,18 @@ struct StreamCounts {
   size_t dropped = 0;  // By the camera_queue rule.
   size_t late = 0;     // Arrived after its frame set was processed (max_wait_s).
   std::string error;   // The source's, when the stream ended with one.
+};
+
+struct LocalisationCounts {
+  size_t queries = 0;                   // Sent to the relocaliser.
+  size_t replaced = 0;                  // Waiting queries a newer one replaced.
+  size_t errors = 0;                    // Queries that failed (e.g. the server was away).
+  size_t offered = 0;                   // Localised fixes.
+  size_t accepted = 0;                  // By the localiser's agreement with the odometry.
+  std::vector<std::string> rejections;  // Of offered fixes, the localiser's reasons.
+  core::Trajectory fixes;               // Accepted, T_map_body at the query frame's time.
+  core::Trajectory map_poses;           // Every pose once localised, in the map frame.
+  std::vector<double> round_trip_s;     // Per query, from its frame's arrival to its answer.
 };
 
 struct LiveResult {
@@ -135,6 +167,7 @@ struct LiveResult {
   double cpu_s = 0.0;       // Process CPU time over the run (all threads, the source's too).
   double sequence_s = 0.0;  // Sensor time from the first to the last pose.
   bool stopped = false;     // Ended by LiveLoopOptions::stop.
+  LocalisationCounts localisation;
 };
 
 // Runs the loop over `source` into map `map_name` of `sink` until every stream has ended (or
