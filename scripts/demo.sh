@@ -3,9 +3,10 @@
 #   1. simulate two walks through home-2floor (sessions 0 and 1: other routes, same home);
 #   2. map the first with the pipeline's own visual-inertial odometry into the server's store;
 #   3. serve it, with tokens for the unit (device), a clinician and an admin;
-#   4. map the second walk on "the unit" (its own store) and upload it through the device client;
+#   4. the unit walks the second route: `exosense run` replays it in real time through the onboard
+#      loop, streams it to the server as it goes and localises in the home's map while walking;
 #   5. merge the uploaded session into the home's map (a server job);
-#   6. relocalise frames of the second walk over HTTP ("where am I?");
+#   6. relocalise frames of the second walk over HTTP ("where am I?"), scored against the truth;
 #   7. print the clinician's web viewer link, and keep serving until Ctrl-C.
 #   scripts/demo.sh            (PORT=8080, DURATION=60 seconds per walk; about 7 minutes)
 set -euo pipefail
@@ -51,11 +52,17 @@ done
 URL="http://127.0.0.1:$(cat "$W/port")"
 curl -fsS "$URL/healthz" > /dev/null
 
-step "4/7 the unit maps walk 1 onboard and uploads it through the device client (resumable)"
-"$EXO" map --dataset "$W/walk1" --db "$W/unit.db" --map home --poses odometry --quiet > /dev/null
-"$EXO" push --db "$W/unit.db" --map home --server "$URL" --token "$DEVICE" --json > "$W/push.json"
-SESSION=$(field "$W/push.json" '["remote_session_id"]')
-echo "uploaded as session $SESSION (version $(field "$W/push.json" '["version_id"]'))"
+step "4/7 the unit walks route 1: the onboard loop in real time, streaming to the server and localising"
+"$EXO" run --dataset "$W/walk1" --server "$URL" --token "$DEVICE" --map home --rate 1 \
+  --queue "$W/unit-queue" --localize --pose-out "$W/unit-poses.txt" \
+  --map-pose-out "$W/unit-map-poses.txt" --terrain-out "$W/unit-terrain" --json --quiet \
+  > "$W/run.json"
+SESSION=$(field "$W/run.json" '["session_id"]')
+echo "streamed as session $SESSION (version $(field "$W/run.json" '["version_id"]')):" \
+  "$(field "$W/run.json" '["keyframes"]') keyframes, $(field "$W/run.json" '["frames_dropped"]')" \
+  "frames dropped; pose latency p50 $(field "$W/run.json" '["pose_latency_ms"]["p50"]') ms;" \
+  "terrain window $(field "$W/run.json" '["window"]["hz"]') Hz;" \
+  "$(field "$W/run.json" '["localisation"]["fixes_accepted"]') fixes in the home's map while walking"
 
 step "5/7 merging session $SESSION into the home's map (POST /v1/maps/$MAP_ID/merges)"
 curl -fsS -X POST -H "Authorization: Bearer $ADMIN" -H "Content-Type: application/json" \
@@ -77,11 +84,17 @@ fi
 step "6/7 relocalising every 30th frame of walk 1 over HTTP"
 "$EXO" relocalize --server "$URL" --token "$DEVICE" --map home --dataset "$W/walk1" --every 30 \
   --send-depth 2 --json --quiet > "$W/relocalize.json"
-# The map's frame is walk 0's odometry frame, not the simulator's, so the error against the
-# simulator's ground truth that `relocalize` also reports does not apply here.
 echo "$(field "$W/relocalize.json" '["summary"]["localised"]') of" \
   "$(field "$W/relocalize.json" '["summary"]["queried"]') frames localised; median round trip" \
   "$(field "$W/relocalize.json" '["summary"]["median_ms"]') ms"
+# The map's frame is walk 0's odometry frame, not the simulator's: the store's keyframes are
+# aligned to walk 0's ground truth first (truth_alignment.h), so these errors are real.
+"$EXO" relocalize --db "$W/server.db" --map home --dataset "$W/walk1" --every 30 --json --quiet \
+  > "$W/relocalize-scored.json"
+echo "scored against the simulator's truth: $(field "$W/relocalize-scored.json" \
+  '["summary"].get("within_5cm_3deg", "n/a")') within 5 cm / 3 deg," \
+  "$(field "$W/relocalize-scored.json" '["summary"].get("wrong_over_25cm_5deg", "n/a")') wrong," \
+  "median error $(field "$W/relocalize-scored.json" '["summary"].get("median_error_m", "n/a")') m"
 
 step "7/7 ready"
 cat <<MSG

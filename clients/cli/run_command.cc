@@ -12,6 +12,7 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <numeric>
+#include <optional>
 #include <thread>
 
 #include "api/conversions.h"
@@ -183,49 +184,52 @@ nlohmann::json SummaryJson(const LiveResult& r, double rate) {
           : std::accumulate(r.window_period_s.begin(), r.window_period_s.end(), 0.0) /
                 static_cast<double>(r.window_period_s.size());
   const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
-  return {{"session_id", r.map.session_id},
-          {"version_id", r.map.version_id},
-          {"rate", rate == 0.0 ? nlohmann::json("max") : nlohmann::json(rate)},
-          {"stopped", r.stopped},
-          {"frames", r.map.frames},
-          {"frames_without_pose", r.map.frames_without_pose},
-          {"frame_sets", r.frame_sets},
-          {"degraded_frame_sets", r.degraded},
-          {"keyframes", r.map.keyframe_frames.size()},
-          {"keyframe_frames", r.map.keyframe_frames},
-          {"keyframes_deferred", r.keyframes_deferred},
-          {"chunks_sent", r.chunks_sent},
-          {"rooms", r.map.rooms},
-          {"loops",
-           {{"candidates", r.map.loops.candidates},
-            {"accepted", r.map.loops.accepted},
-            {"rejected", r.map.loops.rejected}}},
-          {"streams", streams},
-          {"frames_dropped", dropped},
-          {"depth_dropped", r.depth_dropped},
-          {"queue_high",
-           {{"camera", r.camera_queue_high},
-            {"depth", r.depth_queue_high},
-            {"keyframes", r.keyframe_queue_high}}},
-          {"pose_latency_ms",
-           {{"p50", Ms(Quantile(r.pose_latency_s, 0.5))},
-            {"p90", Ms(Quantile(r.pose_latency_s, 0.9))},
-            {"p99", Ms(Quantile(r.pose_latency_s, 0.99))},
-            {"max", Ms(Quantile(r.pose_latency_s, 1.0))}}},
-          {"window",
-           {{"refreshes", r.window_age_s.size()},
-            {"hz", std::isnan(window_mean_period) ? 0.0 : 1.0 / window_mean_period},
-            {"period_p99_ms", Ms(Quantile(r.window_period_s, 0.99))},
-            {"age_p50_ms", Ms(Quantile(r.window_age_s, 0.5))},
-            {"age_p99_ms", Ms(Quantile(r.window_age_s, 0.99))}}},
-          {"terrain",
-           {{"depth_frames", r.map.terrain.frames}, {"measurements", r.map.terrain.measurements}}},
-          {"wall_s", r.wall_s},
-          {"cpu_s", r.cpu_s},
-          {"cpu_percent_of_cores", r.wall_s > 0 ? 100.0 * r.cpu_s / r.wall_s / cores : 0.0},
-          {"sequence_s", r.sequence_s},
-          {"realtime_factor", r.wall_s > 0 ? r.sequence_s / r.wall_s : 0.0},
-          {"warnings", r.map.warnings}};
+  return {
+      {"session_id", r.map.session_id},
+      {"version_id", r.map.version_id},
+      {"rate", rate == 0.0 ? nlohmann::json("max") : nlohmann::json(rate)},
+      {"stopped", r.stopped},
+      {"frames", r.map.frames},
+      {"frames_without_pose", r.map.frames_without_pose},
+      {"frame_sets", r.frame_sets},
+      {"degraded_frame_sets", r.degraded},
+      {"odometry",
+       {{"window_solves", r.window_solves}, {"track_s", r.track_s}, {"estimate_s", r.estimate_s}}},
+      {"keyframes", r.map.keyframe_frames.size()},
+      {"keyframe_frames", r.map.keyframe_frames},
+      {"keyframes_deferred", r.keyframes_deferred},
+      {"chunks_sent", r.chunks_sent},
+      {"rooms", r.map.rooms},
+      {"loops",
+       {{"candidates", r.map.loops.candidates},
+        {"accepted", r.map.loops.accepted},
+        {"rejected", r.map.loops.rejected}}},
+      {"streams", streams},
+      {"frames_dropped", dropped},
+      {"depth_dropped", r.depth_dropped},
+      {"queue_high",
+       {{"camera", r.camera_queue_high},
+        {"depth", r.depth_queue_high},
+        {"keyframes", r.keyframe_queue_high}}},
+      {"pose_latency_ms",
+       {{"p50", Ms(Quantile(r.pose_latency_s, 0.5))},
+        {"p90", Ms(Quantile(r.pose_latency_s, 0.9))},
+        {"p99", Ms(Quantile(r.pose_latency_s, 0.99))},
+        {"max", Ms(Quantile(r.pose_latency_s, 1.0))}}},
+      {"window",
+       {{"refreshes", r.window_age_s.size()},
+        {"hz", std::isnan(window_mean_period) ? 0.0 : 1.0 / window_mean_period},
+        {"period_p99_ms", Ms(Quantile(r.window_period_s, 0.99))},
+        {"age_p50_ms", Ms(Quantile(r.window_age_s, 0.5))},
+        {"age_p99_ms", Ms(Quantile(r.window_age_s, 0.99))}}},
+      {"terrain",
+       {{"depth_frames", r.map.terrain.frames}, {"measurements", r.map.terrain.measurements}}},
+      {"wall_s", r.wall_s},
+      {"cpu_s", r.cpu_s},
+      {"cpu_percent_of_cores", r.wall_s > 0 ? 100.0 * r.cpu_s / r.wall_s / cores : 0.0},
+      {"sequence_s", r.sequence_s},
+      {"realtime_factor", r.wall_s > 0 ? r.sequence_s / r.wall_s : 0.0},
+      {"warnings", r.map.warnings}};
 }
 
 // Localisation against a local store's map: its latest version, loaded once at the start.
@@ -296,236 +300,262 @@ StatusOr<pipeline::live::RelocaliseFn> RemoteRelocaliser(client::DeviceClientOpt
       });
 }
 
-}  // namespace
+// `exosense run` as its steps: flags, the recording, the sink, localisation, the outputs, the
+// walk, the summary. Each step returns a Status; InvalidArgument is a usage error (exit 2).
+class RunCommand {
+ public:
+  RunCommand(std::ostream& out, std::ostream& err) : out_(out), err_(err) {}
 
-int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
-  std::string dataset, db, server, token, queue, map_name,
-      rate_text = "1", pose_out, terrain_out, status_json, cameras, device = "exosense-run";
-  std::string localize_db, map_pose_out, fixes_out;
-  bool json = false, quiet = false, localize = false;
-  pipeline::live::LiveLoopOptions options;
+  int Main(const std::vector<std::string>& args) {
+    bool help = false;
+    Status s = ParseFlags(args, &help);
+    if (s.ok() && !help) s = Execute();
+    if (s.ok()) return 0;
+    err_ << "exosense run: " << s.message() << "\n";
+    return s.code() == StatusCode::kInvalidArgument ? 2 : 1;
+  }
+
+ private:
+  Status ParseFlags(const std::vector<std::string>& args, bool* help);
+  Status Execute() {
+    EXO_RETURN_IF_ERROR(OpenRecording());
+    EXO_RETURN_IF_ERROR(OpenSink());
+    if (localize_) EXO_RETURN_IF_ERROR(SetUpLocalisation());
+    EXO_RETURN_IF_ERROR(OpenOutputs());
+    EXO_ASSIGN_OR_RETURN(LiveResult result, Walk());
+    return Report(result);
+  }
+  Status OpenRecording();
+  Status OpenSink();
+  Status SetUpLocalisation();
+  Status OpenOutputs();
+  StatusOr<LiveResult> Walk();
+  Status Report(const LiveResult& result);
+
+  std::ostream& out_;
+  std::ostream& err_;
+  // Flags.
+  std::string dataset_, db_, server_, token_, queue_, map_name_, pose_out_, terrain_out_,
+      status_json_, localize_db_, map_pose_out_, fixes_out_;
+  bool json_ = false, quiet_ = false, localize_ = false;
+  pipeline::live::LiveLoopOptions options_;
+  pipeline::live::ReplayOptions replay_;
+  std::unique_ptr<MapperFlags> mapper_;
+  // What the steps open, in order.
+  std::optional<pipeline::Sequence> sequence_;
+  std::unique_ptr<storage::MapStore> store_;
+  client::DeviceClientOptions client_options_;
+  std::unique_ptr<client::DeviceClient> client_;
+  std::unique_ptr<core::MapSink> http_sink_;
+  core::MapSink* sink_ = nullptr;
+  std::unique_ptr<storage::MapStore> localize_store_;
+  std::shared_ptr<std::unique_ptr<pipeline::place::Relocaliser>> relocaliser_;
+  std::unique_ptr<PoseWriter> poses_, map_poses_;
+  std::unique_ptr<WindowWriter> windows_;
+};
+
+Status RunCommand::ParseFlags(const std::vector<std::string>& args, bool* help) {
+  std::string rate = "1", cameras, device = "exosense-run";
   FlagSet flags(
       "run",
       "The onboard loop, live: replays a recording at its timestamps (each stream on its own\n"
       "thread, as drivers deliver frames) through odometry, the terrain window around the body,\n"
       "keyframes and the store or server, as the unit runs while the patient walks. Stages\n"
       "that fall behind drop frames by rule and count them (README, 'The live loop').");
-  flags.AddString("dataset", &dataset, "recording to replay", true);
-  flags.AddString("rate", &rate_text,
+  flags.AddString("dataset", &dataset_, "recording to replay", true);
+  flags.AddString("rate", &rate,
                   "replay speed: 1 (real time), 2, any factor > 0, or max (as fast as the loop "
                   "takes them: nothing dropped, the same map as `exosense map`)");
-  flags.AddString("db", &db, "local map store to write the session into");
-  flags.AddString("server", &server, "or: map server URL to stream the session to");
-  flags.AddString("token", &token, "device token for --server (default: $EXOSENSE_TOKEN)");
-  flags.AddString("queue", &queue,
+  flags.AddString("db", &db_, "local map store to write the session into");
+  flags.AddString("server", &server_, "or: map server URL to stream the session to");
+  flags.AddString("token", &token_, "device token for --server (default: $EXOSENSE_TOKEN)");
+  flags.AddString("queue", &queue_,
                   "with --server: offline queue directory for chunks while the server is away "
                   "(default: DATASET-named folder under the system's temp dir)");
-  flags.AddString("map", &map_name, "map (home) name; created when missing", true);
+  flags.AddString("map", &map_name_, "map (home) name; created when missing", true);
   flags.AddString("device", &device, "device name recorded with the session");
   flags.AddString("cameras", &cameras, "odometry: camera streams to track, a,b,... (default all)");
-  MapperFlags mapper(&flags, &options.mapper);
-  flags.AddString("pose-out", &pose_out, "pose stream: TUM file, one line per pose, flushed");
-  flags.AddString("terrain-out", &terrain_out,
+  mapper_ = std::make_unique<MapperFlags>(&flags, &options_.mapper);
+  flags.AddString("pose-out", &pose_out_, "pose stream: TUM file, one line per pose, flushed");
+  flags.AddString("terrain-out", &terrain_out_,
                   "terrain window stream: DIR/window.png + window.json replaced at each refresh, "
                   "DIR/windows.csv one line per refresh");
-  flags.AddDouble("window", &options.window_m, "side of the terrain window around the body [m]");
-  flags.AddDouble("stride", &options.traversability.stride_m, "patient's stride s* [m]");
-  flags.AddDouble("step", &options.traversability.step_height_m, "patient's step height h* [m]");
-  flags.AddBool("localize", &localize,
+  flags.AddDouble("window", &options_.window_m, "side of the terrain window around the body [m]");
+  flags.AddDouble("stride", &options_.traversability.stride_m, "patient's stride s* [m]");
+  flags.AddDouble("step", &options_.traversability.step_height_m, "patient's step height h* [m]");
+  flags.AddBool("localize", &localize_,
                 "localisation mode while walking: relocalise every keyframe (and degraded "
                 "frames) against the home's map as it was at the start (--server's, or "
                 "--localize-db's, default --db's), asynchronously, fusing accepted fixes");
-  flags.AddString("localize-db", &localize_db, "with --localize: the store to localise against");
-  flags.AddString("map-pose-out", &map_pose_out,
+  flags.AddString("localize-db", &localize_db_, "with --localize: the store to localise against");
+  flags.AddString("map-pose-out", &map_pose_out_,
                   "with --localize: the pose stream in the map's frame (TUM), once localised");
-  flags.AddString("fixes", &fixes_out, "with --localize: the accepted fixes' body poses (TUM)");
-  flags.AddString("status-json", &status_json, "the latest status as JSON, replaced every second");
-  flags.AddBool("json", &json, "print the final summary as JSON");
-  flags.AddBool("quiet", &quiet, "no status line on stderr");
-  if (Status s = flags.Parse(args); !s.ok()) {
-    err << "exosense run: " << s.message() << "\n";
-    return 2;
-  }
+  flags.AddString("fixes", &fixes_out_, "with --localize: the accepted fixes' body poses (TUM)");
+  flags.AddString("status-json", &status_json_, "the latest status as JSON, replaced every second");
+  flags.AddBool("json", &json_, "print the final summary as JSON");
+  flags.AddBool("quiet", &quiet_, "no status line on stderr");
+  if (Status s = flags.Parse(args); !s.ok()) return InvalidArgumentError(s.message());
   if (flags.help_requested()) {
-    out << flags.Usage();
-    return 0;
+    out_ << flags.Usage();
+    *help = true;
+    return Status::Ok();
   }
-  pipeline::live::ReplayOptions replay;
-  if (rate_text == "max") {
-    replay.rate = 0.0;
+  if (rate == "max") {
+    replay_.rate = 0.0;
   } else {
     char* end = nullptr;
-    replay.rate = std::strtod(rate_text.c_str(), &end);
-    if (end == rate_text.c_str() || *end != '\0' || !(replay.rate > 0.0) ||
-        !std::isfinite(replay.rate)) {
-      err << "exosense run: --rate must be a factor > 0 or max, got '" << rate_text << "'\n";
-      return 2;
+    replay_.rate = std::strtod(rate.c_str(), &end);
+    if (end == rate.c_str() || *end != '\0' || !(replay_.rate > 0.0) ||
+        !std::isfinite(replay_.rate)) {
+      return InvalidArgumentError("--rate must be a factor > 0 or max, got '" + rate + "'");
     }
   }
-  if (db.empty() == server.empty()) {
-    err << "exosense run: give exactly one of --db (local store) and --server\n";
-    return 2;
+  if (db_.empty() == server_.empty()) {
+    return InvalidArgumentError("give exactly one of --db (local store) and --server");
   }
-  if (!queue.empty() && server.empty()) {
-    err << "exosense run: --queue needs --server\n";
-    return 2;
+  if (!queue_.empty() && server_.empty()) return InvalidArgumentError("--queue needs --server");
+  if (!localize_ && (!localize_db_.empty() || !map_pose_out_.empty() || !fixes_out_.empty())) {
+    return InvalidArgumentError("--localize-db, --map-pose-out and --fixes need --localize");
   }
-  if (!localize && (!localize_db.empty() || !map_pose_out.empty() || !fixes_out.empty())) {
-    err << "exosense run: --localize-db, --map-pose-out and --fixes need --localize\n";
-    return 2;
-  }
-  if (Status s = mapper.Resolve(dataset, false); !s.ok()) {
-    err << "exosense run: " << s.message() << "\n";
-    return s.code() == StatusCode::kInvalidArgument ? 2 : 1;
-  }
-  options.mapper.device = device;
+  EXO_RETURN_IF_ERROR(mapper_->Resolve(dataset_, false));
+  options_.mapper.device = device;
   for (size_t start = 0; !cameras.empty() && start <= cameras.size();) {
     const size_t comma = std::min(cameras.find(',', start), cameras.size());
-    options.odometry.cameras.push_back(cameras.substr(start, comma - start));
+    options_.odometry.cameras.push_back(cameras.substr(start, comma - start));
     start = comma + 1;
   }
-  if (Status s = options.Validate(); !s.ok()) {
-    err << "exosense run: " << s.message() << "\n";
-    return 2;
-  }
-  StatusOr<pipeline::Sequence> sequence = mapper.OpenDataset(dataset);
-  if (!sequence.ok()) {
-    err << "exosense run: " << sequence.status().message() << "\n";
-    return 1;
-  }
-  for (const std::string& warning : sequence->warnings) err << "warning: " << warning << "\n";
+  if (Status s = options_.Validate(); !s.ok()) return InvalidArgumentError(s.message());
+  return Status::Ok();
+}
+
+Status RunCommand::OpenRecording() {
+  StatusOr<pipeline::Sequence> sequence = mapper_->OpenDataset(dataset_);
+  if (!sequence.ok()) return DataLossError(sequence.status().message());
+  sequence_ = *std::move(sequence);
+  for (const std::string& warning : sequence_->warnings) err_ << "warning: " << warning << "\n";
   // With an IMU the odometry's world is gravity-aligned (z up): keyframe turns are headings.
-  if (options.odometry.use_imu && sequence->FindFirst(pipeline::SensorKind::kImu) != nullptr) {
-    mapper.UseGravityAlignedOdometry();
+  if (options_.odometry.use_imu && sequence_->FindFirst(pipeline::SensorKind::kImu) != nullptr) {
+    mapper_->UseGravityAlignedOdometry();
   }
+  return Status::Ok();
+}
 
-  std::unique_ptr<storage::MapStore> store;
-  std::unique_ptr<client::DeviceClient> client;
-  client::DeviceClientOptions client_options;
-  std::unique_ptr<core::MapSink> http_sink;
-  core::MapSink* sink = nullptr;
-  if (!db.empty()) {
-    StatusOr<std::unique_ptr<storage::MapStore>> opened = storage::OpenSqliteMapStore(db);
-    if (!opened.ok()) {
-      err << "exosense run: " << opened.status().message() << "\n";
-      return 1;
-    }
-    store = *std::move(opened);
-    sink = store.get();
+Status RunCommand::OpenSink() {
+  if (!db_.empty()) {
+    StatusOr<std::unique_ptr<storage::MapStore>> opened = storage::OpenSqliteMapStore(db_);
+    if (!opened.ok()) return DataLossError(opened.status().message());
+    store_ = *std::move(opened);
+    sink_ = store_.get();
+    return Status::Ok();
+  }
+  client_options_.server = server_;
+  client_options_.token = token_;
+  if (token_.empty() && std::getenv("EXOSENSE_TOKEN") != nullptr) {
+    client_options_.token = std::getenv("EXOSENSE_TOKEN");
+  }
+  // A chunk waits on disk rather than hold the sink for long: a few quick attempts.
+  client_options_.max_attempts = 3;
+  client_options_.timeout_s = 10.0;
+  StatusOr<std::unique_ptr<client::DeviceClient>> created =
+      client::DeviceClient::Create(client_options_);
+  if (!created.ok()) return InvalidArgumentError(created.status().message());
+  client_ = *std::move(created);
+  if (queue_.empty()) {
+    queue_ = (fs::temp_directory_path() /
+              ("exosense-run-queue-" + fs::path(sequence_->root).filename().string()))
+                 .string();
+  }
+  http_sink_ = std::make_unique<client::HttpMapSink>(client_.get(), queue_);
+  options_.mapper.commit_graph_edges = false;  // The upload takes poses and rooms.
+  sink_ = http_sink_.get();
+  return Status::Ok();
+}
+
+Status RunCommand::SetUpLocalisation() {
+  StatusOr<pipeline::live::RelocaliseFn> fn = InvalidArgumentError("");
+  if (localize_db_.empty() && !server_.empty()) {
+    fn = RemoteRelocaliser(client_options_, map_name_);
   } else {
-    client_options.server = server;
-    client_options.token = token;
-    if (token.empty() && std::getenv("EXOSENSE_TOKEN") != nullptr) {
-      client_options.token = std::getenv("EXOSENSE_TOKEN");
+    storage::MapStore* from = store_.get();
+    if (!localize_db_.empty()) {
+      StatusOr<std::unique_ptr<storage::MapStore>> opened =
+          storage::OpenSqliteMapStore(localize_db_);
+      if (!opened.ok()) return DataLossError("--localize-db: " + opened.status().message());
+      localize_store_ = *std::move(opened);
+      from = localize_store_.get();
     }
-    // A chunk waits on disk rather than hold the sink for long: a few quick attempts.
-    client_options.max_attempts = 3;
-    client_options.timeout_s = 10.0;
-    StatusOr<std::unique_ptr<client::DeviceClient>> created =
-        client::DeviceClient::Create(client_options);
-    if (!created.ok()) {
-      err << "exosense run: " << created.status().message() << "\n";
-      return 2;
-    }
-    client = *std::move(created);
-    if (queue.empty()) {
-      queue = (fs::temp_directory_path() /
-               ("exosense-run-queue-" + fs::path(sequence->root).filename().string()))
-                  .string();
-    }
-    http_sink = std::make_unique<client::HttpMapSink>(client.get(), queue);
-    options.mapper.commit_graph_edges = false;  // The upload takes poses and rooms.
-    sink = http_sink.get();
+    fn = LocalRelocaliser(from, map_name_, &relocaliser_);
   }
+  if (!fn.ok()) return Status(fn.status().code(), "--localize: " + fn.status().message());
+  options_.relocalise = *std::move(fn);
+  return Status::Ok();
+}
 
-  std::unique_ptr<storage::MapStore> localize_store;
-  std::shared_ptr<std::unique_ptr<pipeline::place::Relocaliser>> relocaliser;
-  if (localize) {
-    StatusOr<pipeline::live::RelocaliseFn> fn = InvalidArgumentError("");
-    if (!localize_db.empty() || server.empty()) {
-      storage::MapStore* from = store.get();
-      if (!localize_db.empty()) {
-        StatusOr<std::unique_ptr<storage::MapStore>> opened =
-            storage::OpenSqliteMapStore(localize_db);
-        if (!opened.ok()) {
-          err << "exosense run: --localize-db: " << opened.status().message() << "\n";
-          return 1;
-        }
-        localize_store = *std::move(opened);
-        from = localize_store.get();
-      }
-      fn = LocalRelocaliser(from, map_name, &relocaliser);
-    } else {
-      fn = RemoteRelocaliser(client_options, map_name);
-    }
-    if (!fn.ok()) {
-      err << "exosense run: --localize: " << fn.status().message() << "\n";
-      return 1;
-    }
-    options.relocalise = *std::move(fn);
-  }
-  std::unique_ptr<PoseWriter> map_poses;
-  if (!map_pose_out.empty()) {
-    StatusOr<std::unique_ptr<PoseWriter>> opened = PoseWriter::Open(map_pose_out);
-    if (!opened.ok()) {
-      err << "exosense run: --map-pose-out: " << opened.status().message() << "\n";
-      return 2;
-    }
-    map_poses = *std::move(opened);
-    options.on_map_pose = [&](double t, const core::SE3& T_map_body) {
-      map_poses->Write(t, T_map_body);
-    };
-  }
-  std::unique_ptr<PoseWriter> poses;
-  if (!pose_out.empty()) {
-    StatusOr<std::unique_ptr<PoseWriter>> opened = PoseWriter::Open(pose_out);
-    if (!opened.ok()) {
-      err << "exosense run: --pose-out: " << opened.status().message() << "\n";
-      return 2;
-    }
-    poses = *std::move(opened);
-    options.on_pose = [&](double t, const pipeline::EstimatorState& state) {
-      poses->Write(t, state.T_world_body);
-    };
-  }
-  std::unique_ptr<WindowWriter> windows;
-  if (!terrain_out.empty()) {
-    StatusOr<std::unique_ptr<WindowWriter>> opened = WindowWriter::Open(terrain_out);
-    if (!opened.ok()) {
-      err << "exosense run: " << opened.status().message() << "\n";
-      return 2;
-    }
-    windows = *std::move(opened);
-    options.on_window = [&](const TerrainWindow& window) { windows->Write(window); };
-  }
-  options.on_status = [&](const LiveStatus& status) {
-    if (!quiet) err << StatusLine(status) << "\n";
-    if (!status_json.empty()) (void)ReplaceFile(status_json, StatusJson(status).dump());
+Status RunCommand::OpenOutputs() {
+  auto open = [](const std::string& flag, const std::string& path,
+                 std::unique_ptr<PoseWriter>* writer) -> Status {
+    if (path.empty()) return Status::Ok();
+    StatusOr<std::unique_ptr<PoseWriter>> opened = PoseWriter::Open(path);
+    if (!opened.ok()) return InvalidArgumentError(flag + ": " + opened.status().message());
+    *writer = *std::move(opened);
+    return Status::Ok();
   };
-
-  StatusOr<std::unique_ptr<pipeline::live::SensorSource>> source =
-      pipeline::live::CreateReplaySource(*sequence, replay);
-  if (!source.ok()) {
-    err << "exosense run: " << source.status().message() << "\n";
-    return 2;
+  EXO_RETURN_IF_ERROR(open("--pose-out", pose_out_, &poses_));
+  EXO_RETURN_IF_ERROR(open("--map-pose-out", map_pose_out_, &map_poses_));
+  if (poses_) {
+    options_.on_pose = [this](double t, const pipeline::EstimatorState& state) {
+      poses_->Write(t, state.T_world_body);
+    };
   }
+  if (map_poses_) {
+    options_.on_map_pose = [this](double t, const core::SE3& T_map_body) {
+      map_poses_->Write(t, T_map_body);
+    };
+  }
+  if (!terrain_out_.empty()) {
+    EXO_ASSIGN_OR_RETURN(windows_, WindowWriter::Open(terrain_out_));
+    options_.on_window = [this](const TerrainWindow& window) { windows_->Write(window); };
+  }
+  options_.on_status = [this](const LiveStatus& status) {
+    if (!quiet_) err_ << StatusLine(status) << "\n";
+    if (!status_json_.empty()) (void)ReplaceFile(status_json_, StatusJson(status).dump());
+  };
+  return Status::Ok();
+}
+
+StatusOr<LiveResult> RunCommand::Walk() {
+  StatusOr<std::unique_ptr<pipeline::live::SensorSource>> source =
+      pipeline::live::CreateReplaySource(*sequence_, replay_);
+  if (!source.ok()) return InvalidArgumentError(source.status().message());
+  // SIGINT/SIGTERM end the walk: what arrived so far is committed.
   g_stop.store(false);
-  options.stop = &g_stop;
+  options_.stop = &g_stop;
   struct sigaction action {
   }, old_int{}, old_term{};
   action.sa_handler = OnStopSignal;
   sigaction(SIGINT, &action, &old_int);
   sigaction(SIGTERM, &action, &old_term);
-  StatusOr<LiveResult> result = pipeline::live::RunLive(**source, map_name, options, sink);
+  StatusOr<LiveResult> result = pipeline::live::RunLive(**source, map_name_, options_, sink_);
   sigaction(SIGINT, &old_int, nullptr);
   sigaction(SIGTERM, &old_term, nullptr);
-  if (!result.ok()) {
-    err << "exosense run: " << result.status().message() << "\n";
-    return 1;
+  if (!result.ok()) return DataLossError(result.status().message());
+  return result;
+}
+
+Status RunCommand::Report(const LiveResult& result) {
+  nlohmann::json summary = SummaryJson(result, replay_.rate);
+  summary["map"] = map_name_;
+  if (store_) {
+    summary["db"] = db_;
+    if (StatusOr<storage::MapSummary> m = store_->FindMap(map_name_); m.ok()) {
+      summary["map_id"] = m->id;
+    }
+  } else {
+    summary["server"] = server_;
+    summary["retries"] = client_->retries();
   }
-  nlohmann::json summary = SummaryJson(*result, replay.rate);
-  if (localize) {
-    const pipeline::live::LocalisationCounts& l = result->localisation;
+  if (localize_) {
+    const pipeline::live::LocalisationCounts& l = result.localisation;
     summary["localisation"] = {{"queries", l.queries},
                                {"replaced", l.replaced},
                                {"errors", l.errors},
@@ -535,36 +565,31 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
                                {"round_trip_ms",
                                 {{"p50", Ms(Quantile(l.round_trip_s, 0.5))},
                                  {"p99", Ms(Quantile(l.round_trip_s, 0.99))}}}};
-    if (!fixes_out.empty()) {
-      if (Status s = core::WriteTumTrajectory(fixes_out, l.fixes); !s.ok()) {
-        err << "exosense run: --fixes: " << s.message() << "\n";
-        return 1;
+    if (!fixes_out_.empty()) {
+      if (Status s = core::WriteTumTrajectory(fixes_out_, l.fixes); !s.ok()) {
+        return DataLossError("--fixes: " + s.message());
       }
     }
   }
-  summary["map"] = map_name;
-  if (store) {
-    summary["db"] = db;
-    if (StatusOr<storage::MapSummary> m = store->FindMap(map_name); m.ok()) {
-      summary["map_id"] = m->id;
-    }
-  } else {
-    summary["server"] = server;
-    summary["retries"] = client->retries();
+  if (json_) {
+    out_ << summary.dump(2) << "\n";
+    return Status::Ok();
   }
-  if (json) {
-    out << summary.dump(2) << "\n";
-  } else {
-    for (const std::string& warning : result->map.warnings) err << "warning: " << warning << "\n";
-    out << "ran " << FormatFixed(result->sequence_s, 1) << " s of sensor data in "
-        << FormatFixed(result->wall_s, 1) << " s (" << summary["frame_sets"] << " frame sets, "
-        << summary["frames_dropped"] << " frames dropped): " << summary["keyframes"]
-        << " keyframes, " << result->map.rooms << " rooms -> session " << result->map.session_id
-        << ", version " << result->map.version_id << "; pose latency p50 "
-        << FormatFixed(summary["pose_latency_ms"]["p50"].get<double>(), 1) << " ms, p99 "
-        << FormatFixed(summary["pose_latency_ms"]["p99"].get<double>(), 1) << " ms\n";
-  }
-  return 0;
+  for (const std::string& warning : result.map.warnings) err_ << "warning: " << warning << "\n";
+  out_ << "ran " << FormatFixed(result.sequence_s, 1) << " s of sensor data in "
+       << FormatFixed(result.wall_s, 1) << " s (" << summary["frame_sets"] << " frame sets, "
+       << summary["frames_dropped"] << " frames dropped): " << summary["keyframes"]
+       << " keyframes, " << result.map.rooms << " rooms -> session " << result.map.session_id
+       << ", version " << result.map.version_id << "; pose latency p50 "
+       << FormatFixed(summary["pose_latency_ms"]["p50"].get<double>(), 1) << " ms, p99 "
+       << FormatFixed(summary["pose_latency_ms"]["p99"].get<double>(), 1) << " ms\n";
+  return Status::Ok();
+}
+
+}  // namespace
+
+int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
+  return RunCommand(out, err).Main(args);
 }
 
 }  // namespace exo::cli

@@ -25,10 +25,12 @@ namespace {
 double CpuSeconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
 
-// What the odometry thread hands the terrain stage: a depth frame at its pose, or a keyframe's
-// request for its submap (a marker, never dropped).
+// What the odometry thread hands the terrain stage: a depth frame at its pose, a new pose (the
+// window follows the body between depth frames), or a keyframe's request for its submap (a
+// marker, never dropped).
 struct DepthItem {
   bool marker = false;
+  bool pose_only = false;
   int terrain_stream = -1;  // TerrainMapper::StreamIndex.
   cv::Mat depth;
   core::SE3 T_world_body;
@@ -222,6 +224,7 @@ class Loop final : public SensorReceiver {
   double last_pose_t_ = 0.0;
   size_t windows_in_period_ = 0;
   Clock::time_point last_window_;
+  double last_window_t_ = -std::numeric_limits<double>::infinity();  // Terrain thread's.
 
   mutable std::mutex fail_mutex_;
   Status error_;  // The first stage error, guarded by fail_mutex_.
@@ -515,6 +518,7 @@ Status Loop::ProcessFrameSet(double t, Clock::time_point first_arrival,
     tracked.push_back(std::move(packet));
   }
   for (SensorPacket& packet : pose_only) pending_.push_back({std::move(packet)});
+  std::optional<DepthItem> pose_item;
   std::vector<std::pair<SensorPacket, core::SE3>> posed;
   if (!images.empty()) {
     // The estimator takes the members in input order (as RunOdometry's frame sets have them).
@@ -540,6 +544,7 @@ Status Loop::ProcessFrameSet(double t, Clock::time_point first_arrival,
       result_.pose_latency_s.push_back(latency_s);
       ++result_.frame_sets;
       if (state.degraded) ++result_.degraded;
+      if (state.keyframe) ++result_.window_solves;
       if (std::isnan(first_pose_t_)) first_pose_t_ = t;
       last_pose_t_ = t;
     }
@@ -551,9 +556,17 @@ Status Loop::ProcessFrameSet(double t, Clock::time_point first_arrival,
     for (SensorPacket& packet : tracked) {
       if (!packet.rgbd.color.empty()) posed.emplace_back(std::move(packet), state.T_world_body);
     }
+    if (terrain_) {
+      pose_item.emplace();
+      pose_item->pose_only = true;
+      pose_item->T_world_body = state.T_world_body;
+      pose_item->timestamp_s = t;
+      pose_item->arrival = first_arrival;
+    }
     last_state_ = std::move(state);
   }
   if (!posed.empty()) RouteRgbd(std::move(posed));
+  if (pose_item) depth_queue_.Push(*std::move(pose_item));
   return Status::Ok();
 }
 
@@ -679,14 +692,20 @@ void Loop::TerrainThread() {
       joiner_.AddSubmap(item->seq, {item->seq, terrain_->Submap(item->T_world_body)});
       continue;
     }
-    if (Status s = terrain_->Integrate(item->terrain_stream, item->depth, item->T_world_body);
-        !s.ok()) {
-      Fail(s.WithContext("terrain at t = " + std::to_string(item->timestamp_s) + " s"));
-      break;
+    if (!item->pose_only) {
+      if (Status s = terrain_->Integrate(item->terrain_stream, item->depth, item->T_world_body);
+          !s.ok()) {
+        Fail(s.WithContext("terrain at t = " + std::to_string(item->timestamp_s) + " s"));
+        break;
+      }
     }
+    // A refresh for new data (depth, or a newer pose of the body), unless newer data already
+    // waits (then it refreshes instead), at most window_max_hz.
     const Clock::time_point now = Clock::now();
-    if (options_.window_max_hz <= 0.0 ||
-        Seconds(now - last_window_) >= 1.0 / options_.window_max_hz) {
+    const bool newer = !item->pose_only || item->timestamp_s > last_window_t_;
+    if (newer && depth_queue_.size() == 0 &&
+        (options_.window_max_hz <= 0.0 ||
+         Seconds(now - last_window_) >= 1.0 / options_.window_max_hz)) {
       PublishWindow(item->T_world_body, item->timestamp_s, item->arrival);
     }
   }
@@ -713,6 +732,7 @@ void Loop::PublishWindow(const core::SE3& T_world_body, double t, Clock::time_po
   }
   result_.window_age_s.push_back(Seconds(now - arrival));
   last_window_ = now;
+  last_window_t_ = t;
   ++windows_in_period_;
 }
 
@@ -842,7 +862,14 @@ StatusOr<LiveResult> Loop::Run(const std::string& map_name) {
       return error_;
     }
   }
+  if (options_.on_status) {  // The last status: how the walk ended.
+    LiveStatus status = Snapshot();
+    status.window_hz = windows_in_period_ / std::max(1e-3, Seconds(Clock::now() - last_status));
+    options_.on_status(status);
+  }
   if (terrain_) result_.map.terrain = terrain_->stats();
+  result_.track_s = odometry_->track_s();
+  result_.estimate_s = odometry_->estimate_s();
   // Commit; a server that is away is waited for (HttpMapSink keeps the chunks meanwhile).
   const Clock::time_point commit_deadline =
       Clock::now() + std::chrono::duration_cast<Clock::duration>(

@@ -15,8 +15,8 @@
 // waits instead and nothing is dropped):
 //  - per camera or RGB-D stream at most `camera_queue` frames wait for the odometry; a new frame
 //    into a full queue drops that stream's oldest. IMU samples are never dropped.
-//  - at most `depth_queue` depth frames wait for the terrain stage; a new one into a full queue
-//    drops the oldest depth frame (keyframe markers are never dropped).
+//  - at most `depth_queue` depth frames and poses wait for the terrain stage; a new one into a
+//    full queue drops the oldest of them (keyframe markers are never dropped).
 //  - while `keyframe_queue` keyframes wait for encoding, the selector takes no new keyframe
 //    (the next frame that qualifies becomes the keyframe instead): counted as deferred.
 //  - the sink never drops: while the server is away, HttpMapSink keeps chunks on disk.
@@ -68,7 +68,7 @@ struct LiveStatus {
   double wall_s = 0.0;
   size_t frame_sets = 0;
   size_t frames_dropped = 0;  // Camera and RGB-D frames, all streams.
-  size_t depth_dropped = 0;
+  size_t depth_dropped = 0;   // Depth frames and poses the terrain stage dropped.
   size_t keyframes = 0;
   size_t keyframes_deferred = 0;
   size_t chunks_sent = 0;
@@ -116,7 +116,7 @@ struct LiveLoopOptions {
   std::function<void(double timestamp_s, const core::SE3& T_map_body)> on_map_pose;
   // Called on the terrain thread with each window refresh.
   std::function<void(const TerrainWindow& window)> on_window;
-  // Called on RunLive's thread every status_period_s.
+  // Called on RunLive's thread every status_period_s, and once when the walk has ended.
   std::function<void(const LiveStatus& status)> on_status;
   // Test seam: called by each stage ("odometry", "terrain", "keyframes", "sink") before each
   // item it processes, e.g. to make one stage slow.
@@ -151,8 +151,12 @@ struct LiveResult {
   core::Trajectory trajectory;  // Every pose, as the odometry gave it.
   size_t frame_sets = 0;
   size_t degraded = 0;
+  // Where the odometry's time went: frame sets that were window keyframes (each a window solve),
+  // and the wall time of tracking (with stereo matching) and of the estimator [s].
+  size_t window_solves = 0;
+  double track_s = 0.0, estimate_s = 0.0;
   std::vector<StreamCounts> streams;
-  size_t depth_dropped = 0;
+  size_t depth_dropped = 0;  // Depth frames and poses the terrain stage dropped.
   size_t keyframes_deferred = 0;
   size_t chunks_sent = 0;
   size_t camera_queue_high = 0, depth_queue_high = 0, keyframe_queue_high = 0;
