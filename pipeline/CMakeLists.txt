@@ -9,6 +9,7 @@ exo_library(exo_pipeline
     graph/odometry_edges.cc
     graph/pose_graph.cc
     keyframe_selector.cc
+    live/internal/frame_sets.cc
     live/live_loop.cc
     live/sensor_source.cc
     merge/internal/merge_terrain.cc

@@ -16,6 +16,7 @@
 #include "pipeline/graph/loop_closer.h"
 #include "pipeline/keyframe_selector.h"
 #include "pipeline/live/internal/bounded_queue.h"
+#include "pipeline/live/internal/frame_sets.h"
 #include "pipeline/session_writer.h"
 #include "pipeline/terrain/terrain_mapper.h"
 
@@ -135,21 +136,12 @@ class Loop final : public SensorReceiver {
 
   StatusOr<LiveResult> Run(const std::string& map_name);
 
-  void Deliver(SensorPacket packet) override;
-  void EndOfStream(int stream, const Status& status) override;
+  void Deliver(SensorPacket packet) override { frames_->Deliver(std::move(packet)); }
+  void EndOfStream(int stream, const Status& status) override {
+    frames_->EndOfStream(stream, status);
+  }
 
  private:
-  enum class Role { kIgnored, kImu, kMember, kRight, kPoseOnly };
-  struct StreamState {
-    Role role = Role::kIgnored;
-    int input = -1;  // kMember: the odometry input; kRight: the left camera's input.
-    std::deque<SensorPacket> queue;
-    double watermark = -std::numeric_limits<double>::infinity();
-    Clock::time_point last_arrival;
-    bool ended = false;
-    StreamCounts counts;
-  };
-
   Status Setup(const std::string& map_name);
   void Fail(const Status& status);
   bool failed() const {
@@ -159,13 +151,7 @@ class Loop final : public SensorReceiver {
 
   // Odometry stage.
   void OdometryThread();
-  bool NextFrameSet(std::unique_lock<std::mutex>& lock, double* t, Clock::time_point* first);
-  bool CaughtUp(double t, Clock::time_point first_arrival, Clock::time_point now) const;
-  void TakeFrameSet(double t, std::vector<SensorPacket>* set, std::map<int, SensorPacket>* rights,
-                    std::vector<core::ImuSample>* imu);
-  Status ProcessFrameSet(double t, Clock::time_point first_arrival, std::vector<SensorPacket> set,
-                         std::map<int, SensorPacket> rights,
-                         const std::vector<core::ImuSample>& imu);
+  Status ProcessFrameSet(internal::FrameSet set);
   void Query(const SensorPacket& packet, const core::SE3& T_odom_body);
   void ResolvePending(const core::Trajectory& around,
                       std::vector<std::pair<SensorPacket, core::SE3>>* posed);
@@ -190,15 +176,7 @@ class Loop final : public SensorReceiver {
   int mapped_stream_ = -1;           // Index into rig_.streams.
   std::vector<int> terrain_stream_;  // Per rig stream: TerrainMapper::StreamIndex, or -1.
 
-  // Input side: guarded by in_mutex_.
-  mutable std::mutex in_mutex_;
-  std::condition_variable in_ready_;  // Something arrived or ended (the odometry thread waits).
-  std::condition_variable in_space_;  // A queue has room (paced producers wait).
-  std::vector<StreamState> streams_;
-  double processed_t_ = -std::numeric_limits<double>::infinity();
-  bool closing_ = false;
-  size_t camera_queue_high_ = 0;
-
+  std::optional<internal::FrameSetAssembler> frames_;  // From Setup on.
   internal::BoundedQueue<DepthItem> depth_queue_;
   internal::BoundedQueue<KeyframeItem> keyframe_queue_;
   internal::BoundedQueue<QueryItem> query_queue_;
@@ -254,33 +232,35 @@ Status Loop::Setup(const std::string& map_name) {
     if (!created.ok()) return created.status().WithContext("terrain");
     terrain_.emplace(*std::move(created));
   }
-  streams_.resize(rig_.streams.size());
   terrain_stream_.assign(rig_.streams.size(), -1);
   const auto& inputs = odometry_->inputs();
+  std::vector<internal::StreamSetup> setups(rig_.streams.size());
   for (size_t k = 0; k < rig_.streams.size(); ++k) {
     const SensorStream& s = rig_.streams[k];
-    StreamState& state = streams_[k];
-    state.counts.name = s.sensor.name;
+    internal::StreamSetup& setup = setups[k];
+    setup.name = s.sensor.name;
     if (terrain_) terrain_stream_[k] = terrain_->StreamIndex(s.sensor.name);
     if (&s == odometry_->imu()) {
-      state.role = Role::kImu;
+      setup.role = internal::StreamRole::kImu;
       continue;
     }
     for (size_t i = 0; i < inputs.size(); ++i) {
       if (inputs[i].stream != &s) continue;
-      state.input = static_cast<int>(i);
-      state.role = inputs[i].is_right ? Role::kRight : Role::kMember;
+      setup.input = static_cast<int>(i);
+      setup.role =
+          inputs[i].is_right ? internal::StreamRole::kRight : internal::StreamRole::kMember;
     }
-    if (state.role == Role::kRight) {
+    if (setup.role == internal::StreamRole::kRight) {
       for (size_t i = 0; i < inputs.size(); ++i) {
-        if (inputs[i].stereo_right == state.input) state.input = static_cast<int>(i);
+        if (inputs[i].stereo_right == setup.input) setup.input = static_cast<int>(i);
       }
     }
-    if (state.role == Role::kIgnored && s.sensor.kind == SensorKind::kRgbd &&
+    if (setup.role == internal::StreamRole::kIgnored && s.sensor.kind == SensorKind::kRgbd &&
         (terrain_stream_[k] >= 0 || static_cast<int>(k) == mapped_stream_)) {
-      state.role = Role::kPoseOnly;
+      setup.role = internal::StreamRole::kPoseOnly;
     }
   }
+  frames_.emplace(std::move(setups), paced_, options_.camera_queue, options_.max_wait_s);
   if (mapper.loop_closure && mapper.vocabulary) {
     loop_closer_.emplace(mapper.vocabulary, mapper.loop_closure_options);
   }
@@ -303,12 +283,7 @@ void Loop::Fail(const Status& status) {
     if (error_.ok()) error_ = status;
     done_.notify_all();
   }
-  {
-    std::lock_guard<std::mutex> lock(in_mutex_);
-    closing_ = true;
-  }
-  in_ready_.notify_all();
-  in_space_.notify_all();
+  if (frames_) frames_->Close();
   depth_queue_.Close();
   keyframe_queue_.Close();
   query_queue_.Close();
@@ -316,153 +291,11 @@ void Loop::Fail(const Status& status) {
   joiner_.SubmapsDone();
 }
 
-void Loop::Deliver(SensorPacket packet) {
-  std::unique_lock<std::mutex> lock(in_mutex_);
-  if (packet.stream < 0 || packet.stream >= static_cast<int>(streams_.size())) return;
-  StreamState& s = streams_[static_cast<size_t>(packet.stream)];
-  ++s.counts.delivered;
-  if (s.role == Role::kIgnored || closing_) return;
-  if (s.role != Role::kImu) {
-    // Waiting first: the odometry reads the watermark as "this stream has delivered up to here",
-    // which holds only once the packet is in the queue.
-    if (paced_) {
-      in_space_.wait(lock, [&] { return closing_ || s.queue.size() < options_.camera_queue; });
-      if (closing_) return;
-    }
-    if (packet.timestamp_s <= processed_t_) {  // Its frame set has gone without it.
-      ++s.counts.late;
-      s.watermark = std::max(s.watermark, packet.timestamp_s);
-      in_ready_.notify_all();
-      return;
-    }
-    if (!paced_ && s.queue.size() >= options_.camera_queue) {
-      s.queue.pop_front();
-      ++s.counts.dropped;
-    }
-  }
-  s.watermark = std::max(s.watermark, packet.timestamp_s);
-  s.last_arrival = packet.arrival;
-  s.queue.push_back(std::move(packet));
-  if (s.role != Role::kImu) camera_queue_high_ = std::max(camera_queue_high_, s.queue.size());
-  in_ready_.notify_all();
-}
-
-void Loop::EndOfStream(int stream, const Status& status) {
-  std::lock_guard<std::mutex> lock(in_mutex_);
-  if (stream < 0 || stream >= static_cast<int>(streams_.size())) return;
-  streams_[static_cast<size_t>(stream)].ended = true;
-  if (!status.ok()) streams_[static_cast<size_t>(stream)].counts.error = status.message();
-  in_ready_.notify_all();
-}
-
-bool Loop::CaughtUp(double t, Clock::time_point first_arrival, Clock::time_point now) const {
-  const bool waited_enough = !paced_ && Seconds(now - first_arrival) > options_.max_wait_s;
-  for (const StreamState& s : streams_) {
-    if (s.role == Role::kIgnored || s.ended || waited_enough) continue;
-    // A live stream silent for a second is not waited for (a driver that hangs).
-    if (!paced_ && s.watermark > -std::numeric_limits<double>::infinity() &&
-        Seconds(now - s.last_arrival) > 1.0) {
-      continue;
-    }
-    if (s.role == Role::kImu) {
-      // The estimator interpolates at t between its neighbours: two samples at or after t.
-      const size_t after = static_cast<size_t>(
-          std::count_if(s.queue.begin(), s.queue.end(),
-                        [t](const SensorPacket& p) { return p.timestamp_s >= t; }));
-      if (after < 2) return false;
-    } else if (s.watermark < t) {
-      return false;
-    }
-  }
-  return true;
-}
-
-bool Loop::NextFrameSet(std::unique_lock<std::mutex>& lock, double* t, Clock::time_point* first) {
-  for (;;) {
-    if (closing_) return false;
-    double next = std::numeric_limits<double>::infinity();
-    bool open = false;
-    for (const StreamState& s : streams_) {
-      if (s.role != Role::kMember && s.role != Role::kPoseOnly) continue;
-      if (!s.queue.empty()) next = std::min(next, s.queue.front().timestamp_s);
-      if (!s.ended || !s.queue.empty()) open = true;
-    }
-    if (!open) return false;
-    if (std::isfinite(next)) {
-      Clock::time_point arrival = Clock::time_point::max();
-      for (const StreamState& s : streams_) {
-        if ((s.role == Role::kMember || s.role == Role::kPoseOnly) && !s.queue.empty() &&
-            s.queue.front().timestamp_s == next) {
-          arrival = std::min(arrival, s.queue.front().arrival);
-        }
-      }
-      const Clock::time_point now = Clock::now();
-      if (CaughtUp(next, arrival, now)) {
-        *t = next;
-        *first = arrival;
-        return true;
-      }
-      in_ready_.wait_until(
-          lock, std::min(now + std::chrono::milliseconds(5),
-                         arrival + std::chrono::duration_cast<Clock::duration>(
-                                       std::chrono::duration<double>(options_.max_wait_s))));
-    } else {
-      in_ready_.wait_for(lock, std::chrono::milliseconds(20));
-    }
-  }
-}
-
-void Loop::TakeFrameSet(double t, std::vector<SensorPacket>* set,
-                        std::map<int, SensorPacket>* rights, std::vector<core::ImuSample>* imu) {
-  for (StreamState& s : streams_) {
-    if ((s.role == Role::kMember || s.role == Role::kPoseOnly) && !s.queue.empty() &&
-        s.queue.front().timestamp_s == t) {
-      set->push_back(std::move(s.queue.front()));
-      s.queue.pop_front();
-      ++s.counts.used;
-    }
-  }
-  for (StreamState& s : streams_) {
-    if (s.role == Role::kRight) {
-      // The partner of the left camera's frame of the same index, when it came.
-      for (const SensorPacket& left : *set) {
-        if (streams_[static_cast<size_t>(left.stream)].input != s.input) continue;
-        while (!s.queue.empty() && s.queue.front().index < left.index) s.queue.pop_front();
-        if (!s.queue.empty() && s.queue.front().index == left.index) {
-          rights->emplace(s.input, std::move(s.queue.front()));
-          s.queue.pop_front();
-          ++s.counts.used;
-        }
-      }
-    } else if (s.role == Role::kImu) {
-      // Every sample before t and the first two at or after it.
-      size_t after = 0;
-      while (!s.queue.empty() && after < 2) {
-        if (s.queue.front().timestamp_s >= t) ++after;
-        imu->push_back(s.queue.front().imu);
-        s.queue.pop_front();
-        ++s.counts.used;
-      }
-    }
-  }
-  processed_t_ = t;
-}
-
 void Loop::OdometryThread() {
-  for (;;) {
-    double t = 0.0;
-    Clock::time_point first;
-    std::vector<SensorPacket> set;
-    std::map<int, SensorPacket> rights;
-    std::vector<core::ImuSample> imu;
-    {
-      std::unique_lock<std::mutex> lock(in_mutex_);
-      if (!NextFrameSet(lock, &t, &first)) break;
-      TakeFrameSet(t, &set, &rights, &imu);
-    }
-    in_space_.notify_all();
+  while (std::optional<internal::FrameSet> set = frames_->Next()) {
     if (options_.stage_hook) options_.stage_hook("odometry");
-    if (Status s = ProcessFrameSet(t, first, std::move(set), std::move(rights), imu); !s.ok()) {
+    const double t = set->timestamp_s;
+    if (Status s = ProcessFrameSet(*std::move(set)); !s.ok()) {
       Fail(s.WithContext("odometry at t = " + std::to_string(t) + " s"));
       return;
     }
@@ -487,16 +320,16 @@ void Loop::OdometryThread() {
   query_queue_.Close();
 }
 
-Status Loop::ProcessFrameSet(double t, Clock::time_point first_arrival,
-                             std::vector<SensorPacket> set, std::map<int, SensorPacket> rights,
-                             const std::vector<core::ImuSample>& imu) {
-  for (const core::ImuSample& sample : imu) odometry_->AddImu(sample);
+Status Loop::ProcessFrameSet(internal::FrameSet set) {
+  const double t = set.timestamp_s;
+  const Clock::time_point first_arrival = set.first_arrival;
+  for (const core::ImuSample& sample : set.imu) odometry_->AddImu(sample);
   std::vector<CameraImages> images;
   std::vector<SensorPacket> pose_only;
   std::vector<SensorPacket> tracked;
-  for (SensorPacket& packet : set) {
-    const StreamState& s = streams_[static_cast<size_t>(packet.stream)];
-    if (s.role == Role::kPoseOnly) {
+  for (SensorPacket& packet : set.members) {
+    const internal::StreamSetup& s = frames_->stream(packet.stream);
+    if (s.role == internal::StreamRole::kPoseOnly) {
       pose_only.push_back(std::move(packet));
       continue;
     }
@@ -511,7 +344,7 @@ Status Loop::ProcessFrameSet(double t, Clock::time_point first_arrival,
         camera.depth_scale_m = packet.rgbd.depth_scale_m;
       }
     }
-    if (auto right = rights.find(s.input); right != rights.end()) {
+    if (auto right = set.rights.find(s.input); right != set.rights.end()) {
       camera.right_grey = right->second.grey;
     }
     images.push_back(std::move(camera));
@@ -566,7 +399,9 @@ Status Loop::ProcessFrameSet(double t, Clock::time_point first_arrival,
     last_state_ = std::move(state);
   }
   if (!posed.empty()) RouteRgbd(std::move(posed));
-  if (pose_item) depth_queue_.Push(*std::move(pose_item));
+  // The window follows a pose only while the terrain stage keeps up: a pose never waits, nor
+  // makes a depth frame drop.
+  if (pose_item && depth_queue_.size() == 0) depth_queue_.Push(*std::move(pose_item));
   return Status::Ok();
 }
 
@@ -685,28 +520,30 @@ void Loop::LocaliseThread() {
 }
 
 void Loop::TerrainThread() {
+  // The newest data not yet in a published window: refreshed once nothing newer waits (then the
+  // newer data refreshes instead), at most window_max_hz.
+  std::optional<DepthItem> due;
   while (std::optional<DepthItem> item = depth_queue_.Pop()) {
     if (failed()) break;
     if (options_.stage_hook) options_.stage_hook("terrain");
     if (item->marker) {
       joiner_.AddSubmap(item->seq, {item->seq, terrain_->Submap(item->T_world_body)});
-      continue;
-    }
-    if (!item->pose_only) {
+    } else if (!item->pose_only) {
       if (Status s = terrain_->Integrate(item->terrain_stream, item->depth, item->T_world_body);
           !s.ok()) {
         Fail(s.WithContext("terrain at t = " + std::to_string(item->timestamp_s) + " s"));
         break;
       }
+      item->depth.release();
+      due = std::move(item);
+    } else if (item->timestamp_s > last_window_t_) {
+      due = std::move(item);
     }
-    // A refresh for new data (depth, or a newer pose of the body), unless newer data already
-    // waits (then it refreshes instead), at most window_max_hz.
-    const Clock::time_point now = Clock::now();
-    const bool newer = !item->pose_only || item->timestamp_s > last_window_t_;
-    if (newer && depth_queue_.size() == 0 &&
+    if (due && depth_queue_.size() == 0 &&
         (options_.window_max_hz <= 0.0 ||
-         Seconds(now - last_window_) >= 1.0 / options_.window_max_hz)) {
-      PublishWindow(item->T_world_body, item->timestamp_s, item->arrival);
+         Seconds(Clock::now() - last_window_) >= 1.0 / options_.window_max_hz)) {
+      PublishWindow(due->T_world_body, due->timestamp_s, due->arrival);
+      due.reset();
     }
   }
   joiner_.SubmapsDone();
@@ -780,13 +617,8 @@ void Loop::SinkThread() {
 LiveStatus Loop::Snapshot() const {
   LiveStatus status;
   status.wall_s = Seconds(Clock::now() - start_);
-  {
-    std::lock_guard<std::mutex> lock(in_mutex_);
-    for (const StreamState& s : streams_) {
-      status.frames_dropped += s.counts.dropped;
-      if (s.role != Role::kImu) status.camera_queued += s.queue.size();
-    }
-  }
+  status.frames_dropped = frames_->dropped();
+  status.camera_queued = frames_->queued();
   {
     std::lock_guard<std::mutex> lock(result_mutex_);
     status.sensor_time_s = std::isnan(first_pose_t_) ? 0.0 : last_pose_t_ - first_pose_t_;
@@ -894,14 +726,14 @@ StatusOr<LiveResult> Loop::Run(const std::string& map_name) {
   }
   result_.chunks_sent = writer_.chunks_sent();
   result_.depth_dropped = depth_queue_.dropped();
-  result_.camera_queue_high = camera_queue_high_;
+  result_.camera_queue_high = frames_->high_water();
   result_.depth_queue_high = depth_queue_.high_water();
   result_.keyframe_queue_high = keyframe_queue_.high_water();
-  for (StreamState& s : streams_) {
-    if (s.role == Role::kIgnored && s.counts.delivered == 0) continue;
-    result_.streams.push_back(s.counts);
-    if (!s.counts.error.empty()) {
-      result_.map.warnings.push_back("stream " + s.counts.name + " ended: " + s.counts.error);
+  for (const StreamCounts& counts : frames_->counts()) {
+    if (counts.delivered == 0 && counts.error.empty()) continue;
+    result_.streams.push_back(counts);
+    if (!counts.error.empty()) {
+      result_.map.warnings.push_back("stream " + counts.name + " ended: " + counts.error);
     }
   }
   result_.wall_s = Seconds(Clock::now() - start_);

@@ -1,0 +1,191 @@
+#include "pipeline/live/internal/frame_sets.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace exo::pipeline::live::internal {
+namespace {
+
+double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
+
+}  // namespace
+
+FrameSetAssembler::FrameSetAssembler(std::vector<StreamSetup> streams, bool paced,
+                                     size_t camera_queue, double max_wait_s)
+    : paced_(paced), camera_queue_(camera_queue), max_wait_s_(max_wait_s) {
+  for (StreamSetup& setup : streams) {
+    StreamState state;
+    state.counts.name = setup.name;
+    state.setup = std::move(setup);
+    streams_.push_back(std::move(state));
+  }
+}
+
+void FrameSetAssembler::Deliver(SensorPacket packet) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  if (packet.stream < 0 || packet.stream >= static_cast<int>(streams_.size())) return;
+  StreamState& s = streams_[static_cast<size_t>(packet.stream)];
+  ++s.counts.delivered;
+  if (s.setup.role == StreamRole::kIgnored || closed_) return;
+  if (s.setup.role != StreamRole::kImu) {
+    // Waiting first: Next reads the watermark as "this stream has delivered up to here", which
+    // holds only once the packet is in the queue.
+    if (paced_) {
+      space_.wait(lock, [&] { return closed_ || s.queue.size() < camera_queue_; });
+      if (closed_) return;
+    }
+    if (packet.timestamp_s <= taken_t_) {  // Its frame set has gone without it.
+      ++s.counts.late;
+      s.watermark = std::max(s.watermark, packet.timestamp_s);
+      ready_.notify_all();
+      return;
+    }
+    if (!paced_ && s.queue.size() >= camera_queue_) {
+      s.queue.pop_front();
+      ++s.counts.dropped;
+    }
+  }
+  s.watermark = std::max(s.watermark, packet.timestamp_s);
+  s.last_arrival = packet.arrival;
+  s.queue.push_back(std::move(packet));
+  if (s.setup.role != StreamRole::kImu) high_water_ = std::max(high_water_, s.queue.size());
+  ready_.notify_all();
+}
+
+void FrameSetAssembler::EndOfStream(int stream, const Status& status) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (stream < 0 || stream >= static_cast<int>(streams_.size())) return;
+  streams_[static_cast<size_t>(stream)].ended = true;
+  if (!status.ok()) streams_[static_cast<size_t>(stream)].counts.error = status.message();
+  ready_.notify_all();
+}
+
+void FrameSetAssembler::Close() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  closed_ = true;
+  ready_.notify_all();
+  space_.notify_all();
+}
+
+bool FrameSetAssembler::CaughtUp(double t, Clock::time_point first_arrival,
+                                 Clock::time_point now) const {
+  const bool waited_enough = !paced_ && Seconds(now - first_arrival) > max_wait_s_;
+  for (const StreamState& s : streams_) {
+    if (s.setup.role == StreamRole::kIgnored || s.ended || waited_enough) continue;
+    // A live stream silent for a second is not waited for (a driver that hangs).
+    if (!paced_ && std::isfinite(s.watermark) && Seconds(now - s.last_arrival) > 1.0) continue;
+    if (s.setup.role == StreamRole::kImu) {
+      // The estimator interpolates at t between its neighbours: two samples at or after t.
+      const auto after = std::count_if(s.queue.begin(), s.queue.end(),
+                                       [t](const SensorPacket& p) { return p.timestamp_s >= t; });
+      if (after < 2) return false;
+    } else if (s.watermark < t) {
+      return false;
+    }
+  }
+  return true;
+}
+
+std::optional<FrameSet> FrameSetAssembler::Next() {
+  std::optional<FrameSet> set;
+  {
+    std::unique_lock<std::mutex> lock(mutex_);
+    while (!set) {
+      if (closed_) return std::nullopt;
+      double next = std::numeric_limits<double>::infinity();
+      bool open = false;
+      for (const StreamState& s : streams_) {
+        if (!InSets(s)) continue;
+        if (!s.queue.empty()) next = std::min(next, s.queue.front().timestamp_s);
+        if (!s.ended || !s.queue.empty()) open = true;
+      }
+      if (!open) return std::nullopt;
+      if (!std::isfinite(next)) {
+        ready_.wait_for(lock, std::chrono::milliseconds(20));
+        continue;
+      }
+      Clock::time_point arrival = Clock::time_point::max();
+      for (const StreamState& s : streams_) {
+        if (InSets(s) && !s.queue.empty() && s.queue.front().timestamp_s == next) {
+          arrival = std::min(arrival, s.queue.front().arrival);
+        }
+      }
+      const Clock::time_point now = Clock::now();
+      if (CaughtUp(next, arrival, now)) {
+        set = Take(next, arrival);
+      } else {
+        const auto give_up = arrival + std::chrono::duration_cast<Clock::duration>(
+                                           std::chrono::duration<double>(max_wait_s_));
+        ready_.wait_until(lock, std::min(now + std::chrono::milliseconds(5), give_up));
+      }
+    }
+  }
+  space_.notify_all();
+  return set;
+}
+
+FrameSet FrameSetAssembler::Take(double t, Clock::time_point first_arrival) {
+  FrameSet set;
+  set.timestamp_s = t;
+  set.first_arrival = first_arrival;
+  for (StreamState& s : streams_) {
+    if (InSets(s) && !s.queue.empty() && s.queue.front().timestamp_s == t) {
+      set.members.push_back(std::move(s.queue.front()));
+      s.queue.pop_front();
+      ++s.counts.used;
+    }
+  }
+  for (StreamState& s : streams_) {
+    if (s.setup.role == StreamRole::kRight) {
+      // The partner of the left camera's frame of the same index, when it came.
+      for (const SensorPacket& left : set.members) {
+        if (streams_[static_cast<size_t>(left.stream)].setup.input != s.setup.input) continue;
+        while (!s.queue.empty() && s.queue.front().index < left.index) s.queue.pop_front();
+        if (!s.queue.empty() && s.queue.front().index == left.index) {
+          set.rights.emplace(s.setup.input, std::move(s.queue.front()));
+          s.queue.pop_front();
+          ++s.counts.used;
+        }
+      }
+    } else if (s.setup.role == StreamRole::kImu) {
+      // Every sample before t and the first two at or after it.
+      size_t after = 0;
+      while (!s.queue.empty() && after < 2) {
+        if (s.queue.front().timestamp_s >= t) ++after;
+        set.imu.push_back(s.queue.front().imu);
+        s.queue.pop_front();
+        ++s.counts.used;
+      }
+    }
+  }
+  taken_t_ = t;
+  return set;
+}
+
+std::vector<StreamCounts> FrameSetAssembler::counts() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<StreamCounts> out;
+  for (const StreamState& s : streams_) out.push_back(s.counts);
+  return out;
+}
+
+size_t FrameSetAssembler::queued() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  size_t n = 0;
+  for (const StreamState& s : streams_) n += s.setup.role == StreamRole::kImu ? 0 : s.queue.size();
+  return n;
+}
+
+size_t FrameSetAssembler::dropped() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  size_t n = 0;
+  for (const StreamState& s : streams_) n += s.counts.dropped;
+  return n;
+}
+
+size_t FrameSetAssembler::high_water() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return high_water_;
+}
+
+}  // namespace exo::pipeline::live::internal

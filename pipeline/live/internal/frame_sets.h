@@ -1,0 +1,94 @@
+// The live loop's input side: per-stream queues that the source's threads fill, and the frame
+// sets the odometry takes from them in time order (live_loop.h states the rules: the camera queue
+// bound and its drop rule, waiting for every stream and two IMU samples past a set's time, not
+// waiting for a late or silent live stream). Thread-safe: Deliver and EndOfStream from the
+// source's threads, Next from the odometry's, the rest from anywhere.
+#ifndef EXO_PIPELINE_LIVE_INTERNAL_FRAME_SETS_H_
+#define EXO_PIPELINE_LIVE_INTERNAL_FRAME_SETS_H_
+
+#include <condition_variable>
+#include <deque>
+#include <limits>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <vector>
+
+#include "core/imu_sample.h"
+#include "pipeline/live/live_loop.h"
+#include "pipeline/live/sensor_source.h"
+
+namespace exo::pipeline::live::internal {
+
+// What a stream is to the odometry.
+enum class StreamRole {
+  kIgnored,   // Delivered and counted, not used.
+  kImu,       // The odometry's IMU: never dropped.
+  kMember,    // A camera the odometry tracks: its frames make frame sets.
+  kRight,     // The right camera of a stereo pair: joins its left camera's frame of one index.
+  kPoseOnly,  // An RGB-D camera the odometry does not track: in sets, posed by interpolation.
+};
+
+struct StreamSetup {
+  std::string name;
+  StreamRole role = StreamRole::kIgnored;
+  int input = -1;  // kMember: the odometry input; kRight: its left camera's input.
+};
+
+struct FrameSet {
+  double timestamp_s = 0.0;
+  Clock::time_point first_arrival;     // The earliest arrival among its members.
+  std::vector<SensorPacket> members;   // kMember and kPoseOnly frames of this time.
+  std::map<int, SensorPacket> rights;  // By their left camera's input.
+  std::vector<core::ImuSample> imu;    // To feed before it: all before its time, two after.
+};
+
+class FrameSetAssembler {
+ public:
+  FrameSetAssembler(std::vector<StreamSetup> streams, bool paced, size_t camera_queue,
+                    double max_wait_s);
+
+  void Deliver(SensorPacket packet);
+  void EndOfStream(int stream, const Status& status);
+  // The next frame set in time order; waits for it. Empty once every member stream has ended and
+  // its queue is drained, or after Close.
+  std::optional<FrameSet> Next();
+  // Ends Next and wakes producers waiting for room; later deliveries are counted and discarded.
+  void Close();
+
+  const StreamSetup& stream(int k) const { return streams_[static_cast<size_t>(k)].setup; }
+  std::vector<StreamCounts> counts() const;
+  size_t queued() const;   // Camera and RGB-D frames waiting, all streams.
+  size_t dropped() const;  // By the camera queue rule, all streams.
+  size_t high_water() const;
+
+ private:
+  struct StreamState {
+    StreamSetup setup;
+    std::deque<SensorPacket> queue;
+    double watermark = -std::numeric_limits<double>::infinity();
+    Clock::time_point last_arrival;
+    bool ended = false;
+    StreamCounts counts;
+  };
+  static bool InSets(const StreamState& s) {
+    return s.setup.role == StreamRole::kMember || s.setup.role == StreamRole::kPoseOnly;
+  }
+  bool CaughtUp(double t, Clock::time_point first_arrival, Clock::time_point now) const;
+  FrameSet Take(double t, Clock::time_point first_arrival);
+
+  const bool paced_;
+  const size_t camera_queue_;
+  const double max_wait_s_;
+  mutable std::mutex mutex_;
+  std::condition_variable ready_;     // Something arrived or ended (Next waits).
+  std::condition_variable space_;     // A queue has room (paced producers wait).
+  std::vector<StreamState> streams_;  // Guarded by mutex_, as are the three below.
+  double taken_t_ = -std::numeric_limits<double>::infinity();
+  bool closed_ = false;
+  size_t high_water_ = 0;
+};
+
+}  // namespace exo::pipeline::live::internal
+
+#endif  // EXO_PIPELINE_LIVE_INTERNAL_FRAME_SETS_H_
