@@ -49,6 +49,7 @@ exo_test(clients_test
     cli/flags_test.cc
     cli/relocalize_command_test.cc
     cli/run_command_test.cc
+    cli/truth_alignment_test.cc
   DEPS exo_clients exo_storage exo_sim exo_pipeline nlohmann_json::nlohmann_json SQLite::SQLite3
     opencv_imgcodecs)
 

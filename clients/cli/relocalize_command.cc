@@ -337,12 +337,7 @@ std::optional<core::SE3> GroundTruth(const pipeline::Sequence& sequence, double 
 // fixes themselves (robustly), when there are 3 or more.
 void AlignByFixes(const std::vector<std::pair<core::SE3, core::SE3>>& fix_and_truth, MapQuery* q) {
   if (q->truth || !q->client || q->sequence.groundtruth.empty()) return;
-  std::vector<Eigen::Vector3d> in_map, in_truth;
-  for (const auto& [fix, gt] : fix_and_truth) {
-    in_map.push_back(fix.translation());
-    in_truth.push_back(gt.translation());
-  }
-  StatusOr<TruthAlignment> truth = FitMapToTruth(in_map, in_truth, true);
+  StatusOr<TruthAlignment> truth = FitFixesToTruth(fix_and_truth);
   if (truth.ok()) {
     q->truth = *std::move(truth);
   } else {

@@ -58,64 +58,86 @@ StatusOr<TruthAlignment> AlignMapToTruth(storage::MapStore* store, int64_t map_i
             : "fewer than 3 keyframes of the map version lie within their recording's ground "
               "truth");
   }
-  EXO_ASSIGN_OR_RETURN(TruthAlignment fit, FitMapToTruth(in_map, in_truth, false));
+  EXO_ASSIGN_OR_RETURN(TruthAlignment fit, FitMapToTruth(in_map, in_truth));
   fit.basis = "keyframes";
   fit.sources = std::move(alignment.sources);
   return fit;
 }
 
-namespace {
-
-// Umeyama's rigid fit of the pairs selected by `use` (truth <- map); the residual per pair.
-core::SE3 FitRigid(const std::vector<Eigen::Vector3d>& in_map,
-                   const std::vector<Eigen::Vector3d>& in_truth, const std::vector<bool>& use,
-                   std::vector<double>* residuals) {
-  const auto n = static_cast<Eigen::Index>(std::count(use.begin(), use.end(), true));
-  Eigen::Matrix3Xd src(3, n), dst(3, n);
-  for (size_t i = 0, c = 0; i < in_map.size(); ++i) {
-    if (!use[i]) continue;
-    src.col(static_cast<Eigen::Index>(c)) = in_map[i];
-    dst.col(static_cast<Eigen::Index>(c++)) = in_truth[i];
-  }
-  const Eigen::Matrix4d T = Eigen::umeyama(src, dst, false);
-  const core::SE3 T_truth_map(Eigen::Quaterniond(Eigen::Matrix3d(T.topLeftCorner<3, 3>())),
-                              T.topRightCorner<3, 1>());
-  residuals->clear();
-  for (size_t i = 0; i < in_map.size(); ++i) {
-    residuals->push_back((T_truth_map * in_map[i] - in_truth[i]).norm());
-  }
-  return T_truth_map;
-}
-
-}  // namespace
-
 StatusOr<TruthAlignment> FitMapToTruth(const std::vector<Eigen::Vector3d>& in_map,
-                                       const std::vector<Eigen::Vector3d>& in_truth, bool robust) {
+                                       const std::vector<Eigen::Vector3d>& in_truth) {
   if (in_map.size() != in_truth.size() || in_map.size() < 3) {
     return InvalidArgumentError("a rigid fit needs 3 or more pairs of positions");
   }
-  std::vector<bool> use(in_map.size(), true);
-  std::vector<double> residuals;
-  core::SE3 T_truth_map = FitRigid(in_map, in_truth, use, &residuals);
-  if (robust) {
-    std::vector<double> sorted = residuals;
-    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-    const double limit = std::max(0.10, 3.0 * sorted[sorted.size() / 2]);
-    for (size_t i = 0; i < use.size(); ++i) use[i] = residuals[i] <= limit;
-    if (std::count(use.begin(), use.end(), true) >= 3) {
-      T_truth_map = FitRigid(in_map, in_truth, use, &residuals);
+  Eigen::Matrix3Xd src(3, static_cast<Eigen::Index>(in_map.size()));
+  Eigen::Matrix3Xd dst(3, static_cast<Eigen::Index>(in_map.size()));
+  for (size_t i = 0; i < in_map.size(); ++i) {
+    src.col(static_cast<Eigen::Index>(i)) = in_map[i];
+    dst.col(static_cast<Eigen::Index>(i)) = in_truth[i];
+  }
+  const Eigen::Matrix4d T = Eigen::umeyama(src, dst, false);  // truth <- map
+  const core::SE3 T_truth_map(Eigen::Quaterniond(Eigen::Matrix3d(T.topLeftCorner<3, 3>())),
+                              T.topRightCorner<3, 1>());
+  TruthAlignment alignment;
+  alignment.basis = "keyframes";
+  double sq = 0.0;
+  for (size_t i = 0; i < in_map.size(); ++i) {
+    sq += (T_truth_map * in_map[i] - in_truth[i]).squaredNorm();
+  }
+  alignment.pairs = in_map.size();
+  alignment.rms_m = std::sqrt(sq / static_cast<double>(in_map.size()));
+  alignment.T_map_truth = T_truth_map.Inverse();
+  return alignment;
+}
+
+StatusOr<TruthAlignment> FitFixesToTruth(
+    const std::vector<std::pair<core::SE3, core::SE3>>& fix_and_truth) {
+  if (fix_and_truth.size() < 3) {
+    return InvalidArgumentError("an alignment by fixes needs 3 or more of them");
+  }
+  std::vector<core::SE3> estimates;  // T_map_truth, one per fix.
+  for (const auto& [T_map_body, T_truth_body] : fix_and_truth) {
+    estimates.push_back(T_map_body * T_truth_body.Inverse());
+  }
+  const auto agree = [](const core::SE3& a, const core::SE3& b) {
+    const core::SE3 d = a.Inverse() * b;
+    return d.translation().norm() <= 0.10 && core::RotationAngle(d.rotation()) <= 5.0 * M_PI / 180;
+  };
+  // The estimate the most others agree with, then the mean of those.
+  size_t best = 0, best_support = 0;
+  for (size_t i = 0; i < estimates.size(); ++i) {
+    size_t support = 0;
+    for (const core::SE3& other : estimates) support += agree(estimates[i], other) ? 1 : 0;
+    if (support > best_support) {
+      best = i;
+      best_support = support;
     }
   }
+  Eigen::Vector4d q_sum = Eigen::Vector4d::Zero();
+  Eigen::Vector3d t_sum = Eigen::Vector3d::Zero();
+  const Eigen::Quaterniond& q_ref = estimates[best].rotation();
+  std::vector<size_t> used;
+  for (size_t i = 0; i < estimates.size(); ++i) {
+    if (!agree(estimates[best], estimates[i])) continue;
+    Eigen::Quaterniond q = estimates[i].rotation();
+    if (q.dot(q_ref) < 0) q.coeffs() = -q.coeffs();  // One hemisphere, for the mean.
+    q_sum += q.coeffs();
+    t_sum += estimates[i].translation();
+    used.push_back(i);
+  }
+  Eigen::Quaterniond q_mean;
+  q_mean.coeffs() = q_sum.normalized();
+  const core::SE3 T_map_truth(q_mean, t_sum / static_cast<double>(used.size()));
   TruthAlignment alignment;
   alignment.basis = "fixes";
+  alignment.pairs = used.size();
   double sq = 0.0;
-  for (size_t i = 0; i < use.size(); ++i) {
-    if (!use[i]) continue;
-    sq += residuals[i] * residuals[i];
-    ++alignment.pairs;
+  for (size_t i : used) {
+    const auto& [T_map_body, T_truth_body] = fix_and_truth[i];
+    sq += ((T_map_truth * T_truth_body).translation() - T_map_body.translation()).squaredNorm();
   }
-  alignment.rms_m = std::sqrt(sq / static_cast<double>(alignment.pairs));
-  alignment.T_map_truth = T_truth_map.Inverse();
+  alignment.rms_m = std::sqrt(sq / static_cast<double>(used.size()));
+  alignment.T_map_truth = T_map_truth;
   return alignment;
 }
 

@@ -11,6 +11,7 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -32,7 +33,7 @@ struct TruthAlignment {
   // truth) or "fixes" (the accepted fixes against the query's, when the map's keyframes are not
   // at hand, as over --server: self-consistency, blind to fixes that are wrong all alike).
   std::string basis;
-  size_t pairs = 0;                  // Positions paired (and kept, for a robust fit).
+  size_t pairs = 0;                  // Pairs aligned (those that agree, for fixes).
   double rms_m = 0.0;                // Their residual after the alignment.
   std::vector<std::string> sources;  // The recordings whose ground truth was used.
 
@@ -40,11 +41,17 @@ struct TruthAlignment {
   nlohmann::json ToJson() const;
 };
 
-// The rigid fit of positions in the map frame to the same places in the truth's frame; with
-// `robust`, a second fit leaves out pairs whose residual after the first exceeds 3 times the
-// median (and 10 cm): for pairs that may hold a wrong fix. InvalidArgument for fewer than 3 pairs.
+// The rigid fit (Umeyama, SE3) of positions in the map frame to the same places in the truth's
+// frame. InvalidArgument for fewer than 3 pairs.
 StatusOr<TruthAlignment> FitMapToTruth(const std::vector<Eigen::Vector3d>& in_map,
-                                       const std::vector<Eigen::Vector3d>& in_truth, bool robust);
+                                       const std::vector<Eigen::Vector3d>& in_truth);
+
+// The alignment from fixes (T_map_body) and the truth at their times (T_truth_body): each pair
+// is itself an estimate of T_map_truth, orientation included (positions alone do not fix the
+// rotation over a short walk); the estimate most others agree with (within 10 cm and 5 degrees)
+// is averaged with those that agree. InvalidArgument for fewer than 3 pairs.
+StatusOr<TruthAlignment> FitFixesToTruth(
+    const std::vector<std::pair<core::SE3, core::SE3>>& fix_and_truth);
 
 // NotFound saying why when no alignment applies: no session of the version was recorded from a
 // folder at hand with ground truth, or fewer than 3 keyframes pair with it. `query` is the
