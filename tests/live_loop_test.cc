@@ -35,8 +35,20 @@ namespace fs = std::filesystem;
 // Odometry on the front stereo pair and one RGB-D camera; the second RGB-D camera is not
 // tracked, so its depth reaches the terrain at interpolated poses.
 const std::vector<std::string> kCameras = {"cam0", "cam1", "rgbd_d435i"};
-// The RGB-D + IMU rig: cheap enough to keep real time under the sanitizers.
+// The RGB-D + IMU rig, the cheapest to keep up with real time.
 const std::vector<std::string> kRgbdOnly = {"rgbd_d435i"};
+
+// "Real time" in these tests: under the sanitizers the loop runs several times slower, so the
+// recording is replayed at a quarter of its speed there, and every delay the tests add is
+// stretched alike; bounds in sensor time stay as they are.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr double kRealTime = 0.25;
+#else
+constexpr double kRealTime = 1.0;
+#endif
+std::chrono::milliseconds Stretched(int ms) {
+  return std::chrono::milliseconds(static_cast<int>(ms / kRealTime));
+}
 
 class LiveLoopTest : public ::testing::Test {
  protected:
@@ -227,10 +239,10 @@ TEST_F(LiveLoopTest, InRealTimeASlowTerrainStageDropsDepthNotPoses) {
   LiveLoopOptions options = Live(kRgbdOnly);
   options.stage_hook = [](const char* stage) {
     if (std::string(stage) == "terrain") {
-      std::this_thread::sleep_for(std::chrono::milliseconds(120));
+      std::this_thread::sleep_for(Stretched(120));
     }
   };
-  StatusOr<LiveResult> live = RunAt(1.0, options);
+  StatusOr<LiveResult> live = RunAt(kRealTime, options);
   ASSERT_TRUE(live.ok()) << live.status().ToString();
   // Two 15 Hz depth streams into a stage that takes 120 ms a frame: most depth is dropped...
   EXPECT_GT(live->depth_dropped, live->map.terrain.frames);
@@ -249,10 +261,10 @@ TEST_F(LiveLoopTest, InRealTimeASlowOdometryDropsOldFramesAndStaysCurrent) {
   LiveLoopOptions options = Live(kRgbdOnly);
   options.stage_hook = [](const char* stage) {
     if (std::string(stage) == "odometry") {
-      std::this_thread::sleep_for(std::chrono::milliseconds(250));
+      std::this_thread::sleep_for(Stretched(250));
     }
   };
-  StatusOr<LiveResult> live = RunAt(1.0, options);
+  StatusOr<LiveResult> live = RunAt(kRealTime, options);
   ASSERT_TRUE(live.ok()) << live.status().ToString();
   // 250 ms a frame set against 15 Hz frames: the queue keeps the newest, the oldest go.
   EXPECT_GT(Dropped(*live), 10u);
@@ -313,12 +325,12 @@ TEST_F(LiveLoopTest, StreamsToAServerThatGoesAwayMidWalkAndLosesNothing) {
   options.mapper.commit_graph_edges = false;  // The server's upload takes poses and rooms.
   // The server is away from 1.5 s to 3.5 s of the 5 s walk.
   std::thread outage([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    std::this_thread::sleep_for(Stretched(1500));
     server.reset();
-    std::this_thread::sleep_for(std::chrono::milliseconds(2000));
+    std::this_thread::sleep_for(Stretched(2000));
     start_server();
   });
-  StatusOr<LiveResult> live = RunAt(1.0, options, "home", &sink);
+  StatusOr<LiveResult> live = RunAt(kRealTime, options, "home", &sink);
   outage.join();
   ASSERT_TRUE(live.ok()) << live.status().ToString();
   EXPECT_GT(client->get()->retries(), 0);  // The outage was seen.
@@ -395,8 +407,8 @@ TEST_F(LiveLocalisationTest, FixesAreFusedWhileWalking) {
 
 TEST_F(LiveLocalisationTest, ASlowRelocaliserNeverHoldsThePosePath) {
   LiveLoopOptions options = Live(kRgbdOnly);
-  options.relocalise = Relocalise(std::chrono::milliseconds(700));
-  StatusOr<LiveResult> live = RunAt(1.0, options);
+  options.relocalise = Relocalise(Stretched(700));
+  StatusOr<LiveResult> live = RunAt(kRealTime, options);
   ASSERT_TRUE(live.ok()) << live.status().ToString();
   // Keyframes come faster than 700 ms answers: waiting queries are replaced by newer ones ...
   EXPECT_GT(live->localisation.replaced, 0u);
