@@ -163,6 +163,10 @@ class Loop final : public SensorReceiver {
   void LocaliseThread();
   void SinkThread();
   LiveStatus Snapshot() const;
+  void ReportStatus(Clock::time_point* last_status);
+  void WaitForSink(Clock::time_point* last_status);
+  Status CommitWithRetry();
+  void CollectCounts();
 
   SensorSource& source_;
   const Sequence& rig_;
@@ -635,6 +639,86 @@ LiveStatus Loop::Snapshot() const {
   return status;
 }
 
+// The status, with the window rate since `*last_status` (then now).
+void Loop::ReportStatus(Clock::time_point* last_status) {
+  const Clock::time_point now = Clock::now();
+  LiveStatus status = Snapshot();
+  {
+    std::lock_guard<std::mutex> lock(result_mutex_);
+    status.window_hz = windows_in_period_ / std::max(1e-3, Seconds(now - *last_status));
+    windows_in_period_ = 0;
+  }
+  if (options_.on_status) options_.on_status(status);
+  *last_status = now;
+}
+
+void Loop::WaitForSink(Clock::time_point* last_status) {
+  const auto period = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(std::max(0.05, options_.status_period_s)));
+  bool stop_requested = false;
+  Clock::time_point next_status = start_ + period;
+  for (;;) {
+    {
+      std::unique_lock<std::mutex> lock(fail_mutex_);
+      done_.wait_until(lock, std::min(next_status, Clock::now() + std::chrono::milliseconds(100)),
+                       [this] { return sink_done_ || !error_.ok(); });
+      if (sink_done_ || !error_.ok()) return;
+    }
+    if (!stop_requested && options_.stop != nullptr && options_.stop->load()) {
+      stop_requested = true;
+      result_.stopped = true;
+      source_.Stop();  // Every stream ends; the stages drain and the sink finishes.
+    }
+    if (Clock::now() >= next_status) {
+      ReportStatus(last_status);
+      next_status = *last_status + period;
+    }
+  }
+}
+
+Status Loop::CommitWithRetry() {
+  // A server that is away is waited for (HttpMapSink keeps the chunks meanwhile).
+  const Clock::time_point deadline =
+      Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                         std::chrono::duration<double>(options_.commit_retry_s));
+  const std::string parameters = MapperParametersJson(
+      options_.mapper, options_.mapper.keyframes, 0,
+      rig_.streams[static_cast<size_t>(mapped_stream_)].frames.size(), loop_closer_.has_value());
+  for (;;) {
+    StatusOr<int64_t> version = writer_.Commit(
+        loop_closer_ ? &*loop_closer_ : nullptr,
+        "session " + std::to_string(writer_.session_id()) + " from " + rig_.root + " (live)",
+        parameters, &result_.map.loops, &result_.map.rooms);
+    if (version.ok()) {
+      result_.map.version_id = *version;
+      return Status::Ok();
+    }
+    if (version.status().code() != StatusCode::kUnavailable || Clock::now() > deadline) {
+      return version.status().WithContext("commit");
+    }
+    std::this_thread::sleep_for(std::chrono::seconds(2));
+  }
+}
+
+void Loop::CollectCounts() {
+  if (terrain_) result_.map.terrain = terrain_->stats();
+  result_.track_s = odometry_->track_s();
+  result_.estimate_s = odometry_->estimate_s();
+  result_.chunks_sent = writer_.chunks_sent();
+  result_.depth_dropped = depth_queue_.dropped();
+  result_.camera_queue_high = frames_->high_water();
+  result_.depth_queue_high = depth_queue_.high_water();
+  result_.keyframe_queue_high = keyframe_queue_.high_water();
+  for (const StreamCounts& counts : frames_->counts()) {
+    if (counts.delivered == 0 && counts.error.empty()) continue;
+    result_.streams.push_back(counts);
+    if (!counts.error.empty()) {
+      result_.map.warnings.push_back("stream " + counts.name + " ended: " + counts.error);
+    }
+  }
+  result_.sequence_s = std::isnan(first_pose_t_) ? 0.0 : last_pose_t_ - first_pose_t_;
+}
+
 StatusOr<LiveResult> Loop::Run(const std::string& map_name) {
   const double cpu_start = CpuSeconds();
   EXO_RETURN_IF_ERROR(Setup(map_name));
@@ -651,36 +735,8 @@ StatusOr<LiveResult> Loop::Run(const std::string& map_name) {
   std::thread odometry([this] { OdometryThread(); });
   if (Status started = source_.Start(this); !started.ok()) Fail(started);
 
-  // Wait for the sink to finish, reporting status and watching the stop flag meanwhile.
-  const auto period = std::chrono::duration_cast<Clock::duration>(
-      std::chrono::duration<double>(std::max(0.05, options_.status_period_s)));
-  bool stop_requested = false;
-  Clock::time_point last_status = start_, next_status = start_ + period;
-  for (;;) {
-    {
-      std::unique_lock<std::mutex> lock(fail_mutex_);
-      done_.wait_until(lock, std::min(next_status, Clock::now() + std::chrono::milliseconds(100)),
-                       [this] { return sink_done_ || !error_.ok(); });
-      if (sink_done_ || !error_.ok()) break;
-    }
-    if (!stop_requested && options_.stop != nullptr && options_.stop->load()) {
-      stop_requested = true;
-      result_.stopped = true;
-      source_.Stop();  // Every stream ends; the stages drain and the sink finishes.
-    }
-    const Clock::time_point now = Clock::now();
-    if (now >= next_status) {
-      LiveStatus status = Snapshot();
-      {
-        std::lock_guard<std::mutex> lock(result_mutex_);
-        status.window_hz = windows_in_period_ / std::max(1e-3, Seconds(now - last_status));
-        windows_in_period_ = 0;
-      }
-      if (options_.on_status) options_.on_status(status);
-      last_status = now;
-      next_status = now + period;
-    }
-  }
+  Clock::time_point last_status = start_;
+  WaitForSink(&last_status);
   source_.Stop();
   odometry.join();
   if (terrain.joinable()) terrain.join();
@@ -694,51 +750,14 @@ StatusOr<LiveResult> Loop::Run(const std::string& map_name) {
       return error_;
     }
   }
-  if (options_.on_status) {  // The last status: how the walk ended.
-    LiveStatus status = Snapshot();
-    status.window_hz = windows_in_period_ / std::max(1e-3, Seconds(Clock::now() - last_status));
-    options_.on_status(status);
+  ReportStatus(&last_status);  // The last status: how the walk ended.
+  if (Status committed = CommitWithRetry(); !committed.ok()) {
+    writer_.Abort();
+    return committed;
   }
-  if (terrain_) result_.map.terrain = terrain_->stats();
-  result_.track_s = odometry_->track_s();
-  result_.estimate_s = odometry_->estimate_s();
-  // Commit; a server that is away is waited for (HttpMapSink keeps the chunks meanwhile).
-  const Clock::time_point commit_deadline =
-      Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                         std::chrono::duration<double>(options_.commit_retry_s));
-  const std::string parameters = MapperParametersJson(
-      options_.mapper, options_.mapper.keyframes, 0,
-      rig_.streams[static_cast<size_t>(mapped_stream_)].frames.size(), loop_closer_.has_value());
-  for (;;) {
-    StatusOr<int64_t> version = writer_.Commit(
-        loop_closer_ ? &*loop_closer_ : nullptr,
-        "session " + std::to_string(writer_.session_id()) + " from " + rig_.root + " (live)",
-        parameters, &result_.map.loops, &result_.map.rooms);
-    if (version.ok()) {
-      result_.map.version_id = *version;
-      break;
-    }
-    if (version.status().code() != StatusCode::kUnavailable || Clock::now() > commit_deadline) {
-      writer_.Abort();
-      return version.status().WithContext("commit");
-    }
-    std::this_thread::sleep_for(std::chrono::seconds(2));
-  }
-  result_.chunks_sent = writer_.chunks_sent();
-  result_.depth_dropped = depth_queue_.dropped();
-  result_.camera_queue_high = frames_->high_water();
-  result_.depth_queue_high = depth_queue_.high_water();
-  result_.keyframe_queue_high = keyframe_queue_.high_water();
-  for (const StreamCounts& counts : frames_->counts()) {
-    if (counts.delivered == 0 && counts.error.empty()) continue;
-    result_.streams.push_back(counts);
-    if (!counts.error.empty()) {
-      result_.map.warnings.push_back("stream " + counts.name + " ended: " + counts.error);
-    }
-  }
+  CollectCounts();
   result_.wall_s = Seconds(Clock::now() - start_);
   result_.cpu_s = CpuSeconds() - cpu_start;
-  result_.sequence_s = std::isnan(first_pose_t_) ? 0.0 : last_pose_t_ - first_pose_t_;
   return std::move(result_);
 }
 
