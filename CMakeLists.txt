@@ -12,6 +12,22 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
 option(EXO_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(EXO_BUILD_BENCHMARKS "Build the benchmarks in bench/" ON)
+# RelWithDebInfo's debug information is line tables only (-g1, after CMake's -g): enough for
+# backtraces, perf and the sanitizers' reports, and the template-heavy files (Ceres, Eigen) compile
+# ~1/3 faster with objects ~8x smaller. ON for variables in a debugger.
+option(EXO_FULL_DEBUG_INFO "Full debug information (-g) in RelWithDebInfo builds" OFF)
+if(NOT EXO_FULL_DEBUG_INFO)
+  add_compile_options($<$<CONFIG:RelWithDebInfo>:-g1>)
+endif()
+# The long end-to-end runs (whole simulated walks through the CLI, the server and the browser)
+# exercise code the unit, security and store tests already run under the sanitizers; there they
+# would take ~10x longer, so a sanitizer build leaves them out unless asked.
+if(EXO_SANITIZE)
+  set(EXO_LONG_TESTS_DEFAULT OFF)
+else()
+  set(EXO_LONG_TESTS_DEFAULT ON)
+endif()
+option(EXO_LONG_TESTS "Build and register the long simulated end-to-end tests" ${EXO_LONG_TESTS_DEFAULT})
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)

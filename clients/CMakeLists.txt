@@ -48,10 +48,14 @@ exo_test(clients_test
     cli/eval_terrain_command_test.cc
     cli/flags_test.cc
     cli/relocalize_command_test.cc
-    cli/run_command_test.cc
     cli/truth_alignment_test.cc
   DEPS exo_clients exo_storage exo_sim exo_pipeline nlohmann_json::nlohmann_json SQLite::SQLite3
     opencv_imgcodecs)
+
+# `exosense run`: one process, so its cases share one simulated walk.
+exo_test(run_command_test ONE_PROCESS
+  SOURCES cli/run_command_test.cc
+  DEPS exo_clients exo_sim nlohmann_json::nlohmann_json opencv_imgcodecs)
 
 exo_test(device_client_test
   SOURCES device/device_client_test.cc

@@ -58,10 +58,14 @@ exo_test(odometry_test
   SOURCES odometry/window_estimator_test.cc
   DEPS exo_pipeline exo_sim exo_eval)
 
-# The whole odometry on damaged inputs: one simulated walk shared by all its tests.
-exo_test(odometry_frontend_test ONE_PROCESS
-  SOURCES odometry/odometry_test.cc
-  DEPS exo_pipeline exo_sim exo_eval opencv_imgcodecs)
+# The whole odometry on damaged inputs: one simulated walk shared by all its tests. Long (see
+# EXO_LONG_TESTS): the tracker's and the estimator's own tests cover the same code under the
+# sanitizers.
+if(EXO_LONG_TESTS)
+  exo_test(odometry_frontend_test ONE_PROCESS
+    SOURCES odometry/odometry_test.cc
+    DEPS exo_pipeline exo_sim exo_eval opencv_imgcodecs)
+endif()
 
 # Terrain: elevation map, room fusion, traversability, accessibility on hand-made grids.
 exo_test(terrain_test
