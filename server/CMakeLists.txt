@@ -14,6 +14,7 @@ add_custom_command(
 exo_library(exo_server
   SOURCES
     auth.cc
+    internal/guarded_server.cc
     internal/http.cc
     internal/merge_worker.cc
     internal/records.cc

@@ -236,8 +236,9 @@ class MapRoutes {
       EXO_ASSIGN_OR_RETURN(image, pipeline::EncodeDepthPng16(depth, {}));
     }
     res.status = 200;
-    // Keyframe images never change once written.
-    res.set_header("Cache-Control", "private, max-age=31536000, immutable");
+    // Keyframe images never change once written, but they are photos of a patient's home: kept
+    // by the clinician's own browser only (never a shared cache), for the length of a visit.
+    res.set_header("Cache-Control", "private, max-age=3600");
     res.set_content(std::move(image.bytes), image.codec == "jpeg" ? "image/jpeg" : "image/png");
     return Status::Ok();
   }

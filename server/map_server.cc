@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <optional>
 #include <thread>
+#include <utility>
 
 #include "api/exosense.pb.h"
 #include "server/internal/merge_worker.h"
@@ -13,6 +14,7 @@
 #include "server/metrics.h"
 #include "server/relocaliser_cache.h"
 // Last (see http.h).
+#include "server/internal/guarded_server.h"
 #include "server/internal/routes.h"
 
 namespace exo::server {
@@ -24,6 +26,9 @@ using internal::ReplyHttpError;
 // When the worker thread's current request reached routing (reset once it is logged): requests
 // the library rejects before routing (e.g. too large) are counted without a latency.
 thread_local std::optional<std::chrono::steady_clock::time_point> request_started;
+// The worker thread's current request passed the checks on its head already (it asked for
+// `100 Continue`): they are not run, nor its rate counted, twice.
+thread_local bool head_accepted = false;
 
 constexpr char kSoftwareVersion[] = "0.1.0";
 constexpr size_t kMaxHeaders = 64;
@@ -65,9 +70,26 @@ void PreferGzipToBrotli(const httplib::Request& req) {
 //  - it has no limit on the number of headers: more than kMaxHeaders are refused (nginx in front
 //    bounds their total size, see deploy/nginx);
 //  - it reads (and discards) a body larger than the payload limit before answering 413: the
-//    declared Content-Length is checked first.
+//    declared Content-Length is checked first;
+//  - it never reads the body of a GET, HEAD, OPTIONS or TRACE and takes it for the next request
+//    on the connection (request smuggling through a proxy that reuses connections): such bodies
+//    are refused, and the connection closes (see CloseAfter);
+//  - it reads a POST, PUT or PATCH body without Content-Length until the peer closes, with no
+//    limit: 411 before reading. A DELETE without one has no body (RFC 9112 6.3), which the
+//    library would also read until the peer closes: it is told so.
 bool RejectUnsafeRequest(const httplib::Request& req, httplib::Response& res,
                          size_t max_body_bytes) {
+  const bool bodiless_method = req.method == "GET" || req.method == "HEAD" ||
+                               req.method == "OPTIONS" || req.method == "TRACE";
+  const bool declares_body =
+      req.has_header("Transfer-Encoding") ||
+      (req.has_header("Content-Length") && req.get_header_value("Content-Length") != "0");
+  if (bodiless_method && declares_body) {
+    ReplyHttpError(req, res, 400, "INVALID_ARGUMENT",
+                   "a " + req.method + " request carries no body (Content-Length or " +
+                       "Transfer-Encoding given)");
+    return true;
+  }
   if (req.has_header("Range")) {
     // No body: the library would still cut whatever body we sent into one copy per range.
     res.status = 416;
@@ -91,7 +113,16 @@ bool RejectUnsafeRequest(const httplib::Request& req, httplib::Response& res,
                        std::to_string(kMaxHeaders) + ")");
     return true;
   }
-  if (req.has_header("Content-Length")) {
+  if (!req.has_header("Content-Length")) {
+    if (req.method == "POST" || req.method == "PUT" || req.method == "PATCH") {
+      ReplyHttpError(req, res, 411, "INVALID_ARGUMENT",
+                     "a " + req.method + " request must send Content-Length");
+      return true;
+    }
+    if (req.method == "DELETE") {
+      const_cast<httplib::Request&>(req).headers.emplace("Content-Length", "0");
+    }
+  } else {
     const std::string text = req.get_header_value("Content-Length");
     uint64_t length = 0;
     const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), length);
@@ -111,7 +142,19 @@ bool RejectUnsafeRequest(const httplib::Request& req, httplib::Response& res,
 }
 
 // A rejected request's body is never read: the connection cannot carry another request.
-void CloseAfter(httplib::Response& res) { res.set_header("Connection", "close"); }
+void CloseAfter(httplib::Response& res) {
+  res.set_header("Connection", "close");
+  internal::CloseConnectionAfterThisRequest();
+}
+
+internal::ConnectionLimits ConnectionLimitsOf(const ServerOptions& options) {
+  return {.max_head_bytes = options.max_head_bytes,
+          .head_timeout_s = options.head_timeout_s,
+          .read_timeout_s = options.read_timeout_s,
+          .write_timeout_s = options.write_timeout_s,
+          .keep_alive_timeout_s = options.keep_alive_timeout_s,
+          .keep_alive_max_requests = options.keep_alive_max_requests};
+}
 
 }  // namespace
 
@@ -163,8 +206,15 @@ Status ServerOptions::Validate() const {
     return InvalidArgumentError("threads must be in 1..256, got " + std::to_string(threads));
   }
   if (max_body_bytes == 0) return InvalidArgumentError("max_body_bytes must be > 0");
-  if (read_timeout_s < 1 || write_timeout_s < 1 || keep_alive_timeout_s < 1) {
+  if (read_timeout_s < 1 || write_timeout_s < 1 || keep_alive_timeout_s < 1 || head_timeout_s < 1) {
     return InvalidArgumentError("timeouts must be >= 1 s");
+  }
+  if (keep_alive_max_requests < 1) {
+    return InvalidArgumentError("keep_alive_max_requests must be >= 1");
+  }
+  if (max_head_bytes < 1024) {
+    return InvalidArgumentError("max_head_bytes must be >= 1024, got " +
+                                std::to_string(max_head_bytes));
   }
   if (host.empty()) return InvalidArgumentError("host must not be empty");
   if (!(merge_job_stale_after_s >= 0.0)) {
@@ -221,7 +271,7 @@ class MapServer::Impl {
   }
 
   void Stop() {
-    server_.stop();
+    server_.Shutdown();
     Wait();
   }
 
@@ -236,19 +286,19 @@ class MapServer::Impl {
     server_.set_keep_alive_timeout(options_.keep_alive_timeout_s);
     // Small answers must not wait for the client's delayed ACK (Nagle): 40 ms per request.
     server_.set_tcp_nodelay(true);
+    // `Expect: 100-continue` is answered 100 only once the request would be accepted: the client
+    // sends no body to a refusal.
+    server_.set_expect_100_continue_handler(
+        [this](const httplib::Request& req, httplib::Response& res) {
+          if (RefuseBeforeTheBody(req, res)) return res.status;
+          head_accepted = true;
+          return 100;
+        });
     server_.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
-      request_started = std::chrono::steady_clock::now();
       PreferGzipToBrotli(req);
-      if (RejectUnsafeRequest(req, res, options_.max_body_bytes)) {
-        CloseAfter(res);
-        return httplib::Server::HandlerResponse::Handled;
-      }
-      if (Status status = router_.Authorise(req); !status.ok()) {
-        ReplyError(req, res, status);
-        CloseAfter(res);
-        return httplib::Server::HandlerResponse::Handled;
-      }
-      return httplib::Server::HandlerResponse::Unhandled;
+      const bool refused = !std::exchange(head_accepted, false) && RefuseBeforeTheBody(req, res);
+      return refused ? httplib::Server::HandlerResponse::Handled
+                     : httplib::Server::HandlerResponse::Unhandled;
     });
     router_.Add(
         "GET", "/healthz", std::nullopt, internal::Object::kNone,
@@ -274,6 +324,14 @@ class MapServer::Impl {
                                   options_.max_concurrent_relocalisations);
     internal::AddMergeRoutes(router_, store_, &merges_);
     internal::AddViewerRoutes(router_, store_, &responses_);
+    // Every answer: browsers take its Content-Type as given (no sniffing a JSON or an image into
+    // a script), and patients' data is not kept in caches unless a route says otherwise.
+    server_.set_post_routing_handler([](const httplib::Request&, httplib::Response& res) {
+      if (!res.has_header("X-Content-Type-Options")) {
+        res.set_header("X-Content-Type-Options", "nosniff");
+      }
+      if (!res.has_header("Cache-Control")) res.set_header("Cache-Control", "no-store");
+    });
     // Unmatched routes and httplib's own rejections (too large, bad request) get an Error body.
     server_.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
       const int code = res.status;
@@ -306,8 +364,9 @@ class MapServer::Impl {
                     .count()
               : -1.0;
       request_started.reset();
+      head_accepted = false;
       internal::Router::EndRequest();
-      metrics_.Record(req.method, MetricsRoute(req.path), res.status, seconds);
+      metrics_.Record(req.method, router_.RouteLabel(req.path), res.status, seconds);
       if (options_.access_log) {
         std::fprintf(stderr, "%s %s %d %zu\n", req.method.c_str(), req.path.c_str(), res.status,
                      res.body.size());
@@ -315,11 +374,28 @@ class MapServer::Impl {
     });
   }
 
+  // The checks on a request's head, before its body is read: an unsafe shape or a caller without
+  // access gets its error (true) and the connection closes after it.
+  bool RefuseBeforeTheBody(const httplib::Request& req, httplib::Response& res) {
+    internal::HeadComplete();
+    if (!request_started) request_started = std::chrono::steady_clock::now();
+    if (RejectUnsafeRequest(req, res, options_.max_body_bytes)) {
+      CloseAfter(res);
+      return true;
+    }
+    if (Status status = router_.Authorise(req); !status.ok()) {
+      ReplyError(req, res, status);
+      CloseAfter(res);
+      return true;
+    }
+    return false;
+  }
+
   storage::MapStore* store_;
   const ServerOptions options_;
   RequestMetrics metrics_;
   const std::chrono::steady_clock::time_point started_;
-  httplib::Server server_;
+  internal::GuardedServer server_{ConnectionLimitsOf(options_)};
   internal::RateLimiter limiter_{options_.rate_limit_per_s, options_.rate_limit_burst};
   internal::Router router_{&server_, store_, &limiter_};
   RelocaliserCache relocalisers_{store_, options_.relocalisation};

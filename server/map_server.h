@@ -40,8 +40,12 @@ struct ServerOptions {
   int read_timeout_s = 10;            // Per-request socket timeouts. Default: 10 s.
   int write_timeout_s = 10;
   int keep_alive_max_requests = 100;
-  // Idle keep-alive connections are closed after this; Stop() waits for them. Default: 5 s.
+  // Idle keep-alive connections are closed after this. Default: 5 s.
   int keep_alive_timeout_s = 5;
+  // A request's line and headers must arrive within this of its first byte and fit in
+  // max_head_bytes, else the connection closes (slow or endless headers). Defaults: 10 s, 64 KiB.
+  int head_timeout_s = 10;
+  size_t max_head_bytes = 64u << 10;
   bool access_log = false;  // One line per request on stderr.
   RelocaliserCacheOptions relocalisation;
   // Relocalisation queries computing at once. Default: the machine's hardware threads.

@@ -253,12 +253,14 @@ TEST_F(MapServerTest, ServesRoomsAndTheirTerrainForAPatientsStepHeight) {
 }
 
 TEST_F(MapServerTest, MetricsCountRequestsByRouteAndStatus) {
-  for (const char* path : {"/v1/maps/1", "/v1/maps/1", "/v1/maps/x", "/nope", "/v1/maps/a%22b"}) {
+  // Paths no route takes, any number of them, share one label; so do the routes below a map.
+  for (const char* path : {"/v1/maps/1", "/v1/maps/1", "/v1/maps/x", "/nope", "/v1/maps/a%22b",
+                           "/nope/2", "/v1/maps/1/rooms/0/label", "/v1/maps/1/profile"}) {
     ASSERT_TRUE(client_->Get(path)) << path;
   }
   // A request is counted by the logger, after its answer went out: on another worker thread
   // (a new connection per request) it can still be running when /metrics is answered.
-  const std::string last = "exosense_http_requests_total{method=\"GET\",route=\"/{id}\"";
+  const std::string last = "route=\"/v1/maps/{id}/profile\"";
   httplib::Result metrics = client_->Get("/metrics");
   const std::string bad_ids = "route=\"/v1/maps/{id}\",status=\"400\"} 2";
   const std::string good_ids = "route=\"/v1/maps/{id}\",status=\"200\"} 2";
@@ -284,7 +286,9 @@ TEST_F(MapServerTest, MetricsCountRequestsByRouteAndStatus) {
                       "{id}\",status=\"400\"} 2\n"),
             std::string::npos)
       << text;
-  EXPECT_NE(text.find("route=\"/{id}\",status=\"404\"} 1\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("route=\"(no route)\",status=\"404\"} 2\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("route=\"/v1/maps/{id}/profile\""), std::string::npos) << text;
+  EXPECT_EQ(text.find("/{id}/{id}\""), std::string::npos) << text;
   EXPECT_NE(text.find("exosense_http_request_duration_seconds_count{route=\"/v1/maps/{id}\"} 4\n"),
             std::string::npos)
       << text;
@@ -293,13 +297,6 @@ TEST_F(MapServerTest, MetricsCountRequestsByRouteAndStatus) {
             std::string::npos)
       << text;
   EXPECT_EQ(text.find("a\"b"), std::string::npos);  // No client text in a label.
-}
-
-TEST(MetricsRouteTest, IdsAndGarbageBecomeIdSegments) {
-  EXPECT_EQ(MetricsRoute("/v1/maps/12/rooms/0/terrain"), "/v1/maps/{id}/rooms/{id}/terrain");
-  EXPECT_EQ(MetricsRoute("/healthz"), "/healthz");
-  EXPECT_EQ(MetricsRoute("/v1/maps/\"x\n"), "/v1/maps/{id}");
-  EXPECT_EQ(MetricsRoute("/a/b/c/d/e/f/g/h/i/j"), "(long)");
 }
 
 TEST(HttpStatusTest, OneMappingForEveryCode) {

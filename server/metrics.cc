@@ -6,18 +6,6 @@
 namespace exo::server {
 namespace {
 
-// The words of the API's paths; any other segment is an id (or garbage).
-bool IsRouteWord(const std::string& segment) {
-  static const char* const kWords[] = {"v1",     "maps",    "rooms",      "terrain",    "keyframes",
-                                       "image",  "healthz", "metrics",    "ui",         "sessions",
-                                       "chunks", "commit",  "abort",      "relocalise", "versions",
-                                       "graph",  "jobs",    "trajectory", "diff"};
-  for (const char* word : kWords) {
-    if (segment == word) return true;
-  }
-  return segment.empty();
-}
-
 std::string FormatSeconds(double s) {
   char buffer[32];
   std::snprintf(buffer, sizeof(buffer), "%.9g", s);
@@ -25,21 +13,6 @@ std::string FormatSeconds(double s) {
 }
 
 }  // namespace
-
-std::string MetricsRoute(const std::string& path) {
-  std::string out;
-  size_t start = 0;
-  for (int segments = 0;; ++segments) {
-    if (segments > 8) return "(long)";
-    const size_t slash = path.find('/', start);
-    const std::string segment =
-        path.substr(start, slash == std::string::npos ? std::string::npos : slash - start);
-    out += IsRouteWord(segment) ? segment : "{id}";
-    if (slash == std::string::npos) return out;
-    out += '/';
-    start = slash + 1;
-  }
-}
 
 void RequestMetrics::Record(const std::string& method, const std::string& route, int status,
                             double seconds) {

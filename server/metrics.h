@@ -1,9 +1,9 @@
 // Request metrics of the map server in the Prometheus text exposition format (version 0.0.4),
 // served at GET /metrics: requests by method, route and status, a latency histogram by route, and
 // relocalisations by outcome.
-// A route is the request path with every segment that is not a word of the API replaced by
-// "{id}", so that the number of series stays bounded by the API's shape, not by the maps,
-// keyframes and rooms (or garbage) that clients ask for, and no client text reaches a label.
+// A route is the pattern the request matched, with "{id}" for its ids (Router::RouteLabel), so
+// that the number of series stays bounded by the API's shape, not by the maps, keyframes and rooms
+// (or garbage) that clients ask for, and no client text reaches a label.
 #ifndef EXO_SERVER_METRICS_H_
 #define EXO_SERVER_METRICS_H_
 
@@ -15,10 +15,6 @@
 #include <tuple>
 
 namespace exo::server {
-
-// "/v1/maps/12/rooms/0/terrain" -> "/v1/maps/{id}/rooms/{id}/terrain"; a path of more than 8
-// segments is "(long)".
-std::string MetricsRoute(const std::string& path);
 
 class RequestMetrics {
  public:

@@ -3,11 +3,14 @@
 // stays up, memory stays bounded and nothing stored changes.
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -65,6 +68,65 @@ std::string RawExchange(int port, const std::string& bytes, int wait_s = 3) {
   return answer;
 }
 
+// What one connection got back: its bytes, whether the server closed it (else `wait_s` passed),
+// when the first byte came and when the last byte or the close came.
+struct RawAnswer {
+  std::string bytes;
+  bool closed = false;
+  double first_byte_s = -1.0;
+  double seconds = 0.0;
+  // The answers' status codes, in order (a 100 Continue counts).
+  std::vector<int> Statuses() const {
+    std::vector<int> codes;
+    for (size_t at = bytes.find("HTTP/1.1 "); at != std::string::npos;
+         at = bytes.find("HTTP/1.1 ", at + 1)) {
+      codes.push_back(std::stoi(bytes.substr(at + 9, 3)));
+    }
+    return codes;
+  }
+};
+
+// Sends `parts` on one connection, `gap_s` apart, then reads until the server closes or `wait_s`
+// passes after the last part.
+RawAnswer RawConversation(int port, const std::vector<std::string>& parts, double gap_s = 0.0,
+                          double wait_s = 3.0) {
+  using Clock = std::chrono::steady_clock;
+  const auto start = Clock::now();
+  const auto since = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
+  RawAnswer answer;
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(static_cast<uint16_t>(port));
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) != 0) {
+    ::close(fd);
+    return answer;
+  }
+  char buffer[4096];
+  const auto drain = [&](double until_s) {  // Reads what comes until `until_s` or the close.
+    while (!answer.closed && since() < until_s) {
+      pollfd entry{fd, POLLIN, 0};
+      if (::poll(&entry, 1, 20) <= 0) continue;
+      const ssize_t n = ::recv(fd, buffer, sizeof(buffer), 0);
+      if (n <= 0) {
+        answer.closed = true;
+      } else {
+        if (answer.bytes.empty()) answer.first_byte_s = since();
+        answer.bytes.append(buffer, static_cast<size_t>(n));
+      }
+      answer.seconds = since();
+    }
+  };
+  for (size_t i = 0; i < parts.size() && !answer.closed; ++i) {
+    if (i > 0) drain(since() + gap_s);
+    if (::send(fd, parts[i].data(), parts[i].size(), MSG_NOSIGNAL) < 0) break;
+  }
+  drain(since() + wait_s);
+  ::close(fd);
+  return answer;
+}
+
 int StatusOfRaw(const std::string& answer) {
   if (answer.rfind("HTTP/1.1 ", 0) != 0) return 0;
   return std::stoi(answer.substr(9, 3));
@@ -114,6 +176,7 @@ class ServerSecurityTest : public ::testing::Test {
     options.max_body_bytes = 1 << 20;
     options.read_timeout_s = 2;
     options.keep_alive_timeout_s = 1;
+    options.head_timeout_s = 2;
     server_ = std::make_unique<MapServer>(store_.get(), options);
     ASSERT_TRUE(server_->Start().ok());
     // A job of "home" (created after Start, so the merge worker never takes it).
@@ -296,6 +359,130 @@ TEST_F(ServerSecurityTest, AuthIsCheckedBeforeTheBodyIsRead) {
   EXPECT_EQ(StatusOfRaw(answer), 401) << answer.substr(0, 200);
   EXPECT_LT(seconds, 1.5) << "waited for the body";
   EXPECT_NE(answer.find("Connection: close"), std::string::npos);
+}
+
+// Attacks on the connection itself, which cpp-httplib 0.11.4 alone lets through: a body on a GET
+// taken for the next request (smuggling), a refused request's connection kept open, bodies without
+// a length, `100 Continue` before the token is checked, endless or slow headers.
+TEST_F(ServerSecurityTest, ConnectionLevelAttacksAreRefusedAndTheConnectionCloses) {
+  const int port = server_->port();
+  const std::string auth = "Authorization: Bearer " + admin_ + "\r\n";
+  const std::string smuggled = "GET /v1/maps/2 HTTP/1.1\r\nHost: x\r\n" + auth + "\r\n";
+  const std::string length = "Content-Length: " + std::to_string(smuggled.size()) + "\r\n";
+
+  // A body on a bodiless method carries a second request: refused, closed, never answered. (The
+  // next request a proxy forwards on the connection comes a little later.)
+  for (const std::string method : {"GET", "HEAD", "OPTIONS", "TRACE"}) {
+    const RawAnswer answer = RawConversation(
+        port,
+        {method + " /v1/maps HTTP/1.1\r\nHost: x\r\n" + auth + length + "\r\n" + smuggled,
+         smuggled},
+        0.2);
+    EXPECT_EQ(answer.Statuses(), std::vector<int>{400}) << method << ": " << answer.bytes;
+    EXPECT_TRUE(answer.closed) << method;
+    if (method == "GET") {
+      EXPECT_NE(answer.bytes.find("carries no body"), std::string::npos) << answer.bytes;
+    }
+  }
+  const RawAnswer chunked_get =
+      RawConversation(port, {"GET /v1/maps HTTP/1.1\r\nHost: x\r\n" + auth +
+                             "Transfer-Encoding: chunked\r\n\r\n" + "0\r\n\r\n" + smuggled});
+  EXPECT_EQ(chunked_get.Statuses(), std::vector<int>{400}) << chunked_get.bytes;
+  EXPECT_TRUE(chunked_get.closed);
+  // An empty body declared as such is no body.
+  EXPECT_EQ(RawConversation(port, {"GET /v1/maps HTTP/1.1\r\nHost: x\r\n" + auth +
+                                   "Content-Length: 0\r\nConnection: close\r\n\r\n"})
+                .Statuses(),
+            std::vector<int>{200});
+
+  // Any refusal closes the connection: what follows it is never read as a request.
+  const RawAnswer refused = RawConversation(
+      port,
+      {"GET /v1/maps HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer exo_wrong\r\n\r\n", smuggled},
+      0.2);
+  EXPECT_EQ(refused.Statuses(), std::vector<int>{401}) << refused.bytes;
+  EXPECT_TRUE(refused.closed);
+  // Requests pipelined on a kept-alive connection are all answered, in order.
+  const std::string health = "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n";
+  const RawAnswer pipelined = RawConversation(port, {health + health + health}, 0.0, 1.5);
+  EXPECT_EQ(pipelined.Statuses(), (std::vector<int>{200, 200, 200})) << pipelined.bytes;
+
+  // POST, PUT and PATCH must say how long their body is; answered at once, not at the timeout.
+  for (const std::string method : {"POST", "PUT", "PATCH"}) {
+    const RawAnswer answer = RawConversation(
+        port, {method + " /v1/sessions HTTP/1.1\r\nHost: x\r\n" + auth + "\r\n" + "{}"});
+    EXPECT_EQ(answer.Statuses(), std::vector<int>{411}) << method << ": " << answer.bytes;
+    EXPECT_TRUE(answer.closed) << method;
+    EXPECT_LT(answer.first_byte_s, 0.5) << method;
+  }
+  // A DELETE without one has no body (RFC 9112 6.3): answered at once, not read until the close.
+  const RawAnswer deleted =
+      RawConversation(port, {"DELETE /v1/maps/1 HTTP/1.1\r\nHost: x\r\n" + auth + "\r\n"});
+  EXPECT_EQ(deleted.Statuses(), std::vector<int>{404}) << deleted.bytes;
+  EXPECT_LT(deleted.first_byte_s, 0.5);
+
+  // `Expect: 100-continue` gets its 100 only when the request would be taken.
+  const std::string expect =
+      "POST /v1/sessions HTTP/1.1\r\nHost: x\r\nExpect: 100-continue\r\n"
+      "Content-Type: application/json\r\n";
+  const RawAnswer no_token =
+      RawConversation(port, {expect + "Content-Length: 2\r\n\r\n"}, 0.0, 1.5);
+  EXPECT_EQ(no_token.Statuses(), std::vector<int>{401}) << no_token.bytes;
+  EXPECT_TRUE(no_token.closed);
+  const RawAnswer too_large =
+      RawConversation(port, {expect + auth + "Content-Length: 99999999\r\n\r\n"}, 0.0, 1.5);
+  EXPECT_EQ(too_large.Statuses(), std::vector<int>{413}) << too_large.bytes;
+  const RawAnswer continued = RawConversation(
+      port, {expect + auth + "Content-Length: 2\r\nConnection: close\r\n\r\n", "{}"}, 0.3);
+  ASSERT_EQ(continued.Statuses().size(), 2u) << continued.bytes;
+  EXPECT_EQ(continued.Statuses()[0], 100);
+  EXPECT_GE(continued.Statuses()[1], 200) << continued.bytes;
+
+  // A request line or header without end: cut at the head limit (64 KiB), answered, closed, and
+  // the memory it could take is bounded by that limit.
+  // (0.11.4 alone grew by twice the line: 32 MiB for 16 MiB.)
+  const std::vector<std::string> endless_line = {"GET /" + std::string(8 << 20, 'a')};
+  const std::vector<std::string> endless_header = {"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Long: " +
+                                                   std::string(8 << 20, 'b')};
+  const long rss_before = ResidentKb();
+  const RawAnswer long_line = RawConversation(port, endless_line, 0.0, 3.0);
+  EXPECT_EQ(long_line.Statuses(), std::vector<int>{414}) << long_line.bytes.substr(0, 200);
+  EXPECT_TRUE(long_line.closed);
+  const RawAnswer long_header = RawConversation(port, endless_header, 0.0, 3.0);
+  EXPECT_EQ(long_header.Statuses(), std::vector<int>{400}) << long_header.bytes;
+  EXPECT_TRUE(long_header.closed);
+  EXPECT_LT(ResidentKb() - rss_before, 6 * 1024);
+
+  // Headers trickled a byte every 0.5 s (each read well inside the 2 s read timeout): the head is
+  // cut at its 2 s deadline (head_timeout_s) instead of holding a worker for as long as it lasts.
+  std::vector<std::string> trickle = {"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Slow: "};
+  for (int i = 0; i < 12; ++i) trickle.push_back("z");
+  const RawAnswer slow = RawConversation(port, trickle, 0.5, 2.0);
+  EXPECT_TRUE(slow.closed);
+  EXPECT_LT(slow.seconds, 3.5) << slow.bytes;
+
+  auto client = Client(admin_);
+  auto alive = client->Get("/healthz");
+  ASSERT_TRUE(alive);
+  EXPECT_EQ(alive->status, 200);
+}
+
+TEST_F(ServerSecurityTest, AnswersAreNeitherSniffedNorKeptInSharedCaches) {
+  auto client = Client(admin_);
+  for (const std::string path : {"/v1/maps", "/healthz", "/v1/maps/1", "/nope"}) {
+    auto answer = client->Get(path);
+    ASSERT_TRUE(answer) << path;
+    EXPECT_EQ(answer->get_header_value("X-Content-Type-Options"), "nosniff") << path;
+    EXPECT_EQ(answer->get_header_value("Cache-Control"), "no-store") << path;
+    EXPECT_EQ(answer->get_header_value_count("Cache-Control"), 1u) << path;
+  }
+  // A photo of the home: the clinician's browser may keep it for a visit, no shared cache at all.
+  auto photo = client->Get("/v1/maps/1/keyframes/1/image");
+  ASSERT_TRUE(photo);
+  ASSERT_EQ(photo->status, 200) << photo->body;
+  EXPECT_EQ(photo->get_header_value("Cache-Control"), "private, max-age=3600");
+  EXPECT_EQ(photo->get_header_value_count("Cache-Control"), 1u);
+  EXPECT_EQ(photo->get_header_value("X-Content-Type-Options"), "nosniff");
 }
 
 TEST_F(ServerSecurityTest, BadInputSuite) {

@@ -69,6 +69,27 @@ class SqliteMapStoreTest : public ::testing::Test {
   std::string path_;
 };
 
+TEST_F(SqliteMapStoreTest, FilesAreReadableByTheOwnerOnly) {
+  {
+    auto store = Open();
+    auto session = store->BeginSession("home", {});
+    ASSERT_TRUE(session.ok());
+    ASSERT_TRUE(
+        store->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {Keyframe(0, 0)}}).ok());
+    ASSERT_TRUE(store->CommitSession(*session, {}).ok());
+    ASSERT_TRUE(store->Backup((dir_ / "backup.db").string()).ok());
+    int checked = 0;
+    for (const fs::directory_entry& entry : fs::directory_iterator(dir_)) {
+      const fs::perms perms = entry.status().permissions();
+      EXPECT_EQ(perms & (fs::perms::group_all | fs::perms::others_all), fs::perms::none)
+          << entry.path() << " is readable by others";
+      ++checked;
+    }
+    // The store, its WAL and shared memory, the writer's lock, the backup.
+    EXPECT_GE(checked, 5);
+  }
+}
+
 TEST_F(SqliteMapStoreTest, SessionCommitCreatesVersionWithKeyframes) {
   auto store = Open();
   auto session = store->BeginSession("home", {"dev", "src", "{}", "groundtruth", 0.0});

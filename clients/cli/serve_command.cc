@@ -19,9 +19,14 @@ int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std
       "serve",
       "Serves a map store over HTTP (protobuf or JSON by Accept header) until SIGINT or\n"
       "SIGTERM. Every route but /healthz and the web viewer's files (/ui/) needs a bearer token\n"
-      "(`exosense token create`).");
+      "(`exosense token create`).\n\n"
+      "The one supported exposure is nginx in front (deploy/nginx/exosense.conf): TLS, and the\n"
+      "limits on header sizes and slow clients that the HTTP library alone does not enforce as\n"
+      "well. The server binds loopback (127.0.0.1) only, unless --host names another address;\n"
+      "then it warns.");
   flags.AddString("db", &db, "map store file", true);
-  flags.AddString("host", &host, "address to bind");
+  flags.AddString("host", &host,
+                  "address to bind (loopback: only nginx on this machine reaches it)");
   flags.AddInt("port", &port, "port to bind; 0 lets the OS choose");
   flags.AddString("port-file", &port_file, "write the bound port to this file once listening");
   flags.AddInt("threads", &threads, "worker threads");
@@ -71,6 +76,11 @@ int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std
     return 1;
   }
   const std::string base = "http://" + host + ":" + std::to_string(server.port());
+  if (host != "127.0.0.1" && host != "::1" && host != "localhost") {
+    err << "exosense serve: warning: listening on " << host
+        << ", not loopback: without nginx in front (deploy/nginx/exosense.conf) the server is "
+           "exposed with no TLS and weaker limits on headers and slow clients\n";
+  }
   if (!port_file.empty()) {
     const std::string tmp = port_file + ".tmp";
     std::ofstream(tmp) << server.port() << "\n";

@@ -221,6 +221,19 @@ Status Router::Authorise(const httplib::Request& req) const {
 
 void Router::EndRequest() { current_caller.reset(); }
 
+std::string Router::RouteLabel(std::string_view path) const {
+  constexpr std::string_view kCapture = "([^/]+)";
+  for (const RouteRule& rule : rules_) {
+    if (!MatchRoute(rule.pattern, path)) continue;
+    std::string label = rule.pattern;
+    for (size_t at = label.find(kCapture); at != std::string::npos; at = label.find(kCapture, at)) {
+      label.replace(at, kCapture.size(), "{id}");
+    }
+    return label;
+  }
+  return "(no route)";
+}
+
 bool MatchRoute(std::string_view pattern, std::string_view path,
                 std::vector<std::string>* captures) {
   constexpr std::string_view kCapture = "([^/]+)";

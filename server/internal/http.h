@@ -118,6 +118,10 @@ class Router {
   void Add(const std::string& method, const std::string& pattern, std::optional<Action> action,
            Object object, Handler handler);
   const std::vector<RouteRule>& rules() const { return rules_; }
+  // The route `path` takes, as a metrics label: its pattern with "{id}" for each capture
+  // ("/v1/maps/{id}/rooms/{id}/label"), or "(no route)". Never client text, and as many labels
+  // as routes whatever clients send.
+  std::string RouteLabel(std::string_view path) const;
 
   // Authenticates the caller (401), applies its rate limit (429), checks its kind against the
   // route's action (403) and its homes against the object the path names (404, as if absent), and

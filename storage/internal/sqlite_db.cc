@@ -1,5 +1,8 @@
 #include "storage/internal/sqlite_db.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <sqlite3.h>
 
 #include <utility>
@@ -40,6 +43,12 @@ StatusOr<Connection> Connection::Open(const std::string& path, const ConnectionO
     flags |= SQLITE_OPEN_READONLY;
   } else {
     flags |= SQLITE_OPEN_READWRITE | (options.create ? SQLITE_OPEN_CREATE : 0);
+  }
+  if (options.create && !options.uri) {
+    // Homes' photos and depth: readable by the server's user only. SQLite would create the file
+    // 0644 (less the umask); its -wal and -shm files copy the database file's mode.
+    const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
+    if (fd >= 0) ::close(fd);
   }
   sqlite3* db = nullptr;
   const int rc = sqlite3_open_v2(path.c_str(), &db, flags,

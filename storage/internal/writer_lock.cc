@@ -14,7 +14,7 @@ namespace exo::storage::internal {
 
 StatusOr<WriterLock> WriterLock::Open(const std::string& store_path) {
   const std::string path = store_path + "-writer";
-  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
   if (fd < 0) {
     return UnavailableError("cannot open writer lock '" + path + "': " + std::strerror(errno));
   }

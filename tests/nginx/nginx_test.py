@@ -115,6 +115,45 @@ http {{
                 tls.sendall(request)
                 return tls.recv(4096).split(b"\r\n")[0]
 
+    def raw_answer(self, request):
+        """Sends raw bytes over TLS and returns all nginx answers until it closes (or 3 s)."""
+        context = ssl.create_default_context(cafile=self.cert)
+        answer = b""
+        with socket.create_connection(("127.0.0.1", self.port), timeout=3) as raw:
+            with context.wrap_socket(raw, server_hostname="localhost") as tls:
+                tls.sendall(request)
+                try:
+                    while chunk := tls.recv(4096):
+                        answer += chunk
+                except (socket.timeout, ssl.SSLError, OSError):
+                    pass
+        return answer
+
+    def test_a_body_on_a_bodiless_method_is_refused_at_the_proxy(self):
+        # The body holds a second request: forwarded on a kept-alive upstream connection, the
+        # server would take it for the next one (request smuggling).
+        smuggled = (b"GET /v1/maps HTTP/1.1\r\nHost: localhost\r\nAuthorization: Bearer " +
+                    self.admin.encode() + b"\r\n\r\n")
+        length = b"Content-Length: " + str(len(smuggled)).encode() + b"\r\n"
+        for method in (b"GET", b"HEAD", b"OPTIONS"):
+            answer = self.raw_answer(method + b" /healthz HTTP/1.1\r\nHost: localhost\r\n" +
+                                     length + b"\r\n" + smuggled)
+            self.assertTrue(answer.startswith(b"HTTP/1.1 400 "), (method, answer[:200]))
+            self.assertEqual(answer.count(b"HTTP/1.1 "), 1, (method, answer[:400]))
+            if method != b"HEAD":
+                # nginx's own page, not the server's JSON Error: refused in front.
+                self.assertIn(b"<title>400 Bad Request</title>", answer, method)
+        chunked = self.raw_answer(b"GET /healthz HTTP/1.1\r\nHost: localhost\r\n"
+                                  b"Transfer-Encoding: chunked\r\n\r\n" +
+                                  hex(len(smuggled))[2:].encode() + b"\r\n" + smuggled +
+                                  b"\r\n0\r\n\r\n")
+        self.assertTrue(chunked.startswith(b"HTTP/1.1 400 "), chunked[:200])
+        self.assertEqual(chunked.count(b"HTTP/1.1 "), 1, chunked[:400])
+        # An empty body declared as such is no body; the server is there as before.
+        empty = self.raw_answer(b"GET /healthz HTTP/1.1\r\nHost: localhost\r\n"
+                                b"Content-Length: 0\r\nConnection: close\r\n\r\n")
+        self.assertTrue(empty.startswith(b"HTTP/1.1 200 "), empty[:200])
+
     def test_tls_reaches_the_server_with_the_token(self):
         health = requests.get(self.base + "/healthz", verify=self.cert, timeout=10)
         self.assertEqual(health.status_code, 200)
