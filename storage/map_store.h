@@ -190,9 +190,16 @@ struct TokenRecord {
 };
 
 enum class CheckLevel {
-  kQuick,  // SQLite quick_check, foreign keys, the store's invariants, blob sizes.
-  kFull,   // SQLite integrity_check and every blob's hash re-computed.
+  // SQLite quick_check (b-trees and records, not whether indexes match their tables), foreign
+  // keys, the store's invariants, blob count.
+  kQuick,
+  // As kQuick with SQLite integrity_check instead: also finds broken indexes, which quick_check
+  // passes (and which make queries return wrong rows). What `db check` and `serve` run.
+  kIntegrity,
+  // As kIntegrity, and every blob's hash re-computed (reads every byte).
+  kFull,
 };
+const char* CheckLevelName(CheckLevel level);  // "quick", "integrity", "full".
 
 struct CheckReport {
   std::vector<std::string> problems;  // Empty: the store is sound.

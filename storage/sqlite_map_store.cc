@@ -195,6 +195,18 @@ StatusOr<Connection> AsCorrupt(const std::string& path, StatusOr<Connection> con
 
 }  // namespace
 
+const char* CheckLevelName(CheckLevel level) {
+  switch (level) {
+    case CheckLevel::kQuick:
+      return "quick";
+    case CheckLevel::kIntegrity:
+      return "integrity";
+    case CheckLevel::kFull:
+      return "full";
+  }
+  return "?";
+}
+
 const char* SessionStateName(SessionState state) {
   switch (state) {
     case SessionState::kOpen:

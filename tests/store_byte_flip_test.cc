@@ -407,6 +407,67 @@ TEST_F(ByteFlipTest, FlippedBlobPayloadIsDataLossOnRead) {
   }
 }
 
+// Broken indexes: the b-trees stay well formed, so SQLite's quick_check passes them, but an index
+// no longer matches its table (queries through it return wrong or missing rows). The default check
+// (integrity_check) finds them, and `serve` refuses the store.
+TEST_F(ByteFlipTest, BrokenIndexesAreFoundByTheDefaultCheckAndServeRefusesTheStore) {
+  // Each index with entries, and its first leaf page that holds some.
+  std::vector<std::pair<std::string, int64_t>> indexes;
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open_v2(pristine_.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+    sqlite3_stmt* stmt = nullptr;
+    ASSERT_EQ(sqlite3_prepare_v2(db,
+                                 "SELECT name, min(pageno) FROM dbstat WHERE pagetype = 'leaf' AND "
+                                 "ncell > 0 AND name IN (SELECT name FROM sqlite_master WHERE "
+                                 "type = 'index') GROUP BY name ORDER BY name",
+                                 -1, &stmt, nullptr),
+              SQLITE_OK)
+        << sqlite3_errmsg(db);
+    while (sqlite3_step(stmt) == SQLITE_ROW) {
+      indexes.emplace_back(reinterpret_cast<const char*>(sqlite3_column_text(stmt, 0)),
+                           sqlite3_column_int64(stmt, 1));
+    }
+    sqlite3_finalize(stmt);
+    sqlite3_close(db);
+  }
+  std::string quick_blind;  // A copy whose damage quick_check does not see.
+  int flips = 0;
+  for (const auto& [index, page] : indexes) {
+    // The page's last byte: the end of its first cell, the row id its key points to.
+    const size_t offset = static_cast<size_t>(page) * page_size_ - 1;
+    const std::string path = FlippedCopy("index-" + std::to_string(flips++) + ".db", offset, 0x01);
+    StatusOr<std::unique_ptr<MapStore>> store = storage::OpenSqliteMapStore(path);
+    if (!store.ok()) continue;  // Refused on open: as good.
+    const std::vector<std::string> problems = CheckProblems(store->get(), CheckLevel::kIntegrity);
+    EXPECT_FALSE(problems.empty()) << index << ": the default check passed a broken index";
+    if (CheckProblems(store->get(), CheckLevel::kQuick).empty() && quick_blind.empty()) {
+      quick_blind = path;
+    }
+  }
+  EXPECT_GE(flips, 5);
+  ASSERT_FALSE(quick_blind.empty()) << "no index damage that quick_check misses (the point)";
+
+  const std::string binary = std::string(EXO_BINARY_DIR) + "/bin/exosense";
+  if (!fs::exists(binary)) GTEST_SKIP() << binary << " is not built";
+  const std::string log = Path("index-cli.log");
+  const testing::CommandResult check =
+      testing::RunCommand({binary, "db", "check", "--db", quick_blind}, log);
+  EXPECT_EQ(check.exit_code, 1) << check.out;
+  EXPECT_NE(check.out.find("integrity_check"), std::string::npos) << check.out;
+  // The faster mode is there, and says it is blind to this.
+  EXPECT_EQ(
+      testing::RunCommand({binary, "db", "check", "--quick", "--db", quick_blind}, log).exit_code,
+      0);
+  fs::remove(log);
+  const testing::CommandResult serve =
+      testing::RunCommand({binary, "serve", "--db", quick_blind, "--port", "0"}, log);
+  EXPECT_EQ(serve.exit_code, 1) << serve.out;
+  const std::string err = ReadFile(log);
+  EXPECT_NE(err.find("is damaged, not serving it"), std::string::npos) << err;
+  EXPECT_NE(err.find("exosense db check"), std::string::npos) << err;
+}
+
 TEST_F(ByteFlipTest, DbCheckCliReportsDamage) {
   const std::string binary = std::string(EXO_BINARY_DIR) + "/bin/exosense";
   if (!fs::exists(binary)) GTEST_SKIP() << binary << " is not built";

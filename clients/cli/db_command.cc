@@ -12,8 +12,8 @@ namespace {
 
 constexpr char kUsage[] =
     "usage: exosense db <check|backup|gc|stats> --db FILE [flags]\n\n"
-    "  check   SQLite's checks, foreign keys, the store's invariants and blob hashes;\n"
-    "          exits 1 when the store is damaged\n"
+    "  check   SQLite's integrity_check (--quick: quick_check), foreign keys, the store's\n"
+    "          invariants (--full: and blob hashes); exits 1 when the store is damaged\n"
     "  backup  online copy to --to FILE (or a trailing FILE), verified after writing\n"
     "  gc      removes aborted sessions' data and blobs nothing references (safe while serving)\n"
     "  stats   size per table, map and session; bytes per metre walked\n\n"
@@ -28,25 +28,25 @@ StatusOr<std::unique_ptr<storage::MapStore>> OpenForReading(const std::string& d
   return storage::OpenSqliteMapStore(db, options);
 }
 
-int RunCheck(storage::MapStore* store, bool full, bool json, const std::string& db,
+int RunCheck(storage::MapStore* store, storage::CheckLevel level, bool json, const std::string& db,
              std::ostream& out) {
-  StatusOr<storage::CheckReport> report =
-      store->Check(full ? storage::CheckLevel::kFull : storage::CheckLevel::kQuick);
+  StatusOr<storage::CheckReport> report = store->Check(level);
   if (!report.ok()) {
     out << "exosense db check: " << report.status().message() << "\n";
     return 1;
   }
+  const bool full = level == storage::CheckLevel::kFull;
   if (json) {
     out << nlohmann::json{{"db", db},
                           {"ok", report->ok()},
                           {"status", report->ok() ? "ok" : "corrupt"},
-                          {"level", full ? "full" : "quick"},
+                          {"level", storage::CheckLevelName(level)},
                           {"blobs_checked", report->blobs_checked},
                           {"problems", report->problems}}
                .dump(2)
         << "\n";
   } else if (report->ok()) {
-    out << db << ": ok (" << (full ? "full" : "quick") << " check, " << report->blobs_checked
+    out << db << ": ok (" << storage::CheckLevelName(level) << " check, " << report->blobs_checked
         << " blobs" << (full ? " hashed" : "") << ")\n";
   } else {
     out << db << ": corrupt, " << report->problems.size() << " problem(s):\n";
@@ -116,7 +116,7 @@ int RunDbCommand(const std::vector<std::string>& args, std::ostream& out, std::o
   const std::string operation = args[0];
   std::vector<std::string> rest(args.begin() + 1, args.end());
   std::string db, to;
-  bool json = false, full = false;
+  bool json = false, full = false, quick = false;
   // `backup` takes its destination as a trailing positional argument too.
   if (operation == "backup" && !rest.empty() && rest.back().rfind("--", 0) != 0 &&
       (rest.size() < 2 || rest[rest.size() - 2].rfind("--", 0) != 0 ||
@@ -128,7 +128,9 @@ int RunDbCommand(const std::vector<std::string>& args, std::ostream& out, std::o
   flags.AddString("db", &db, "map store file", true);
   flags.AddBool("json", &json, "print the result as JSON");
   if (operation == "check") {
-    flags.AddBool("full", &full, "integrity_check and re-hash every blob (reads everything)");
+    flags.AddBool("full", &full, "also re-hash every blob (reads every byte)");
+    flags.AddBool("quick", &quick,
+                  "quick_check instead of integrity_check: faster, but blind to broken indexes");
   } else if (operation == "backup") {
     flags.AddString("to", &to, "backup file to write (must not exist)");
   } else if (operation != "gc" && operation != "stats") {
@@ -154,7 +156,16 @@ int RunDbCommand(const std::vector<std::string>& args, std::ostream& out, std::o
     err << "exosense db " << operation << ": " << store.status().message() << "\n";
     return 1;
   }
-  if (operation == "check") return RunCheck(store->get(), full, json, db, out);
+  if (operation == "check") {
+    if (full && quick) {
+      err << "exosense db check: --full and --quick exclude each other\n";
+      return 2;
+    }
+    const storage::CheckLevel level = full    ? storage::CheckLevel::kFull
+                                      : quick ? storage::CheckLevel::kQuick
+                                              : storage::CheckLevel::kIntegrity;
+    return RunCheck(store->get(), level, json, db, out);
+  }
   if (operation == "backup") {
     if (Status s = (*store)->Backup(to); !s.ok()) {
       err << "exosense db backup: " << s.message() << "\n";

@@ -1,7 +1,9 @@
 #include <pthread.h>
 #include <signal.h>
 
+#include <chrono>
 #include <fstream>
+#include <iomanip>
 #include <iostream>
 
 #include "clients/cli/commands.h"
@@ -14,7 +16,7 @@ namespace exo::cli {
 int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
   std::string db, host = "127.0.0.1", port_file, vocabulary;
   int port = 8080, threads = 32, cache_keyframes = 20000;
-  bool access_log = false;
+  bool access_log = false, skip_check = false;
   FlagSet flags(
       "serve",
       "Serves a map store over HTTP (protobuf or JSON by Accept header) until SIGINT or\n"
@@ -31,6 +33,8 @@ int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std
   flags.AddString("port-file", &port_file, "write the bound port to this file once listening");
   flags.AddInt("threads", &threads, "worker threads");
   flags.AddBool("access-log", &access_log, "log one line per request on stderr");
+  flags.AddBool("skip-check", &skip_check,
+                "start without SQLite's integrity_check of the store (reads the whole file once)");
   flags.AddString("vocabulary", &vocabulary, "place-recognition vocabulary (default: shipped)");
   flags.AddInt("relocaliser-cache-keyframes", &cache_keyframes,
                "keyframes the warm relocalisation indexes may hold over all versions");
@@ -46,6 +50,23 @@ int RunServeCommand(const std::vector<std::string>& args, std::ostream& out, std
   if (!store.ok()) {
     err << "exosense serve: " << store.status().message() << "\n";
     return 1;
+  }
+  if (!skip_check) {
+    // A damaged store is refused before anything is served from it: quick_check on open does not
+    // see broken indexes, which make queries return wrong rows.
+    const auto started = std::chrono::steady_clock::now();
+    StatusOr<storage::CheckReport> report = (*store)->Check(storage::CheckLevel::kIntegrity);
+    if (!report.ok() || !report->ok()) {
+      err << "exosense serve: map store '" << db << "' is damaged, not serving it: "
+          << (report.ok() ? report->problems.front() : report.status().message())
+          << "\n  `exosense db check --db " << db
+          << "` lists the damage; restore a backup (or pass --skip-check to serve it anyway)\n";
+      return 1;
+    }
+    err << "exosense serve: " << db << " checked (integrity_check) in " << std::fixed
+        << std::setprecision(1)
+        << std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count()
+        << " s\n";
   }
   server::ServerOptions options;
   options.host = host;

@@ -95,8 +95,9 @@ StatusOr<CheckReport> SqliteMapStore::Check(CheckLevel level) {
     return status;
   };
   const bool full = level == CheckLevel::kFull;
-  Status sqlite_check = run(full ? "PRAGMA integrity_check(20)" : "PRAGMA quick_check(20)",
-                            full ? "integrity_check: " : "quick_check: ");
+  const bool quick = level == CheckLevel::kQuick;
+  Status sqlite_check = run(quick ? "PRAGMA quick_check(20)" : "PRAGMA integrity_check(20)",
+                            quick ? "quick_check: " : "integrity_check: ");
   if (!sqlite_check.ok() || !report.ok()) return report;  // The rest would read garbage.
   EXO_ASSIGN_OR_RETURN(Statement fk, db->Prepare("PRAGMA foreign_key_check"));
   for (int n = 0; n < kMaxProblemsPerCheck; ++n) {
