@@ -47,10 +47,12 @@ bool ParseDouble(std::string_view token, double* value) {
 
 }  // namespace
 
-StatusOr<Trajectory> ParseTumTrajectory(const std::string& text, const std::string& source_name) {
+StatusOr<Trajectory> ParseTumTrajectory(const std::string& text, const std::string& source_name,
+                                        std::vector<std::string>* warnings) {
   Trajectory trajectory;
   int line_number = 0;
   int previous_line = 0;
+  int repeats = 0, first_repeat_line = 0;
   size_t pos = 0;
   while (pos < text.size()) {
     size_t eol = text.find('\n', pos);
@@ -85,11 +87,18 @@ StatusOr<Trajectory> ParseTumTrajectory(const std::string& text, const std::stri
                                   "zero or degenerate quaternion (norm " + std::to_string(norm) +
                                   ")");
     }
+    if (!trajectory.empty() && v[0] == trajectory.back().timestamp_s) {
+      // Real files repeat a time now and then (TUM's own fr2/desk ground truth does); TUM's and
+      // evo's tools take one pose per time. The first is kept.
+      if (repeats++ == 0) first_repeat_line = line_number;
+      continue;
+    }
     if (!trajectory.empty() && !(v[0] > trajectory.back().timestamp_s)) {
       char buffer[160];
       std::snprintf(buffer, sizeof(buffer),
-                    "timestamp %.9f is not after the previous one %.9f (line %d)", v[0],
-                    trajectory.back().timestamp_s, previous_line);
+                    "timestamp %.9f is not after the previous one %.9f (line %d); sort the file "
+                    "by time",
+                    v[0], trajectory.back().timestamp_s, previous_line);
       return InvalidArgumentError(Where(source_name, line_number) + buffer);
     }
     StampedPose pose;
@@ -98,10 +107,22 @@ StatusOr<Trajectory> ParseTumTrajectory(const std::string& text, const std::stri
     trajectory.push_back(pose);
     previous_line = line_number;
   }
+  if (repeats > 0) {
+    const std::string warning =
+        Where(source_name, first_repeat_line) + std::to_string(repeats) + " pose" +
+        (repeats == 1 ? " repeats" : "s repeat") +
+        " the timestamp of the line before; the first pose of each time is kept";
+    if (warnings != nullptr) {
+      warnings->push_back(warning);
+    } else {
+      std::fprintf(stderr, "warning: %s\n", warning.c_str());
+    }
+  }
   return trajectory;
 }
 
-StatusOr<Trajectory> ReadTumTrajectory(const std::string& path) {
+StatusOr<Trajectory> ReadTumTrajectory(const std::string& path,
+                                       std::vector<std::string>* warnings) {
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     return NotFoundError("cannot open trajectory '" + path + "': " + std::strerror(errno));
@@ -109,7 +130,7 @@ StatusOr<Trajectory> ReadTumTrajectory(const std::string& path) {
   std::ostringstream contents;
   contents << in.rdbuf();
   if (in.bad()) return DataLossError("error reading trajectory '" + path + "'");
-  return ParseTumTrajectory(contents.str(), path);
+  return ParseTumTrajectory(contents.str(), path, warnings);
 }
 
 std::string FormatTumPose(const StampedPose& pose) {

@@ -20,10 +20,14 @@ struct StampedPose {
 using Trajectory = std::vector<StampedPose>;
 
 // Reads a TUM trajectory. Errors name the file and 1-based line: a line without 8 numbers, a
-// non-finite value, a zero quaternion, a timestamp not after the previous one. Quaternions are
-// normalised on read.
-StatusOr<Trajectory> ReadTumTrajectory(const std::string& path);
-StatusOr<Trajectory> ParseTumTrajectory(const std::string& text, const std::string& source_name);
+// non-finite value, a zero quaternion, a timestamp before the previous one. A pose at the same
+// time as the one before is dropped (the first is kept, as TUM's tools and evo take one pose per
+// time) with one warning naming the file, added to `warnings` or, without it, printed on stderr.
+// Quaternions are normalised on read.
+StatusOr<Trajectory> ReadTumTrajectory(const std::string& path,
+                                       std::vector<std::string>* warnings = nullptr);
+StatusOr<Trajectory> ParseTumTrajectory(const std::string& text, const std::string& source_name,
+                                        std::vector<std::string>* warnings = nullptr);
 
 // Writes with 9 decimals (timestamps in the shortest form that reads back to the same double);
 // creates or truncates the file.

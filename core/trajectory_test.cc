@@ -77,7 +77,6 @@ TEST(TrajectoryTest, ParseErrorsNameFileAndLine) {
       {"nan 0 0 0 0 0 0 1\n", "gt.txt:1:", "non-finite"},
       {good + "2.0 inf 0 0 0 0 0 1\n", "gt.txt:2:", "tx: non-finite"},
       {good + "2.0 0 0 0 0 0 0 0\n", "gt.txt:2:", "zero"},
-      {good + "1.0 0 0 0 0 0 0 1\n", "gt.txt:2:", "not after the previous"},
       {good + "0.5 0 0 0 0 0 0 1\n", "gt.txt:2:", "not after the previous"},
       {good + "2.0 0 0 0 0 0 0 1 # trailing comment\n", "gt.txt:2:", "expected 8 numbers"},
   };
@@ -88,6 +87,26 @@ TEST(TrajectoryTest, ParseErrorsNameFileAndLine) {
     EXPECT_THAT(trajectory.status().message(), HasSubstr(c.expected_location)) << c.text;
     EXPECT_THAT(trajectory.status().message(), HasSubstr(c.expected_what)) << c.text;
   }
+}
+
+// TUM's fr2/desk ground truth has two poses at one time; TUM's tools and evo take one.
+TEST(TrajectoryTest, RepeatedTimestampsKeepTheFirstPoseWithOneWarning) {
+  const std::string text =
+      "1.0 0 0 0 0 0 0 1\n2.0 1 0 0 0 0 0 1\n2.0 9 9 9 0 0 0 1\n3.0 2 0 0 0 0 0 1\n"
+      "3.0 8 8 8 0 0 0 1\n4.0 3 0 0 0 0 0 1\n";
+  std::vector<std::string> warnings;
+  const StatusOr<Trajectory> trajectory = ParseTumTrajectory(text, "gt.txt", &warnings);
+  ASSERT_TRUE(trajectory.ok()) << trajectory.status().ToString();
+  ASSERT_EQ(trajectory->size(), 4u);
+  for (size_t i = 0; i < 4; ++i) {
+    EXPECT_EQ((*trajectory)[i].timestamp_s, 1.0 + static_cast<double>(i));
+    EXPECT_DOUBLE_EQ((*trajectory)[i].T_world_body.translation().x(), static_cast<double>(i));
+  }
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_THAT(warnings[0], HasSubstr("gt.txt:3:"));
+  EXPECT_THAT(warnings[0], HasSubstr("2 poses repeat"));
+  // Time going backwards is still refused.
+  EXPECT_FALSE(ParseTumTrajectory("2.0 0 0 0 0 0 0 1\n1.0 0 0 0 0 0 0 1\n", "gt.txt").ok());
 }
 
 TEST(TrajectoryTest, FormatParseRoundTrip) {

@@ -184,15 +184,19 @@ int RunOdometry(const std::vector<std::string>& args, std::ostream& out, std::os
     return 2;
   }
 
-  StatusOr<core::Trajectory> gt = core::ReadTumTrajectory(gt_path);
+  std::vector<std::string> warnings;
+  StatusOr<core::Trajectory> gt = core::ReadTumTrajectory(gt_path, &warnings);
   if (!gt.ok()) {
     err << "exosense eval odometry: --gt: " << gt.status().message() << "\n";
     return 1;
   }
-  StatusOr<core::Trajectory> est = core::ReadTumTrajectory(est_path);
+  StatusOr<core::Trajectory> est = core::ReadTumTrajectory(est_path, &warnings);
   if (!est.ok()) {
     err << "exosense eval odometry: --est: " << est.status().message() << "\n";
     return 1;
+  }
+  for (const std::string& warning : warnings) {
+    err << "exosense eval odometry: warning: " << warning << "\n";
   }
   const std::string context = "comparing '" + est_path + "' with '" + gt_path + "': ";
 

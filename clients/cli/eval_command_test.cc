@@ -126,6 +126,28 @@ TEST_F(EvalCommandTest, TextOutputAndPlot) {
   EXPECT_GT(fs::file_size(plot), 1000u);
 }
 
+// As in TUM's fr2/desk ground truth: a pose repeats the time of the one before. Taken, with a
+// warning naming the file and line, as TUM's tools and evo take it.
+TEST_F(EvalCommandTest, RepeatedGroundTruthTimestampsAreAcceptedWithAWarning) {
+  {
+    std::ifstream in(gt_);
+    std::ofstream out(Path("repeated.txt"));
+    int line = 0;
+    for (std::string text; std::getline(in, text);) {
+      out << text << "\n";
+      if (++line == 11) out << text << "\n";  // The 10th pose again (after the header line).
+    }
+  }
+  ASSERT_EQ(Run({"odometry", "--gt", Path("repeated.txt"), "--est", est_, "--json"}), 0)
+      << err_.str();
+  EXPECT_NE(err_.str().find("warning: " + Path("repeated.txt") + ":12: 1 pose repeats"),
+            std::string::npos)
+      << err_.str();
+  const nlohmann::json json = nlohmann::json::parse(out_.str());
+  EXPECT_EQ(json["groundtruth"]["poses"], 101) << json.dump();
+  EXPECT_EQ(json["associated"], 101) << json.dump();
+}
+
 TEST_F(EvalCommandTest, ErrorsNameTheFileOrFlag) {
   EXPECT_EQ(Run({"odometry", "--gt", Path("missing.txt"), "--est", est_}), 1);
   EXPECT_NE(err_.str().find("missing.txt"), std::string::npos) << err_.str();

@@ -325,7 +325,8 @@ StatusOr<Sequence> OpenEurocSequence(const std::string& dir, const SequenceOptio
   const std::string groundtruth_txt = (fs::path(dir) / "groundtruth.txt").string();
   if (internal::IsRegularFile(groundtruth_txt)) {
     EXO_ASSIGN_OR_RETURN(sequence.groundtruth,
-                         internal::ReadGroundtruth(groundtruth_txt, options.max_index_file_bytes));
+                         internal::ReadGroundtruth(groundtruth_txt, options.max_index_file_bytes,
+                                                   &sequence.warnings));
     sequence.groundtruth_up = Eigen::Vector3d::UnitZ();  // EuRoC's world frame is gravity-aligned.
   }
   return sequence;

@@ -345,7 +345,8 @@ StatusOr<Sequence> ParseManifest(const json& manifest, const std::string& file,
     EXO_ASSIGN_OR_RETURN(const std::string path, String(manifest, top, "groundtruth"));
     EXO_ASSIGN_OR_RETURN(
         sequence.groundtruth,
-        internal::ReadGroundtruth(internal::ResolvePath(dir, path), options.max_index_file_bytes));
+        internal::ReadGroundtruth(internal::ResolvePath(dir, path), options.max_index_file_bytes,
+                                  &sequence.warnings));
   }
   EXO_ASSIGN_OR_RETURN(const std::vector<double> up,
                        Numbers(manifest, top, "groundtruth_up", 3, false));

@@ -242,7 +242,8 @@ StatusOr<Sequence> OpenTumSequence(const std::string& dir, const SequenceOptions
   const std::string groundtruth_txt = (root / "groundtruth.txt").string();
   if (internal::IsRegularFile(groundtruth_txt)) {
     EXO_ASSIGN_OR_RETURN(sequence.groundtruth,
-                         internal::ReadGroundtruth(groundtruth_txt, options.max_index_file_bytes));
+                         internal::ReadGroundtruth(groundtruth_txt, options.max_index_file_bytes,
+                                                   &sequence.warnings));
   }
   return sequence;
 }

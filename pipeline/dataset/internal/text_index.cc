@@ -187,9 +187,10 @@ StatusOr<std::vector<ListedFrame>> ReadFrameList(const std::string& root, const 
   return frames;
 }
 
-StatusOr<core::Trajectory> ReadGroundtruth(const std::string& path, size_t max_bytes) {
+StatusOr<core::Trajectory> ReadGroundtruth(const std::string& path, size_t max_bytes,
+                                           std::vector<std::string>* warnings) {
   EXO_ASSIGN_OR_RETURN(const std::string text, ReadTextFile(path, max_bytes));
-  return core::ParseTumTrajectory(text, path);
+  return core::ParseTumTrajectory(text, path, warnings);
 }
 
 void CappedWarnings::Add(std::string warning) {

@@ -87,8 +87,10 @@ StatusOr<std::vector<ListedFrame>> ReadFrameList(const std::string& root, const 
                                                  bool with_depth, const SequenceOptions& options,
                                                  std::vector<std::string>* warnings);
 
-// Reads a TUM-format ground-truth trajectory (core::ParseTumTrajectory) under the size guard.
-StatusOr<core::Trajectory> ReadGroundtruth(const std::string& path, size_t max_bytes);
+// Reads a TUM-format ground-truth trajectory (core::ParseTumTrajectory) under the size guard;
+// repeated timestamps become a warning.
+StatusOr<core::Trajectory> ReadGroundtruth(const std::string& path, size_t max_bytes,
+                                           std::vector<std::string>* warnings);
 
 // Collects warnings of one kind, keeping the first `cap` verbatim and summarising the rest in one
 // extra line when Flush() is called: "<summary>: 123 more like the above". Nothing is dropped
