@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdio>
 #include <optional>
+#include <string_view>
 #include <thread>
 #include <utility>
 
@@ -58,6 +59,30 @@ void PreferGzipToBrotli(const httplib::Request& req) {
   if (!kept.empty()) const_cast<httplib::Request&>(req).headers.emplace("Accept-Encoding", kept);
 }
 
+// cpp-httplib 0.11.4 splits each "key=value" of a query at every '=' and keeps the last piece:
+// "version=1 OR 1=1" reads as version "1", and a number prefix passes for a number. The query is
+// parsed again here, each pair split at its first '='.
+void ReparseQuery(const httplib::Request& req) {
+  httplib::Params& params = const_cast<httplib::Request&>(req).params;
+  params.clear();
+  const size_t question = req.target.find('?');
+  if (question == std::string::npos) return;
+  const std::string_view query = std::string_view(req.target).substr(question + 1);
+  size_t start = 0;
+  while (start <= query.size()) {
+    const size_t end = std::min(query.find('&', start), query.size());
+    const std::string_view pair = query.substr(start, end - start);
+    const size_t equals = std::min(pair.find('='), pair.size());
+    const std::string key(pair.substr(0, equals));
+    if (!key.empty()) {
+      const std::string value(equals < pair.size() ? pair.substr(equals + 1) : std::string_view());
+      params.emplace(httplib::detail::decode_url(key, true),
+                     httplib::detail::decode_url(value, true));
+    }
+    start = end + 1;
+  }
+}
+
 // Guards against weaknesses of cpp-httplib 0.11.4 that later releases fixed, applied before the
 // library reads a body (the pre-routing handler runs between the headers and the body):
 //  - multi-range `Range` requests make it build one copy of the body per range (OOM with
@@ -89,6 +114,15 @@ bool RejectUnsafeRequest(const httplib::Request& req, httplib::Response& res,
                    "a " + req.method + " request carries no body (Content-Length or " +
                        "Transfer-Encoding given)");
     return true;
+  }
+  for (auto it = req.params.begin(); it != req.params.end();
+       it = req.params.upper_bound(it->first)) {
+    if (req.params.count(it->first) > 1) {
+      // Which one a handler reads is the library's choice, a proxy's may differ: refused.
+      ReplyHttpError(req, res, 400, "INVALID_ARGUMENT",
+                     "query parameter '" + it->first.substr(0, 40) + "' given twice");
+      return true;
+    }
   }
   if (req.has_header("Range")) {
     // No body: the library would still cut whatever body we sent into one copy per range.
@@ -378,6 +412,7 @@ class MapServer::Impl {
   // access gets its error (true) and the connection closes after it.
   bool RefuseBeforeTheBody(const httplib::Request& req, httplib::Response& res) {
     internal::HeadComplete();
+    ReparseQuery(req);
     if (!request_started) request_started = std::chrono::steady_clock::now();
     if (RejectUnsafeRequest(req, res, options_.max_body_bytes)) {
       CloseAfter(res);

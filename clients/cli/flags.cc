@@ -175,14 +175,9 @@ StatusOr<core::CameraIntrinsics> ParseIntrinsics(const std::string& text) {
 StatusOr<std::optional<int64_t>> ParseId(const std::string& flag, const std::string& text,
                                          const std::string& keyword) {
   if (text == keyword) return std::optional<int64_t>();
-  size_t used = 0;
-  long long value = 0;
-  try {
-    value = std::stoll(text, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used == 0 || used != text.size() || value <= 0) {
+  int64_t value = 0;  // The whole text, digits only: no sign, blank or suffix.
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+  if (ec != std::errc() || end != text.data() + text.size() || value <= 0) {
     return InvalidArgumentError("--" + flag + " expects a positive id or '" + keyword + "', got '" +
                                 text + "'");
   }

@@ -66,5 +66,20 @@ TEST(FlagSetTest, HelpListsFlagsWithDefaults) {
   EXPECT_NE(usage.find("(default: 8080)"), std::string::npos);
 }
 
+TEST(ParseIdTest, TheWholeTextIsAPositiveIdOrTheKeyword) {
+  const StatusOr<std::optional<int64_t>> id = ParseId("version", "12", "latest");
+  ASSERT_TRUE(id.ok()) << id.status().ToString();
+  EXPECT_EQ(**id, 12);
+  const StatusOr<std::optional<int64_t>> latest = ParseId("version", "latest", "latest");
+  ASSERT_TRUE(latest.ok());
+  EXPECT_FALSE(latest->has_value());
+  for (const char* bad :
+       {"12abc", " 12", "+12", "0", "-1", "1 OR 1=1", "", "0x10", "1e3", "99999999999999999999"}) {
+    const StatusOr<std::optional<int64_t>> parsed = ParseId("version", bad, "latest");
+    ASSERT_FALSE(parsed.ok()) << "'" << bad << "' was taken as " << parsed->value_or(-1);
+    EXPECT_NE(parsed.status().message().find("--version"), std::string::npos);
+  }
+}
+
 }  // namespace
 }  // namespace exo::cli

@@ -179,14 +179,10 @@ int OpenMapQuery(const std::string& command, MapQueryFlags& f, std::ostream& err
     return 2;
   }
   f.options.candidates = static_cast<size_t>(std::max(f.candidates, 0));
-  std::optional<int64_t> version_id;
-  if (f.version != "latest") {
-    try {
-      version_id = std::stoll(f.version);
-    } catch (const std::exception&) {
-      err << prefix << "--version must be a number or 'latest'\n";
-      return 2;
-    }
+  StatusOr<std::optional<int64_t>> version_id = ParseId("version", f.version, "latest");
+  if (!version_id.ok()) {
+    err << prefix << version_id.status().message() << "\n";
+    return 2;
   }
   if (Status s = f.options.Validate(); !s.ok() || f.every < 1 || !(f.depth_factor > 0.0)) {
     err << prefix << (s.ok() ? "--every must be >= 1 and --depth-factor > 0" : s.message()) << "\n";
@@ -217,7 +213,7 @@ int OpenMapQuery(const std::string& command, MapQueryFlags& f, std::ostream& err
       err << prefix << "--room-labeller works on a local store only\n";
       return 2;
     }
-    if (Status s = OpenRemoteMap(f, version_id, q); !s.ok()) {
+    if (Status s = OpenRemoteMap(f, *version_id, q); !s.ok()) {
       err << prefix << s.message() << "\n";
       return s.code() == StatusCode::kInvalidArgument ? 2 : 1;
     }
@@ -246,7 +242,7 @@ int OpenMapQuery(const std::string& command, MapQueryFlags& f, std::ostream& err
   q->store = std::move(opened->store);
   const storage::MapSummary* map = &opened->map;
   StatusOr<std::unique_ptr<pipeline::place::Relocaliser>> relocaliser = server::LoadRelocaliser(
-      q->store.get(), map->id, version_id,
+      q->store.get(), map->id, *version_id,
       std::make_shared<const pipeline::place::Vocabulary>(*std::move(vocabulary)), f.options,
       &q->index);
   if (!relocaliser.ok()) {
