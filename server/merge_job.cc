@@ -216,12 +216,17 @@ Status CheckMergeSpec(storage::MapStore* store, const MergeSpec& spec) {
   return Status::Ok();
 }
 
-StatusOr<MergeOutcome> RunMerge(storage::MapStore* store, const MergeSpec& spec,
-                                std::shared_ptr<const pipeline::place::Vocabulary> vocabulary,
-                                const MergeJobOptions& options,
-                                const std::function<void(const std::string&, double)>& progress,
-                                std::string* failure_json) {
+namespace {
+
+// One attempt: the merge of what the map holds now, written only if no version landed meanwhile.
+StatusOr<MergeOutcome> MergeOnce(storage::MapStore* store, const MergeSpec& spec,
+                                 std::shared_ptr<const pipeline::place::Vocabulary> vocabulary,
+                                 const MergeJobOptions& options,
+                                 const std::function<void(const std::string&, double)>& progress,
+                                 std::string* failure_json) {
   if (progress) progress("load", 0.0);
+  EXO_ASSIGN_OR_RETURN(const storage::VersionRecord latest_at_start,
+                       store->GetVersion(spec.map_id, std::nullopt));
   EXO_ASSIGN_OR_RETURN(auto versions, ResolveVersions(store, spec));
   const storage::VersionRecord& base = versions.first;
   const storage::VersionRecord& other = versions.second;
@@ -379,12 +384,33 @@ StatusOr<MergeOutcome> RunMerge(storage::MapStore* store, const MergeSpec& spec,
                       " into version " + std::to_string(base.id);
   write.parameters_json = json{{"merge", result}, {kAbsorbed, absorbed}}.dump();
   write.content = std::move(merged->content);
+  write.expected_latest_id = latest_at_start.id;
   EXO_ASSIGN_OR_RETURN(outcome.version_id, store->WriteVersion(map_id, write));
   result["version_id"] = outcome.version_id;
   result["parents"] = outcome.parent_ids;
   result["reused"] = false;
   outcome.result_json = result.dump();
   return outcome;
+}
+
+}  // namespace
+
+StatusOr<MergeOutcome> RunMerge(storage::MapStore* store, const MergeSpec& spec,
+                                std::shared_ptr<const pipeline::place::Vocabulary> vocabulary,
+                                const MergeJobOptions& options,
+                                const std::function<void(const std::string&, double)>& progress,
+                                std::string* failure_json) {
+  // A version that lands while the merge runs (an upload's commit, a clinician's edit) would be
+  // left out of the merge's result, which becomes the latest: the write is refused (Aborted) and
+  // the merge made again on what the map holds then.
+  constexpr int kAttempts = 3;
+  for (int attempt = 1;; ++attempt) {
+    StatusOr<MergeOutcome> outcome =
+        MergeOnce(store, spec, vocabulary, options, progress, failure_json);
+    if (outcome.ok() || outcome.status().code() != StatusCode::kAborted || attempt == kAttempts) {
+      return outcome;
+    }
+  }
 }
 
 StatusOr<storage::JobRecord> RunMergeJob(

@@ -48,6 +48,7 @@ StatusOr<RelabelResult> RelabelRoom(storage::MapStore* store, int64_t map_id,
   storage::VersionWrite write;
   write.kind = "edit";
   write.parent_ids = {parent.id};
+  write.expected_latest_id = parent.id;  // The check above, again where it holds: in the write.
   EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> keyframes,
                        store->ListKeyframes(map_id, parent.id));
   std::map<int64_t, core::KeyframeRef> ref_of;

@@ -112,6 +112,10 @@ struct VersionWrite {
   std::string description;
   std::string parameters_json = "{}";
   core::VersionContent content;  // Keyframes of committed sessions of the map only.
+  // Write only while this is still the map's latest version, checked inside the write
+  // transaction: an edit or merge made on top of it fails with Aborted (HTTP 409) instead of
+  // becoming the latest without a version that landed in between. Unset: no condition.
+  std::optional<int64_t> expected_latest_id;
 };
 
 enum class JobState { kQueued, kRunning, kSucceeded, kFailed, kCancelled };

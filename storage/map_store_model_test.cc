@@ -314,6 +314,12 @@ TEST_P(MapStoreModelTest, WrittenVersionsAreValidatedAsAWhole) {
   VersionWrite nan_pose = merge;
   nan_pose.content.poses[0].T_world_body = Pose(std::nan(""), 0);
   expect_refused(nan_pose, StatusCode::kInvalidArgument, "not finite");
+  // Made on v1 while v2 is the latest (a commit landed after the edit or merge read the map):
+  // refused inside the write, as a conflict, instead of leaving v2 out of the new latest.
+  VersionWrite stale = merge;
+  stale.expected_latest_id = v1;
+  expect_refused(stale, StatusCode::kAborted, "landed while this merge was made on version");
+  merge.expected_latest_id = v2;
 
   auto merged = store_->WriteVersion(map_id, merge);
   ASSERT_TRUE(merged.ok()) << merged.status().ToString();

@@ -767,6 +767,19 @@ StatusOr<int64_t> SqliteMapStore::WriteVersion(int64_t map_id, const VersionWrit
                            std::to_string(id));
     }
   }
+  if (write.expected_latest_id) {
+    EXO_ASSIGN_OR_RETURN(Statement latest,
+                         db->Prepare("SELECT max(id) FROM versions WHERE map_id = ?"));
+    latest.Bind(1, map_id);
+    EXO_ASSIGN_OR_RETURN(bool row, latest.Step());
+    const std::optional<int64_t> now = row ? latest.ColumnOptionalInt(0) : std::nullopt;
+    if (now != write.expected_latest_id) {
+      return AbortedError("version " + std::to_string(now.value_or(0)) + " of map " +
+                          std::to_string(map_id) + " landed while this " + write.kind +
+                          " was made on version " + std::to_string(*write.expected_latest_id) +
+                          "; nothing was written: make it again on the latest version");
+    }
+  }
   EXO_ASSIGN_OR_RETURN(int64_t version_id,
                        InsertVersion(db, map_id, std::nullopt, write.kind,
                                      std::vector<int64_t>(parents.begin(), parents.end()),
