@@ -1,6 +1,7 @@
 #include "api/session_conversions.h"
 
 #include <cmath>
+#include <cstdio>
 
 #include "api/conversions.h"
 
@@ -75,7 +76,10 @@ StatusOr<core::KeyframeData> FromProto(const v1::KeyframeUpload& in) {
   if (in.has_features()) kf.features = {in.features().codec(), in.features().data()};
   if (in.has_bow()) kf.bow = {in.bow().codec(), in.bow().data()};
   kf.room_embedding.assign(in.room_embedding().begin(), in.room_embedding().end());
-  for (const v1::LabelScore& l : in.room_labels()) kf.room_labels.push_back({l.label(), l.score()});
+  for (const v1::LabelScore& l : in.room_labels()) {
+    EXO_RETURN_IF_ERROR(ValidateLabel(l.label(), "keyframe room label"));
+    kf.room_labels.push_back({l.label(), l.score()});
+  }
   return kf;
 }
 
@@ -105,6 +109,20 @@ v1::Grid ToProto(const core::GridMap& grid) {
   return out;
 }
 
+Status ValidateLabel(const std::string& label, const std::string& what) {
+  if (label.size() > 64) {
+    return InvalidArgumentError(what + " is " + std::to_string(label.size()) +
+                                " characters; at most 64");
+  }
+  for (char c : label) {
+    if (!((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' || c == '-')) {
+      return InvalidArgumentError(what +
+                                  " may hold only a-z, 0-9, '_' and '-' (e.g. 'living_room')");
+    }
+  }
+  return Status::Ok();
+}
+
 StatusOr<core::GridMap> FromProto(const v1::Grid& in) {
   const v1::GridInfo& info = in.info();
   const int64_t cells = int64_t{info.size_x()} * int64_t{info.size_y()};
@@ -115,6 +133,12 @@ StatusOr<core::GridMap> FromProto(const v1::Grid& in) {
   }
   if (!std::isfinite(info.origin_x_m()) || !std::isfinite(info.origin_y_m())) {
     return InvalidArgumentError("grid origin is not finite");
+  }
+  if (!(info.resolution_m() >= kMinGridResolutionM && info.resolution_m() <= kMaxGridResolutionM)) {
+    char text[128];
+    std::snprintf(text, sizeof(text), "grid resolution %g m is outside [%g, %g] m",
+                  info.resolution_m(), kMinGridResolutionM, kMaxGridResolutionM);
+    return InvalidArgumentError(text);
   }
   for (const v1::GridLayer& layer : in.layers()) {
     if (layer.values_size() != cells) {
@@ -232,6 +256,7 @@ StatusOr<core::VersionRequest> FromProto(const v1::CommitRequest& in, int64_t se
   for (const v1::RoomUpload& r : in.rooms()) {
     core::RoomData& room = request.rooms.emplace_back();
     room.room_id = r.room_id();
+    EXO_RETURN_IF_ERROR(ValidateLabel(r.label(), "label of room " + std::to_string(r.room_id())));
     room.label = r.label();
     room.floor = r.floor();
     for (int32_t seq : r.keyframe_seqs()) room.keyframes.push_back({session_id, seq});

@@ -16,6 +16,13 @@ namespace exo::api {
 
 // Largest grid a message may carry: 4,096 x 4,096 cells (a 40 m room at 1 cm).
 inline constexpr int64_t kMaxGridCells = int64_t{1} << 24;
+// Cell sides an uploaded grid may have: terrain is mapped at 2 cm (the paper); finer cells only
+// multiply every later computation over the grid.
+inline constexpr double kMinGridResolutionM = 0.01;
+inline constexpr double kMaxGridResolutionM = 1.0;
+// A room label: 0-64 of a-z, 0-9, '_' and '-' (e.g. "living_room"; empty = unlabelled). Labels
+// are shown to clinicians: no markup, no spaces, nothing to escape.
+Status ValidateLabel(const std::string& label, const std::string& what);
 
 // A layer's values in wire order: row-major with i fastest (cell (i, j) at j * size_x + i).
 void AppendLayerValues(const core::GridMap::Layer& layer,

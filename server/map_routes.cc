@@ -42,7 +42,8 @@ std::pair<double, double> HeightRange(const core::GridMap& grid) {
 
 class MapRoutes {
  public:
-  MapRoutes(storage::MapStore* store, ResponseCache* cache) : store_(store), cache_(cache) {}
+  MapRoutes(storage::MapStore* store, ResponseCache* cache, WorkLimit* render_limit)
+      : store_(store), cache_(cache), render_limit_(render_limit) {}
 
   // Only the homes the caller may see.
   Status ListMaps(const httplib::Request& req, httplib::Response& res) {
@@ -158,6 +159,7 @@ class MapRoutes {
         (format == "grid" ? req.get_header_value("Accept") : "") +
         (format == "overlay" ? std::to_string(low) + "/" + std::to_string(high) : "");
     if (ReplyFromCache(cache_, key, res)) return Status::Ok();
+    const WorkSlot slot(render_limit_);
     EXO_RETURN_IF_ERROR(
         RenderTerrain(req, res, map_id, version.id, room_id, layer, format, step, low, high));
     KeepInCache(cache_, key, res);
@@ -246,12 +248,14 @@ class MapRoutes {
  private:
   storage::MapStore* store_;
   ResponseCache* cache_;
+  WorkLimit* render_limit_;
 };
 
 }  // namespace
 
-void AddMapRoutes(Router& router, storage::MapStore* store, ResponseCache* cache) {
-  auto routes = std::make_shared<MapRoutes>(store, cache);
+void AddMapRoutes(Router& router, storage::MapStore* store, ResponseCache* cache,
+                  WorkLimit* render_limit) {
+  auto routes = std::make_shared<MapRoutes>(store, cache, render_limit);
   auto bind = [routes](Status (MapRoutes::*method)(const httplib::Request&, httplib::Response&)) {
     return [routes, method](const httplib::Request& req, httplib::Response& res) {
       return ((*routes).*method)(req, res);

@@ -257,8 +257,8 @@ Status ServerOptions::Validate() const {
   if (!(rate_limit_per_s > 0.0) || !(rate_limit_burst >= 1.0)) {
     return InvalidArgumentError("rate limit must be > 0 per second with a burst >= 1");
   }
-  if (max_concurrent_relocalisations < 1) {
-    return InvalidArgumentError("max_concurrent_relocalisations must be >= 1");
+  if (max_concurrent_relocalisations < 1 || max_concurrent_renders < 1) {
+    return InvalidArgumentError("max_concurrent_relocalisations and _renders must be >= 1");
   }
   return Status::Ok();
 }
@@ -351,13 +351,12 @@ class MapServer::Impl {
                   res.set_content(metrics_.Render(), "text/plain; version=0.0.4");
                   return Status::Ok();
                 });
-    internal::AddMapRoutes(router_, store_, &responses_);
+    internal::AddMapRoutes(router_, store_, &responses_, &renders_);
     internal::AddVersionRoutes(router_, store_);
     internal::AddSessionRoutes(router_, store_);
-    internal::AddRelocaliseRoutes(router_, &relocalisers_, &metrics_,
-                                  options_.max_concurrent_relocalisations);
+    internal::AddRelocaliseRoutes(router_, &relocalisers_, &metrics_, &relocalisations_);
     internal::AddMergeRoutes(router_, store_, &merges_);
-    internal::AddViewerRoutes(router_, store_, &responses_);
+    internal::AddViewerRoutes(router_, store_, &responses_, &renders_);
     // Every answer: browsers take its Content-Type as given (no sniffing a JSON or an image into
     // a script), and patients' data is not kept in caches unless a route says otherwise.
     server_.set_post_routing_handler([](const httplib::Request&, httplib::Response& res) {
@@ -435,6 +434,8 @@ class MapServer::Impl {
   internal::Router router_{&server_, store_, &limiter_};
   RelocaliserCache relocalisers_{store_, options_.relocalisation};
   internal::ResponseCache responses_{options_.response_cache_bytes};
+  internal::WorkLimit relocalisations_{options_.max_concurrent_relocalisations};
+  internal::WorkLimit renders_{options_.max_concurrent_renders};
   internal::MergeWorker merges_{store_, [this] { return relocalisers_.GetVocabulary(); },
                                 options_.merge_job_stale_after_s};
   std::thread thread_;

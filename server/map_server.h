@@ -50,6 +50,9 @@ struct ServerOptions {
   RelocaliserCacheOptions relocalisation;
   // Relocalisation queries computing at once. Default: the machine's hardware threads.
   int max_concurrent_relocalisations = DefaultConcurrency();
+  // Terrain pictures, traversability and accessibility reports computing at once (answers from
+  // the response cache do not count). Default: the machine's hardware threads.
+  int max_concurrent_renders = DefaultConcurrency();
   size_t response_cache_bytes = 64u << 20;  // Rendered terrain kept. Default: 64 MiB.
   // Requests per second per token, and the burst above it (429 past it). Defaults: 100/s, 200:
   // a device relocalising at 10 Hz and uploading, or a clinician's page of pictures, stay far

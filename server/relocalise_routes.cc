@@ -2,7 +2,6 @@
 // request names (default: latest), with the version's index kept warm in the RelocaliserCache.
 #include <chrono>
 #include <memory>
-#include <semaphore>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -47,21 +46,7 @@ Status CheckImage(const std::string& bytes, std::string_view what, int width, in
   return Status::Ok();
 }
 
-using Limit = std::counting_semaphore<>;
-
-// Holds one of the limit's slots for its lifetime.
-class Slot {
- public:
-  explicit Slot(Limit* limit) : limit_(limit) { limit_->acquire(); }
-  ~Slot() { limit_->release(); }
-  Slot(const Slot&) = delete;
-  Slot& operator=(const Slot&) = delete;
-
- private:
-  Limit* limit_;
-};
-
-Status Relocalise(RelocaliserCache* cache, RequestMetrics* metrics, Limit* limit,
+Status Relocalise(RelocaliserCache* cache, RequestMetrics* metrics, WorkLimit* limit,
                   const httplib::Request& req, httplib::Response& res) {
   const auto t0 = std::chrono::steady_clock::now();
   api::v1::RelocaliseRequest request;
@@ -94,7 +79,7 @@ Status Relocalise(RelocaliserCache* cache, RequestMetrics* metrics, Limit* limit
                        cache->Get(map_id, version));
 
   const auto t_wait = std::chrono::steady_clock::now();
-  const Slot slot(limit);  // Decoding and localising are the CPU-bound part.
+  const WorkSlot slot(limit);  // Decoding and localising are the CPU-bound part.
   const auto t_decode = std::chrono::steady_clock::now();
   const cv::Mat color = cv::imdecode(
       cv::Mat(1, static_cast<int>(request.color().size()), CV_8U,
@@ -149,11 +134,10 @@ Status Relocalise(RelocaliserCache* cache, RequestMetrics* metrics, Limit* limit
 }  // namespace
 
 void AddRelocaliseRoutes(Router& router, RelocaliserCache* cache, RequestMetrics* metrics,
-                         int max_concurrent) {
-  auto limit = std::make_shared<Limit>(max_concurrent);
+                         WorkLimit* limit) {
   router.Add("POST", R"(/v1/maps/([^/]+)/relocalise)", Action::kRelocalise, Object::kMap,
              [cache, metrics, limit](const httplib::Request& req, httplib::Response& res) {
-               Status status = Relocalise(cache, metrics, limit.get(), req, res);
+               Status status = Relocalise(cache, metrics, limit, req, res);
                if (!status.ok()) metrics->RecordRelocalisation("rejected");
                return status;
              });

@@ -485,6 +485,39 @@ TEST_F(ServerSecurityTest, AnswersAreNeitherSniffedNorKeptInSharedCaches) {
   EXPECT_EQ(photo->get_header_value("X-Content-Type-Options"), "nosniff");
 }
 
+// A room whose terrain was stored at 2 mm cells (through the local mapper, not the API's bounds):
+// a stride of 0.5 m would be 250 cells, whose square is each cell's work. Refused, naming why; a
+// short stride is served.
+TEST_F(ServerSecurityTest, TraversabilityWorkIsBoundedInCells) {
+  auto session = store_->BeginSession("fine", {});
+  ASSERT_TRUE(session.ok());
+  core::KeyframeData kf;
+  kf.intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 500, 500, 320, 240);
+  kf.color = {"jpeg", "not-really-a-jpeg", 640, 480};
+  ASSERT_TRUE(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}).ok());
+  auto grid = core::GridMap::Create(0.002, 100, 100, {-0.1, -0.1});
+  ASSERT_TRUE(grid.ok());
+  ASSERT_TRUE(grid->SetLayer("elevation", core::GridMap::Layer::Zero(100, 100)).ok());
+  core::VersionRequest commit;
+  commit.rooms.push_back(
+      {.room_id = 0, .label = "hall", .keyframes = {{*session, 0}}, .terrain = *grid});
+  ASSERT_TRUE(store_->CommitSession(*session, commit).ok());
+  const int64_t map = store_->FindMap("fine")->id;
+  const std::string base = "/v1/maps/" + std::to_string(map);
+
+  auto client = Client(admin_);
+  for (const std::string path : {base + "/rooms/0/terrain?layer=traversability&stride=0.5",
+                                 base + "/accessibility?stride=0.5"}) {
+    auto refused = client->Get(path);
+    ASSERT_TRUE(refused) << path;
+    EXPECT_EQ(refused->status, 400) << path << ": " << refused->body;
+    EXPECT_NE(refused->body.find("250 cells"), std::string::npos) << refused->body;
+  }
+  auto served = client->Get(base + "/rooms/0/terrain?layer=traversability&stride=0.1");
+  ASSERT_TRUE(served);
+  EXPECT_EQ(served->status, 200) << served->body;
+}
+
 TEST_F(ServerSecurityTest, BadInputSuite) {
   const long rss_before = ResidentKb();
   const std::string s = std::to_string(open_session_);
@@ -583,6 +616,43 @@ TEST_F(ServerSecurityTest, BadInputSuite) {
       {"grid negative size", "PUT", chunk + "gn", pb, grid_chunk(-4, 4, 0), 400, "positive"},
       {"grid values do not match size", "PUT", chunk + "gm", pb, grid_chunk(10, 10, 99), 400,
        "99 values"},
+      // Content every later read would pay for: cells of 0.1 mm, labels with markup.
+      {"grid of 0.1 mm cells", "PUT", chunk + "gr", pb,
+       keyframe_chunk([](api::v1::SessionChunk* c) {
+         api::v1::Grid* grid = c->add_submaps()->mutable_grid();
+         grid->mutable_info()->set_resolution_m(1e-4);
+         grid->mutable_info()->set_size_x(2);
+         grid->mutable_info()->set_size_y(2);
+       }),
+       400, "resolution"},
+      {"keyframe room label with markup", "PUT", chunk + "lm", pb,
+       keyframe_chunk([](api::v1::SessionChunk* c) {
+         api::v1::LabelScore* label = c->mutable_keyframes(0)->add_room_labels();
+         label->set_label("<img src=x onerror=alert(1)>");
+         label->set_score(1.0f);
+       }),
+       400, "room label"},
+      {"room label with markup", "POST", "/v1/sessions/" + s + "/commit", pb, proto([] {
+         api::v1::CommitRequest commit;
+         commit.add_rooms()->set_label("<script>alert(1)</script>");
+         return commit;
+       }()),
+       400, "label of room 0"},
+      {"room label too long", "POST", "/v1/sessions/" + s + "/commit", pb, proto([] {
+         api::v1::CommitRequest commit;
+         commit.add_rooms()->set_label(std::string(65, 'a'));
+         return commit;
+       }()),
+       400, "at most 64"},
+      {"room terrain of 0.1 mm cells", "POST", "/v1/sessions/" + s + "/commit", pb, proto([] {
+         api::v1::CommitRequest commit;
+         api::v1::Grid* grid = commit.add_rooms()->mutable_terrain();
+         grid->mutable_info()->set_resolution_m(1e-4);
+         grid->mutable_info()->set_size_x(2);
+         grid->mutable_info()->set_size_y(2);
+         return commit;
+       }()),
+       400, "resolution"},
       {"chunk id too long", "PUT", chunk + std::string(200, 'c'), pb,
        keyframe_chunk([](api::v1::SessionChunk*) {}), 400, "chunk id"},
       {"depth scale not positive", "PUT", chunk + "ds", pb,

@@ -1,5 +1,7 @@
 #include "server/terrain_view.h"
 
+#include <cstdio>
+
 #include <algorithm>
 #include <vector>
 
@@ -47,11 +49,25 @@ StatusOr<RoomTerrain> LoadRoomTerrain(storage::MapStore* store, int64_t map_id,
   return out;
 }
 
+Status CheckStrideCells(double stride_m, const core::GridMap& grid, int32_t room_id) {
+  const double cells = stride_m / grid.resolution_m();
+  if (!(cells <= kMaxStrideCells)) {
+    char text[160];
+    std::snprintf(text, sizeof(text),
+                  "a stride of %.3g m is %.0f cells of room %d's terrain (%.3g m cells); at most "
+                  "%.0f",
+                  stride_m, cells, room_id, grid.resolution_m(), kMaxStrideCells);
+    return InvalidArgumentError(text);
+  }
+  return Status::Ok();
+}
+
 StatusOr<core::GridMap> ComputeRoomTraversability(storage::MapStore* store, int64_t map_id,
                                                   const RoomTerrain& room,
                                                   const terrain::StepTraversabilityOptions& step,
                                                   size_t* unreachable_zeroed) {
   EXO_RETURN_IF_ERROR(step.Validate());
+  EXO_RETURN_IF_ERROR(CheckStrideCells(step.stride_m, room.grid, room.room.room_id));
   // Reachability starts from where the patient walked: every keyframe of the version.
   EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> keyframes,
                        store->ListKeyframes(map_id, room.version_id));

@@ -27,6 +27,11 @@ struct RoomTerrain {
 StatusOr<RoomTerrain> LoadRoomTerrain(storage::MapStore* store, int64_t map_id,
                                       std::optional<int64_t> version_id, int32_t room_id);
 
+// A stride in cells beyond this is refused (InvalidArgument): traversability's work per cell grows
+// with its square. 1 m at the finest grid uploads may have (1 cm, api::kMinGridResolutionM).
+inline constexpr double kMaxStrideCells = 100.0;
+Status CheckStrideCells(double stride_m, const core::GridMap& grid, int32_t room_id);
+
 // This patient's traversability over the room (layer kTraversability), with islands unreachable
 // from the version's keyframes set to 0 (*unreachable_zeroed gets their cell count).
 // InvalidArgument for bad step options.

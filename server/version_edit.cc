@@ -1,5 +1,7 @@
 #include "server/version_edit.h"
 
+#include "api/session_conversions.h"
+
 #include <algorithm>
 #include <nlohmann/json.hpp>
 #include <vector>
@@ -7,17 +9,8 @@
 namespace exo::server {
 
 Status ValidateRoomLabel(const std::string& label) {
-  if (label.empty() || label.size() > 64) {
-    return InvalidArgumentError("a room label is 1-64 characters, got " +
-                                std::to_string(label.size()));
-  }
-  for (char c : label) {
-    if (!((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' || c == '-')) {
-      return InvalidArgumentError(
-          "a room label may hold only a-z, 0-9, '_' and '-' (e.g. 'living_room')");
-    }
-  }
-  return Status::Ok();
+  if (label.empty()) return InvalidArgumentError("a room label is 1-64 characters, got 0");
+  return api::ValidateLabel(label, "a room label");
 }
 
 StatusOr<RelabelResult> RelabelRoom(storage::MapStore* store, int64_t map_id,

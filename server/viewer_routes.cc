@@ -10,6 +10,7 @@
 #include "pipeline/terrain/accessibility.h"
 #include "server/auth.h"
 #include "server/internal/ui_assets.h"
+#include "server/terrain_view.h"
 #include "server/version_edit.h"
 // Last (see http.h).
 #include "server/internal/records.h"
@@ -128,8 +129,8 @@ StatusOr<int32_t> DefaultStartRoom(const std::vector<storage::RoomRecord>& rooms
 
 class AccessibilityRoute {
  public:
-  AccessibilityRoute(storage::MapStore* store, ResponseCache* cache)
-      : store_(store), cache_(cache) {}
+  AccessibilityRoute(storage::MapStore* store, ResponseCache* cache, WorkLimit* limit)
+      : store_(store), cache_(cache), limit_(limit) {}
 
   // ?start=ROOM&stride=S&step=H&version=V; stride and step default to the home's profile.
   Status Get(const httplib::Request& req, httplib::Response& res) {
@@ -166,12 +167,18 @@ class AccessibilityRoute {
                             "/" + std::to_string(start) + "/" + parameters + "/" +
                             req.get_header_value("Accept");
     if (ReplyFromCache(cache_, key, res)) return Status::Ok();
+    const WorkSlot slot(limit_);
     const auto began = std::chrono::steady_clock::now();
     if (!keyframes) {
       EXO_ASSIGN_OR_RETURN(keyframes, store_->ListKeyframes(map_id, version.id));
     }
     EXO_ASSIGN_OR_RETURN(std::vector<terrain::AccessibilityRoom> rooms,
                          LoadAccessibilityRooms(store_, map_id, version.id, records, *keyframes));
+    for (const terrain::AccessibilityRoom& room : rooms) {
+      if (room.terrain.size_x() > 0) {
+        EXO_RETURN_IF_ERROR(CheckStrideCells(options.step.stride_m, room.terrain, room.room_id));
+      }
+    }
     EXO_ASSIGN_OR_RETURN(terrain::AccessibilityReport report,
                          terrain::Accessibility(rooms, start, options));
     api::v1::AccessibilityReport out;
@@ -215,6 +222,7 @@ class AccessibilityRoute {
  private:
   storage::MapStore* store_;
   ResponseCache* cache_;
+  WorkLimit* limit_;
 };
 
 // The viewer's files, compiled into the server (internal/ui_assets.h): nothing is read from disk,
@@ -257,14 +265,15 @@ void AddUiRoutes(Router& router) {
 
 }  // namespace
 
-void AddViewerRoutes(Router& router, storage::MapStore* store, ResponseCache* cache) {
+void AddViewerRoutes(Router& router, storage::MapStore* store, ResponseCache* cache,
+                     WorkLimit* render_limit) {
   router.Add("GET", R"(/v1/maps/([^/]+)/profile)", Action::kReadMap, Object::kMap,
              WithStore(store, &GetProfile));
   router.Add("PUT", R"(/v1/maps/([^/]+)/profile)", Action::kAnnotate, Object::kMap,
              WithStore(store, &PutProfile));
   router.Add("PUT", R"(/v1/maps/([^/]+)/rooms/([^/]+)/label)", Action::kAnnotate, Object::kMap,
              WithStore(store, &PutRoomLabel));
-  auto access = std::make_shared<AccessibilityRoute>(store, cache);
+  auto access = std::make_shared<AccessibilityRoute>(store, cache, render_limit);
   router.Add("GET", R"(/v1/maps/([^/]+)/accessibility)", Action::kReadMap, Object::kMap,
              [access](const httplib::Request& req, httplib::Response& res) {
                return access->Get(req, res);

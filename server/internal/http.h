@@ -9,6 +9,7 @@
 #include <map>
 #include <mutex>
 #include <optional>
+#include <semaphore>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -108,6 +109,23 @@ class RateLimiter {
   const double per_s_, burst_;
   std::mutex mutex_;
   std::map<int64_t, Bucket> buckets_;
+};
+
+// CPU-bound work (relocalisation, terrain rendering, accessibility) at most so many at once; the
+// rest wait. Work beyond the cores only adds latency to everything, and a burst of requests for
+// heavy answers must not starve the light ones.
+using WorkLimit = std::counting_semaphore<>;
+
+// Holds one of a WorkLimit's slots for its lifetime.
+class WorkSlot {
+ public:
+  explicit WorkSlot(WorkLimit* limit) : limit_(limit) { limit_->acquire(); }
+  ~WorkSlot() { limit_->release(); }
+  WorkSlot(const WorkSlot&) = delete;
+  WorkSlot& operator=(const WorkSlot&) = delete;
+
+ private:
+  WorkLimit* limit_;
 };
 
 class Router {
