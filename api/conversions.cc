@@ -5,7 +5,21 @@
 
 #include <cmath>
 
+#include "api/internal/parse_footprint.h"
+
 namespace exo::api {
+namespace {
+
+std::string AmplificationMessage(const google::protobuf::Message& message, size_t body_bytes,
+                                 size_t footprint, const char* format) {
+  return format + std::string(" body for ") + message.GetTypeName() + " of " +
+         std::to_string(body_bytes) + " bytes would take " +
+         (footprint > (size_t{1} << 20) ? std::to_string(footprint >> 20) + " MiB"
+                                        : std::to_string(footprint) + " bytes") +
+         " or more parsed (empty or repeated entries?); refused before parsing";
+}
+
+}  // namespace
 
 v1::Pose ToProto(const core::SE3& T) {
   v1::Pose pose;
@@ -89,6 +103,11 @@ Status FromJson(std::string_view json, google::protobuf::Message* message) {
       --depth;
     }
   }
+  // protobuf's JSON parser turns the text into the wire format, then parses that: both bounded.
+  const size_t footprint = internal::JsonFootprint(json);
+  if (footprint > internal::ParseBudget(json.size(), 8)) {
+    return InvalidArgumentError(AmplificationMessage(*message, json.size(), footprint, "JSON"));
+  }
   google::protobuf::util::JsonParseOptions options;
   options.ignore_unknown_fields = false;
   const auto status = google::protobuf::util::JsonStringToMessage(
@@ -107,6 +126,12 @@ std::string ToBinary(const google::protobuf::Message& message) {
 Status FromBinary(std::string_view bytes, google::protobuf::Message* message) {
   if (bytes.size() > static_cast<size_t>(INT32_MAX)) {
     return InvalidArgumentError("protobuf body for " + message->GetTypeName() + " is too large");
+  }
+  const size_t budget = internal::ParseBudget(bytes.size(), 2);
+  const size_t footprint = internal::ProtobufFootprint(bytes, *message->GetDescriptor(), budget);
+  if (footprint > budget) {
+    return InvalidArgumentError(
+        AmplificationMessage(*message, bytes.size(), footprint, "protobuf"));
   }
   google::protobuf::io::CodedInputStream input(reinterpret_cast<const uint8_t*>(bytes.data()),
                                                static_cast<int>(bytes.size()));

@@ -25,11 +25,13 @@ inline constexpr int kMaxNesting = 32;
 
 // protobuf's JSON mapping, field names as in the .proto (not lowerCamelCase), defaults included.
 std::string ToJson(const google::protobuf::Message& message);
-// Unknown fields and nesting past kMaxNesting are errors; the message names the problem.
+// Unknown fields, nesting past kMaxNesting, and text that would parse to more than 8 times its
+// size (plus 4 MiB; e.g. many empty objects) are errors; the message names the problem.
 Status FromJson(std::string_view json, google::protobuf::Message* message);
 
-// Binary wire format. Parsing fails with InvalidArgument on malformed or truncated bytes and on
-// nesting past kMaxNesting.
+// Binary wire format. Parsing fails with InvalidArgument on malformed or truncated bytes, on
+// nesting past kMaxNesting, and, before anything is allocated, on bytes that would parse to more
+// than twice their size plus 4 MiB (internal/parse_footprint.h: e.g. many empty entries).
 std::string ToBinary(const google::protobuf::Message& message);
 Status FromBinary(std::string_view bytes, google::protobuf::Message* message);
 

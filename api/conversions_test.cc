@@ -1,4 +1,5 @@
 #include "api/conversions.h"
+#include "api/internal/parse_footprint.h"
 
 #include <cmath>
 
@@ -66,6 +67,71 @@ TEST(ConversionsTest, BinaryRoundTripAndGarbage) {
   ASSERT_EQ(parsed.maps_size(), 2);
   EXPECT_EQ(parsed.maps(1).name(), "b");
   EXPECT_FALSE(FromBinary(std::string("\xff\xff\xff\xff\xff", 5), &parsed).ok());
+}
+
+// Many empty repeated entries: two wire bytes each, a whole message each when parsed.
+TEST(ConversionsTest, AmplifyingBodiesAreRefusedBeforeParsing) {
+  std::string empty_keyframes;
+  for (int i = 0; i < (1 << 19); ++i) empty_keyframes += std::string("\x0a\x00", 2);
+  v1::SessionChunk chunk;
+  Status status = FromBinary(empty_keyframes, &chunk);
+  EXPECT_EQ(status.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("would take"), std::string::npos) << status.ToString();
+  EXPECT_EQ(chunk.keyframes_size(), 0);  // Nothing parsed.
+
+  // One level down: empty room labels inside one keyframe.
+  std::string labels;
+  for (int i = 0; i < (1 << 19); ++i) labels += std::string("\x62\x00", 2);  // Field 12.
+  std::string one_keyframe = "\x0a";
+  for (size_t n = labels.size();; n >>= 7) {  // The length as a varint.
+    one_keyframe += static_cast<char>(n < 0x80 ? n : (n & 0x7f) | 0x80);
+    if (n < 0x80) break;
+  }
+  one_keyframe += labels;
+  EXPECT_NE(FromBinary(one_keyframe, &chunk).message().find("would take"), std::string::npos);
+
+  // Unknown fields cost a record each too.
+  std::string unknown;
+  for (int i = 0; i < (1 << 19); ++i) unknown += std::string("\xf8\x01\x00", 3);  // Field 31.
+  EXPECT_NE(FromBinary(unknown, &chunk).message().find("would take"), std::string::npos);
+
+  std::string json = R"({"keyframes":[)";
+  for (int i = 0; i < (1 << 18); ++i) json += i == 0 ? "{}" : ",{}";
+  json += "]}";
+  status = FromJson(json, &chunk);
+  EXPECT_EQ(status.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("would take"), std::string::npos) << status.ToString();
+}
+
+// The walk's estimate is close to what parsing really takes, for content as uploads carry it.
+TEST(ConversionsTest, FootprintOfARealChunkIsNearWhatParsingTakes) {
+  v1::SessionChunk chunk;
+  for (int k = 0; k < 10; ++k) {
+    v1::KeyframeUpload* kf = chunk.add_keyframes();
+    kf->set_seq(k);
+    *kf->mutable_t_world_body() = ToProto(core::SE3());
+    kf->mutable_color()->set_codec("jpeg");
+    kf->mutable_color()->set_data(std::string(60000, 'j'));
+    kf->mutable_depth()->set_data(std::string(90000, 'd'));
+    kf->mutable_features()->set_data(std::string(30000, 'f'));
+    for (int i = 0; i < 64; ++i) kf->add_room_embedding(0.5f);
+    v1::LabelScore* label = kf->add_room_labels();
+    label->set_label("kitchen");
+    label->set_score(0.9f);
+  }
+  for (int i = 0; i < 2000; ++i) chunk.add_imu()->set_timestamp_s(i * 0.005);
+  v1::GridLayer* layer = chunk.add_submaps()->mutable_grid()->add_layers();
+  layer->set_name("elevation");
+  for (int i = 0; i < 40000; ++i) layer->add_values(1.0f);
+  const std::string wire = ToBinary(chunk);
+  v1::SessionChunk parsed;
+  ASSERT_TRUE(FromBinary(wire, &parsed).ok());
+  const size_t actual = parsed.SpaceUsedLong();
+  const size_t estimate =
+      internal::ProtobufFootprint(wire, *v1::SessionChunk::descriptor(), size_t{1} << 40);
+  EXPECT_GT(estimate, actual / 2) << "estimate " << estimate << " actual " << actual;
+  EXPECT_LT(estimate, actual * 2) << "estimate " << estimate << " actual " << actual;
+  EXPECT_LT(actual, 2 * wire.size());  // Real content is not amplified.
 }
 
 }  // namespace

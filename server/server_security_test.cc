@@ -616,6 +616,21 @@ TEST_F(ServerSecurityTest, BadInputSuite) {
       {"grid negative size", "PUT", chunk + "gn", pb, grid_chunk(-4, 4, 0), 400, "positive"},
       {"grid values do not match size", "PUT", chunk + "gm", pb, grid_chunk(10, 10, 99), 400,
        "99 values"},
+      // Bodies that parse to far more than their size (~100x: a message per two bytes).
+      {"chunk of 400,000 empty keyframes", "PUT", chunk + "ek", pb,
+       [] {
+         std::string body;
+         for (int i = 0; i < 400000; ++i) body += std::string("\x0a\x00", 2);
+         return body;
+       }(),
+       400, "would take"},
+      {"commit of 200,000 empty rooms as JSON", "POST", "/v1/sessions/" + s + "/commit", json,
+       [] {
+         std::string body = R"({"rooms":[{})";
+         for (int i = 1; i < 200000; ++i) body += ",{}";
+         return body + "]}";
+       }(),
+       400, "would take"},
       // Content every later read would pay for: cells of 0.1 mm, labels with markup.
       {"grid of 0.1 mm cells", "PUT", chunk + "gr", pb,
        keyframe_chunk([](api::v1::SessionChunk* c) {
