@@ -132,6 +132,24 @@ TEST(ConversionsTest, FootprintOfARealChunkIsNearWhatParsingTakes) {
   EXPECT_GT(estimate, actual / 2) << "estimate " << estimate << " actual " << actual;
   EXPECT_LT(estimate, actual * 2) << "estimate " << estimate << " actual " << actual;
   EXPECT_LT(actual, 2 * wire.size());  // Real content is not amplified.
+
+  // Submaps only: packed floats parse to their wire size.
+  v1::SessionChunk grids;
+  for (int k = 0; k < 10; ++k) {
+    v1::SubmapUpload* submap = grids.add_submaps();
+    for (const char* name : {"elevation", "variance", "height_bound"}) {
+      v1::GridLayer* grid_layer = submap->mutable_grid()->add_layers();
+      grid_layer->set_name(name);
+      for (int i = 0; i < 40000; ++i) grid_layer->add_values(0.25f);
+    }
+  }
+  const std::string grid_wire = ToBinary(grids);
+  ASSERT_TRUE(FromBinary(grid_wire, &parsed).ok());
+  const size_t grid_actual = parsed.SpaceUsedLong();
+  const size_t grid_estimate =
+      internal::ProtobufFootprint(grid_wire, *v1::SessionChunk::descriptor(), size_t{1} << 40);
+  EXPECT_GT(grid_estimate, grid_actual / 2) << grid_estimate << " vs " << grid_actual;
+  EXPECT_LT(grid_estimate, grid_actual * 2) << grid_estimate << " vs " << grid_actual;
 }
 
 }  // namespace

@@ -144,14 +144,21 @@ StatusOr<std::pair<storage::VersionRecord, storage::VersionRecord>> ResolveVersi
   if (spec.base_version_id) {
     EXO_ASSIGN_OR_RETURN(storage::VersionRecord base,
                          store->GetVersion(spec.map_id, *spec.base_version_id));
+    if (base.pending()) {
+      return FailedPreconditionError("version " + std::to_string(base.id) +
+                                     " is a session not yet merged into the map (its keyframes "
+                                     "are in their own frame): it cannot be a merge's base");
+    }
     return std::make_pair(base, other);
   }
   if (!spec.session_id) {
     EXO_ASSIGN_OR_RETURN(storage::VersionRecord latest, store->GetVersion(spec.map_id, {}));
     return std::make_pair(latest, other);
   }
-  // The latest version holding none of the session's keyframes, kept or absorbed.
+  // The latest version holding none of the session's keyframes, kept or absorbed, that is in the
+  // map's frame (not another session still pending).
   for (auto v = versions.rbegin(); v != versions.rend(); ++v) {
+    if (v->pending()) continue;
     EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> keyframes,
                          store->ListKeyframes(spec.map_id, v->id));
     EXO_ASSIGN_OR_RETURN(std::vector<StoredAbsorbed> absorbed, ReadAbsorbed(*v));

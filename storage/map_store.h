@@ -25,11 +25,11 @@ enum class ImageKind { kColor, kDepth };
 struct MapSummary {
   int64_t id = 0;
   std::string name;
-  double created_at_s = 0.0;  // Unix time.
-  std::optional<int64_t> latest_version_id;
+  double created_at_s = 0.0;                 // Unix time.
+  std::optional<int64_t> latest_version_id;  // The served version (VersionRecord).
   int32_t version_count = 0;
   int32_t session_count = 0;   // Committed sessions.
-  int32_t keyframe_count = 0;  // In the latest version.
+  int32_t keyframe_count = 0;  // In the served version.
 };
 
 enum class SessionState { kOpen, kCommitted, kAborted };
@@ -49,6 +49,16 @@ struct SessionRecord {
   bool purged = false;  // Aborted and its raw data removed by garbage collection.
 };
 
+// What a version is, and which one is the home's map.
+//  - A session commit writes a "session" version. The map's first one has no parent and *is* the
+//    map: its frame is the map frame. Any later one stacks on the served version (its parent) but
+//    holds the new session in the session's own odometry frame, unaligned: it is *pending*, a
+//    version of its own lineage, kept (a merge reads it, a client may open it by id) and never
+//    served as the home's map.
+//  - A merge aligns a session (or another version) into a base and writes a "merge" version; a
+//    clinician's correction writes an "edit". Both are aligned to the map frame.
+// The served version, "latest" wherever a version is not named, is the newest version that is not
+// pending. A refused merge leaves it, and everything served from it, as it was.
 struct VersionRecord {
   int64_t id = 0;
   int64_t map_id = 0;
@@ -61,6 +71,9 @@ struct VersionRecord {
   int32_t keyframe_count = 0;
   int32_t edge_count = 0;
   int32_t room_count = 0;
+
+  // A later session's commit, not aligned to the map until merged (see above).
+  bool pending() const { return kind == "session" && !parent_ids.empty(); }
 };
 
 struct KeyframeRecord {
@@ -112,7 +125,7 @@ struct VersionWrite {
   std::string description;
   std::string parameters_json = "{}";
   core::VersionContent content;  // Keyframes of committed sessions of the map only.
-  // Write only while this is still the map's latest version, checked inside the write
+  // Write only while this is still the map's served version, checked inside the write
   // transaction: an edit or merge made on top of it fails with Aborted (HTTP 409) instead of
   // becoming the latest without a version that landed in between. Unset: no condition.
   std::optional<int64_t> expected_latest_id;
@@ -270,7 +283,8 @@ class MapStore : public core::MapSink {
 
   // Versions of a map, oldest first.
   virtual StatusOr<std::vector<VersionRecord>> ListVersions(int64_t map_id) = 0;
-  // nullopt = the map's latest version. NotFound when the map has none or the id is not its.
+  // nullopt = the map's served version (the newest not pending, see VersionRecord). NotFound when
+  // the map has none or the id is not its.
   virtual StatusOr<VersionRecord> GetVersion(int64_t map_id, std::optional<int64_t> version_id) = 0;
 
   // --- A version's content (nullopt = latest) ----------------------------------------------------

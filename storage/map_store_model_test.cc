@@ -262,7 +262,10 @@ TEST_P(MapStoreModelTest, PlainCommitCarriesTheParentsGraphAndRooms) {
   ASSERT_TRUE(v1.ok()) << v1.status().ToString();
   const int64_t second = CommittedSession("home", 3, "b");
   const int64_t map_id = store_->FindMap("home")->id;
-  auto v2 = store_->GetVersion(map_id, std::nullopt);
+  // The second session's version (pending: not served until merged, see VersionRecord).
+  auto v2 = store_->GetVersion(map_id, store_->ListVersions(map_id)->back().id);
+  EXPECT_TRUE(v2->pending());
+  EXPECT_EQ(store_->GetVersion(map_id, std::nullopt)->id, *v1);
   EXPECT_EQ(v2->parent_ids, std::vector<int64_t>{*v1});
   EXPECT_EQ(v2->session_id, second);
   EXPECT_EQ(v2->keyframe_count, 5);
@@ -314,12 +317,12 @@ TEST_P(MapStoreModelTest, WrittenVersionsAreValidatedAsAWhole) {
   VersionWrite nan_pose = merge;
   nan_pose.content.poses[0].T_world_body = Pose(std::nan(""), 0);
   expect_refused(nan_pose, StatusCode::kInvalidArgument, "not finite");
-  // Made on v1 while v2 is the latest (a commit landed after the edit or merge read the map):
-  // refused inside the write, as a conflict, instead of leaving v2 out of the new latest.
+  // Made on another version than the served one (here v1: v2 is a pending session), as when a
+  // version landed after the merge read the map: refused inside the write, as a conflict.
   VersionWrite stale = merge;
-  stale.expected_latest_id = v1;
+  stale.expected_latest_id = v2;
   expect_refused(stale, StatusCode::kAborted, "landed while this merge was made on version");
-  merge.expected_latest_id = v2;
+  merge.expected_latest_id = v1;
 
   auto merged = store_->WriteVersion(map_id, merge);
   ASSERT_TRUE(merged.ok()) << merged.status().ToString();
@@ -477,8 +480,11 @@ TEST_F(MapStoreFileTest, MigratesAStoredVersionOneFile) {
   EXPECT_EQ(home.name, "fixture-home");
   EXPECT_EQ(home.version_count, 2);
   EXPECT_EQ(home.session_count, 2);
-  EXPECT_EQ(home.keyframe_count, 6);
-  auto keyframes = (*store)->ListKeyframes(home.id, std::nullopt);
+  // The second session's version stacks on the first, unaligned (no merge): pending since
+  // schema 4's semantics, so the first session's is what is served.
+  EXPECT_EQ(home.keyframe_count, 3);
+  EXPECT_TRUE((*store)->ListVersions(home.id)->back().pending());
+  auto keyframes = (*store)->ListKeyframes(home.id, (*store)->ListVersions(home.id)->back().id);
   ASSERT_TRUE(keyframes.ok());
   ASSERT_EQ(keyframes->size(), 6u);
   EXPECT_NEAR((*keyframes)[5].T_world_body.translation().y(), 0.1, 1e-12);

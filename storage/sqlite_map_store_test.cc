@@ -148,6 +148,49 @@ TEST_F(SqliteMapStoreTest, SecondSessionStacksOnLatestVersionAndSharesBlobs) {
   EXPECT_EQ(CountRows("blobs"), 2);
 }
 
+// A later session's commit holds its keyframes in its own odometry frame: pending, stored, never
+// the served map (GetVersion(nullopt), the summary, the next commit's parent) until a merge or an
+// edit aligned to the map is written.
+TEST_F(SqliteMapStoreTest, LaterSessionsArePendingUntilMergedAndNeverServed) {
+  auto store = Open();
+  const auto commit = [&](double x) {
+    auto session = store->BeginSession("home", {});
+    EXPECT_TRUE(Add(store.get(), *session, std::vector{Keyframe(0, x)}).ok());
+    return *store->CommitSession(*session, {});
+  };
+  const int64_t v1 = commit(0.0);
+  const int64_t map = store->FindMap("home")->id;
+  EXPECT_EQ(store->GetVersion(map, std::nullopt)->id, v1);
+  EXPECT_FALSE(store->GetVersion(map, v1)->pending());  // The first session is the map.
+  const int64_t v2 = commit(1.0);
+  const int64_t v3 = commit(2.0);
+  for (int64_t pending : {v2, v3}) {
+    auto version = store->GetVersion(map, pending);
+    ASSERT_TRUE(version.ok());
+    EXPECT_TRUE(version->pending());
+    // Each stacks on the served map, never on another pending session.
+    EXPECT_EQ(version->parent_ids, std::vector<int64_t>{v1});
+    EXPECT_EQ(version->keyframe_count, 2);
+  }
+  EXPECT_EQ(store->GetVersion(map, std::nullopt)->id, v1);
+  EXPECT_EQ(*store->FindMap("home")->latest_version_id, v1);
+  EXPECT_EQ(store->FindMap("home")->keyframe_count, 1);
+  EXPECT_EQ(store->ListKeyframes(map, std::nullopt)->size(), 1u);
+
+  // A merge of v2 into the map is served; v3 stays pending.
+  VersionWrite merge;
+  merge.parent_ids = {v1, v2};
+  auto keyframes = store->ListKeyframes(map, v2);
+  for (const KeyframeRecord& k : *keyframes) {
+    merge.content.poses.push_back({{k.session_id, k.seq}, k.T_world_body});
+  }
+  merge.expected_latest_id = v1;  // v2 and v3 landing did not change the served version.
+  auto merged = store->WriteVersion(map, merge);
+  ASSERT_TRUE(merged.ok()) << merged.status().ToString();
+  EXPECT_EQ(store->GetVersion(map, std::nullopt)->id, *merged);
+  EXPECT_TRUE(store->GetVersion(map, v3)->pending());
+}
+
 TEST_F(SqliteMapStoreTest, SessionRoomsStackOnTheParentsWithShiftedIds) {
   auto store = Open();
   core::GridMap terrain(0.02, 3, 2, {1.0, 2.0});
@@ -364,8 +407,17 @@ TEST_F(SqliteMapStoreTest, ReadersSeeWholeVersionsWhileWriterCommits) {
         continue;
       }
       for (const MapSummary& m : *maps) {
-        // Every version of this test holds exactly 3 keyframes per committed session.
-        if (m.keyframe_count != 3 * m.session_count) ++bad_reads;
+        // The served version is the first session's: 3 keyframes. Every later one is pending,
+        // stacked on it: 6. A reader never sees another count (a version half written).
+        if (m.keyframe_count != (m.session_count == 0 ? 0 : 3)) ++bad_reads;
+        auto versions = store->ListVersions(m.id);
+        if (!versions.ok()) {
+          ++bad_reads;
+          continue;
+        }
+        for (const VersionRecord& v : *versions) {
+          if (v.keyframe_count != (v.pending() ? 6 : 3)) ++bad_reads;
+        }
       }
       ++reads;
     }
@@ -380,7 +432,7 @@ TEST_F(SqliteMapStoreTest, ReadersSeeWholeVersionsWhileWriterCommits) {
   reader.join();
   EXPECT_EQ(bad_reads, 0);
   EXPECT_GT(reads, 0);
-  EXPECT_EQ(store->FindMap("home")->keyframe_count, 30);
+  EXPECT_EQ(store->FindMap("home")->keyframe_count, 3);
 }
 
 // Regression: a statement left stepped at COMMIT kept a read transaction open, so the automatic

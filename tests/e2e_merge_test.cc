@@ -283,6 +283,15 @@ TEST_F(MergeTest, SessionOfAnotherHomeIsRefusedAndNothingIsWritten) {
   auto store = Open(db);
   ASSERT_NE(store, nullptr);
   const size_t versions = store->ListVersions(1)->size();
+  // The foreign recording is stored, pending: the home's map served is still the base alone.
+  auto pending = store->ListVersions(1)->back();
+  EXPECT_TRUE(pending.pending());
+  EXPECT_EQ(pending.session_id, 2);
+  auto served = store->GetVersion(1, std::nullopt);
+  ASSERT_TRUE(served.ok());
+  EXPECT_EQ(served->id, 1);
+  const int32_t served_keyframes = served->keyframe_count;
+  EXPECT_EQ(store->FindMap("flat")->latest_version_id, 1);
   auto job_id = store->CreateJob(1, "merge", server::MergeSpecJson({.map_id = 1, .session_id = 2}));
   ASSERT_TRUE(job_id.ok());
   auto job = server::RunMergeJob(store.get(), *job_id, vocabulary_, {});
@@ -291,6 +300,9 @@ TEST_F(MergeTest, SessionOfAnotherHomeIsRefusedAndNothingIsWritten) {
   EXPECT_NE(job->error.find("too few verified matches"), std::string::npos) << job->error;
   EXPECT_FALSE(job->result_version_id.has_value());
   EXPECT_EQ(store->ListVersions(1)->size(), versions);
+  // Refused: what is served is exactly as it was.
+  EXPECT_EQ(store->GetVersion(1, std::nullopt)->id, 1);
+  EXPECT_EQ(store->ListKeyframes(1, std::nullopt)->size(), static_cast<size_t>(served_keyframes));
   // The figures of the refusal are kept with the job.
   const nlohmann::json result = nlohmann::json::parse(job->result_json);
   EXPECT_EQ(result["incoming_keyframes"].get<int>(), store->GetSession(2)->keyframe_count);

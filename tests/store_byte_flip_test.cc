@@ -41,11 +41,13 @@ StatusOr<StoreContent> ReadContent(MapStore* store, const std::string& map_name)
   EXO_ASSIGN_OR_RETURN(storage::MapSummary map, store->FindMap(map_name));
   content.map_id = map.id;
   EXO_ASSIGN_OR_RETURN(std::vector<VersionRecord> versions, store->ListVersions(map.id));
+  std::vector<KeyframeRecord> keyframes;  // Of every version (later sessions are pending).
   for (const VersionRecord& v : versions) {
     EXO_ASSIGN_OR_RETURN(content.versions[v.id], VersionFingerprint(store, map.id, v.id));
+    EXO_ASSIGN_OR_RETURN(std::vector<KeyframeRecord> of_version,
+                         store->ListKeyframes(map.id, v.id));
+    keyframes.insert(keyframes.end(), of_version.begin(), of_version.end());
   }
-  EXO_ASSIGN_OR_RETURN(std::vector<KeyframeRecord> keyframes,
-                       store->ListKeyframes(map.id, std::nullopt));
   for (const KeyframeRecord& k : keyframes) {
     EXO_ASSIGN_OR_RETURN(core::EncodedImage color,
                          store->GetKeyframeImage(map.id, k.id, storage::ImageKind::kColor));

@@ -248,7 +248,7 @@ class CrashLoopTest : public StoreReliabilityTest {
       EXPECT_EQ(it->second->session_id, session);
     }
     // Versions are immutable, so each one's content is checked when first seen and when
-    // thorough; counts and parents of all of them, and the latest's content, every time.
+    // thorough; counts and parents of all of them, and the newest's content, every time.
     std::set<size_t> deep;
     for (size_t i = 0; i < versions->size(); ++i) {
       if (thorough || i + 1 == versions->size() || deep_checked_.insert((*versions)[i].id).second) {
@@ -260,9 +260,9 @@ class CrashLoopTest : public StoreReliabilityTest {
     if (!thorough) checker.Seed(*sessions);  // Thorough: GetSession for each version's session.
     checker.CheckVersions(*versions, deep, &problems);
     EXPECT_TRUE(problems.empty()) << Join(problems);
-    if (!versions->empty()) {
-      EXPECT_EQ(map->latest_version_id, versions->back().id);
-      EXPECT_EQ(map->keyframe_count, versions->back().keyframe_count);
+    if (!versions->empty()) {  // Served: the first session's (the later ones are pending).
+      EXPECT_EQ(map->latest_version_id, versions->front().id);
+      EXPECT_EQ(map->keyframe_count, versions->front().keyframe_count);
     }
     last_version_count_ = static_cast<int>(versions->size());
   }

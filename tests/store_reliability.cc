@@ -58,7 +58,6 @@ void WriteFile(const std::string& path, const std::string& bytes) {
 void VersionChecker::CheckVersions(const std::vector<VersionRecord>& versions,
                                    const std::set<size_t>& deep,
                                    std::vector<std::string>* problems) {
-  std::set<int64_t> sessions_so_far;
   for (size_t i = 0; i < versions.size(); ++i) {
     const VersionRecord& v = versions[i];
     const std::string name = "version " + std::to_string(v.id);
@@ -66,9 +65,10 @@ void VersionChecker::CheckVersions(const std::vector<VersionRecord>& versions,
       problems->push_back(name + " is not a session version (kind " + v.kind + ")");
       continue;
     }
-    // CommitSession stacks on the map's latest version: a chain, each on the one before.
+    // CommitSession stacks on the map's served version, the first session's here (no merges):
+    // every later session is pending on it (VersionRecord).
     const std::vector<int64_t> expected_parents =
-        i == 0 ? std::vector<int64_t>{} : std::vector<int64_t>{versions[i - 1].id};
+        i == 0 ? std::vector<int64_t>{} : std::vector<int64_t>{versions[0].id};
     if (v.parent_ids != expected_parents) {
       problems->push_back(name + " has parents [" + IdList(v.parent_ids) + "], expected [" +
                           IdList(expected_parents) + "]");
@@ -79,15 +79,16 @@ void VersionChecker::CheckVersions(const std::vector<VersionRecord>& versions,
       continue;
     }
     // No partial version: its count is its parent's plus all keyframes of its session.
-    const int32_t parent_count = i == 0 ? 0 : versions[i - 1].keyframe_count;
+    const int32_t parent_count = i == 0 ? 0 : versions[0].keyframe_count;
     if (v.keyframe_count != parent_count + *own) {
       problems->push_back(name + " holds " + std::to_string(v.keyframe_count) +
                           " keyframes, expected " + std::to_string(parent_count) + " (parent) + " +
                           std::to_string(*own) + " (session " + std::to_string(*v.session_id) +
                           ")");
     }
-    sessions_so_far.insert(*v.session_id);
-    if (deep.empty() || deep.count(i) > 0) CheckContent(v, sessions_so_far, problems);
+    // Its content: the first session's and its own.
+    const std::set<int64_t> sessions = {*versions[0].session_id, *v.session_id};
+    if (deep.empty() || deep.count(i) > 0) CheckContent(v, sessions, problems);
   }
 }
 

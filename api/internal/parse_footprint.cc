@@ -20,6 +20,26 @@ constexpr size_t kSlotBytes = sizeof(void*);  // A repeated field's pointer to i
 constexpr size_t kStringBytes = sizeof(std::string);
 constexpr size_t kUnknownFieldBytes = 48;  // An UnknownField record and its share of a set.
 
+// The values of a packed repeated scalar field of `length` wire bytes: fixed-size values take
+// their wire size; a varint takes at least one wire byte and is stored in 4 or 8.
+size_t PackedBytes(const FieldDescriptor& field, size_t length) {
+  switch (field.type()) {
+    case FieldDescriptor::TYPE_FLOAT:
+    case FieldDescriptor::TYPE_DOUBLE:
+    case FieldDescriptor::TYPE_FIXED32:
+    case FieldDescriptor::TYPE_FIXED64:
+    case FieldDescriptor::TYPE_SFIXED32:
+    case FieldDescriptor::TYPE_SFIXED64:
+      return length;
+    case FieldDescriptor::TYPE_INT64:
+    case FieldDescriptor::TYPE_UINT64:
+    case FieldDescriptor::TYPE_SINT64:
+      return 8 * length;
+    default:  // int32, uint32, sint32, enum, bool.
+      return 4 * length;
+  }
+}
+
 class Walker {
  public:
   explicit Walker(size_t budget) : budget_(budget) {}
@@ -58,13 +78,13 @@ class Walker {
             in->PopLimit(limit);
             break;
           }
-          // Strings and bytes: a string each; packed scalars: at most 8 bytes per wire byte (a
-          // one-byte varint read as a 64-bit value); unknown: a record and its bytes.
+          // Strings and bytes: a string each; packed scalars: their values; unknown: a record
+          // and its bytes.
           const bool text = field != nullptr && (field->type() == FieldDescriptor::TYPE_STRING ||
                                                  field->type() == FieldDescriptor::TYPE_BYTES);
           const size_t bytes = field == nullptr ? kUnknownFieldBytes + length
                                : text           ? slot + kStringBytes + length
-                                                : size_t{8} * length;
+                                                : PackedBytes(*field, length);
           if (!Add(bytes) || !in->Skip(static_cast<int>(length))) return false;
           break;
         }

@@ -21,6 +21,15 @@ namespace exo::storage::internal {
 inline constexpr int64_t kApplicationId = 0x45584F53;
 
 inline constexpr size_t kMaxMapNameLength = 200;
+// SQL condition on `versions v`: the version is servable, not a pending session commit (one with a
+// parent; VersionRecord). The served version is the newest that passes.
+inline constexpr char kServable[] =
+    "NOT (v.kind = 'session' AND EXISTS (SELECT 1 FROM version_parents vp WHERE vp.version_id = "
+    "v.id))";
+// The served version of map ?1 (NULL when it has none).
+inline constexpr char kServedVersionSql[] =
+    "SELECT max(v.id) FROM versions v WHERE v.map_id = ?1 AND NOT (v.kind = 'session' AND EXISTS "
+    "(SELECT 1 FROM version_parents vp WHERE vp.version_id = v.id))";
 
 double NowUnixSeconds();
 // 1-200 characters without control characters.

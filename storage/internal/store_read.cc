@@ -107,7 +107,9 @@ StatusOr<std::vector<MapSummary>> SqliteMapStore::QueryMapSummaries(
       "(SELECT count(*) FROM versions v WHERE v.map_id = m.id), "
       "(SELECT count(*) FROM sessions s WHERE s.map_id = m.id AND s.state = 'committed'), "
       "(SELECT count(*) FROM version_keyframes vk WHERE vk.version_id = latest.id) "
-      "FROM maps m LEFT JOIN (SELECT map_id, max(id) AS id FROM versions GROUP BY map_id) latest "
+      "FROM maps m LEFT JOIN (SELECT v.map_id, max(v.id) AS id FROM versions v WHERE " +
+      std::string(kServable) +
+      " GROUP BY v.map_id) latest "
       "ON latest.map_id = m.id ";
   sql += where_sql;
   sql += " ORDER BY m.id";
@@ -270,8 +272,7 @@ StatusOr<int64_t> SqliteMapStore::ResolveVersion(Connection* db, int64_t map_id,
     }
     return *version_id;
   }
-  EXO_ASSIGN_OR_RETURN(Statement stmt,
-                       db->Prepare("SELECT max(id) FROM versions WHERE map_id = ?"));
+  EXO_ASSIGN_OR_RETURN(Statement stmt, db->Prepare(kServedVersionSql));
   stmt.Bind(1, map_id);
   EXO_ASSIGN_OR_RETURN(bool row, stmt.Step());
   if (!row || stmt.IsNull(0)) {

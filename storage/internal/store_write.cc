@@ -618,8 +618,8 @@ StatusOr<int64_t> SqliteMapStore::CommitSession(int64_t session_id,
     return FailedPreconditionError("session " + std::to_string(session_id) +
                                    " has no keyframes; abort it instead of committing");
   }
-  EXO_ASSIGN_OR_RETURN(Statement latest,
-                       db->Prepare("SELECT max(id) FROM versions WHERE map_id = ?"));
+  // On the served version: never on another session still pending (its keyframes unaligned).
+  EXO_ASSIGN_OR_RETURN(Statement latest, db->Prepare(kServedVersionSql));
   latest.Bind(1, map_id);
   EXO_ASSIGN_OR_RETURN(bool has_row, latest.Step());
   std::vector<int64_t> parents;
@@ -768,8 +768,7 @@ StatusOr<int64_t> SqliteMapStore::WriteVersion(int64_t map_id, const VersionWrit
     }
   }
   if (write.expected_latest_id) {
-    EXO_ASSIGN_OR_RETURN(Statement latest,
-                         db->Prepare("SELECT max(id) FROM versions WHERE map_id = ?"));
+    EXO_ASSIGN_OR_RETURN(Statement latest, db->Prepare(kServedVersionSql));
     latest.Bind(1, map_id);
     EXO_ASSIGN_OR_RETURN(bool row, latest.Step());
     const std::optional<int64_t> now = row ? latest.ColumnOptionalInt(0) : std::nullopt;
