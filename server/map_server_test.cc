@@ -333,14 +333,26 @@ TEST_F(MapServerTest, ServesVersionsTheirContentAndTheirDifference) {
   kf.color = {"jpeg", "second", 640, 480};
   kf.T_world_body = core::SE3(Eigen::Quaterniond::Identity(), Eigen::Vector3d(4, 2, 3));
   ASSERT_TRUE(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}).ok());
-  StatusOr<int64_t> second = store_->CommitSession(*session, {});
-  ASSERT_TRUE(second.ok());
+  StatusOr<int64_t> pending = store_->CommitSession(*session, {});
+  ASSERT_TRUE(pending.ok());
+  // Pending until merged: a merge (here of the poses as they are) makes the served version.
+  storage::VersionWrite merge;
+  merge.parent_ids = {store_->GetVersion(1, std::nullopt)->id, *pending};
+  const StatusOr<std::vector<storage::KeyframeRecord>> keyframes_of =
+      store_->ListKeyframes(1, *pending);
+  ASSERT_TRUE(keyframes_of.ok());
+  for (const storage::KeyframeRecord& k : *keyframes_of) {
+    merge.content.poses.push_back({{k.session_id, k.seq}, k.T_world_body});
+  }
+  StatusOr<int64_t> second = store_->WriteVersion(1, merge);
+  ASSERT_TRUE(second.ok()) << second.status().ToString();
 
   api::v1::VersionList versions;
   ASSERT_TRUE(api::FromJson(client_->Get("/v1/maps/1/versions")->body, &versions).ok());
-  ASSERT_EQ(versions.versions_size(), 2);
+  ASSERT_EQ(versions.versions_size(), 3);
   ASSERT_EQ(versions.versions(1).parent_ids_size(), 1);
   EXPECT_EQ(versions.versions(1).parent_ids(0), versions.versions(0).id());
+  EXPECT_EQ(versions.versions(2).parent_ids_size(), 2);
 
   api::v1::KeyframeList keyframes;
   ASSERT_TRUE(

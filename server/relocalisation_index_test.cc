@@ -230,14 +230,24 @@ TEST_F(RelocalisationIndexTest, CacheKeepsIndexesWarmAndServesTheOldVersionWhile
   EXPECT_EQ((*a)->version_id, first);
   EXPECT_EQ((*a)->keyframe_ids.size(), (*a)->relocaliser->size());
 
-  // A session with one keyframe commits a new latest version.
+  // A session with one keyframe, merged (its pose as it is): a new served version.
   StatusOr<int64_t> session = (*store)->BeginSession("kitchen", {});
   core::KeyframeData kf;
   kf.intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 525, 525, 320, 240);
   kf.color = {"jpeg", "bytes", 640, 480};
   ASSERT_TRUE((*store)->AppendChunk(*session, {.chunk_id = "c", .keyframes = {kf}}).ok());
-  StatusOr<int64_t> second = (*store)->CommitSession(*session, {});
-  ASSERT_TRUE(second.ok());
+  StatusOr<int64_t> pending = (*store)->CommitSession(*session, {});
+  ASSERT_TRUE(pending.ok());
+  storage::VersionWrite merge;
+  merge.parent_ids = {first, *pending};
+  const StatusOr<std::vector<storage::KeyframeRecord>> keyframes_of =
+      (*store)->ListKeyframes(map_id, *pending);
+  ASSERT_TRUE(keyframes_of.ok());
+  for (const storage::KeyframeRecord& k : *keyframes_of) {
+    merge.content.poses.push_back({{k.session_id, k.seq}, k.T_world_body});
+  }
+  StatusOr<int64_t> second = (*store)->WriteVersion(map_id, merge);
+  ASSERT_TRUE(second.ok()) << second.status().ToString();
   // "Latest" is answered at once from the loaded version while the new one loads.
   StatusOr<std::shared_ptr<const RelocalisationIndex>> stale = cache.Get(map_id, std::nullopt);
   ASSERT_TRUE(stale.ok());

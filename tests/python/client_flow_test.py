@@ -116,15 +116,18 @@ class ClientFlowTest(unittest.TestCase):
         # The relocaliser's 7-Scenes figure: 45 of 45 frames within 5 cm (BENCHMARKS.md).
         self.assertLess(math.dist([p.tx, p.ty, p.tz], truth), 0.05)
 
-        # The clinician sees the new version on top of the old one, and its trajectory.
+        # The clinician sees the new version on top of the old one, and its trajectory. Not yet
+        # merged, it is pending: the home's map served is still the mapped version.
         versions = clinician.versions(kitchen.id).versions
         self.assertEqual(versions[-1].id, result.version_id)
         self.assertEqual(list(versions[-1].parent_ids), [kitchen.latest_version_id])
-        trajectory = clinician.trajectory(kitchen.id)
+        trajectory = clinician.trajectory(kitchen.id, result.version_id)
         self.assertEqual(len(trajectory.sessions), 2)
         self.assertEqual(len(trajectory.sessions[1].poses), 6)
-        rooms = clinician.rooms(kitchen.id)
-        self.assertEqual(rooms.version_id, result.version_id)
+        self.assertEqual(len(clinician.trajectory(kitchen.id).sessions), 1)
+        self.assertEqual(clinician.rooms(kitchen.id).version_id, kitchen.latest_version_id)
+        self.assertEqual(clinician.rooms(kitchen.id, result.version_id).version_id,
+                         result.version_id)
 
     def test_refusals(self):
         pb = self.pb
