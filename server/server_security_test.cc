@@ -402,6 +402,11 @@ TEST_F(ServerSecurityTest, ConnectionLevelAttacksAreRefusedAndTheConnectionClose
       0.2);
   EXPECT_EQ(refused.Statuses(), std::vector<int>{401}) << refused.bytes;
   EXPECT_TRUE(refused.closed);
+  // A request the HTTP library refuses itself (no handler of ours ran) closes the connection too.
+  const RawAnswer malformed =
+      RawConversation(port, {"NOT-HTTP\r\n\r\n", "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"}, 0.2);
+  EXPECT_EQ(malformed.Statuses(), std::vector<int>{400}) << malformed.bytes;
+  EXPECT_TRUE(malformed.closed);
   // Requests pipelined on a kept-alive connection are all answered, in order.
   const std::string health = "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n";
   const RawAnswer pipelined = RawConversation(port, {health + health + health}, 0.0, 1.5);

@@ -53,6 +53,7 @@ class ConnectionStream final : public httplib::Stream {
     head_deadline_.reset();
   }
   void EndHead() { in_head_ = false; }
+  bool in_head() const { return in_head_; }
   void RequestClose() { close_requested_ = true; }
   bool close_requested() const { return close_requested_; }
   bool HasBufferedBytes() const { return offset_ < size_; }
@@ -188,6 +189,9 @@ bool GuardedServer::process_and_close_socket(socket_t sock) {
     stream.StartRequest();
     bool connection_closed = false;
     ok = process_request(stream, /*close_connection=*/left == 1, connection_closed, nullptr);
+    // Answered without our handlers (the library refused a malformed request line or header):
+    // what follows on the connection has no trustworthy framing.
+    if (stream.in_head()) stream.RequestClose();
     if (!ok || connection_closed || stream.close_requested()) break;
   }
   current_connection = nullptr;

@@ -11,7 +11,8 @@
 //    or 400) and the connection closes;
 //  - a handler that refuses a request without reading its body calls
 //    CloseConnectionAfterThisRequest(): the answer goes out and the connection closes, so an
-//    unread body can never be taken for the next request (request smuggling).
+//    unread body can never be taken for the next request (request smuggling); so does a request
+//    the library refuses before any handler runs (a malformed request line or header).
 // Internal to server/; include it last (see http.h).
 #ifndef EXO_SERVER_INTERNAL_GUARDED_SERVER_H_
 #define EXO_SERVER_INTERNAL_GUARDED_SERVER_H_

@@ -27,9 +27,8 @@ inline constexpr char kServable[] =
     "NOT (v.kind = 'session' AND EXISTS (SELECT 1 FROM version_parents vp WHERE vp.version_id = "
     "v.id))";
 // The served version of map ?1 (NULL when it has none).
-inline constexpr char kServedVersionSql[] =
-    "SELECT max(v.id) FROM versions v WHERE v.map_id = ?1 AND NOT (v.kind = 'session' AND EXISTS "
-    "(SELECT 1 FROM version_parents vp WHERE vp.version_id = v.id))";
+inline const std::string kServedVersionSql =
+    std::string("SELECT max(v.id) FROM versions v WHERE v.map_id = ?1 AND ") + kServable;
 
 double NowUnixSeconds();
 // 1-200 characters without control characters.
