@@ -81,32 +81,16 @@ std::string ToJson(const google::protobuf::Message& message) {
 }
 
 Status FromJson(std::string_view json, google::protobuf::Message* message) {
-  // Nesting is counted before parsing: protobuf's parser recurses once per level.
-  int depth = 0;
-  bool in_string = false;
-  for (size_t i = 0; i < json.size(); ++i) {
-    const char c = json[i];
-    if (in_string) {
-      if (c == '\\') {
-        ++i;
-      } else if (c == '"') {
-        in_string = false;
-      }
-    } else if (c == '"') {
-      in_string = true;
-    } else if (c == '{' || c == '[') {
-      if (++depth > kMaxNesting) {
-        return InvalidArgumentError("JSON for " + message->GetTypeName() + " nests deeper than " +
-                                    std::to_string(kMaxNesting) + " levels");
-      }
-    } else if (c == '}' || c == ']') {
-      --depth;
-    }
+  // Nesting and size are bounded before parsing: protobuf's parser recurses once per level, and
+  // turns the text into the wire format, then parses that.
+  const internal::JsonShape shape = internal::ScanJson(json);
+  if (shape.max_depth > kMaxNesting) {
+    return InvalidArgumentError("JSON for " + message->GetTypeName() + " nests deeper than " +
+                                std::to_string(kMaxNesting) + " levels");
   }
-  // protobuf's JSON parser turns the text into the wire format, then parses that: both bounded.
-  const size_t footprint = internal::JsonFootprint(json);
-  if (footprint > internal::ParseBudget(json.size(), 8)) {
-    return InvalidArgumentError(AmplificationMessage(*message, json.size(), footprint, "JSON"));
+  if (shape.footprint > internal::ParseBudget(json.size(), 8)) {
+    return InvalidArgumentError(
+        AmplificationMessage(*message, json.size(), shape.footprint, "JSON"));
   }
   google::protobuf::util::JsonParseOptions options;
   options.ignore_unknown_fields = false;

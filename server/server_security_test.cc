@@ -36,9 +36,8 @@ long ResidentKb() {
   return -1;
 }
 
-// Sends raw bytes on a new connection and returns what the server answers until it closes or
-// `wait_s` passes (empty when nothing came).
-std::string RawExchange(int port, const std::string& bytes, int wait_s = 3) {
+// A new TCP connection to 127.0.0.1:port; -1 when it cannot be made.
+int ConnectToLoopback(int port) {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in address{};
   address.sin_family = AF_INET;
@@ -46,8 +45,16 @@ std::string RawExchange(int port, const std::string& bytes, int wait_s = 3) {
   address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
   if (::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) != 0) {
     ::close(fd);
-    return "(connect failed)";
+    return -1;
   }
+  return fd;
+}
+
+// Sends raw bytes on a new connection and returns what the server answers until it closes or
+// `wait_s` passes (empty when nothing came).
+std::string RawExchange(int port, const std::string& bytes, int wait_s = 3) {
+  const int fd = ConnectToLoopback(port);
+  if (fd < 0) return "(connect failed)";
   timeval timeout{wait_s, 0};
   ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof(timeout));
   size_t sent = 0;
@@ -94,15 +101,8 @@ RawAnswer RawConversation(int port, const std::vector<std::string>& parts, doubl
   const auto start = Clock::now();
   const auto since = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
   RawAnswer answer;
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in address{};
-  address.sin_family = AF_INET;
-  address.sin_port = htons(static_cast<uint16_t>(port));
-  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) != 0) {
-    ::close(fd);
-    return answer;
-  }
+  const int fd = ConnectToLoopback(port);
+  if (fd < 0) return answer;
   char buffer[4096];
   const auto drain = [&](double until_s) {  // Reads what comes until `until_s` or the close.
     while (!answer.closed && since() < until_s) {

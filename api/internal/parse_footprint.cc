@@ -4,6 +4,7 @@
 #include <google/protobuf/message.h>
 #include <google/protobuf/wire_format_lite.h>
 
+#include <algorithm>
 #include <map>
 
 #include "api/conversions.h"
@@ -137,8 +138,10 @@ size_t ProtobufFootprint(std::string_view wire, const Descriptor& type, size_t b
   return walker.total();
 }
 
-size_t JsonFootprint(std::string_view json) {
+JsonShape ScanJson(std::string_view json) {
   size_t objects = 0, strings = 0, values = 0;
+  int depth = 0;
+  JsonShape shape;
   bool in_string = false;
   for (size_t i = 0; i < json.size(); ++i) {
     const char c = json[i];
@@ -151,14 +154,18 @@ size_t JsonFootprint(std::string_view json) {
     } else if (c == '"') {
       in_string = true;
       ++strings;
-    } else if (c == '{') {
-      ++objects;
-    } else if (c == ',' || c == '[') {
+    } else if (c == '{' || c == '[') {
+      ++(c == '{' ? objects : values);
+      shape.max_depth = std::max(shape.max_depth, ++depth);
+    } else if (c == '}' || c == ']') {
+      --depth;
+    } else if (c == ',') {
       ++values;
     }
   }
-  return objects * kJsonObjectBytes + strings * (kSlotBytes + kStringBytes) + values * 8 +
-         json.size();
+  shape.footprint =
+      objects * kJsonObjectBytes + strings * (kSlotBytes + kStringBytes) + values * 8 + json.size();
+  return shape;
 }
 
 }  // namespace exo::api::internal

@@ -19,10 +19,15 @@ namespace exo::api::internal {
 size_t ProtobufFootprint(std::string_view wire, const google::protobuf::Descriptor& type,
                          size_t budget);
 
-// The same for protobuf's JSON mapping, from the text's shape alone: each object a message of at
-// most kJsonObjectBytes, each string a string, each other value a scalar.
+// The same for protobuf's JSON mapping, from the text's shape alone (one pass): each object a
+// message of at most kJsonObjectBytes, each string a string, each other value a scalar; and the
+// deepest nesting of objects and arrays (the parser recurses once per level).
 inline constexpr size_t kJsonObjectBytes = 512;
-size_t JsonFootprint(std::string_view json);
+struct JsonShape {
+  size_t footprint = 0;
+  int max_depth = 0;
+};
+JsonShape ScanJson(std::string_view json);
 
 // What a body of `body_bytes` may take parsed: real content (images, IMU, grids) parses to about
 // its size, so twice that and 4 MiB leave room for legitimate shapes and none for amplification.
