@@ -20,6 +20,7 @@ exo_library(exo_pipeline
     odometry/imu_factor.cc
     odometry/imu_preintegration.cc
     odometry/internal/klt.cc
+    odometry/internal/observation_cost.cc
     odometry/odometry.cc
     odometry/stereo_matcher.cc
     odometry/window_estimator.cc
@@ -55,8 +56,8 @@ exo_test(imu_preintegration_test
   DEPS exo_pipeline exo_sim Ceres::ceres)
 
 exo_test(odometry_test
-  SOURCES odometry/window_estimator_test.cc
-  DEPS exo_pipeline exo_sim exo_eval)
+  SOURCES odometry/window_estimator_test.cc odometry/internal/observation_cost_test.cc
+  DEPS exo_pipeline exo_sim exo_eval Ceres::ceres)
 
 # The whole odometry on damaged inputs: one simulated walk shared by all its tests. Long (see
 # EXO_LONG_TESTS): the tracker's and the estimator's own tests cover the same code under the

@@ -12,6 +12,7 @@
 
 #include "pipeline/odometry/imu_factor.h"
 #include "pipeline/odometry/imu_preintegration.h"
+#include "pipeline/odometry/internal/observation_cost.h"
 
 namespace exo::pipeline {
 namespace {
@@ -31,68 +32,6 @@ core::SE3 FromBlock(const PoseBlock& b) {
   return core::SE3(Eigen::Quaterniond(b[6], b[3], b[4], b[5]).normalized(),
                    Eigen::Vector3d(b[0], b[1], b[2]));
 }
-
-// Two unit vectors spanning the tangent plane of the unit sphere at `m`.
-Eigen::Matrix<double, 3, 2> TangentBasis(const Eigen::Vector3d& m) {
-  const Eigen::Vector3d a =
-      std::abs(m.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-  Eigen::Matrix<double, 3, 2> basis;
-  basis.col(0) = m.cross(a).normalized();
-  basis.col(1) = m.cross(basis.col(0)).normalized();
-  return basis;
-}
-
-// Bearing (and optional depth) of a world point seen by camera c from body pose T_world_body.
-// Residual: the predicted unit bearing projected on the tangent plane of the measured one, in
-// pixels / sigma (valid for any field of view, unlike image-plane errors beyond 90 degrees);
-// with depth, a third residual (z_predicted - z_measured) / sigma(z).
-class ObservationCost {
- public:
-  ObservationCost(const Eigen::Vector3d& bearing, double depth_m, const core::SE3& T_camera_body,
-                  double bearing_weight, double depth_weight)
-      : basis_(TangentBasis(bearing)),
-        R_cb_(T_camera_body.rotation().toRotationMatrix()),
-        t_cb_(T_camera_body.translation()),
-        depth_m_(depth_m),
-        bearing_weight_(bearing_weight),
-        depth_weight_(depth_weight) {}
-
-  template <typename T>
-  bool operator()(const T* pose, const T* point, T* residual) const {
-    const Eigen::Matrix<T, 3, 1> t(pose[0], pose[1], pose[2]);
-    const Eigen::Quaternion<T> q(pose[6], pose[3], pose[4], pose[5]);
-    const Eigen::Matrix<T, 3, 1> X(point[0], point[1], point[2]);
-    const Eigen::Matrix<T, 3, 1> p_body = q.conjugate() * (X - t);
-    const Eigen::Matrix<T, 3, 1> p_cam = R_cb_.cast<T>() * p_body + t_cb_.cast<T>();
-    const T norm = p_cam.norm();
-    if (norm < T(1e-9)) return false;
-    const Eigen::Matrix<T, 3, 1> u = p_cam / norm;
-    residual[0] = T(bearing_weight_) * basis_.col(0).cast<T>().dot(u);
-    residual[1] = T(bearing_weight_) * basis_.col(1).cast<T>().dot(u);
-    if (HasDepth()) residual[2] = T(depth_weight_) * (p_cam.z() - T(depth_m_));
-    return true;
-  }
-
-  bool HasDepth() const { return std::isfinite(depth_m_); }
-
-  static ceres::CostFunction* Create(const Eigen::Vector3d& bearing, double depth_m,
-                                     const core::SE3& T_camera_body, double bearing_weight,
-                                     double depth_weight) {
-    auto* cost = new ObservationCost(bearing, depth_m, T_camera_body, bearing_weight, depth_weight);
-    if (cost->HasDepth()) {
-      return new ceres::AutoDiffCostFunction<ObservationCost, 3, 7, 3>(cost);
-    }
-    return new ceres::AutoDiffCostFunction<ObservationCost, 2, 7, 3>(cost);
-  }
-
- private:
-  Eigen::Matrix<double, 3, 2> basis_;
-  Eigen::Matrix3d R_cb_;
-  Eigen::Vector3d t_cb_;
-  double depth_m_;
-  double bearing_weight_;
-  double depth_weight_;
-};
 
 struct Observation {
   int64_t frame_id = 0;
@@ -219,7 +158,7 @@ struct WindowEstimator::Impl {
     const double depth =
         std::isfinite(obs.depth_m) && obs.depth_m < options.max_depth_m ? obs.depth_m : NAN;
     const double depth_weight = std::isfinite(depth) ? 1.0 / DepthSigma(obs.camera, depth) : 0.0;
-    return ObservationCost::Create(obs.bearing, depth, T_camera_body[obs.camera],
+    return internal::NewObservationCost(obs.bearing, depth, T_camera_body[obs.camera],
                                    c.focal_px / c.pixel_sigma, depth_weight);
   }
 
