@@ -41,6 +41,7 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
   pipeline::WindowEstimatorOptions estimator;
   double keyframe_angle_deg = estimator.keyframe_angle_rad * 180.0 / M_PI;
   bool no_imu = false, no_depth = false, json = false, quiet = false;
+  std::string grouping = "trigger";
   FlagSet flags(
       "odometry",
       "Estimates the trajectory of a recorded sequence (TUM RGB-D, EuRoC or the exosense\n"
@@ -62,6 +63,10 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
   flags.AddDouble("keyframe-angle", &keyframe_angle_deg, "... or turning this much [deg]");
   flags.AddDouble("keyframe-interval", &estimator.keyframe_interval_s, "... or this long [s]");
   flags.AddInt("window", &estimator.window_keyframes, "keyframes in the sliding window");
+  flags.AddString("grouping", &grouping,
+                  "trigger: one state per frame of the fastest camera, other cameras' images "
+                  "attached to the next one by the IMU (needs the IMU); timestamp: one state per "
+                  "distinct image time");
   flags.AddBool("no-imu", &no_imu, "ignore the IMU");
   flags.AddBool("no-depth", &no_depth, "ignore the depth of RGB-D streams");
   flags.AddBool("json", &json, "print the result as JSON");
@@ -73,6 +78,10 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
   if (flags.help_requested()) {
     out << flags.Usage();
     return 0;
+  }
+  if (grouping != "trigger" && grouping != "timestamp") {
+    err << "exosense odometry: --grouping must be trigger or timestamp, not '" << grouping << "'\n";
+    return 2;
   }
   if (!(depth_factor > 0.0) || max_features < 8 || every < 1) {
     err << "exosense odometry: --depth-factor must be > 0, --max-features >= 8, --every >= 1\n";
@@ -118,6 +127,8 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
   options.use_depth = !no_depth;
   options.max_features_per_camera = max_features;
   options.frame_stride = every;
+  options.grouping = grouping == "timestamp" ? pipeline::FrameSetGrouping::kByTimestamp
+                                             : pipeline::FrameSetGrouping::kByTrigger;
   options.estimator = estimator;
   if (!quiet) options.progress = ProgressPrinter(err, "odometry");
   StatusOr<pipeline::OdometryResult> result = pipeline::RunOdometry(*sequence, options);
@@ -158,6 +169,7 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
       {"wall_s", stats.wall_s},
       {"cpu_s", stats.cpu_s},
       {"keyframes", stats.keyframes},
+      {"grouping", stats.grouping},
       {"load_wait_s", stats.load_wait_s},
       {"track_s", stats.track_s},
       {"estimate_s", stats.estimate_s},

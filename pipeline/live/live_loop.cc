@@ -253,6 +253,8 @@ Status Loop::Setup(const std::string& map_name) {
       setup.input = static_cast<int>(i);
       setup.role =
           inputs[i].is_right ? internal::StreamRole::kRight : internal::StreamRole::kMember;
+      setup.trigger = odometry_->grouping() == FrameSetGrouping::kByTrigger &&
+                      setup.input == odometry_->trigger_input();
     }
     if (setup.role == internal::StreamRole::kRight) {
       for (size_t i = 0; i < inputs.size(); ++i) {
@@ -339,6 +341,7 @@ Status Loop::ProcessFrameSet(internal::FrameSet set) {
     }
     CameraImages camera;
     camera.input = s.input;
+    if (packet.timestamp_s != t) camera.capture_s = packet.timestamp_s;  // Attached to the set.
     if (packet.rgbd.color.empty()) {
       camera.grey = packet.grey;
     } else {
@@ -365,18 +368,33 @@ Status Loop::ProcessFrameSet(internal::FrameSet set) {
               [&](size_t a, size_t b) { return images[a].input < images[b].input; });
     std::vector<CameraImages> sorted;
     for (size_t i : order) sorted.push_back(std::move(images[i]));
-    EXO_ASSIGN_OR_RETURN(EstimatorState state, odometry_->AddFrameSet(t, sorted));
-    if (options_.on_pose) options_.on_pose(t, state);
+    // The pose path: the tracked pose goes out before the window solve.
+    EXO_ASSIGN_OR_RETURN(const FrameSetState tracked_set, odometry_->TrackFrameSet(t, sorted));
+    const EstimatorState& tracked_state = tracked_set.state;
+    if (options_.on_pose) options_.on_pose(t, tracked_state);
     std::optional<core::SE3> T_map_body;
     if (options_.relocalise) {
       std::lock_guard<std::mutex> lock(localise_mutex_);
-      if (T_map_odom_) T_map_body = *T_map_odom_ * state.T_world_body;
+      if (T_map_odom_) T_map_body = *T_map_odom_ * tracked_state.T_world_body;
     }
     if (T_map_body && options_.on_map_pose) options_.on_map_pose(t, *T_map_body);
     const double latency_s = Seconds(Clock::now() - first_arrival);
+    // The rest of the loop (the map, terrain, keyframes) takes the smoothed state.
+    FrameSetState estimate = odometry_->FinishFrameSet();
+    EstimatorState& state = estimate.state;
+    // As RunOdometry's trajectory has them: the attached images' capture poses, then the set's.
+    std::map<double, core::SE3> captures;
+    for (size_t m = 0; m < order.size(); ++m) {
+      if (std::isfinite(sorted[m].capture_s)) {
+        captures.emplace(sorted[m].capture_s, estimate.T_world_body_capture[m]);
+      }
+    }
+    core::Trajectory set_poses;
+    for (const auto& [capture_t, pose] : captures) set_poses.push_back({capture_t, pose});
+    set_poses.push_back({t, state.T_world_body});
     {
       std::lock_guard<std::mutex> lock(result_mutex_);
-      result_.trajectory.push_back({t, state.T_world_body});
+      result_.trajectory.insert(result_.trajectory.end(), set_poses.begin(), set_poses.end());
       if (T_map_body) result_.localisation.map_poses.push_back({t, *T_map_body});
       result_.pose_latency_s.push_back(latency_s);
       ++result_.frame_sets;
@@ -388,10 +406,13 @@ Status Loop::ProcessFrameSet(internal::FrameSet set) {
     // Frames waiting for a pose get one between the previous state and this one.
     core::Trajectory around;
     if (last_state_) around.push_back({last_state_->timestamp_s, last_state_->T_world_body});
-    around.push_back({t, state.T_world_body});
+    around.insert(around.end(), set_poses.begin(), set_poses.end());
     ResolvePending(around, &posed);
-    for (SensorPacket& packet : tracked) {
-      if (!packet.rgbd.color.empty()) posed.emplace_back(std::move(packet), state.T_world_body);
+    for (size_t m = 0; m < order.size(); ++m) {
+      SensorPacket& packet = tracked[order[m]];
+      if (!packet.rgbd.color.empty()) {
+        posed.emplace_back(std::move(packet), estimate.T_world_body_capture[m]);
+      }
     }
     if (terrain_) {
       pose_item.emplace();
@@ -402,6 +423,9 @@ Status Loop::ProcessFrameSet(internal::FrameSet set) {
     }
     last_state_ = std::move(state);
   }
+  std::stable_sort(posed.begin(), posed.end(), [](const auto& a, const auto& b) {
+    return a.first.timestamp_s < b.first.timestamp_s;
+  });
   if (!posed.empty()) RouteRgbd(std::move(posed));
   // The window follows a pose only while the terrain stage keeps up: a pose never waits, nor
   // makes a depth frame drop.

@@ -109,7 +109,9 @@ struct LiveLoopOptions {
   // arrived so far is committed. May be null.
   const std::atomic<bool>* stop = nullptr;
 
-  // Called on the odometry thread with each pose (keep it short: it is the pose path).
+  // Called on the odometry thread with each pose (keep it short: it is the pose path): the pose
+  // tracked against the map's landmarks, handed on before the window solve of a keyframe
+  // (VisualInertialOdometry::TrackFrameSet).
   std::function<void(double timestamp_s, const EstimatorState& state)> on_pose;
   // Localisation mode: called on the odometry thread with each pose in the map frame, once a
   // correction exists (the latest one composed with the odometry pose).
@@ -147,8 +149,10 @@ struct LocalisationCounts {
 };
 
 struct LiveResult {
-  OfflineMapResult map;         // Session, version, keyframes, rooms, loops, terrain statistics.
-  core::Trajectory trajectory;  // Every pose, as the odometry gave it.
+  OfflineMapResult map;  // Session, version, keyframes, rooms, loops, terrain statistics.
+  // Every pose after its window solve (FinishFrameSet), as RunOdometry gives it; on_pose had the
+  // pose before the solve.
+  core::Trajectory trajectory;
   size_t frame_sets = 0;
   size_t degraded = 0;
   // Where the odometry's time went: frame sets that were window keyframes (each a window solve),

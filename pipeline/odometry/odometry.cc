@@ -41,7 +41,60 @@ double FocalPx(const core::CameraIntrinsics& intrinsics) {
   return 0.5 * (intrinsics.fx + intrinsics.fy);
 }
 
-using FrameSets = std::map<double, std::vector<std::pair<int, size_t>>>;
+// A member of a planned frame set: frame `index` of input `input`, taken at `capture_s` (NaN: at
+// the set's time).
+struct PlannedMember {
+  int input = 0;
+  size_t index = 0;
+  double capture_s = std::numeric_limits<double>::quiet_NaN();
+};
+using FrameSets = std::map<double, std::vector<PlannedMember>>;
+
+// The frame sets of a recording by the odometry's grouping (FrameSetGrouping), every
+// `stride`-th frame of each tracked camera.
+FrameSets PlanFrameSets(const VisualInertialOdometry& odometry, size_t stride) {
+  const std::vector<VisualInertialOdometry::Input>& inputs = odometry.inputs();
+  const bool by_trigger = odometry.grouping() == FrameSetGrouping::kByTrigger;
+  const int trigger = odometry.trigger_input();
+  FrameSets sets;
+  std::vector<double> triggers;
+  if (by_trigger) {
+    const auto& frames = inputs[static_cast<size_t>(trigger)].stream->frames;
+    for (size_t k = 0; k < frames.size(); k += stride) {
+      sets[frames[k].timestamp_s].push_back({trigger, k});
+      triggers.push_back(frames[k].timestamp_s);
+    }
+  }
+  for (size_t i = 0; i < inputs.size(); ++i) {
+    const int input = static_cast<int>(i);
+    if (inputs[i].is_right || (by_trigger && input == trigger)) continue;
+    const auto& frames = inputs[i].stream->frames;
+    for (size_t k = 0; k < frames.size(); k += stride) {
+      const double t = frames[k].timestamp_s;
+      const auto next = std::lower_bound(triggers.begin(), triggers.end(), t);
+      if (next == triggers.end() || *next == t) {  // At a trigger, or after the last one.
+        sets[t].push_back({input, k});
+        continue;
+      }
+      std::vector<PlannedMember>& set = sets[*next];
+      // Two frames of one camera before one trigger (a faster or jittering camera): the earlier
+      // one becomes a set of its own, the later is attached.
+      const auto earlier = std::find_if(set.begin(), set.end(),
+                                        [&](const PlannedMember& m) { return m.input == input; });
+      if (earlier != set.end()) {
+        sets[earlier->capture_s].push_back({input, earlier->index});
+        set.erase(earlier);
+      }
+      set.push_back({input, k, t});
+    }
+  }
+  // The estimator takes the members in input order.
+  for (auto& [t, members] : sets) {
+    std::sort(members.begin(), members.end(),
+              [](const PlannedMember& a, const PlannedMember& b) { return a.input < b.input; });
+  }
+  return sets;
+}
 
 struct LoadedSet {
   Status status;
@@ -56,12 +109,14 @@ class Prefetcher {
       : thread_([this, &odometry, &sets, use_depth] {
           for (const auto& [timestamp, members] : sets) {
             LoadedSet set;
-            for (const auto& [input, index] : members) {
-              StatusOr<CameraImages> images = LoadCameraImages(odometry, input, index, use_depth);
+            for (const PlannedMember& member : members) {
+              StatusOr<CameraImages> images =
+                  LoadCameraImages(odometry, member.input, member.index, use_depth);
               if (!images.ok()) {
                 set.status = images.status();
                 break;
               }
+              images->capture_s = member.capture_s;
               set.cameras.push_back(*std::move(images));
             }
             std::unique_lock<std::mutex> lock(mutex_);
@@ -187,6 +242,20 @@ struct VisualInertialOdometry::Impl {
   std::unique_ptr<WindowEstimator> estimator;
   double track_s = 0.0;
   double estimate_s = 0.0;
+  FrameSetGrouping grouping = FrameSetGrouping::kByTimestamp;
+  int trigger_input = -1;
+  // The frame set between TrackFrameSet and FinishFrameSet: per member, its input and the body's
+  // motion from the set's time to its capture.
+  std::vector<std::pair<int, core::SE3>> tracked;
+
+  FrameSetState Result(EstimatorState state) const {
+    FrameSetState out;
+    for (const auto& [input, T_state_capture] : tracked) {
+      out.T_world_body_capture.push_back(state.T_world_body * T_state_capture);
+    }
+    out.state = std::move(state);
+    return out;
+  }
 };
 
 VisualInertialOdometry::VisualInertialOdometry(std::unique_ptr<Impl> impl)
@@ -199,6 +268,8 @@ const std::vector<VisualInertialOdometry::Input>& VisualInertialOdometry::inputs
 const SensorStream* VisualInertialOdometry::imu() const { return impl_->imu; }
 double VisualInertialOdometry::track_s() const { return impl_->track_s; }
 double VisualInertialOdometry::estimate_s() const { return impl_->estimate_s; }
+FrameSetGrouping VisualInertialOdometry::grouping() const { return impl_->grouping; }
+int VisualInertialOdometry::trigger_input() const { return impl_->trigger_input; }
 
 StatusOr<std::unique_ptr<VisualInertialOdometry>> VisualInertialOdometry::Create(
     const Sequence& sequence, const OdometryOptions& options) {
@@ -258,6 +329,15 @@ StatusOr<std::unique_ptr<VisualInertialOdometry>> VisualInertialOdometry::Create
   if (impl->imu != nullptr) estimator_options.imu_noise = impl->imu->sensor.imu_noise;
   impl->options.estimator = estimator_options;
   impl->estimator = std::make_unique<WindowEstimator>(cameras, estimator_options);
+  impl->grouping = impl->imu != nullptr ? options.grouping : FrameSetGrouping::kByTimestamp;
+  for (size_t i = 0; i < inputs.size(); ++i) {
+    if (inputs[i].input.is_right) continue;
+    if (impl->trigger_input < 0 ||
+        inputs[i].input.stream->frames.size() >
+            inputs[static_cast<size_t>(impl->trigger_input)].input.stream->frames.size()) {
+      impl->trigger_input = static_cast<int>(i);
+    }
+  }
   return std::unique_ptr<VisualInertialOdometry>(new VisualInertialOdometry(std::move(impl)));
 }
 
@@ -265,10 +345,17 @@ void VisualInertialOdometry::AddImu(const core::ImuSample& sample) {
   impl_->estimator->AddImu(sample);
 }
 
-StatusOr<EstimatorState> VisualInertialOdometry::AddFrameSet(
+StatusOr<FrameSetState> VisualInertialOdometry::AddFrameSet(
+    double timestamp_s, const std::vector<CameraImages>& images) {
+  EXO_RETURN_IF_ERROR(TrackFrameSet(timestamp_s, images).status());
+  return FinishFrameSet();
+}
+
+StatusOr<FrameSetState> VisualInertialOdometry::TrackFrameSet(
     double timestamp_s, const std::vector<CameraImages>& images) {
   using Clock = std::chrono::steady_clock;
   Impl& s = *impl_;
+  if (!s.tracked.empty()) FinishFrameSet();
   const auto track_start = Clock::now();
   const bool use_imu = s.options.estimator.use_imu;
   const core::SE3 T_world_body = s.estimator->PredictPose(timestamp_s);
@@ -276,24 +363,49 @@ StatusOr<EstimatorState> VisualInertialOdometry::AddFrameSet(
   for (const CameraImages& camera : images) {
     if (camera.input < 0 || camera.input >= static_cast<int>(s.cameras.size()) ||
         s.cameras[camera.input].input.is_right) {
+      s.tracked.clear();
       return InvalidArgumentError("frame set at t = " + std::to_string(timestamp_s) +
                                   ": no tracked camera input " + std::to_string(camera.input));
     }
-    EXO_ASSIGN_OR_RETURN(
-        std::vector<CameraObservations> tracked,
-        TrackCamera(s.cameras, camera.input, camera, timestamp_s, T_world_body, use_imu));
-    for (CameraObservations& obs : tracked) observations.push_back(std::move(obs));
+    // An image taken before the set's time is tracked at its capture, and its observations are
+    // moved to the state by the IMU's prediction between the two (both from the last state).
+    const bool at_set = !std::isfinite(camera.capture_s) || camera.capture_s == timestamp_s;
+    const double capture_s = at_set ? timestamp_s : camera.capture_s;
+    const core::SE3 T_world_capture = at_set ? T_world_body : s.estimator->PredictPose(capture_s);
+    const core::SE3 T_state_capture =
+        at_set ? core::SE3() : T_world_body.Inverse() * T_world_capture;
+    StatusOr<std::vector<CameraObservations>> tracked =
+        TrackCamera(s.cameras, camera.input, camera, capture_s, T_world_capture, use_imu);
+    if (!tracked.ok()) {
+      s.tracked.clear();
+      return tracked.status();
+    }
+    for (CameraObservations& obs : *tracked) {
+      obs.T_state_capture = T_state_capture;
+      observations.push_back(std::move(obs));
+    }
+    s.tracked.push_back({camera.input, T_state_capture});
   }
   const auto estimate_start = Clock::now();
   s.track_s += std::chrono::duration<double>(estimate_start - track_start).count();
-  EstimatorState state = s.estimator->AddFrame(timestamp_s, observations);
+  EstimatorState state = s.estimator->Track(timestamp_s, observations);
   s.estimate_s += std::chrono::duration<double>(Clock::now() - estimate_start).count();
+  return s.Result(std::move(state));
+}
+
+FrameSetState VisualInertialOdometry::FinishFrameSet() {
+  using Clock = std::chrono::steady_clock;
+  Impl& s = *impl_;
+  const auto start = Clock::now();
+  FrameSetState result = s.Result(s.estimator->Update());
+  s.estimate_s += std::chrono::duration<double>(Clock::now() - start).count();
   // Trackers predict from the refined pose next time.
-  for (const CameraImages& camera : images) {
-    CameraInput& in = s.cameras[camera.input];
-    in.last_T_world_camera = state.T_world_body * in.input.stream->sensor.T_body_sensor;
+  for (size_t m = 0; m < s.tracked.size(); ++m) {
+    CameraInput& in = s.cameras[static_cast<size_t>(s.tracked[m].first)];
+    in.last_T_world_camera = result.T_world_body_capture[m] * in.input.stream->sensor.T_body_sensor;
   }
-  return state;
+  s.tracked.clear();
+  return result;
 }
 
 StatusOr<CameraImages> LoadCameraImages(const VisualInertialOdometry& odometry, int input,
@@ -330,18 +442,15 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
   const std::vector<VisualInertialOdometry::Input>& inputs = odometry->inputs();
   const SensorStream* imu = odometry->imu();
 
-  // Frame sets: every distinct timestamp of the selected (non-right) streams.
-  FrameSets frame_sets;
-  for (size_t i = 0; i < inputs.size(); ++i) {
-    if (inputs[i].is_right) continue;
-    const auto& frames = inputs[i].stream->frames;
-    for (size_t k = 0; k < frames.size(); k += static_cast<size_t>(options.frame_stride)) {
-      frame_sets[frames[k].timestamp_s].push_back({static_cast<int>(i), k});
-    }
-  }
+  const FrameSets frame_sets = PlanFrameSets(*odometry, static_cast<size_t>(options.frame_stride));
 
   OdometryResult result;
   result.stats.used_imu = imu != nullptr;
+  result.stats.grouping =
+      odometry->grouping() == FrameSetGrouping::kByTrigger
+          ? "trigger (" +
+                inputs[static_cast<size_t>(odometry->trigger_input())].stream->sensor.name + ")"
+          : "timestamp";
   for (const auto& in : inputs) result.stats.cameras.push_back(in.stream->sensor.name);
   using Clock = std::chrono::steady_clock;
   const auto seconds_since = [](Clock::time_point t) {
@@ -363,7 +472,16 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
            imu->imu[imu_next].timestamp_s <= timestamp + 0.02) {
       odometry->AddImu(imu->imu[imu_next++]);
     }
-    EXO_ASSIGN_OR_RETURN(EstimatorState state, odometry->AddFrameSet(timestamp, loaded.cameras));
+    EXO_ASSIGN_OR_RETURN(FrameSetState estimate, odometry->AddFrameSet(timestamp, loaded.cameras));
+    // The attached images' capture poses first (they precede the set's time), once per time.
+    std::map<double, core::SE3> captures;
+    for (size_t m = 0; m < members.size(); ++m) {
+      if (std::isfinite(members[m].capture_s)) {
+        captures.emplace(members[m].capture_s, estimate.T_world_body_capture[m]);
+      }
+    }
+    for (const auto& [t, pose] : captures) result.trajectory.push_back({t, pose});
+    EstimatorState& state = estimate.state;
     if (state.keyframe) ++result.stats.keyframes;
     result.trajectory.push_back({timestamp, state.T_world_body});
     if (state.degraded) ++result.stats.degraded_frames;

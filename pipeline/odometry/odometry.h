@@ -11,6 +11,7 @@
 #define EXO_PIPELINE_ODOMETRY_ODOMETRY_H_
 
 #include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -24,6 +25,16 @@
 
 namespace exo::pipeline {
 
+// How frames of several cameras become frame sets (one estimator state each).
+//   kByTimestamp: one set per distinct timestamp (cameras on different clocks make a state each:
+//                 a 20 Hz and a 15 Hz stream give 30 states per second).
+//   kByTrigger:   one set per frame of the trigger camera (the tracked camera with the most
+//                 frames; the global-shutter cameras of a rig share its clock); a frame of another
+//                 camera joins the first trigger at or after it, with its capture time, and the
+//                 estimator moves its observations to the state by the IMU's motion between the
+//                 two. Frames after the last trigger make sets of their own. Needs the IMU.
+enum class FrameSetGrouping { kByTimestamp, kByTrigger };
+
 struct OdometryOptions {
   // Camera and RGB-D streams to use, by name. Empty = all of them.
   std::vector<std::string> cameras;
@@ -32,6 +43,9 @@ struct OdometryOptions {
   int max_features_per_camera = 150;
   // Use every n-th frame of each camera stream (e.g. 2: 7-Scenes' 30 Hz as 15 Hz). Default 1.
   int frame_stride = 1;
+  // kByTrigger when the IMU is used, else kByTimestamp (without an IMU, an image at another time
+  // has no motion to move it by).
+  FrameSetGrouping grouping = FrameSetGrouping::kByTrigger;
   WindowEstimatorOptions estimator;
   // Progress: (frames done, total frames). May be empty.
   std::function<void(size_t, size_t)> progress;
@@ -55,11 +69,14 @@ struct OdometryStats {
   std::vector<std::pair<double, double>> cpu_percent;
   std::vector<std::string> cameras;  // Streams used.
   bool used_imu = false;
+  std::string grouping;  // "trigger (cam0)" or "timestamp".
 };
 
 struct OdometryResult {
-  core::Trajectory trajectory;  // T_world_body per frame set; world gravity-aligned with IMU.
-  std::vector<EstimatorState> states;
+  // T_world_body at every frame's time: each frame set's state and each attached image's capture
+  // (FrameSetGrouping), in time order; world gravity-aligned with IMU.
+  core::Trajectory trajectory;
+  std::vector<EstimatorState> states;  // One per frame set.
   OdometryStats stats;
 };
 
@@ -70,6 +87,17 @@ struct CameraImages {
   cv::Mat depth;  // RGB-D with use_depth: CV_16UC1; else empty.
   double depth_scale_m = 0.0;
   cv::Mat right_grey;  // The stereo partner's image of the same index, when the camera has one.
+  // When the image was taken, if not at its frame set's time (an image attached to the next
+  // state, see FrameSetGrouping); NaN: at the frame set's time.
+  double capture_s = std::numeric_limits<double>::quiet_NaN();
+};
+
+// A frame set's estimate: the state at the set's time and the body's pose at each member's
+// capture (the state's pose composed with the IMU's motion to the capture; the state's pose for a
+// member taken at the set's time).
+struct FrameSetState {
+  EstimatorState state;
+  std::vector<core::SE3> T_world_body_capture;  // In the order of the set's members.
 };
 
 // The odometry one frame set at a time, for a live loop or a recording (RunOdometry below).
@@ -101,7 +129,19 @@ class VisualInertialOdometry {
   void AddImu(const core::ImuSample& sample);
   // One frame set at `timestamp_s` (strictly increasing), the members in input order. Fails
   // only on a programming error (an input out of range) or an image the tracker cannot take.
-  StatusOr<EstimatorState> AddFrameSet(double timestamp_s, const std::vector<CameraImages>& images);
+  // TrackFrameSet then FinishFrameSet.
+  StatusOr<FrameSetState> AddFrameSet(double timestamp_s, const std::vector<CameraImages>& images);
+  // The halves of AddFrameSet, for a loop that hands the pose on before the window solve
+  // (WindowEstimator::Track and Update): TrackFrameSet tracks the features and refines the pose
+  // (the pose path); FinishFrameSet solves the window on a keyframe and returns the smoothed state
+  // of the same frame set. A TrackFrameSet without a FinishFrameSet before it runs that first.
+  StatusOr<FrameSetState> TrackFrameSet(double timestamp_s,
+                                        const std::vector<CameraImages>& images);
+  FrameSetState FinishFrameSet();
+  // The grouping in use (OdometryOptions::grouping, kByTimestamp without an IMU) and, with
+  // kByTrigger, the trigger camera's input.
+  FrameSetGrouping grouping() const;
+  int trigger_input() const;
 
   // Wall time spent in AddFrameSet: feature tracking (and stereo matching), and the estimator.
   double track_s() const;

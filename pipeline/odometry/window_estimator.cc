@@ -38,6 +38,9 @@ struct Observation {
   int camera = 0;
   Eigen::Vector3d bearing;
   double depth_m = std::numeric_limits<double>::quiet_NaN();
+  // The camera from the frame's body at the frame's time: its extrinsics composed with the body's
+  // motion to the image's capture (CameraObservations::T_state_capture).
+  core::SE3 T_camera_body;
 };
 
 struct Landmark {
@@ -68,6 +71,10 @@ struct WindowEstimator::Impl {
   int64_t next_frame_id = 0;
   bool initialised = false;
   Eigen::Vector3d gravity;
+  // Between Track and Update: the newest frame's window solve is still to come.
+  bool update_pending = false;
+  int inliers = 0;                   // The newest frame's.
+  std::vector<std::string> reasons;  // Why the newest frame is degraded.
 
   Impl(std::vector<EstimatorCamera> c, WindowEstimatorOptions o)
       : cameras(std::move(c)), options(o), gravity(0, 0, -o.gravity_m_s2) {
@@ -130,6 +137,62 @@ struct WindowEstimator::Impl {
     return core::SE3(R, Eigen::Vector3d::Zero());
   }
 
+  EstimatorState StateOf(const Frame& f) const {
+    EstimatorState state;
+    state.timestamp_s = f.timestamp_s;
+    state.T_world_body = FromBlock(f.pose);
+    state.velocity_world = {f.speed_bias[0], f.speed_bias[1], f.speed_bias[2]};
+    state.gyro_bias = {f.speed_bias[3], f.speed_bias[4], f.speed_bias[5]};
+    state.accel_bias = {f.speed_bias[6], f.speed_bias[7], f.speed_bias[8]};
+    state.keyframe = f.keyframe;
+    state.inliers = inliers;
+    state.landmarks = static_cast<int>(landmarks.size());
+    state.degraded = !reasons.empty();
+    for (size_t i = 0; i < reasons.size(); ++i) {
+      state.degraded_reason += (i ? "; " : "") + reasons[i];
+    }
+    return state;
+  }
+
+  // The body pose and world velocity at `timestamp_s` from the newest frame: by the IMU, else at
+  // constant velocity from the last two frames (the velocity then the newest frame's).
+  std::pair<core::SE3, Eigen::Vector3d> Predict(double timestamp_s) const {
+    if (window.empty()) {
+      return {options.use_imu ? GravityAlignedStart(timestamp_s) : core::SE3(),
+              Eigen::Vector3d::Zero()};
+    }
+    const Frame& last = window.back();
+    const Eigen::Vector3d v(last.speed_bias[0], last.speed_bias[1], last.speed_bias[2]);
+    if (options.use_imu) {
+      std::string gap;
+      const std::vector<core::ImuSample> samples = ImuBetween(last.timestamp_s, timestamp_s, &gap);
+      if (!samples.empty()) {
+        ImuPreintegration preintegration(
+            Eigen::Vector3d(last.speed_bias[3], last.speed_bias[4], last.speed_bias[5]),
+            Eigen::Vector3d(last.speed_bias[6], last.speed_bias[7], last.speed_bias[8]),
+            options.imu_noise);
+        if (preintegration.IntegrateBetween(samples, last.timestamp_s, timestamp_s).ok()) {
+          return preintegration.Predict(FromBlock(last.pose), v, gravity);
+        }
+      }
+    }
+    if (window.size() >= 2) {
+      const Frame& before = window[window.size() - 2];
+      const double dt = last.timestamp_s - before.timestamp_s;
+      if (dt > 0) {
+        const core::SE3 delta = FromBlock(before.pose).Inverse() * FromBlock(last.pose);
+        const double ratio = (timestamp_s - last.timestamp_s) / dt;
+        return {FromBlock(last.pose) * core::SE3::Interpolate(core::SE3(), delta, ratio), v};
+      }
+    }
+    return {FromBlock(last.pose), v};
+  }
+
+  // The camera of `c` from the body at its frame's time.
+  core::SE3 CameraFrom(const CameraObservations& c) const {
+    return T_camera_body[c.camera] * c.T_state_capture.Inverse();
+  }
+
   Frame* FindFrame(int64_t id) {
     for (Frame& f : window) {
       if (f.id == id) return &f;
@@ -140,7 +203,7 @@ struct WindowEstimator::Impl {
   bool PointInFront(const Landmark& landmark, const Observation& obs, const Frame& frame) const {
     const core::SE3 T_wb = FromBlock(frame.pose);
     const Eigen::Vector3d X(landmark.position[0], landmark.position[1], landmark.position[2]);
-    const Eigen::Vector3d p_cam = T_camera_body[obs.camera] * (T_wb.Inverse() * X);
+    const Eigen::Vector3d p_cam = obs.T_camera_body * (T_wb.Inverse() * X);
     return p_cam.normalized().dot(obs.bearing) > std::cos(0.2);
   }
 
@@ -148,7 +211,7 @@ struct WindowEstimator::Impl {
   double PixelError(const Landmark& landmark, const Observation& obs, const Frame& frame) const {
     const core::SE3 T_wb = FromBlock(frame.pose);
     const Eigen::Vector3d X(landmark.position[0], landmark.position[1], landmark.position[2]);
-    const Eigen::Vector3d p_cam = T_camera_body[obs.camera] * (T_wb.Inverse() * X);
+    const Eigen::Vector3d p_cam = obs.T_camera_body * (T_wb.Inverse() * X);
     const double angle = std::acos(std::clamp(p_cam.normalized().dot(obs.bearing), -1.0, 1.0));
     return angle * cameras[obs.camera].focal_px;
   }
@@ -158,8 +221,8 @@ struct WindowEstimator::Impl {
     const double depth =
         std::isfinite(obs.depth_m) && obs.depth_m < options.max_depth_m ? obs.depth_m : NAN;
     const double depth_weight = std::isfinite(depth) ? 1.0 / DepthSigma(obs.camera, depth) : 0.0;
-    return internal::NewObservationCost(obs.bearing, depth, T_camera_body[obs.camera],
-                                   c.focal_px / c.pixel_sigma, depth_weight);
+    return internal::NewObservationCost(obs.bearing, depth, obs.T_camera_body,
+                                        c.focal_px / c.pixel_sigma, depth_weight);
   }
 
   // Robust pose-only refinement of `frame` against initialised landmarks; returns inliers.
@@ -177,7 +240,8 @@ struct WindowEstimator::Impl {
       for (const FeatureObservation& f : camera.features) {
         auto it = landmarks.find(f.landmark_id);
         if (it == landmarks.end() || !it->second.initialised) continue;
-        pairs.push_back({&it->second, {frame.id, camera.camera, f.bearing, f.depth_m}});
+        pairs.push_back(
+            {&it->second, {frame.id, camera.camera, f.bearing, f.depth_m, CameraFrom(camera)}});
       }
     }
     if (pairs.size() < static_cast<size_t>(options.min_inliers))
@@ -206,7 +270,8 @@ struct WindowEstimator::Impl {
     for (const CameraObservations& camera : observations) {
       for (const FeatureObservation& f : camera.features) {
         Landmark& landmark = landmarks[f.landmark_id];
-        Observation obs{frame.id, camera.camera, f.bearing.normalized(), f.depth_m};
+        Observation obs{frame.id, camera.camera, f.bearing.normalized(), f.depth_m,
+                        CameraFrom(camera)};
         if (!(obs.depth_m > 0.05 && obs.depth_m < options.max_depth_m)) obs.depth_m = NAN;
         // An observation that disagrees with a mapped point is dropped (a bad track).
         if (landmark.initialised && PixelError(landmark, obs, frame) > 3 * options.outlier_px) {
@@ -215,8 +280,7 @@ struct WindowEstimator::Impl {
         landmark.observations.push_back(obs);
         if (!landmark.initialised && std::isfinite(obs.depth_m)) {
           const Eigen::Vector3d p_cam = obs.bearing * (obs.depth_m / obs.bearing.z());
-          const Eigen::Vector3d X =
-              FromBlock(frame.pose) * (cameras[obs.camera].T_body_camera * p_cam);
+          const Eigen::Vector3d X = FromBlock(frame.pose) * (obs.T_camera_body.Inverse() * p_cam);
           landmark.position = {X.x(), X.y(), X.z()};
           landmark.initialised = true;
           landmark.from_depth = true;
@@ -234,8 +298,8 @@ struct WindowEstimator::Impl {
       const Frame* fa = FindFrame(a.frame_id);
       const Frame* fb = FindFrame(b.frame_id);
       if (fa == nullptr || fb == nullptr) continue;
-      const core::SE3 Ta = FromBlock(fa->pose) * cameras[a.camera].T_body_camera;
-      const core::SE3 Tb = FromBlock(fb->pose) * cameras[b.camera].T_body_camera;
+      const core::SE3 Ta = FromBlock(fa->pose) * a.T_camera_body.Inverse();
+      const core::SE3 Tb = FromBlock(fb->pose) * b.T_camera_body.Inverse();
       const Eigen::Vector3d da = Ta.rotation() * a.bearing;
       const Eigen::Vector3d db = Tb.rotation() * b.bearing;
       if (std::acos(std::clamp(da.dot(db), -1.0, 1.0)) < options.min_parallax_rad) continue;
@@ -379,61 +443,44 @@ void WindowEstimator::AddImu(const core::ImuSample& sample) {
 }
 
 core::SE3 WindowEstimator::PredictPose(double timestamp_s) const {
-  const Impl& s = *impl_;
-  if (s.window.empty()) return s.options.use_imu ? s.GravityAlignedStart(timestamp_s) : core::SE3();
-  const Frame& last = s.window.back();
-  if (s.options.use_imu) {
-    std::string gap;
-    const std::vector<core::ImuSample> samples = s.ImuBetween(last.timestamp_s, timestamp_s, &gap);
-    if (!samples.empty()) {
-      ImuPreintegration preintegration(
-          Eigen::Vector3d(last.speed_bias[3], last.speed_bias[4], last.speed_bias[5]),
-          Eigen::Vector3d(last.speed_bias[6], last.speed_bias[7], last.speed_bias[8]),
-          s.options.imu_noise);
-      if (preintegration.IntegrateBetween(samples, last.timestamp_s, timestamp_s).ok()) {
-        const Eigen::Vector3d v(last.speed_bias[0], last.speed_bias[1], last.speed_bias[2]);
-        return preintegration.Predict(FromBlock(last.pose), v, s.gravity).first;
-      }
-    }
-  }
-  // Constant velocity from the last two frames.
-  if (s.window.size() >= 2) {
-    const Frame& before = s.window[s.window.size() - 2];
-    const double dt = last.timestamp_s - before.timestamp_s;
-    if (dt > 0) {
-      const core::SE3 delta = FromBlock(before.pose).Inverse() * FromBlock(last.pose);
-      const double ratio = (timestamp_s - last.timestamp_s) / dt;
-      return FromBlock(last.pose) * core::SE3::Interpolate(core::SE3(), delta, ratio);
-    }
-  }
-  return FromBlock(last.pose);
+  return impl_->Predict(timestamp_s).first;
 }
 
 EstimatorState WindowEstimator::AddFrame(double timestamp_s,
                                          const std::vector<CameraObservations>& observations) {
-  Impl& s = *impl_;
-  EstimatorState state;
-  state.timestamp_s = timestamp_s;
-  std::vector<std::string> reasons;
+  Track(timestamp_s, observations);
+  return Update();
+}
 
+EstimatorState WindowEstimator::Track(double timestamp_s,
+                                      const std::vector<CameraObservations>& observations) {
+  Impl& s = *impl_;
+  if (s.update_pending) Update();
+  s.reasons.clear();
   Frame frame;
   frame.id = s.next_frame_id++;
   frame.timestamp_s = timestamp_s;
-  frame.pose = ToBlock(PredictPose(timestamp_s));
+  const auto [T_predicted, v_predicted] = s.Predict(timestamp_s);
+  frame.pose = ToBlock(T_predicted);
   if (!s.window.empty()) {
+    // Biases carried, the velocity propagated by the IMU (a frame that is no keyframe is never
+    // solved: a copied velocity would be stale by the time the next frame predicts from it).
     frame.speed_bias = s.window.back().speed_bias;
+    frame.speed_bias[0] = v_predicted.x();
+    frame.speed_bias[1] = v_predicted.y();
+    frame.speed_bias[2] = v_predicted.z();
     if (s.options.use_imu) {
       std::string gap;
       if (s.ImuBetween(s.window.back().timestamp_s, timestamp_s, &gap).empty()) {
-        reasons.push_back(gap);
+        s.reasons.push_back(gap);
       }
     }
   }
 
   const int inliers = s.RefinePose(frame, observations);
-  state.inliers = inliers;
+  s.inliers = inliers;
   if (!s.window.empty() && inliers < s.options.min_inliers) {
-    reasons.push_back("few features (" + std::to_string(inliers) + " tracked)");
+    s.reasons.push_back("few features (" + std::to_string(inliers) + " tracked)");
     if (!s.options.use_imu) frame.pose = ToBlock(PredictPose(timestamp_s));
   }
 
@@ -444,10 +491,19 @@ EstimatorState WindowEstimator::AddFrame(double timestamp_s,
   Frame& added = s.window.back();
   s.AddObservations(added, observations);
   s.TriangulateNew();
-  if (added.keyframe && s.window.size() >= 2) {
+  s.update_pending = true;
+  return s.StateOf(added);
+}
+
+EstimatorState WindowEstimator::Update() {
+  Impl& s = *impl_;
+  if (s.window.empty()) return EstimatorState();
+  if (!s.update_pending) return s.StateOf(s.window.back());
+  s.update_pending = false;
+  if (s.window.back().keyframe && s.window.size() >= 2) {
     std::string imu_problem;
     s.OptimiseWindow(&imu_problem);
-    if (!imu_problem.empty() && reasons.empty()) reasons.push_back(imu_problem);
+    if (!imu_problem.empty() && s.reasons.empty()) s.reasons.push_back(imu_problem);
   }
   // Slide: keep window_keyframes keyframes (plus the newest frame).
   int keyframes = 0;
@@ -456,19 +512,7 @@ EstimatorState WindowEstimator::AddFrame(double timestamp_s,
     s.RemoveFrame(s.window.front().id);
     --keyframes;
   }
-
-  const Frame& newest = s.window.back();
-  state.T_world_body = FromBlock(newest.pose);
-  state.velocity_world = {newest.speed_bias[0], newest.speed_bias[1], newest.speed_bias[2]};
-  state.gyro_bias = {newest.speed_bias[3], newest.speed_bias[4], newest.speed_bias[5]};
-  state.accel_bias = {newest.speed_bias[6], newest.speed_bias[7], newest.speed_bias[8]};
-  state.keyframe = newest.keyframe;
-  state.landmarks = static_cast<int>(s.landmarks.size());
-  state.degraded = !reasons.empty();
-  for (size_t i = 0; i < reasons.size(); ++i) {
-    state.degraded_reason += (i ? "; " : "") + reasons[i];
-  }
-  return state;
+  return s.StateOf(s.window.back());
 }
 
 }  // namespace exo::pipeline

@@ -48,6 +48,11 @@ struct FeatureObservation {
 struct CameraObservations {
   int camera = 0;  // Index into the estimator's cameras.
   std::vector<FeatureObservation> features;
+  // The body's motion from the frame's time to this image's capture, T_body(frame)^-1
+  // T_body(capture): identity for an image taken at the frame's time; for a camera on another
+  // clock (an RGB-D camera beside 20 Hz global-shutter cameras) the IMU's prediction between the
+  // two (VisualInertialOdometry attaches such an image to the next state).
+  core::SE3 T_state_capture;
 };
 
 struct WindowEstimatorOptions {
@@ -90,7 +95,15 @@ class WindowEstimator {
   // IMU samples in time order; before or between frames.
   void AddImu(const core::ImuSample& sample);
   // One frame: the observations of every camera at `timestamp_s` (strictly increasing).
+  // Track then Update.
   EstimatorState AddFrame(double timestamp_s, const std::vector<CameraObservations>& cameras);
+  // The two halves of AddFrame, for a caller that hands the pose on before the window solve:
+  // Track refines the new frame's pose against the mapped landmarks (a few ms) and adds it to the
+  // window; its state is the one a controller needs now. Update then solves the window when the
+  // frame is a keyframe (tens of ms) and slides it; its state is the smoothed one. Update comes
+  // before the next Track (a Track without one runs it first).
+  EstimatorState Track(double timestamp_s, const std::vector<CameraObservations>& cameras);
+  EstimatorState Update();
 
   // Pose prediction for the front end (e.g. rotation to guide feature tracking): the body pose at
   // `timestamp_s` from the latest state and the IMU, without changing anything.

@@ -45,6 +45,9 @@ void FrameSetAssembler::Deliver(SensorPacket packet) {
       ++s.counts.dropped;
     }
   }
+  if (std::isfinite(s.watermark) && packet.timestamp_s > s.watermark) {
+    s.spacing_s = packet.timestamp_s - s.watermark;
+  }
   s.watermark = std::max(s.watermark, packet.timestamp_s);
   s.last_arrival = packet.arrival;
   s.queue.push_back(std::move(packet));
@@ -73,17 +76,48 @@ bool FrameSetAssembler::CaughtUp(double t, Clock::time_point first_arrival,
   for (const StreamState& s : streams_) {
     if (s.setup.role == StreamRole::kIgnored || s.ended || waited_enough) continue;
     // A live stream silent for a second is not waited for (a driver that hangs).
-    if (!paced_ && std::isfinite(s.watermark) && Seconds(now - s.last_arrival) > 1.0) continue;
+    if (!paced_ && Silent(s, now)) continue;
     if (s.setup.role == StreamRole::kImu) {
       // The estimator interpolates at t between its neighbours: two samples at or after t.
       const auto after = std::count_if(s.queue.begin(), s.queue.end(),
                                        [t](const SensorPacket& p) { return p.timestamp_s >= t; });
       if (after < 2) return false;
     } else if (s.watermark < t) {
-      return false;
+      // A live camera whose next frame is not due before t has nothing for this set (a 15 Hz
+      // RGB-D camera beside a 20 Hz trigger: waiting for its next frame would hold the pose up to
+      // a period). Due: a quarter of a period early, for jitter.
+      const bool due = !(s.spacing_s > 0.0) || s.watermark + 0.75 * s.spacing_s <= t;
+      if (paced_ || due) return false;
     }
   }
   return true;
+}
+
+std::pair<double, bool> FrameSetAssembler::NextTime(Clock::time_point now) const {
+  const StreamState* trigger = nullptr;
+  for (const StreamState& s : streams_) {
+    if (s.setup.trigger && s.setup.role == StreamRole::kMember) trigger = &s;
+  }
+  // Without a trigger stream, or once it has ended or (live) fallen silent: one set per time.
+  if (trigger == nullptr || (trigger->ended && trigger->queue.empty()) ||
+      (!paced_ && Silent(*trigger, now))) {
+    double next = std::numeric_limits<double>::infinity();
+    for (const StreamState& s : streams_) {
+      if (InSets(s) && !s.queue.empty()) next = std::min(next, s.queue.front().timestamp_s);
+    }
+    return {next, false};
+  }
+  if (trigger->queue.empty()) return {std::numeric_limits<double>::infinity(), true};
+  const double t = trigger->queue.front().timestamp_s;
+  // Two frames of one stream before the trigger's: the earlier is a set of its own (as
+  // RunOdometry plans them), first.
+  double own = std::numeric_limits<double>::infinity();
+  for (const StreamState& s : streams_) {
+    if (InSets(s) && &s != trigger && s.queue.size() >= 2 && s.queue[1].timestamp_s <= t) {
+      own = std::min(own, s.queue.front().timestamp_s);
+    }
+  }
+  return own < t ? std::make_pair(own, false) : std::make_pair(t, true);
 }
 
 std::optional<FrameSet> FrameSetAssembler::Next() {
@@ -92,14 +126,12 @@ std::optional<FrameSet> FrameSetAssembler::Next() {
     std::unique_lock<std::mutex> lock(mutex_);
     while (!set) {
       if (closed_) return std::nullopt;
-      double next = std::numeric_limits<double>::infinity();
       bool open = false;
       for (const StreamState& s : streams_) {
-        if (!InSets(s)) continue;
-        if (!s.queue.empty()) next = std::min(next, s.queue.front().timestamp_s);
-        if (!s.ended || !s.queue.empty()) open = true;
+        if (InSets(s) && (!s.ended || !s.queue.empty())) open = true;
       }
       if (!open) return std::nullopt;
+      const auto [next, attach] = NextTime(Clock::now());
       if (!std::isfinite(next)) {
         ready_.wait_for(lock, std::chrono::milliseconds(20));
         continue;
@@ -112,7 +144,7 @@ std::optional<FrameSet> FrameSetAssembler::Next() {
       }
       const Clock::time_point now = Clock::now();
       if (CaughtUp(next, arrival, now)) {
-        set = Take(next, arrival);
+        set = Take(next, attach, arrival);
       } else {
         const auto give_up = arrival + std::chrono::duration_cast<Clock::duration>(
                                            std::chrono::duration<double>(max_wait_s_));
@@ -124,12 +156,14 @@ std::optional<FrameSet> FrameSetAssembler::Next() {
   return set;
 }
 
-FrameSet FrameSetAssembler::Take(double t, Clock::time_point first_arrival) {
+FrameSet FrameSetAssembler::Take(double t, bool attach, Clock::time_point first_arrival) {
   FrameSet set;
   set.timestamp_s = t;
   set.first_arrival = first_arrival;
   for (StreamState& s : streams_) {
-    if (InSets(s) && !s.queue.empty() && s.queue.front().timestamp_s == t) {
+    if (!InSets(s) || s.queue.empty()) continue;
+    const double front = s.queue.front().timestamp_s;
+    if (front == t || (attach && front < t)) {
       set.members.push_back(std::move(s.queue.front()));
       s.queue.pop_front();
       ++s.counts.used;

@@ -6,6 +6,7 @@
 #ifndef EXO_PIPELINE_LIVE_INTERNAL_FRAME_SETS_H_
 #define EXO_PIPELINE_LIVE_INTERNAL_FRAME_SETS_H_
 
+#include <cmath>
 #include <condition_variable>
 #include <deque>
 #include <limits>
@@ -33,12 +34,17 @@ struct StreamSetup {
   std::string name;
   StreamRole role = StreamRole::kIgnored;
   int input = -1;  // kMember: the odometry input; kRight: its left camera's input.
+  // The odometry's trigger camera (FrameSetGrouping::kByTrigger): its frames make the sets, the
+  // other members' frames join the first trigger frame at or after them. At most one stream.
+  bool trigger = false;
 };
 
 struct FrameSet {
   double timestamp_s = 0.0;
-  Clock::time_point first_arrival;     // The earliest arrival among its members.
-  std::vector<SensorPacket> members;   // kMember and kPoseOnly frames of this time.
+  Clock::time_point first_arrival;  // The earliest arrival among its members of its time.
+  // kMember and kPoseOnly frames of this time and, in a trigger's set, those attached to it
+  // (earlier timestamps: at most one per stream).
+  std::vector<SensorPacket> members;
   std::map<int, SensorPacket> rights;  // By their left camera's input.
   std::vector<core::ImuSample> imu;    // To feed before it: all before its time, two after.
 };
@@ -68,14 +74,22 @@ class FrameSetAssembler {
     std::deque<SensorPacket> queue;
     double watermark = -std::numeric_limits<double>::infinity();
     Clock::time_point last_arrival;
+    double spacing_s = 0.0;  // Between its last two frames (its period, once it has two).
     bool ended = false;
     StreamCounts counts;
   };
   static bool InSets(const StreamState& s) {
     return s.setup.role == StreamRole::kMember || s.setup.role == StreamRole::kPoseOnly;
   }
+  // A live stream that delivered before and nothing for a second (a driver that hangs).
+  static bool Silent(const StreamState& s, Clock::time_point now) {
+    return std::isfinite(s.watermark) && now - s.last_arrival > std::chrono::seconds(1);
+  }
   bool CaughtUp(double t, Clock::time_point first_arrival, Clock::time_point now) const;
-  FrameSet Take(double t, Clock::time_point first_arrival);
+  // The next set's time, and whether it is a trigger's (which takes attached frames); infinity
+  // while nothing is queued.
+  std::pair<double, bool> NextTime(Clock::time_point now) const;
+  FrameSet Take(double t, bool attach, Clock::time_point first_arrival);
 
   const bool paced_;
   const size_t camera_queue_;

@@ -53,8 +53,8 @@ class ObservationCost final : public ceres::CostFunction {
 
     // d residual / d p_body, one row per residual.
     Eigen::Matrix<double, 3, 3> J_cam = Eigen::Matrix3d::Zero();
-    J_cam.topRows<2>() = bearing_weight_ / norm * basis_t_ *
-                         (Eigen::Matrix3d::Identity() - e * e.transpose());
+    J_cam.topRows<2>() =
+        bearing_weight_ / norm * basis_t_ * (Eigen::Matrix3d::Identity() - e * e.transpose());
     if (with_depth) J_cam(2, 2) = depth_weight_;
     const Eigen::Matrix3d J_body = J_cam * R_cb_;
     const int rows = num_residuals();

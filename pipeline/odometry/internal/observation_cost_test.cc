@@ -23,7 +23,8 @@ struct ReferenceCost {
     const Eigen::Matrix<T, 3, 1> t(pose[0], pose[1], pose[2]);
     const Eigen::Quaternion<T> q(pose[6], pose[3], pose[4], pose[5]);
     const Eigen::Matrix<T, 3, 1> X(point[0], point[1], point[2]);
-    const Eigen::Matrix<T, 3, 1> p_cam = R_cb.cast<T>() * (q.conjugate() * (X - t)) + t_cb.cast<T>();
+    const Eigen::Matrix<T, 3, 1> p_cam =
+        R_cb.cast<T>() * (q.conjugate() * (X - t)) + t_cb.cast<T>();
     const Eigen::Matrix<T, 3, 1> u = p_cam / p_cam.norm();
     residual[0] = T(bearing_weight) * basis.col(0).cast<T>().dot(u);
     residual[1] = T(bearing_weight) * basis.col(1).cast<T>().dot(u);
@@ -77,8 +78,10 @@ TEST(ObservationCostTest, AnalyticJacobiansEqualAutomaticDifferentiation) {
     ASSERT_TRUE(autodiff->Evaluate(parameters, r_b, j_b));
     for (int i = 0; i < rows; ++i) EXPECT_NEAR(r_a[i], r_b[i], 1e-9) << "residual " << i;
     // Round-off only: the same expression differentiated two ways.
-    for (int i = 0; i < rows * 7; ++i) EXPECT_NEAR(jp_a[i], jp_b[i], 1e-6 * (1 + std::abs(jp_b[i])));
-    for (int i = 0; i < rows * 3; ++i) EXPECT_NEAR(jx_a[i], jx_b[i], 1e-6 * (1 + std::abs(jx_b[i])));
+    for (int i = 0; i < rows * 7; ++i)
+      EXPECT_NEAR(jp_a[i], jp_b[i], 1e-6 * (1 + std::abs(jp_b[i])));
+    for (int i = 0; i < rows * 3; ++i)
+      EXPECT_NEAR(jx_a[i], jx_b[i], 1e-6 * (1 + std::abs(jx_b[i])));
     // A constant block gets no Jacobian.
     double* only_pose[2] = {jp_a, nullptr};
     EXPECT_TRUE(analytic->Evaluate(parameters, r_a, only_pose));
