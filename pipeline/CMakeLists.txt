@@ -44,6 +44,7 @@ exo_test(pipeline_test
     dataset/sequence_test.cc
     keyframe_encoder_test.cc
     keyframe_selector_test.cc
+    live/internal/frame_sets_test.cc
     odometry/epipolar_test.cc
     odometry/feature_tracker_test.cc
     odometry/stereo_matcher_test.cc

@@ -159,6 +159,15 @@ TEST_F(LiveLoopTest, AtMaxRateItMakesTheBatchMap) {
   StatusOr<LiveResult> live = RunAt(0.0, Live(kCameras));
   ASSERT_TRUE(live.ok()) << live.status().ToString();
 
+  // One state per trigger (cam0, 20 Hz; the 15 Hz RGB-D frames attached), and one per RGB-D
+  // frame after the last trigger.
+  const auto& triggers = sequence_->Find("cam0")->frames;
+  size_t after_last_trigger = 0;
+  for (const FrameRecord& f : sequence_->Find("rgbd_d435i")->frames) {
+    after_last_trigger += f.timestamp_s > triggers.back().timestamp_s ? 1 : 0;
+  }
+  EXPECT_EQ(estimated->states.size(), triggers.size() + after_last_trigger);
+  EXPECT_EQ(live->frame_sets, estimated->states.size());
   // Paced: nothing is dropped, every frame set is the batch odometry's, pose for pose.
   EXPECT_EQ(Dropped(*live), 0u);
   EXPECT_EQ(live->depth_dropped, 0u);

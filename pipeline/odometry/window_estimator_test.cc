@@ -70,12 +70,17 @@ class SyntheticWorld {
   // Observations of every camera from body pose T_world_body, with pixel noise (sigma 0.5 px)
   // and depth noise; at most 150 per camera.
   std::vector<CameraObservations> Observe(const core::SE3& T_world_body, bool blind = false) {
+    return ObserveFrom(std::vector<core::SE3>(cameras_.size(), T_world_body), blind);
+  }
+  // The same with camera c seeing from body pose T_world_body[c] (cameras on other clocks).
+  std::vector<CameraObservations> ObserveFrom(const std::vector<core::SE3>& T_world_body,
+                                              bool blind = false) {
     std::vector<CameraObservations> out;
     std::normal_distribution<double> noise(0.0, 0.5);
     for (size_t c = 0; c < cameras_.size(); ++c) {
       const SyntheticCamera& cam = cameras_[c];
       CameraObservations obs{static_cast<int>(c), {}};
-      const core::SE3 T_camera_world = (T_world_body * cam.T_body_camera).Inverse();
+      const core::SE3 T_camera_world = (T_world_body[c] * cam.T_body_camera).Inverse();
       for (size_t i = 0; i < points_.size() && obs.features.size() < 150 && !blind; ++i) {
         const Eigen::Vector3d p = T_camera_world * points_[i];
         if (p.z() < 0.3 || p.norm() > 7.0) continue;
@@ -105,10 +110,17 @@ struct SimulatedRun {
   std::vector<EstimatorState> states;
 };
 
+// How the depth camera (camera 1) is timed: with the state (0), or `offset_s` before it, its
+// observations attached to the state with the body's motion between the two (or without it).
+struct CaptureTiming {
+  double offset_s = 0.0;
+  bool with_motion = true;
+};
+
 // Walks an L-shaped route for `duration_s`, 20 frames/s; `blind_frames` see nothing; IMU samples
 // in (gap_from_s, gap_to_s) are withheld.
 SimulatedRun Simulate(bool use_imu, double duration_s, std::pair<int, int> blind_frames = {-1, -1},
-                      std::pair<double, double> imu_gap = {-1, -1}) {
+                      std::pair<double, double> imu_gap = {-1, -1}, CaptureTiming timing = {}) {
   auto gait = sim::GaitTrajectory::Create({{0, 0, 0}, {3, 0, 0}, {3, 2, 0}});
   EXPECT_TRUE(gait.ok());
   sim::ImuSimOptions imu_options;
@@ -133,8 +145,11 @@ SimulatedRun Simulate(bool use_imu, double duration_s, std::pair<int, int> blind
       ++next_imu;
     }
     const core::SE3 truth = gait->Evaluate(t).T_world_body;
+    const core::SE3 truth_capture = gait->Evaluate(t - timing.offset_s).T_world_body;
     const bool blind = k >= blind_frames.first && k <= blind_frames.second;
-    EstimatorState state = estimator.AddFrame(t, world.Observe(truth, blind));
+    std::vector<CameraObservations> observations = world.ObserveFrom({truth, truth_capture}, blind);
+    if (timing.with_motion) observations[1].T_state_capture = truth.Inverse() * truth_capture;
+    EstimatorState state = estimator.AddFrame(t, observations);
     run.estimate.push_back({t, state.T_world_body});
     run.truth.push_back({t, truth});
     run.states.push_back(state);
@@ -150,6 +165,24 @@ TEST(WindowEstimatorTest, DepthAndImuGiveCentimetreDriftPerMetre) {
   // end alone must do clearly better.
   EXPECT_LT(rpe->translation_m.rmse, 0.02);
   for (const EstimatorState& s : run.states) EXPECT_FALSE(s.degraded) << s.degraded_reason;
+}
+
+// A depth camera on its own clock: its image 30 ms before the state, attached to it with the
+// body's motion in between, gives the accuracy of one taken with the state; without the motion
+// the state is pulled by the 30 ms of walking.
+TEST(WindowEstimatorTest, AnImageTakenBeforeItsStateIsMovedToItByTheBodysMotion) {
+  const auto rpe = [](const SimulatedRun& run) {
+    auto r = eval::ComputeRpeAtDistance(run.truth, run.estimate, 1.0);
+    EXPECT_TRUE(r.ok()) << r.status().ToString();
+    return r.ok() ? r->translation_m.rmse : 1e9;
+  };
+  const double together = rpe(Simulate(true, 6.0));
+  const double attached = rpe(Simulate(true, 6.0, {-1, -1}, {-1, -1}, {0.03, true}));
+  const double unmoved = rpe(Simulate(true, 6.0, {-1, -1}, {-1, -1}, {0.03, false}));
+  // The bound of DepthAndImuGiveCentimetreDriftPerMetre; and the motion must matter.
+  EXPECT_LT(attached, 0.02);
+  EXPECT_LT(attached, 1.5 * together + 0.002);
+  EXPECT_GT(unmoved, 2 * attached) << "together " << together << ", attached " << attached;
 }
 
 TEST(WindowEstimatorTest, VisualOnlyWithDepthTracks) {
