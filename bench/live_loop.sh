@@ -47,11 +47,11 @@ wall, cpu = open(f"{work}/{name}.time").read().split()
 steal = open(f"{work}/{name}.steal").read().strip()
 lat, win = r["pose_latency_ms"], r["window"]
 print("%-16s %5.1f s data in %6.1f s wall: %.2fx real time | CPU %s of one core (%.0f%% of the "
-      "cores) | %d frame sets, %d frames dropped, %d depth dropped, %d keyframes (+%d deferred) "
+      "cores, %.0f%% without the replay's decoding) | %d frame sets, %d frames dropped, %d depth dropped, %d keyframes (+%d deferred) "
       "| pose latency p50 %.1f / p99 %.1f / max %.1f ms | window %.1f Hz, period p99 %.0f ms, age "
       "p50 %.0f / p99 %.0f ms | pose ATE %.4f m | steal %s%%" % (
           name, r["sequence_s"], r["wall_s"], r["realtime_factor"], cpu,
-          r["cpu_percent_of_cores"], r["frame_sets"], r["frames_dropped"], r["depth_dropped"],
+          r["cpu_percent_of_cores"], r["cpu_percent_of_cores_without_decoding"], r["frame_sets"], r["frames_dropped"], r["depth_dropped"],
           r["keyframes"], r["keyframes_deferred"], lat["p50"], lat["p99"], lat["max"], win["hz"],
           win["period_p99_ms"], win["age_p50_ms"], win["age_p99_ms"], ev["ate"]["rmse_m"], steal))
 PY

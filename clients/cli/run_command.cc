@@ -227,6 +227,11 @@ nlohmann::json SummaryJson(const LiveResult& r, double rate) {
       {"wall_s", r.wall_s},
       {"cpu_s", r.cpu_s},
       {"cpu_percent_of_cores", r.wall_s > 0 ? 100.0 * r.cpu_s / r.wall_s / cores : 0.0},
+      // A recording's decoding is the replay's work, not the loop's (a camera driver hands over
+      // raw frames): the CPU without it.
+      {"source_decode_cpu_s", r.source_decode_cpu_s},
+      {"cpu_percent_of_cores_without_decoding",
+       r.wall_s > 0 ? 100.0 * (r.cpu_s - r.source_decode_cpu_s) / r.wall_s / cores : 0.0},
       {"sequence_s", r.sequence_s},
       {"realtime_factor", r.wall_s > 0 ? r.sequence_s / r.wall_s : 0.0},
       {"warnings", r.map.warnings}};

@@ -782,6 +782,7 @@ StatusOr<LiveResult> Loop::Run(const std::string& map_name) {
   CollectCounts();
   result_.wall_s = Seconds(Clock::now() - start_);
   result_.cpu_s = CpuSeconds() - cpu_start;
+  result_.source_decode_cpu_s = source_.decode_cpu_s();
   return std::move(result_);
 }
 

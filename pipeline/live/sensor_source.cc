@@ -4,6 +4,7 @@
 #include <atomic>
 #include <cmath>
 #include <condition_variable>
+#include <ctime>
 #include <limits>
 #include <mutex>
 #include <thread>
@@ -13,6 +14,12 @@
 namespace exo::pipeline::live {
 namespace {
 
+double ThreadCpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
 class ReplaySource final : public SensorSource {
  public:
   ReplaySource(const Sequence& recording, ReplayOptions options)
@@ -21,6 +28,7 @@ class ReplaySource final : public SensorSource {
 
   const Sequence& rig() const override { return recording_; }
   bool paced() const override { return options_.rate == 0.0; }
+  double decode_cpu_s() const override { return 1e-9 * static_cast<double>(decode_cpu_ns_); }
 
   Status Start(SensorReceiver* receiver) override {
     if (!threads_.empty()) return FailedPreconditionError("replay: already started");
@@ -99,7 +107,9 @@ class ReplaySource final : public SensorSource {
         packet.imu = stream.imu[i];
         packet.timestamp_s = packet.imu.timestamp_s;
       } else {
+        const double cpu_before = ThreadCpuSeconds();
         StatusOr<SensorPacket> decoded = Decode(stream, k, i);
+        decode_cpu_ns_ += static_cast<int64_t>(1e9 * (ThreadCpuSeconds() - cpu_before));
         if (!decoded.ok()) {
           status = decoded.status();
           break;
@@ -123,6 +133,7 @@ class ReplaySource final : public SensorSource {
   std::condition_variable wake_;
   bool stop_ = false;  // Guarded by mutex_.
   std::vector<std::thread> threads_;
+  std::atomic<int64_t> decode_cpu_ns_{0};
 };
 
 }  // namespace

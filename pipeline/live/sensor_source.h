@@ -58,6 +58,10 @@ class SensorSource {
   // Stops delivering and joins the source's threads; EndOfStream has been called for every
   // stream when it returns. Idempotent; the destructor calls it.
   virtual void Stop() = 0;
+  // CPU time the source's threads spent decoding so far [s]: a recording's PNG and JPEG files,
+  // work a driver that hands over raw frames does not do (the loop reports its CPU with and
+  // without it). Default: 0.
+  virtual double decode_cpu_s() const { return 0.0; }
 };
 
 struct ReplayOptions {
