@@ -7,21 +7,19 @@
 #include <sstream>
 
 namespace exo::cli {
-namespace {
-
 std::string FormatDouble(double value) {
   std::ostringstream out;
   out << value;
   return out.str();
 }
 
-}  // namespace
-
 void FlagSet::AddString(std::string name, std::string* target, std::string help, bool required) {
   flags_.push_back({std::move(name), target, std::move(help), required, false, *target});
 }
-void FlagSet::AddDouble(std::string name, double* target, std::string help) {
-  flags_.push_back({std::move(name), target, std::move(help), false, false, FormatDouble(*target)});
+void FlagSet::AddDouble(std::string name, double* target, std::string help,
+                        std::string default_text) {
+  if (default_text.empty()) default_text = FormatDouble(*target);
+  flags_.push_back({std::move(name), target, std::move(help), false, false, default_text});
 }
 void FlagSet::AddInt(std::string name, int* target, std::string help) {
   flags_.push_back(

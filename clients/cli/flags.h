@@ -22,7 +22,9 @@ class FlagSet {
 
   // Targets must outlive Parse; their current values are the defaults shown in Usage().
   void AddString(std::string name, std::string* target, std::string help, bool required = false);
-  void AddDouble(std::string name, double* target, std::string help);
+  // default_text, when given, is shown instead of the target's value (a default that depends on
+  // other flags).
+  void AddDouble(std::string name, double* target, std::string help, std::string default_text = {});
   void AddInt(std::string name, int* target, std::string help);
   void AddBool(std::string name, bool* target, std::string help);
 
@@ -51,6 +53,9 @@ class FlagSet {
 
 // "A:B" -> frames [A, B); "A:" -> from A to the end (end 0); "" -> everything.
 Status ParseFrameRange(const std::string& text, size_t* first, size_t* end);
+
+// A number as Usage() shows defaults ("0.05", "10").
+std::string FormatDouble(double value);
 
 // "fx,fy,cx,cy[,width,height]" (default size 640x480) -> pinhole intrinsics without distortion.
 StatusOr<core::CameraIntrinsics> ParseIntrinsics(const std::string& text);

@@ -39,7 +39,9 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
   int max_features = 150;
   int every = 1;
   pipeline::WindowEstimatorOptions estimator;
-  double keyframe_angle_deg = estimator.keyframe_angle_rad * 180.0 / M_PI;
+  // Both configurations' thresholds when given (WindowEstimatorOptions has one pair each).
+  double keyframe_distance_m = std::numeric_limits<double>::quiet_NaN();
+  double keyframe_angle_deg = std::numeric_limits<double>::quiet_NaN();
   bool no_imu = false, no_depth = false, json = false, quiet = false;
   std::string grouping = "trigger";
   FlagSet flags(
@@ -58,9 +60,15 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
                   "TUM layout: depth units per metre (5000 TUM, 1000 7-Scenes)");
   flags.AddInt("max-features", &max_features, "features tracked per camera");
   flags.AddInt("every", &every, "use every n-th frame of each camera (2: 30 Hz data as 15 Hz)");
-  flags.AddDouble("keyframe-distance", &estimator.keyframe_distance_m,
-                  "window keyframe after moving this far [m]");
-  flags.AddDouble("keyframe-angle", &keyframe_angle_deg, "... or turning this much [deg]");
+  flags.AddDouble("keyframe-distance", &keyframe_distance_m,
+                  "window keyframe after moving this far [m]",
+                  FormatDouble(estimator.keyframe_distance_m) + " with the IMU, " +
+                      FormatDouble(estimator.keyframe_distance_no_imu_m) + " without");
+  flags.AddDouble("keyframe-angle", &keyframe_angle_deg, "... or turning this much [deg]",
+                  FormatDouble(std::round(estimator.keyframe_angle_rad * 180.0 / M_PI)) +
+                      " with the IMU, " +
+                      FormatDouble(std::round(estimator.keyframe_angle_no_imu_rad * 180.0 / M_PI)) +
+                      " without");
   flags.AddDouble("keyframe-interval", &estimator.keyframe_interval_s, "... or this long [s]");
   flags.AddInt("window", &estimator.window_keyframes, "keyframes in the sliding window");
   flags.AddString("grouping", &grouping,
@@ -87,14 +95,20 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
     err << "exosense odometry: --depth-factor must be > 0, --max-features >= 8, --every >= 1\n";
     return 2;
   }
-  if (!(estimator.keyframe_distance_m > 0.0) || !(keyframe_angle_deg > 0.0) ||
+  if (!std::isnan(keyframe_distance_m)) {
+    estimator.keyframe_distance_m = estimator.keyframe_distance_no_imu_m = keyframe_distance_m;
+  }
+  if (!std::isnan(keyframe_angle_deg)) {
+    estimator.keyframe_angle_rad = estimator.keyframe_angle_no_imu_rad =
+        keyframe_angle_deg * M_PI / 180.0;
+  }
+  if (!(estimator.keyframe_distance_m > 0.0) || !(estimator.keyframe_angle_rad > 0.0) ||
       !(estimator.keyframe_interval_s > 0.0) || estimator.window_keyframes < 2 ||
       estimator.window_keyframes > 64) {
     err << "exosense odometry: --keyframe-distance, --keyframe-angle and --keyframe-interval must "
            "be > 0, --window in 2..64\n";
     return 2;
   }
-  estimator.keyframe_angle_rad = keyframe_angle_deg * M_PI / 180.0;
   pipeline::SequenceOptions sequence_options;
   sequence_options.tum_depth_scale_m = 1.0 / depth_factor;
   if (!intrinsics_flag.empty()) {

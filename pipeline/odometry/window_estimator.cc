@@ -328,8 +328,12 @@ struct WindowEstimator::Impl {
     }
     if (last == nullptr) return true;
     const core::SE3 delta = FromBlock(last->pose).Inverse() * FromBlock(frame.pose);
-    return delta.translation().norm() > options.keyframe_distance_m ||
-           core::RotationAngle(delta.rotation()) > options.keyframe_angle_rad ||
+    const double distance_m =
+        options.use_imu ? options.keyframe_distance_m : options.keyframe_distance_no_imu_m;
+    const double angle_rad =
+        options.use_imu ? options.keyframe_angle_rad : options.keyframe_angle_no_imu_rad;
+    return delta.translation().norm() > distance_m ||
+           core::RotationAngle(delta.rotation()) > angle_rad ||
            frame.timestamp_s - last->timestamp_s > options.keyframe_interval_s;
   }
 

@@ -59,17 +59,25 @@ struct WindowEstimatorOptions {
   bool use_imu = true;
   core::ImuNoise imu_noise;
   double gravity_m_s2 = 9.81;
-  int window_keyframes = 8;           // Keyframes kept in the window. Default: 8.
-  double keyframe_distance_m = 0.05;  // A new keyframe after this translation. Default: 5 cm.
-  double keyframe_angle_rad = 0.087;  // ... or this rotation (5 degrees).
-  double keyframe_interval_s = 0.25;  // ... or this long.
-  int max_iterations = 6;             // Per window solve.
-  double huber_px = 1.5;              // Robust loss scale, in pixels.
-  double outlier_px = 4.0;            // Observations beyond this after a solve are dropped.
-  double min_parallax_rad = 0.02;     // To triangulate a landmark without depth (~1.1 degrees).
-  double max_depth_m = 8.0;           // Depth measurements beyond are ignored.
-  int min_inliers = 12;               // Fewer: the visual update is unreliable -> degraded.
-  double max_imu_gap_s = 0.05;        // Longer gaps between samples: no IMU factor -> degraded.
+  int window_keyframes = 8;  // Keyframes kept in the window. Default: 8.
+  // A new keyframe after this translation or this rotation, or this long. With the IMU, every
+  // state carries all cameras (FrameSetGrouping::kByTrigger) and the IMU bridges the frames
+  // between keyframes: 10 cm / 10 degrees (drift at 1 and 5 m lower than at 5 cm / 5 degrees on
+  // the simulated walks, half the window solves; BENCHMARKS.md "The odometry's budget").
+  // Without it (RGB-D odometry alone) the closer 5 cm / 5 degrees (wider spacing raised 7-Scenes'
+  // drift at 5 m by 11%).
+  double keyframe_distance_m = 0.10;
+  double keyframe_angle_rad = 0.1745;  // 10 degrees.
+  double keyframe_distance_no_imu_m = 0.05;
+  double keyframe_angle_no_imu_rad = 0.0873;  // 5 degrees.
+  double keyframe_interval_s = 0.25;
+  int max_iterations = 6;          // Per window solve.
+  double huber_px = 1.5;           // Robust loss scale, in pixels.
+  double outlier_px = 4.0;         // Observations beyond this after a solve are dropped.
+  double min_parallax_rad = 0.02;  // To triangulate a landmark without depth (~1.1 degrees).
+  double max_depth_m = 8.0;        // Depth measurements beyond are ignored.
+  int min_inliers = 12;            // Fewer: the visual update is unreliable -> degraded.
+  double max_imu_gap_s = 0.05;     // Longer gaps between samples: no IMU factor -> degraded.
 };
 
 struct EstimatorState {
