@@ -358,7 +358,6 @@ Status Loop::ProcessFrameSet(internal::FrameSet set) {
     tracked.push_back(std::move(packet));
   }
   for (SensorPacket& packet : pose_only) pending_.push_back({std::move(packet)});
-  std::optional<DepthItem> pose_item;
   std::vector<std::pair<SensorPacket, core::SE3>> posed;
   if (!images.empty()) {
     // The estimator takes the members in input order (as RunOdometry's frame sets have them).
@@ -379,6 +378,16 @@ Status Loop::ProcessFrameSet(internal::FrameSet set) {
     }
     if (T_map_body && options_.on_map_pose) options_.on_map_pose(t, *T_map_body);
     const double latency_s = Seconds(Clock::now() - first_arrival);
+    // The terrain window follows the tracked pose at once, while the terrain stage keeps up: a
+    // pose never waits, nor makes a depth frame drop.
+    if (terrain_ && depth_queue_.size() == 0) {
+      DepthItem pose_item;
+      pose_item.pose_only = true;
+      pose_item.T_world_body = tracked_state.T_world_body;
+      pose_item.timestamp_s = t;
+      pose_item.arrival = first_arrival;
+      depth_queue_.Push(std::move(pose_item));
+    }
     // The rest of the loop (the map, terrain, keyframes) takes the smoothed state.
     FrameSetState estimate = odometry_->FinishFrameSet();
     EstimatorState& state = estimate.state;
@@ -414,22 +423,12 @@ Status Loop::ProcessFrameSet(internal::FrameSet set) {
         posed.emplace_back(std::move(packet), estimate.T_world_body_capture[m]);
       }
     }
-    if (terrain_) {
-      pose_item.emplace();
-      pose_item->pose_only = true;
-      pose_item->T_world_body = state.T_world_body;
-      pose_item->timestamp_s = t;
-      pose_item->arrival = first_arrival;
-    }
     last_state_ = std::move(state);
   }
   std::stable_sort(posed.begin(), posed.end(), [](const auto& a, const auto& b) {
     return a.first.timestamp_s < b.first.timestamp_s;
   });
   if (!posed.empty()) RouteRgbd(std::move(posed));
-  // The window follows a pose only while the terrain stage keeps up: a pose never waits, nor
-  // makes a depth frame drop.
-  if (pose_item && depth_queue_.size() == 0) depth_queue_.Push(*std::move(pose_item));
   return Status::Ok();
 }
 
@@ -548,30 +547,40 @@ void Loop::LocaliseThread() {
 }
 
 void Loop::TerrainThread() {
-  // The newest data not yet in a published window: refreshed once nothing newer waits (then the
-  // newer data refreshes instead), at most window_max_hz.
-  std::optional<DepthItem> due;
+  // A window is due once a depth frame or a newer pose came since the last one; it is published
+  // once nothing newer waits (then the newer data refreshes instead), at most window_max_hz,
+  // around the newest pose (a pose comes before the depth frames of its frame set, which were
+  // taken earlier: the window stays where the body is), aged from the newest arrival.
+  bool due = false;
+  std::optional<DepthItem> newest;  // Pose, time and arrival of the newest item, without depth.
   while (std::optional<DepthItem> item = depth_queue_.Pop()) {
     if (failed()) break;
     if (options_.stage_hook) options_.stage_hook("terrain");
     if (item->marker) {
       joiner_.AddSubmap(item->seq, {item->seq, terrain_->Submap(item->T_world_body)});
-    } else if (!item->pose_only) {
+      continue;
+    }
+    if (!item->pose_only) {
       if (Status s = terrain_->Integrate(item->terrain_stream, item->depth, item->T_world_body);
           !s.ok()) {
         Fail(s.WithContext("terrain at t = " + std::to_string(item->timestamp_s) + " s"));
         break;
       }
       item->depth.release();
-      due = std::move(item);
+      due = true;
     } else if (item->timestamp_s > last_window_t_) {
-      due = std::move(item);
+      due = true;
+    }
+    if (!newest || item->timestamp_s >= newest->timestamp_s) {
+      newest = std::move(item);
+    } else {
+      newest->arrival = std::max(newest->arrival, item->arrival);
     }
     if (due && depth_queue_.size() == 0 &&
         (options_.window_max_hz <= 0.0 ||
          Seconds(Clock::now() - last_window_) >= 1.0 / options_.window_max_hz)) {
-      PublishWindow(due->T_world_body, due->timestamp_s, due->arrival);
-      due.reset();
+      PublishWindow(newest->T_world_body, newest->timestamp_s, newest->arrival);
+      due = false;
     }
   }
   joiner_.SubmapsDone();

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <deque>
+#include <future>
 #include <map>
 #include <mutex>
 #include <opencv2/core.hpp>
@@ -360,32 +361,46 @@ StatusOr<FrameSetState> VisualInertialOdometry::TrackFrameSet(
   const bool use_imu = s.options.estimator.use_imu;
   const core::SE3 T_world_body = s.estimator->PredictPose(timestamp_s);
   std::vector<CameraObservations> observations;
-  for (const CameraImages& camera : images) {
+  // Where each image was taken from: an image taken before the set's time is tracked at its
+  // capture, and its observations are moved to the state by the IMU's prediction between the two
+  // (both from the last state).
+  std::vector<core::SE3> T_world_capture(images.size()), T_state_capture(images.size());
+  std::vector<bool> seen(s.cameras.size(), false);
+  for (size_t m = 0; m < images.size(); ++m) {
+    const CameraImages& camera = images[m];
     if (camera.input < 0 || camera.input >= static_cast<int>(s.cameras.size()) ||
-        s.cameras[camera.input].input.is_right) {
-      s.tracked.clear();
+        s.cameras[camera.input].input.is_right || seen[static_cast<size_t>(camera.input)]) {
       return InvalidArgumentError("frame set at t = " + std::to_string(timestamp_s) +
-                                  ": no tracked camera input " + std::to_string(camera.input));
+                                  ": no tracked camera input " + std::to_string(camera.input) +
+                                  " (or twice)");
     }
-    // An image taken before the set's time is tracked at its capture, and its observations are
-    // moved to the state by the IMU's prediction between the two (both from the last state).
+    seen[static_cast<size_t>(camera.input)] = true;
     const bool at_set = !std::isfinite(camera.capture_s) || camera.capture_s == timestamp_s;
-    const double capture_s = at_set ? timestamp_s : camera.capture_s;
-    const core::SE3 T_world_capture = at_set ? T_world_body : s.estimator->PredictPose(capture_s);
-    const core::SE3 T_state_capture =
-        at_set ? core::SE3() : T_world_body.Inverse() * T_world_capture;
-    StatusOr<std::vector<CameraObservations>> tracked =
-        TrackCamera(s.cameras, camera.input, camera, capture_s, T_world_capture, use_imu);
-    if (!tracked.ok()) {
-      s.tracked.clear();
-      return tracked.status();
-    }
-    for (CameraObservations& obs : *tracked) {
-      obs.T_state_capture = T_state_capture;
+    T_world_capture[m] = at_set ? T_world_body : s.estimator->PredictPose(camera.capture_s);
+    T_state_capture[m] = at_set ? core::SE3() : T_world_body.Inverse() * T_world_capture[m];
+  }
+  // The cameras are tracked in parallel: each has its own tracker (and its stereo partner's).
+  const auto track = [&](size_t m) {
+    const CameraImages& camera = images[m];
+    const double capture_s = std::isfinite(camera.capture_s) ? camera.capture_s : timestamp_s;
+    return TrackCamera(s.cameras, camera.input, camera, capture_s, T_world_capture[m], use_imu);
+  };
+  std::vector<std::future<StatusOr<std::vector<CameraObservations>>>> others;
+  for (size_t m = 1; m < images.size(); ++m) {
+    others.push_back(std::async(std::launch::async, track, m));
+  }
+  std::vector<StatusOr<std::vector<CameraObservations>>> tracked;
+  if (!images.empty()) tracked.push_back(track(0));
+  for (auto& other : others) tracked.push_back(other.get());
+  for (size_t m = 0; m < images.size(); ++m) {
+    if (!tracked[m].ok()) return tracked[m].status();
+    for (CameraObservations& obs : *tracked[m]) {
+      obs.T_state_capture = T_state_capture[m];
       observations.push_back(std::move(obs));
     }
-    s.tracked.push_back({camera.input, T_state_capture});
   }
+  for (size_t m = 0; m < images.size(); ++m)
+    s.tracked.push_back({images[m].input, T_state_capture[m]});
   const auto estimate_start = Clock::now();
   s.track_s += std::chrono::duration<double>(estimate_start - track_start).count();
   EstimatorState state = s.estimator->Track(timestamp_s, observations);
