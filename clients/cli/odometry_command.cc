@@ -71,6 +71,7 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
                       " without");
   flags.AddDouble("keyframe-interval", &estimator.keyframe_interval_s, "... or this long [s]");
   flags.AddInt("window", &estimator.window_keyframes, "keyframes in the sliding window");
+  flags.AddInt("iterations", &estimator.max_iterations, "solver iterations per window solve");
   flags.AddString("grouping", &grouping,
                   "trigger: one state per frame of the fastest camera, other cameras' images "
                   "attached to the next one by the IMU (needs the IMU); timestamp: one state per "
@@ -104,9 +105,10 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
   }
   if (!(estimator.keyframe_distance_m > 0.0) || !(estimator.keyframe_angle_rad > 0.0) ||
       !(estimator.keyframe_interval_s > 0.0) || estimator.window_keyframes < 2 ||
-      estimator.window_keyframes > 64) {
+      estimator.window_keyframes > 64 || estimator.max_iterations < 1 ||
+      estimator.max_iterations > 100) {
     err << "exosense odometry: --keyframe-distance, --keyframe-angle and --keyframe-interval must "
-           "be > 0, --window in 2..64\n";
+           "be > 0, --window in 2..64, --iterations in 1..100\n";
     return 2;
   }
   pipeline::SequenceOptions sequence_options;
