@@ -1,8 +1,10 @@
-// Crash loop (issue 4): a child process (store_ingest_child) ingests sessions chunk by chunk and is
-// killed with SIGKILL at seeded random moments, 50 times. After each kill the store must open,
-// pass its checks, hold every acknowledged chunk and committed version, and show no partial chunk
-// or version. The next child resumes the open session by resending its chunks, which the store
-// must acknowledge again without storing them twice.
+// Crash loop (issues 4, 25): a child process (store_ingest_child) ingests sessions chunk by chunk,
+// merges each committed session into the served version, aborts every second session and collects
+// garbage after it, and is killed with SIGKILL at seeded random moments, 50 times: during uploads,
+// commits, merges and garbage collection. After each kill the store must open, pass its checks,
+// hold every acknowledged chunk, committed version and merge, and show no partial chunk or
+// version. The next child resumes the open session by resending its chunks, which the store must
+// acknowledge again without storing them twice, and merges a session version a kill left pending.
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -118,9 +120,12 @@ class IngestChild {
 struct IngestModel {
   std::map<int64_t, std::set<std::string>> acked_chunks;  // session -> chunk ids acknowledged.
   std::map<int64_t, int64_t> committed;                   // session -> version printed.
+  std::map<int64_t, int64_t> merged;  // session version -> merge version printed.
+  std::set<int64_t> aborting;         // Sessions an abort was started for (may have happened).
   std::set<int64_t> resumed;
   int resumes = 0;
   int aborts = 0;
+  int collections = 0;
 
   // Applies one protocol line; false when the line is malformed or contradicts the model.
   bool Apply(const std::string& line, std::string* error) {
@@ -128,7 +133,7 @@ struct IngestModel {
     std::string event;
     in >> event;
     int64_t session = 0;
-    if (event == "opening" || event == "opened") return true;
+    if (event == "opening" || event == "opened" || event == "collecting") return true;
     if (!(in >> session)) {
       *error = "malformed line '" + line + "'";
       return false;
@@ -152,9 +157,21 @@ struct IngestModel {
       }
       resumed.insert(session);
       ++resumes;
-    } else if (event == "abort") {
+    } else if (event == "abort" || event == "aborting") {
+      aborting.insert(session);
+      aborts += event == "abort";
+    } else if (event == "aborted") {
       ++aborts;
-    } else if (event != "begin" && event != "committing") {
+    } else if (event == "merged") {
+      int64_t merge = 0;
+      in >> merge;
+      if (!merged.emplace(session, merge).second) {
+        *error = "version " + std::to_string(session) + " merged twice";
+        return false;
+      }
+    } else if (event == "collected") {
+      ++collections;
+    } else if (event != "begin" && event != "committing" && event != "merging") {
       *error = "unknown event in '" + line + "'";
       return false;
     }
@@ -203,6 +220,13 @@ class CrashLoopTest : public StoreReliabilityTest {
       const std::string name = "session " + std::to_string(s.id);
       open_sessions += s.state == SessionState::kOpen;
       committed_sessions += s.state == SessionState::kCommitted;
+      if (s.state == SessionState::kAborted) {
+        // Only the child aborts, and garbage collection may have purged what it held (Check
+        // finds what a purge left half done).
+        EXPECT_EQ(model.aborting.count(s.id), 1u) << name << " was aborted but never by the child";
+        EXPECT_EQ(model.committed.count(s.id), 0u) << name << " was acknowledged as committed";
+        continue;
+      }
       EXPECT_EQ(s.keyframe_count, s.chunk_count * shape_.keyframes_per_chunk)
           << name << ": a chunk is partial or duplicated";
       // The chunks a session holds are c0..c(chunk_count - 1): read for the sessions the run
@@ -239,13 +263,37 @@ class CrashLoopTest : public StoreReliabilityTest {
     StatusOr<std::vector<VersionRecord>> versions = store->ListVersions(map->id);
     ASSERT_TRUE(versions.ok()) << versions.status().ToString();
     // A session is committed exactly when its version exists: the commit is one transaction.
-    EXPECT_EQ(static_cast<int>(versions->size()), committed_sessions);
+    const auto session_versions =
+        std::count_if(versions->begin(), versions->end(),
+                      [](const VersionRecord& v) { return v.kind == "session"; });
+    EXPECT_EQ(static_cast<int>(session_versions), committed_sessions);
     std::map<int64_t, const VersionRecord*> by_id;
     for (const VersionRecord& v : *versions) by_id[v.id] = &v;
     for (const auto& [session, version] : model.committed) {
       auto it = by_id.find(version);
       ASSERT_NE(it, by_id.end()) << "acknowledged version " << version << " is missing";
       EXPECT_EQ(it->second->session_id, session);
+    }
+    // Every acknowledged merge is there, of its session version; a session version is merged at
+    // most once (the child merges a pending one on its next start).
+    std::map<int64_t, int> merges_of;
+    for (const VersionRecord& v : *versions) {
+      if (v.kind == "merge" && v.parent_ids.size() == 2) ++merges_of[v.parent_ids[1]];
+    }
+    for (const auto& [pending, merge] : model.merged) {
+      auto it = by_id.find(merge);
+      ASSERT_NE(it, by_id.end()) << "acknowledged merge " << merge << " is missing";
+      EXPECT_EQ(it->second->kind, "merge");
+      EXPECT_EQ(it->second->parent_ids.back(), pending) << "merge " << merge;
+    }
+    for (const auto& [pending, count] : merges_of) {
+      EXPECT_EQ(count, 1) << "version " << pending << " was merged " << count << " times";
+    }
+    merged_.clear();
+    for (const auto& [pending, count] : merges_of) merged_.insert(pending);
+    committed_.clear();
+    for (const SessionRecord& s : *sessions) {
+      if (s.state == SessionState::kCommitted) committed_.insert(s.id);
     }
     // Versions are immutable, so each one's content is checked when first seen and when
     // thorough; counts and parents of all of them, and the newest's content, every time.
@@ -260,63 +308,68 @@ class CrashLoopTest : public StoreReliabilityTest {
     if (!thorough) checker.Seed(*sessions);  // Thorough: GetSession for each version's session.
     checker.CheckVersions(*versions, deep, &problems);
     EXPECT_TRUE(problems.empty()) << Join(problems);
-    if (!versions->empty()) {  // Served: the first session's (the later ones are pending).
-      EXPECT_EQ(map->latest_version_id, versions->front().id);
-      EXPECT_EQ(map->keyframe_count, versions->front().keyframe_count);
+    if (std::optional<int64_t> served = ServedVersion(*versions)) {  // The newest merge.
+      EXPECT_EQ(map->latest_version_id, *served);
+      EXPECT_EQ(map->keyframe_count, by_id[*served]->keyframe_count);
     }
-    last_version_count_ = static_cast<int>(versions->size());
   }
 
   std::set<int64_t> deep_checked_;
-  int last_version_count_ = 0;
+  std::set<int64_t> merged_;     // Session versions a merge names, at the last check.
+  std::set<int64_t> committed_;  // Committed sessions, at the last check.
 };
 
 TEST_F(CrashLoopTest, AcknowledgedDataSurvivesSigkillAnywhere) {
   const std::string db = Path("map.db");
-  const std::vector<std::string> argv = {EXO_INGEST_CHILD,
-                                         "--db",
-                                         db,
-                                         "--map",
-                                         kMap,
-                                         "--chunks",
-                                         std::to_string(kChunksPerSession),
-                                         "--keyframes",
-                                         std::to_string(shape_.keyframes_per_chunk),
-                                         "--color-bytes",
-                                         std::to_string(shape_.color_bytes),
-                                         "--depth-bytes",
-                                         std::to_string(shape_.depth_bytes)};
-  // Each run prints "opening", "opened", then per session begin/resume, kChunksPerSession acks,
-  // committing, committed. The kill follows event number `kill_after_events` by 0-2.5 ms: one
-  // in six runs right after "opening" (inside OpenSqliteMapStore, which recovers the WAL the
-  // previous kill left), the others anywhere in the next two sessions. The delay spans one to a
-  // few store calls (a chunk write takes ~1 ms on tmpfs in release, more under ASan or with
-  // fsyncs to a disk), and the child spends nearly all its time inside store calls, so most
-  // kills interrupt a write or a commit.
-  constexpr int kEventsPerSession = kChunksPerSession + 3;
+  const std::vector<std::string> argv = {
+      EXO_INGEST_CHILD, "--merge",
+      "--db",           db,
+      "--map",          kMap,
+      "--chunks",       std::to_string(kChunksPerSession),
+      "--keyframes",    std::to_string(shape_.keyframes_per_chunk),
+      "--color-bytes",  std::to_string(shape_.color_bytes),
+      "--depth-bytes",  std::to_string(shape_.depth_bytes),
+      "--abort-every",  "2",
+      "--gc-every",     "2"};
+  // Each run prints "opening", "opened" (then resume and merging/merged of what the last kill
+  // left), then per pair of sessions: begin, kChunksPerSession acks, committing, committed,
+  // merging, merged; begin, 2 acks, aborting, aborted, collecting, collected. Each run's kill
+  // targets one kind of write, in turn: the open (inside OpenSqliteMapStore, which recovers the WAL
+  // the previous kill left), an upload (after one of the first six acks), a commit, a merge or a
+  // collection (after the first or second "committing", "merging" or "collecting"); it follows
+  // that event by 0-2.5 ms. The delay spans one to a few store calls (a chunk write takes ~1 ms on
+  // tmpfs in release, more under ASan or with fsyncs to a disk), and the child spends nearly all
+  // its time inside store calls, so most kills interrupt the write.
+  const std::vector<std::string> targets = {"opening", "ack", "committing", "merging",
+                                            "collecting"};
   std::mt19937 rng(20240417);  // Fixed: the same kill plan on every run of the test.
-  std::bernoulli_distribution during_open(1.0 / 6);
-  std::uniform_int_distribution<int> event_index(2, 2 + 2 * kEventsPerSession);
+  std::uniform_int_distribution<int> ack_number(1, 6), other_number(1, 2);
   std::uniform_int_distribution<int> delay_us(0, 2500);
 
   IngestModel model;
+  std::map<std::string, int> planned;      // Target event -> runs.
   std::map<std::string, int> kills_after;  // Last event seen before the kill -> count.
-  int commits_interrupted = 0;
+  int commits_interrupted = 0, merges_interrupted = 0, collections_interrupted = 0;
   const auto started = std::chrono::steady_clock::now();
   for (int run = 0; run < kRuns; ++run) {
     SCOPED_TRACE("run " + std::to_string(run));
-    const int kill_after_events = during_open(rng) ? 1 : event_index(rng);
+    const std::string& target = targets[static_cast<size_t>(run) % targets.size()];
+    const int occurrence = target == "opening" ? 1
+                           : target == "ack"   ? ack_number(rng)
+                                               : other_number(rng);
     const int kill_delay_us = delay_us(rng);
+    ++planned[target];
 
     IngestChild child(argv, Path("child.log"));
     ASSERT_TRUE(child.started());
     std::vector<std::string> lines;
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
-    while (static_cast<int>(lines.size()) < kill_after_events) {
+    for (int seen = 0; seen < occurrence;) {
       std::optional<std::string> line = child.ReadLine(deadline);
       ASSERT_TRUE(line.has_value())
           << "the child stopped or stalled after " << lines.size() << " events; its log:\n"
           << ReadFile(Path("child.log"));
+      seen += line->substr(0, line->find(' ')) == target;
       lines.push_back(*std::move(line));
     }
     std::this_thread::sleep_for(std::chrono::microseconds(kill_delay_us));
@@ -335,13 +388,18 @@ TEST_F(CrashLoopTest, AcknowledgedDataSurvivesSigkillAnywhere) {
       int64_t session = 0;
       if (words >> event >> session) touched.insert(session);
     }
-    const std::string last_event =
-        lines.empty() ? "none" : lines.back().substr(0, lines.back().find(' '));
+    std::istringstream last(lines.empty() ? std::string("none") : lines.back());
+    std::string last_event;
+    int64_t last_id = 0;
+    last >> last_event >> last_id;
     ++kills_after[last_event];
-    const int versions_before = last_version_count_;
     ASSERT_NO_FATAL_FAILURE(VerifyStore(model, run, touched, /*thorough=*/run % 10 == 9));
-    // Killed after "committing" with no new version: the kill interrupted CommitSession.
-    if (last_event == "committing" && last_version_count_ == versions_before) ++commits_interrupted;
+    // Killed after "committing" (or "merging") and the session is not committed (the version not
+    // merged): the kill interrupted CommitSession (the merge's WriteVersion), which left nothing;
+    // after "collecting": CollectGarbage.
+    if (last_event == "committing" && committed_.count(last_id) == 0) ++commits_interrupted;
+    if (last_event == "merging" && merged_.count(last_id) == 0) ++merges_interrupted;
+    if (last_event == "collecting") ++collections_interrupted;
   }
   ASSERT_NO_FATAL_FAILURE(VerifyStore(model, kRuns, {}, /*thorough=*/true));
   const double seconds =
@@ -351,14 +409,20 @@ TEST_F(CrashLoopTest, AcknowledgedDataSurvivesSigkillAnywhere) {
   // chunks were acknowledged again without being stored twice (VerifyStore's counts).
   EXPECT_GE(model.committed.size(), 5u);
   EXPECT_GE(model.resumes, 5);
+  EXPECT_GE(model.merged.size(), 5u);
+  EXPECT_GE(model.collections, 3);
+  // Ten kills aimed at each kind of write (the plan is fixed); where each landed is printed.
+  for (const std::string& target : targets) EXPECT_EQ(planned[target], kRuns / 5) << target;
   std::string summary;
   for (const auto& [event, count] : kills_after) {
     summary += " " + event + "=" + std::to_string(count);
   }
   std::printf(
-      "[crash loop] %d runs in %.1f s: %zu versions acknowledged, %d resumes, %d aborts, "
-      "%d commits interrupted; kills after:%s\n",
-      kRuns, seconds, model.committed.size(), model.resumes, model.aborts, commits_interrupted,
+      "[crash loop] %d runs in %.1f s: %zu versions and %zu merges acknowledged, %d resumes, %d "
+      "aborts, %d collections; %d commits, %d merges and %d collections interrupted; kills "
+      "after:%s\n",
+      kRuns, seconds, model.committed.size(), model.merged.size(), model.resumes, model.aborts,
+      model.collections, commits_interrupted, merges_interrupted, collections_interrupted,
       summary.c_str());
 }
 

@@ -3,7 +3,15 @@
 // SIGKILL at random moments and then checks that everything acknowledged survived.
 //
 //   store_ingest_child --db FILE --map NAME [--chunks N] [--keyframes K] [--color-bytes B]
-//                      [--depth-bytes B] [--max-sessions S]
+//                      [--depth-bytes B] [--max-sessions S] [--merge] [--abort-every A]
+//                      [--gc-every G]
+//
+// With --merge, each committed session (pending on the served version) is merged into it at once,
+// as a merge job's last step writes its result (WriteVersion of kind "merge", parents [served,
+// session version], the keyframes of both at their poses, conditional on the served version), and
+// a pending version a kill left behind is merged on the next start before anything else. With
+// --abort-every A, every A-th session is begun, given two chunks and aborted; with --gc-every G,
+// garbage is collected after every G-th session (so the aborted sessions' raw data is purged).
 //
 // Protocol, one line per event, flushed before the next store call (so a line on the pipe means
 // the store call before it returned OK):
@@ -15,15 +23,23 @@
 //   ack <session_id> <chunk_id> AppendChunk returned OK (for a resent chunk too)
 //   committing <session_id>     CommitSession is about to be called
 //   committed <session_id> <version_id>
+//   merging <version_id>        WriteVersion for that pending session version is about to run
+//   merged <version_id> <merge_version_id>
+//   aborting <session_id>       AbortSession is about to be called
+//   aborted <session_id>
+//   collecting                  CollectGarbage is about to be called
+//   collected <sessions_purged>
 // Resuming resends every chunk from c0 with the same content, like a device that does not know
 // how far its upload got: stored chunks must be acknowledged again without being stored twice.
 //
 // Exit codes: 0 after --max-sessions sessions, 1 when a store call fails, 2 on bad usage.
 #include <sys/prctl.h>
 
+#include <algorithm>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -39,10 +55,15 @@ struct ChildOptions {
   int chunks = 4;
   testing::ChunkShape shape;
   int max_sessions = 200;  // A guard: the test kills the child long before.
+  bool merge = false;
+  int abort_every = 0;
+  int gc_every = 0;
 };
 
 bool ParseOptions(int argc, char** argv, ChildOptions* options) {
-  for (int i = 1; i + 1 < argc; i += 2) {
+  int i = 1;
+  for (; i < argc && std::string(argv[i]) == "--merge"; ++i) options->merge = true;
+  for (; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     const std::string value = argv[i + 1];
     if (flag == "--db") {
@@ -59,13 +80,18 @@ bool ParseOptions(int argc, char** argv, ChildOptions* options) {
       options->shape.depth_bytes = static_cast<size_t>(std::atol(value.c_str()));
     } else if (flag == "--max-sessions") {
       options->max_sessions = std::atoi(value.c_str());
+    } else if (flag == "--abort-every") {
+      options->abort_every = std::atoi(value.c_str());
+    } else if (flag == "--gc-every") {
+      options->gc_every = std::atoi(value.c_str());
     } else {
       std::fprintf(stderr, "store_ingest_child: unknown flag %s\n", flag.c_str());
       return false;
     }
   }
-  if (argc % 2 != 1 || options->db.empty() || options->chunks < 1 ||
-      options->shape.keyframes_per_chunk < 1 || options->max_sessions < 1) {
+  if (i != argc || options->db.empty() || options->chunks < 1 ||
+      options->shape.keyframes_per_chunk < 1 || options->max_sessions < 1 ||
+      options->abort_every < 0 || options->gc_every < 0) {
     std::fprintf(stderr, "usage: store_ingest_child --db FILE --map NAME [--chunks N] ...\n");
     return false;
   }
@@ -103,6 +129,43 @@ StatusOr<std::optional<int64_t>> FindResumableSession(storage::MapStore* store,
   return std::optional<int64_t>(open.back());
 }
 
+// Merges every pending session version of the map into the served version, oldest first.
+Status MergePending(storage::MapStore* store, const std::string& map_name) {
+  StatusOr<storage::MapSummary> map = store->FindMap(map_name);
+  if (map.status().code() == StatusCode::kNotFound) return Status::Ok();
+  EXO_RETURN_IF_ERROR(map.status());
+  EXO_ASSIGN_OR_RETURN(std::vector<storage::VersionRecord> versions, store->ListVersions(map->id));
+  std::set<int64_t> merged;  // Session versions a merge names (a session version stays "pending").
+  for (const storage::VersionRecord& v : versions) {
+    if (v.kind == "merge") merged.insert(v.parent_ids.begin(), v.parent_ids.end());
+  }
+  for (const storage::VersionRecord& pending : versions) {
+    if (!pending.pending() || merged.count(pending.id) > 0) continue;
+    EXO_ASSIGN_OR_RETURN(storage::VersionRecord served, store->GetVersion(map->id, std::nullopt));
+    storage::VersionWrite write;
+    write.kind = "merge";
+    write.parent_ids = {served.id, pending.id};
+    write.description = "merge of version " + std::to_string(pending.id);
+    write.expected_latest_id = served.id;
+    EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> base,
+                         store->ListKeyframes(map->id, served.id));
+    EXO_ASSIGN_OR_RETURN(std::vector<storage::KeyframeRecord> added,
+                         store->ListKeyframes(map->id, pending.id));
+    for (const storage::KeyframeRecord& k : base) {
+      write.content.poses.push_back({{k.session_id, k.seq}, k.T_world_body});
+    }
+    for (const storage::KeyframeRecord& k : added) {
+      if (k.session_id == pending.session_id) {
+        write.content.poses.push_back({{k.session_id, k.seq}, k.T_world_body});
+      }
+    }
+    Say("merging " + std::to_string(pending.id));
+    EXO_ASSIGN_OR_RETURN(int64_t merged, store->WriteVersion(map->id, write));
+    Say("merged " + std::to_string(pending.id) + " " + std::to_string(merged));
+  }
+  return Status::Ok();
+}
+
 int Run(const ChildOptions& options) {
   Say("opening");
   StatusOr<std::unique_ptr<storage::MapStore>> opened = storage::OpenSqliteMapStore(options.db);
@@ -114,6 +177,9 @@ int Run(const ChildOptions& options) {
   if (!resumable.ok()) return Fail("find open session", resumable.status());
   const std::optional<int64_t> resumed = *resumable;
   if (resumed) Say("resume " + std::to_string(*resumed));
+  if (options.merge) {
+    if (Status s = MergePending(store, options.map); !s.ok()) return Fail("merge", s);
+  }
 
   for (int n = 0; n < options.max_sessions; ++n) {
     int64_t session = 0;
@@ -130,19 +196,36 @@ int Run(const ChildOptions& options) {
       Say("begin " + std::to_string(session));
     }
     const std::string sid = std::to_string(session);
-    for (int c = 0; c < options.chunks; ++c) {
+    const bool abort =
+        options.abort_every > 0 && n % options.abort_every == options.abort_every - 1;
+    for (int c = 0; c < (abort ? std::min(2, options.chunks) : options.chunks); ++c) {
       const core::SessionChunk chunk = testing::MakeChunk(session, c, options.shape);
       if (Status s = store->AppendChunk(session, chunk); !s.ok()) {
         return Fail("AppendChunk " + sid + " " + chunk.chunk_id, s);
       }
       Say("ack " + sid + " " + chunk.chunk_id);
     }
-    Say("committing " + sid);
-    core::VersionRequest request;
-    request.description = "session " + sid;
-    StatusOr<int64_t> version = store->CommitSession(session, request);
-    if (!version.ok()) return Fail("CommitSession " + sid, version.status());
-    Say("committed " + sid + " " + std::to_string(*version));
+    if (abort) {
+      Say("aborting " + sid);
+      if (Status s = store->AbortSession(session); !s.ok()) return Fail("AbortSession " + sid, s);
+      Say("aborted " + sid);
+    } else {
+      Say("committing " + sid);
+      core::VersionRequest request;
+      request.description = "session " + sid;
+      StatusOr<int64_t> version = store->CommitSession(session, request);
+      if (!version.ok()) return Fail("CommitSession " + sid, version.status());
+      Say("committed " + sid + " " + std::to_string(*version));
+      if (options.merge) {
+        if (Status s = MergePending(store, options.map); !s.ok()) return Fail("merge", s);
+      }
+    }
+    if (options.gc_every > 0 && n % options.gc_every == options.gc_every - 1) {
+      Say("collecting");
+      StatusOr<storage::GcReport> gc = store->CollectGarbage();
+      if (!gc.ok()) return Fail("CollectGarbage", gc.status());
+      Say("collected " + std::to_string(gc->sessions_purged));
+    }
   }
   return 0;
 }

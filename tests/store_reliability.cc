@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <fstream>
 #include <iterator>
+#include <optional>
 #include <sstream>
 
 namespace exo::testing {
@@ -58,38 +59,67 @@ void WriteFile(const std::string& path, const std::string& bytes) {
 void VersionChecker::CheckVersions(const std::vector<VersionRecord>& versions,
                                    const std::set<size_t>& deep,
                                    std::vector<std::string>* problems) {
+  // The sessions each version holds, and the newest version that is not pending (the served one
+  // when a later version was written).
+  std::map<int64_t, std::set<int64_t>> sessions_of;
+  std::optional<int64_t> served;
   for (size_t i = 0; i < versions.size(); ++i) {
     const VersionRecord& v = versions[i];
     const std::string name = "version " + std::to_string(v.id);
-    if (v.kind != "session" || !v.session_id) {
-      problems->push_back(name + " is not a session version (kind " + v.kind + ")");
+    const std::vector<int64_t> served_parent =
+        served ? std::vector<int64_t>{*served} : std::vector<int64_t>{};
+    std::set<int64_t> sessions;
+    if (v.kind == "session" && v.session_id) {
+      // CommitSession stacks on the served version (the map's first version on none): every later
+      // session is pending on it until a merge (VersionRecord).
+      if (v.parent_ids != served_parent) {
+        problems->push_back(name + " has parents [" + IdList(v.parent_ids) + "], expected [" +
+                            IdList(served_parent) + "] (the served version)");
+        continue;
+      }
+      if (served) sessions = sessions_of[*served];
+      sessions.insert(*v.session_id);
+    } else if (v.kind == "merge" && v.parent_ids.size() == 2 && served &&
+               v.parent_ids[0] == *served && sessions_of.count(v.parent_ids[1]) > 0) {
+      // A merge job's result: the served version and a session version, both of whose sessions.
+      for (int64_t parent : v.parent_ids) {
+        sessions.insert(sessions_of[parent].begin(), sessions_of[parent].end());
+      }
+    } else {
+      problems->push_back(name + " is neither a session version nor a merge of the served one " +
+                          "(kind " + v.kind + ", parents [" + IdList(v.parent_ids) + "])");
       continue;
     }
-    // CommitSession stacks on the map's served version, the first session's here (no merges):
-    // every later session is pending on it (VersionRecord).
-    const std::vector<int64_t> expected_parents =
-        i == 0 ? std::vector<int64_t>{} : std::vector<int64_t>{versions[0].id};
-    if (v.parent_ids != expected_parents) {
-      problems->push_back(name + " has parents [" + IdList(v.parent_ids) + "], expected [" +
-                          IdList(expected_parents) + "]");
+    sessions_of[v.id] = sessions;
+    if (!v.pending()) served = v.id;
+    // No partial version: its count is that of all keyframes of its sessions.
+    int32_t expected = 0;
+    bool counted = true;
+    for (int64_t session : sessions) {
+      StatusOr<int32_t> own = CommittedSessionKeyframes(session);
+      if (!own.ok()) {
+        problems->push_back(name + ": " + own.status().ToString());
+        counted = false;
+        break;
+      }
+      expected += *own;
     }
-    StatusOr<int32_t> own = CommittedSessionKeyframes(*v.session_id);
-    if (!own.ok()) {
-      problems->push_back(name + ": " + own.status().ToString());
-      continue;
-    }
-    // No partial version: its count is its parent's plus all keyframes of its session.
-    const int32_t parent_count = i == 0 ? 0 : versions[0].keyframe_count;
-    if (v.keyframe_count != parent_count + *own) {
+    if (!counted) continue;
+    if (v.keyframe_count != expected) {
       problems->push_back(name + " holds " + std::to_string(v.keyframe_count) +
-                          " keyframes, expected " + std::to_string(parent_count) + " (parent) + " +
-                          std::to_string(*own) + " (session " + std::to_string(*v.session_id) +
-                          ")");
+                          " keyframes, expected " + std::to_string(expected) + " (sessions [" +
+                          IdList({sessions.begin(), sessions.end()}) + "])");
     }
-    // Its content: the first session's and its own.
-    const std::set<int64_t> sessions = {*versions[0].session_id, *v.session_id};
     if (deep.empty() || deep.count(i) > 0) CheckContent(v, sessions, problems);
   }
+}
+
+std::optional<int64_t> ServedVersion(const std::vector<VersionRecord>& versions) {
+  std::optional<int64_t> served;
+  for (const VersionRecord& v : versions) {
+    if (!v.pending()) served = v.id;
+  }
+  return served;
 }
 
 void VersionChecker::Seed(const std::vector<SessionRecord>& sessions) {

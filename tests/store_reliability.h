@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <set>
 #include <string>
 #include <utility>
@@ -35,10 +36,12 @@ class VersionChecker {
  public:
   VersionChecker(storage::MapStore* store, int64_t map_id) : store_(store), map_id_(map_id) {}
 
-  // Checks `versions` (as returned by one ListVersions call, oldest first): the parent chain,
-  // each keyframe_count = parent's + its session's, and the full content (ListKeyframes: which
-  // sessions, seqs 0..n-1 of each, poses) of the versions with index in `deep` (all when empty).
-  // Appends what is wrong to `problems`.
+  // Checks `versions` (as returned by one ListVersions call, oldest first): each is a session
+  // commit on the version served when it was written (the newest one not pending before it) or a
+  // merge of that version with a session version (parents [served, session version]); each
+  // keyframe_count is that of all keyframes of the sessions it holds (its parents' and its own);
+  // and the full content (ListKeyframes: which sessions, seqs 0..n-1 of each, poses) of the
+  // versions with index in `deep` (all when empty). Appends what is wrong to `problems`.
   void CheckVersions(const std::vector<storage::VersionRecord>& versions,
                      const std::set<size_t>& deep, std::vector<std::string>* problems);
 
@@ -58,6 +61,9 @@ class VersionChecker {
   int64_t map_id_;
   std::map<int64_t, int32_t> session_keyframes_;
 };
+
+// The newest version that is not pending: the one the map serves.
+std::optional<int64_t> ServedVersion(const std::vector<storage::VersionRecord>& versions);
 
 // All versions of `map_id`, fully checked; problems as text (empty: sound).
 std::vector<std::string> CheckAllVersions(storage::MapStore* store, int64_t map_id);
