@@ -189,15 +189,17 @@ class CrashLoopTest : public StoreReliabilityTest {
   // Everything the model says must hold, checked through a freshly opened store. Cheap checks
   // (counts of every session and version) run after every kill; chunk ids are read for the
   // sessions the last run touched (`touched`), and version content for new versions and the
-  // latest. `thorough` re-reads everything and runs Check(kFull).
+  // latest. `thorough` re-reads everything and runs Check(kFull) too.
   void VerifyStore(const IngestModel& model, int run, const std::set<int64_t>& touched,
                    bool thorough) {
     SCOPED_TRACE("after run " + std::to_string(run));
     StatusOr<std::unique_ptr<MapStore>> opened = storage::OpenSqliteMapStore(Path("map.db"));
     ASSERT_TRUE(opened.ok()) << opened.status().ToString();
     MapStore* store = opened->get();
-    const std::vector<std::string> quick = CheckProblems(store, CheckLevel::kQuick);
-    ASSERT_TRUE(quick.empty()) << Join(quick);
+    // What `exosense db check` runs by default (SQLite's integrity_check and the store's own
+    // checks), after every kill.
+    const std::vector<std::string> checked = CheckProblems(store, CheckLevel::kIntegrity);
+    ASSERT_TRUE(checked.empty()) << Join(checked);
     if (thorough) {
       const std::vector<std::string> full = CheckProblems(store, CheckLevel::kFull);
       ASSERT_TRUE(full.empty()) << Join(full);
