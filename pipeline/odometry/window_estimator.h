@@ -67,9 +67,9 @@ struct WindowEstimatorOptions {
   // Without it (RGB-D odometry alone) the closer 5 cm / 5 degrees (wider spacing raised 7-Scenes'
   // drift at 5 m by 11%).
   double keyframe_distance_m = 0.10;
-  double keyframe_angle_rad = 0.1745;  // 10 degrees.
+  double keyframe_angle_rad = 0.17453292519943295;  // 10 degrees.
   double keyframe_distance_no_imu_m = 0.05;
-  double keyframe_angle_no_imu_rad = 0.0873;  // 5 degrees.
+  double keyframe_angle_no_imu_rad = 0.087;  // 5 degrees (4.98).
   double keyframe_interval_s = 0.25;
   int max_iterations = 6;          // Per window solve.
   double huber_px = 1.5;           // Robust loss scale, in pixels.
