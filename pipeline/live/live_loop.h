@@ -172,10 +172,10 @@ struct LiveResult {
   std::vector<double> window_period_s;
   std::vector<double> window_age_s;
   double wall_s = 0.0;
-  double cpu_s = 0.0;       // Process CPU time over the run (all threads, the source's too).
+  double cpu_s = 0.0;  // Process CPU time over the run (all threads, the source's too).
   double source_decode_cpu_s = 0.0;  // Of which the source's decoding (SensorSource).
-  double sequence_s = 0.0;  // Sensor time from the first to the last pose.
-  bool stopped = false;     // Ended by LiveLoopOptions::stop.
+  double sequence_s = 0.0;           // Sensor time from the first to the last pose.
+  bool stopped = false;              // Ended by LiveLoopOptions::stop.
   LocalisationCounts localisation;
 };
 
