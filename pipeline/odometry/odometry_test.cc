@@ -141,7 +141,7 @@ TEST_F(OdometryTest, ACoveredCameraLeavesTheOthersToCarryOn) {
   Replace(&sequence, "cam0", 1.5, 2.5, Uniform(sequence, "cam0", CV_8UC1, 5), "covered.png");
   const OdometryResult result = Run(sequence);
   const auto covered = StatesIn(result, 1.5, 2.5);
-  ASSERT_GE(covered.size(), 30u);  // 20 Hz and 15 Hz frame sets over 1 s.
+  ASSERT_GE(covered.size(), 20u);  // One state per trigger (cam0, still delivering) over 1 s.
   // The right camera's first two frames alone detect its features, then triangulate them (the
   // pair's frame sets at 1.5 and 1.55 s are carried by the IMU); after that it carries.
   for (const EstimatorState* s : covered) {

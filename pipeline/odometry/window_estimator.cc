@@ -355,7 +355,10 @@ struct WindowEstimator::Impl {
   }
 
   // Optimises the window: every frame's pose (the oldest fixed), speeds and biases with IMU,
-  // and the landmarks; then drops observations that stay outliers.
+  // and the landmarks; then drops observations that stay outliers. `imu_problem`: why the newest
+  // frame has no IMU factor to the one before it. A pair of older keyframes without one (a gap
+  // the window still spans, up to a second or two after it) is solved by vision alone and does
+  // not degrade the newest state, whose own IMU link is intact.
   void OptimiseWindow(std::string* imu_problem) {
     ceres::Problem::Options problem_options;
     problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -391,15 +394,16 @@ struct WindowEstimator::Impl {
         b.imu_to_previous = false;
         std::string gap;
         const std::vector<core::ImuSample> samples = ImuBetween(a.timestamp_s, b.timestamp_s, &gap);
+        const bool newest = k + 1 == window.size();
         if (samples.empty()) {
-          *imu_problem = gap;
+          if (newest) *imu_problem = gap;
           continue;
         }
         ImuPreintegration preintegration(
             Eigen::Vector3d(a.speed_bias[3], a.speed_bias[4], a.speed_bias[5]),
             Eigen::Vector3d(a.speed_bias[6], a.speed_bias[7], a.speed_bias[8]), options.imu_noise);
         if (!preintegration.IntegrateBetween(samples, a.timestamp_s, b.timestamp_s).ok()) {
-          *imu_problem = "IMU samples do not cover the frames";
+          if (newest) *imu_problem = "IMU samples do not cover the frames";
           continue;
         }
         problem.AddResidualBlock(NewImuFactor(preintegration, gravity), nullptr, a.pose.data(),
