@@ -391,16 +391,7 @@ Status Loop::ProcessFrameSet(internal::FrameSet set) {
     // The rest of the loop (the map, terrain, keyframes) takes the smoothed state.
     FrameSetState estimate = odometry_->FinishFrameSet();
     EstimatorState& state = estimate.state;
-    // As RunOdometry's trajectory has them: the attached images' capture poses, then the set's.
-    std::map<double, core::SE3> captures;
-    for (size_t m = 0; m < order.size(); ++m) {
-      if (std::isfinite(sorted[m].capture_s)) {
-        captures.emplace(sorted[m].capture_s, estimate.T_world_body_capture[m]);
-      }
-    }
-    core::Trajectory set_poses;
-    for (const auto& [capture_t, pose] : captures) set_poses.push_back({capture_t, pose});
-    set_poses.push_back({t, state.T_world_body});
+    const core::Trajectory set_poses = estimate.Poses(sorted);  // As RunOdometry's trajectory.
     {
       std::lock_guard<std::mutex> lock(result_mutex_);
       result_.trajectory.insert(result_.trajectory.end(), set_poses.begin(), set_poses.end());

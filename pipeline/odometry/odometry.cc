@@ -346,6 +346,19 @@ void VisualInertialOdometry::AddImu(const core::ImuSample& sample) {
   impl_->estimator->AddImu(sample);
 }
 
+core::Trajectory FrameSetState::Poses(const std::vector<CameraImages>& images) const {
+  std::map<double, core::SE3> captures;  // Attached images precede the set's time.
+  for (size_t m = 0; m < images.size() && m < T_world_body_capture.size(); ++m) {
+    if (std::isfinite(images[m].capture_s) && images[m].capture_s != state.timestamp_s) {
+      captures.emplace(images[m].capture_s, T_world_body_capture[m]);
+    }
+  }
+  core::Trajectory poses;
+  for (const auto& [t, pose] : captures) poses.push_back({t, pose});
+  poses.push_back({state.timestamp_s, state.T_world_body});
+  return poses;
+}
+
 StatusOr<FrameSetState> VisualInertialOdometry::AddFrameSet(
     double timestamp_s, const std::vector<CameraImages>& images) {
   EXO_RETURN_IF_ERROR(TrackFrameSet(timestamp_s, images).status());
@@ -488,17 +501,11 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
       odometry->AddImu(imu->imu[imu_next++]);
     }
     EXO_ASSIGN_OR_RETURN(FrameSetState estimate, odometry->AddFrameSet(timestamp, loaded.cameras));
-    // The attached images' capture poses first (they precede the set's time), once per time.
-    std::map<double, core::SE3> captures;
-    for (size_t m = 0; m < members.size(); ++m) {
-      if (std::isfinite(members[m].capture_s)) {
-        captures.emplace(members[m].capture_s, estimate.T_world_body_capture[m]);
-      }
+    for (const core::StampedPose& pose : estimate.Poses(loaded.cameras)) {
+      result.trajectory.push_back(pose);
     }
-    for (const auto& [t, pose] : captures) result.trajectory.push_back({t, pose});
     EstimatorState& state = estimate.state;
     if (state.keyframe) ++result.stats.keyframes;
-    result.trajectory.push_back({timestamp, state.T_world_body});
     if (state.degraded) ++result.stats.degraded_frames;
     result.states.push_back(std::move(state));
     ++done;

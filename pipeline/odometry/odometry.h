@@ -98,6 +98,10 @@ struct CameraImages {
 struct FrameSetState {
   EstimatorState state;
   std::vector<core::SE3> T_world_body_capture;  // In the order of the set's members.
+
+  // The set's poses in time order, as RunOdometry's trajectory holds them: each attached image's
+  // capture pose (once per capture time; `images` are the set's members), then the state's.
+  core::Trajectory Poses(const std::vector<CameraImages>& images) const;
 };
 
 // The odometry one frame set at a time, for a live loop or a recording (RunOdometry below).
