@@ -38,7 +38,8 @@ exo_library(exo_server
     nlohmann_json::nlohmann_json opencv_imgcodecs)
 
 exo_test(server_test
-  SOURCES map_server_test.cc server_security_test.cc viewer_routes_test.cc
+  SOURCES map_server_test.cc server_security_test.cc server_connection_test.cc
+    server_bad_input_test.cc viewer_routes_test.cc
   DEPS exo_server exo_api PkgConfig::HTTPLIB nlohmann_json::nlohmann_json opencv_imgcodecs)
 
 # Relocalisation against a map the mapper stored (7-Scenes RedKitchen): one map for all tests.

@@ -30,6 +30,84 @@ std::vector<std::string> SplitComma(const std::string& text) {
   return parts;
 }
 
+// Degraded frames by reason, without the reason's numbers ("few features (3 tracked)" ->
+// "few features").
+std::map<std::string, int> DegradedReasons(const std::vector<pipeline::EstimatorState>& states) {
+  std::map<std::string, int> degraded_reasons;
+  for (const pipeline::EstimatorState& state : states) {
+    if (!state.degraded) continue;
+    std::stringstream reasons(state.degraded_reason);
+    std::string reason;
+    while (std::getline(reasons, reason, ';')) {
+      const size_t start = reason.find_first_not_of(' ');
+      if (start == std::string::npos) continue;
+      ++degraded_reasons[reason.substr(start, reason.find(" (", start) - start)];
+    }
+  }
+  return degraded_reasons;
+}
+
+// The --json summary: counts, timing, and with ground truth the ATE and RPE at 1 and 5 m.
+nlohmann::json OdometryReport(const std::string& dataset, const std::string& output,
+                              const pipeline::Sequence& sequence,
+                              const pipeline::OdometryResult& result) {
+  const pipeline::OdometryStats& stats = result.stats;
+  nlohmann::json report{
+      {"dataset", dataset},
+      {"out", output},
+      {"frames", stats.frames},
+      {"degraded_frames", stats.degraded_frames},
+      {"degraded_reasons", DegradedReasons(result.states)},
+      {"cameras", stats.cameras},
+      {"imu", stats.used_imu},
+      {"sequence_s", stats.sequence_s},
+      {"wall_s", stats.wall_s},
+      {"cpu_s", stats.cpu_s},
+      {"keyframes", stats.keyframes},
+      {"grouping", stats.grouping},
+      {"load_wait_s", stats.load_wait_s},
+      {"track_s", stats.track_s},
+      {"estimate_s", stats.estimate_s},
+      {"realtime_factor", stats.wall_s > 0 ? stats.sequence_s / stats.wall_s : 0.0},
+      // Without reading the dataset: what a live camera delivering decoded images costs.
+      {"processing_realtime_factor", stats.track_s + stats.estimate_s > 0
+                                         ? stats.sequence_s / (stats.track_s + stats.estimate_s)
+                                         : 0.0},
+      {"cpu_percent_mean", stats.sequence_s > 0 ? 100.0 * stats.cpu_s / stats.sequence_s : 0.0},
+      // Per second of data: [time since the first frame s, CPU % of one core].
+      {"cpu_percent", stats.cpu_percent}};
+  if (!sequence.groundtruth.empty()) {
+    if (auto ate = eval::ComputeAte(sequence.groundtruth, result.trajectory); ate.ok()) {
+      report["ate_rmse_m"] = ate->rmse_m;
+    }
+    for (double d : {1.0, 5.0}) {
+      auto rpe = eval::ComputeRpeAtDistance(sequence.groundtruth, result.trajectory, d);
+      if (!rpe.ok()) continue;
+      const std::string key = "rpe_" + std::to_string(static_cast<int>(d)) + "m";
+      report[key] = {{"translation_rmse_m", rpe->translation_m.rmse},
+                     {"rotation_rmse_deg", rpe->rotation_deg.rmse},
+                     {"pairs", rpe->pair_count()}};
+    }
+  }
+  return report;
+}
+
+// The text summary (without --json).
+void PrintOdometrySummary(const std::string& output, const pipeline::OdometryStats& stats,
+                          const nlohmann::json& report, std::ostream& out) {
+  out << std::fixed << std::setprecision(3) << "wrote " << output << ": " << stats.frames
+      << " poses, " << stats.degraded_frames << " degraded, " << stats.sequence_s
+      << " s of data in " << stats.wall_s << " s (" << report["realtime_factor"].get<double>()
+      << "x real time)\n";
+  if (report.contains("ate_rmse_m")) {
+    out << "ATE RMSE " << report["ate_rmse_m"].get<double>() << " m\n";
+  }
+  for (const char* key : {"rpe_1m", "rpe_5m"}) {
+    if (!report.contains(key)) continue;
+    out << key << ": translation " << report[key]["translation_rmse_m"].get<double>()
+        << " m, rotation " << report[key]["rotation_rmse_deg"].get<double>() << " deg\n";
+  }
+}
 }  // namespace
 
 int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
@@ -159,72 +237,11 @@ int RunOdometryCommand(const std::vector<std::string>& args, std::ostream& out, 
     return 1;
   }
 
-  const pipeline::OdometryStats& stats = result->stats;
-  // Degraded frames by reason, without the reason's numbers ("few features (3 tracked)" ->
-  // "few features").
-  std::map<std::string, int> degraded_reasons;
-  for (const pipeline::EstimatorState& state : result->states) {
-    if (!state.degraded) continue;
-    std::stringstream reasons(state.degraded_reason);
-    std::string reason;
-    while (std::getline(reasons, reason, ';')) {
-      const size_t start = reason.find_first_not_of(' ');
-      if (start == std::string::npos) continue;
-      ++degraded_reasons[reason.substr(start, reason.find(" (", start) - start)];
-    }
-  }
-  nlohmann::json report{
-      {"dataset", dataset},
-      {"out", output},
-      {"frames", stats.frames},
-      {"degraded_frames", stats.degraded_frames},
-      {"degraded_reasons", degraded_reasons},
-      {"cameras", stats.cameras},
-      {"imu", stats.used_imu},
-      {"sequence_s", stats.sequence_s},
-      {"wall_s", stats.wall_s},
-      {"cpu_s", stats.cpu_s},
-      {"keyframes", stats.keyframes},
-      {"grouping", stats.grouping},
-      {"load_wait_s", stats.load_wait_s},
-      {"track_s", stats.track_s},
-      {"estimate_s", stats.estimate_s},
-      {"realtime_factor", stats.wall_s > 0 ? stats.sequence_s / stats.wall_s : 0.0},
-      // Without reading the dataset: what a live camera delivering decoded images costs.
-      {"processing_realtime_factor", stats.track_s + stats.estimate_s > 0
-                                         ? stats.sequence_s / (stats.track_s + stats.estimate_s)
-                                         : 0.0},
-      {"cpu_percent_mean", stats.sequence_s > 0 ? 100.0 * stats.cpu_s / stats.sequence_s : 0.0},
-      // Per second of data: [time since the first frame s, CPU % of one core].
-      {"cpu_percent", stats.cpu_percent}};
-  if (!sequence->groundtruth.empty()) {
-    if (auto ate = eval::ComputeAte(sequence->groundtruth, result->trajectory); ate.ok()) {
-      report["ate_rmse_m"] = ate->rmse_m;
-    }
-    for (double d : {1.0, 5.0}) {
-      auto rpe = eval::ComputeRpeAtDistance(sequence->groundtruth, result->trajectory, d);
-      if (!rpe.ok()) continue;
-      const std::string key = "rpe_" + std::to_string(static_cast<int>(d)) + "m";
-      report[key] = {{"translation_rmse_m", rpe->translation_m.rmse},
-                     {"rotation_rmse_deg", rpe->rotation_deg.rmse},
-                     {"pairs", rpe->pair_count()}};
-    }
-  }
+  const nlohmann::json report = OdometryReport(dataset, output, *sequence, *result);
   if (json) {
     out << report.dump(2) << "\n";
   } else {
-    out << std::fixed << std::setprecision(3) << "wrote " << output << ": " << stats.frames
-        << " poses, " << stats.degraded_frames << " degraded, " << stats.sequence_s
-        << " s of data in " << stats.wall_s << " s (" << report["realtime_factor"].get<double>()
-        << "x real time)\n";
-    if (report.contains("ate_rmse_m")) {
-      out << "ATE RMSE " << report["ate_rmse_m"].get<double>() << " m\n";
-    }
-    for (const char* key : {"rpe_1m", "rpe_5m"}) {
-      if (!report.contains(key)) continue;
-      out << key << ": translation " << report[key]["translation_rmse_m"].get<double>()
-          << " m, rotation " << report[key]["rotation_rmse_deg"].get<double>() << " deg\n";
-    }
+    PrintOdometrySummary(output, result->stats, report, out);
   }
   return 0;
 }
