@@ -18,6 +18,7 @@
 #include "pipeline/live/internal/bounded_queue.h"
 #include "pipeline/live/internal/frame_sets.h"
 #include "pipeline/live/internal/joiner.h"
+#include "pipeline/live/internal/thread_priority.h"
 #include "pipeline/session_writer.h"
 #include "pipeline/terrain/terrain_mapper.h"
 
@@ -92,6 +93,10 @@ class Loop final : public SensorReceiver {
   // Odometry stage.
   void OdometryThread();
   Status ProcessFrameSet(internal::FrameSet set);
+  // A preview's image tracked ahead of its set (VisualInertialOdometry::PretrackImage).
+  Status Pretrack(const internal::FrameSet& preview);
+  // A tracked camera's member of `set` as the odometry takes it.
+  CameraImages ImagesOf(const SensorPacket& packet, const internal::FrameSet& set) const;
   void Query(const SensorPacket& packet, const core::SE3& T_odom_body);
   void ResolvePending(const core::Trajectory& around,
                       std::vector<std::pair<SensorPacket, core::SE3>>* posed);
@@ -239,7 +244,7 @@ void Loop::Fail(const Status& status) {
 
 void Loop::OdometryThread() {
   while (std::optional<internal::FrameSet> set = frames_->Next()) {
-    if (options_.stage_hook) options_.stage_hook("odometry");
+    if (options_.stage_hook && !set->preview) options_.stage_hook("odometry");
     const double t = set->timestamp_s;
     if (Status s = ProcessFrameSet(*std::move(set)); !s.ok()) {
       Fail(s.WithContext("odometry at t = " + std::to_string(t) + " s"));
@@ -266,7 +271,38 @@ void Loop::OdometryThread() {
   query_queue_.Close();
 }
 
+CameraImages Loop::ImagesOf(const SensorPacket& packet, const internal::FrameSet& set) const {
+  const internal::StreamSetup& s = frames_->stream(packet.stream);
+  CameraImages camera;
+  camera.input = s.input;
+  if (packet.timestamp_s != set.timestamp_s || set.preview) {
+    camera.capture_s = packet.timestamp_s;  // Attached to the set.
+  }
+  if (packet.rgbd.color.empty()) {
+    camera.grey = packet.grey;
+  } else {
+    cv::cvtColor(packet.rgbd.color, camera.grey, cv::COLOR_BGR2GRAY);
+    if (options_.odometry.use_depth) {
+      camera.depth = packet.rgbd.depth;
+      camera.depth_scale_m = packet.rgbd.depth_scale_m;
+    }
+  }
+  if (auto right = set.rights.find(s.input); right != set.rights.end()) {
+    camera.right_grey = right->second.grey;
+  }
+  return camera;
+}
+
+Status Loop::Pretrack(const internal::FrameSet& preview) {
+  for (const core::ImuSample& sample : preview.imu) odometry_->AddImu(sample);
+  EXO_RETURN_IF_ERROR(odometry_->PretrackImage(ImagesOf(preview.members.front(), preview)));
+  std::lock_guard<std::mutex> lock(result_mutex_);
+  ++result_.tracked_ahead;
+  return Status::Ok();
+}
+
 Status Loop::ProcessFrameSet(internal::FrameSet set) {
+  if (set.preview) return Pretrack(set);
   const double t = set.timestamp_s;
   const Clock::time_point first_arrival = set.first_arrival;
   for (const core::ImuSample& sample : set.imu) odometry_->AddImu(sample);
@@ -274,27 +310,11 @@ Status Loop::ProcessFrameSet(internal::FrameSet set) {
   std::vector<SensorPacket> pose_only;
   std::vector<SensorPacket> tracked;
   for (SensorPacket& packet : set.members) {
-    const internal::StreamSetup& s = frames_->stream(packet.stream);
-    if (s.role == internal::StreamRole::kPoseOnly) {
+    if (frames_->stream(packet.stream).role == internal::StreamRole::kPoseOnly) {
       pose_only.push_back(std::move(packet));
       continue;
     }
-    CameraImages camera;
-    camera.input = s.input;
-    if (packet.timestamp_s != t) camera.capture_s = packet.timestamp_s;  // Attached to the set.
-    if (packet.rgbd.color.empty()) {
-      camera.grey = packet.grey;
-    } else {
-      cv::cvtColor(packet.rgbd.color, camera.grey, cv::COLOR_BGR2GRAY);
-      if (options_.odometry.use_depth) {
-        camera.depth = packet.rgbd.depth;
-        camera.depth_scale_m = packet.rgbd.depth_scale_m;
-      }
-    }
-    if (auto right = set.rights.find(s.input); right != set.rights.end()) {
-      camera.right_grey = right->second.grey;
-    }
-    images.push_back(std::move(camera));
+    images.push_back(ImagesOf(packet, set));
     tracked.push_back(std::move(packet));
   }
   for (SensorPacket& packet : pose_only) pending_.push_back({std::move(packet)});
@@ -328,7 +348,9 @@ Status Loop::ProcessFrameSet(internal::FrameSet set) {
       pose_item.arrival = first_arrival;
       depth_queue_.Push(std::move(pose_item));
     }
-    // The rest of the loop (the map, terrain, keyframes) takes the smoothed state.
+    // The rest of the loop (the map, terrain, keyframes) takes the smoothed state, solved with
+    // the IMU sample after the set's.
+    if (std::optional<core::ImuSample> next = frames_->NextImu()) odometry_->AddImu(*next);
     FrameSetState estimate = odometry_->FinishFrameSet();
     EstimatorState& state = estimate.state;
     const core::Trajectory set_poses = estimate.Poses(sorted);  // As RunOdometry's trajectory.
@@ -446,6 +468,7 @@ void Loop::Query(const SensorPacket& packet, const core::SE3& T_odom_body) {
 }
 
 void Loop::LocaliseThread() {
+  internal::LowerThisThreadsPriority(options_.stage_nice);
   const core::SE3& T_body_camera =
       rig_.streams[static_cast<size_t>(mapped_stream_)].sensor.T_body_sensor;
   while (std::optional<QueryItem> item = query_queue_.Pop()) {
@@ -478,6 +501,7 @@ void Loop::LocaliseThread() {
 }
 
 void Loop::TerrainThread() {
+  internal::LowerThisThreadsPriority(options_.stage_nice);
   // A window is due once a depth frame or a newer pose came since the last one; it is published
   // once nothing newer waits (then the newer data refreshes instead), at most window_max_hz,
   // around the newest pose (a pose comes before the depth frames of its frame set, which were
@@ -542,6 +566,7 @@ void Loop::PublishWindow(const core::SE3& T_world_body, double t, Clock::time_po
 }
 
 void Loop::KeyframeThread() {
+  internal::LowerThisThreadsPriority(options_.stage_nice);
   const SensorInfo& sensor = rig_.streams[static_cast<size_t>(mapped_stream_)].sensor;
   while (std::optional<KeyframeItem> item = keyframe_queue_.Pop()) {
     if (failed()) break;
@@ -567,6 +592,7 @@ void Loop::KeyframeThread() {
 }
 
 void Loop::SinkThread() {
+  internal::LowerThisThreadsPriority(options_.stage_nice);
   while (auto next = joiner_.Next()) {
     if (failed()) break;
     if (options_.stage_hook) options_.stage_hook("sink");
@@ -737,6 +763,9 @@ Status LiveLoopOptions::Validate() const {
     return InvalidArgumentError("queue bounds must be >= 1");
   }
   if (!(max_wait_s >= 0.0)) return InvalidArgumentError("max_wait_s must be >= 0");
+  if (stage_nice < 0 || stage_nice > 19) {
+    return InvalidArgumentError("stage_nice must be 0..19, got " + std::to_string(stage_nice));
+  }
   if (!(window_m >= 2 * mapper.terrain_mapper.map.resolution_m) ||
       window_m * 0.7072 > 0.5 * mapper.terrain_mapper.map.length_m) {
     return InvalidArgumentError("terrain window of " + std::to_string(window_m) +

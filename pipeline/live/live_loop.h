@@ -21,7 +21,8 @@
 //    (the next frame that qualifies becomes the keyframe instead): counted as deferred.
 //  - the sink never drops: while the server is away, HttpMapSink keeps chunks on disk.
 // The odometry waits for a frame set until every stream has delivered up to its time and the
-// IMU two samples past it; a live source's stream that is late by more than `max_wait_s` is not
+// IMU one sample at or past it (the pose goes out then); the window solve after the pose waits
+// for the next IMU sample. A live source's stream that is late by more than `max_wait_s` is not
 // waited for (its frame joins no set; a stream silent for a second is not waited for at all).
 #ifndef EXO_PIPELINE_LIVE_LIVE_LOOP_H_
 #define EXO_PIPELINE_LIVE_LIVE_LOOP_H_
@@ -90,6 +91,10 @@ struct LiveLoopOptions {
   size_t depth_queue = 8;      // Default: 8 (about 270 ms of two 15 Hz cameras).
   size_t keyframe_queue = 16;  // Default: 16.
   double max_wait_s = 0.05;    // Default: 50 ms.
+  // Nice steps below the pose path for the stages behind it (terrain, keyframes, sink,
+  // localisation): on a busy machine they wait for a core, not the next pose. 0: same priority.
+  // Default: 5.
+  int stage_nice = 5;
   // The terrain window: side [m], the patient's stride and step, the most refreshes per second.
   double window_m = 2.0;  // Default: 2 m.
   terrain::StepTraversabilityOptions traversability;
@@ -159,6 +164,9 @@ struct LiveResult {
   // and the wall time of tracking (with stereo matching) and of the estimator [s].
   size_t window_solves = 0;
   double track_s = 0.0, estimate_s = 0.0;
+  // Images tracked while the loop waited for their frame set (attached RGB-D frames, tracked off
+  // the trigger's path: FrameSetAssembler's previews).
+  size_t tracked_ahead = 0;
   std::vector<StreamCounts> streams;
   size_t depth_dropped = 0;  // Depth frames and poses the terrain stage dropped.
   size_t keyframes_deferred = 0;

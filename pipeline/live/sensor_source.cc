@@ -11,6 +11,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "pipeline/live/internal/thread_priority.h"
+
 namespace exo::pipeline::live {
 namespace {
 
@@ -95,6 +97,8 @@ class ReplaySource final : public SensorSource {
   void Play(int k, SensorReceiver* receiver) {
     const SensorStream& stream = recording_.streams[static_cast<size_t>(k)];
     const bool stops = !options_.stop_stream.empty() && stream.sensor.name == options_.stop_stream;
+    if (stream.sensor.kind != SensorKind::kImu)
+      internal::LowerThisThreadsPriority(options_.decode_nice);
     const size_t n =
         stream.sensor.kind == SensorKind::kImu ? stream.imu.size() : stream.frames.size();
     Status status;
@@ -144,6 +148,9 @@ Status ReplayOptions::Validate() const {
                                 std::to_string(rate));
   }
   if (!(stop_stream_at_s >= 0.0)) return InvalidArgumentError("stop_stream_at_s must be >= 0");
+  if (decode_nice < 0 || decode_nice > 19) {
+    return InvalidArgumentError("decode_nice must be 0..19, got " + std::to_string(decode_nice));
+  }
   return Status::Ok();
 }
 

@@ -74,6 +74,11 @@ struct ReplayOptions {
   // `stop_stream_at_s` after its first packet. Empty = none. For tests of a source that stops.
   std::string stop_stream;
   double stop_stream_at_s = 0.0;
+  // Nice steps below the caller for the decoding threads (a camera driver hands over decoded
+  // frames; the recording's decoding should not take a core from the loop's pose path). Each
+  // frame is decoded a period ahead, so the lower priority costs no lateness unless the machine
+  // is saturated. 0: same priority. Default: 10.
+  int decode_nice = 10;
   Status Validate() const;
 };
 

@@ -248,6 +248,33 @@ struct VisualInertialOdometry::Impl {
   // The frame set between TrackFrameSet and FinishFrameSet: per member, its input and the body's
   // motion from the set's time to its capture.
   std::vector<std::pair<int, core::SE3>> tracked;
+  // Images tracked ahead of their frame set (PretrackImage), by input.
+  struct Pretracked {
+    double capture_s = 0.0;
+    std::vector<CameraObservations> observations;
+  };
+  std::map<int, Pretracked> pretracked;
+
+  // Checks that `camera` is a tracked (not a stereo right) camera input.
+  Status CheckInput(const CameraImages& camera, double timestamp_s) const {
+    if (camera.input < 0 || camera.input >= static_cast<int>(cameras.size()) ||
+        cameras[static_cast<size_t>(camera.input)].input.is_right) {
+      return InvalidArgumentError("frame set at t = " + std::to_string(timestamp_s) +
+                                  ": no tracked camera input " + std::to_string(camera.input));
+    }
+    return Status::Ok();
+  }
+
+  // The features of `camera` at `capture_s` seen from `T_world_capture`: tracked ahead, or now.
+  StatusOr<std::vector<CameraObservations>> Observe(const CameraImages& camera, double capture_s,
+                                                    const core::SE3& T_world_capture) {
+    if (auto ahead = pretracked.find(camera.input);
+        ahead != pretracked.end() && ahead->second.capture_s == capture_s) {
+      return std::move(ahead->second.observations);
+    }
+    return TrackCamera(cameras, camera.input, camera, capture_s, T_world_capture,
+                       options.estimator.use_imu);
+  }
 
   FrameSetState Result(EstimatorState state) const {
     FrameSetState out;
@@ -371,7 +398,6 @@ StatusOr<FrameSetState> VisualInertialOdometry::TrackFrameSet(
   Impl& s = *impl_;
   if (!s.tracked.empty()) FinishFrameSet();
   const auto track_start = Clock::now();
-  const bool use_imu = s.options.estimator.use_imu;
   const core::SE3 T_world_body = s.estimator->PredictPose(timestamp_s);
   std::vector<CameraObservations> observations;
   // Where each image was taken from: an image taken before the set's time is tracked at its
@@ -381,22 +407,24 @@ StatusOr<FrameSetState> VisualInertialOdometry::TrackFrameSet(
   std::vector<bool> seen(s.cameras.size(), false);
   for (size_t m = 0; m < images.size(); ++m) {
     const CameraImages& camera = images[m];
-    if (camera.input < 0 || camera.input >= static_cast<int>(s.cameras.size()) ||
-        s.cameras[camera.input].input.is_right || seen[static_cast<size_t>(camera.input)]) {
+    EXO_RETURN_IF_ERROR(s.CheckInput(camera, timestamp_s));
+    if (seen[static_cast<size_t>(camera.input)]) {
       return InvalidArgumentError("frame set at t = " + std::to_string(timestamp_s) +
-                                  ": no tracked camera input " + std::to_string(camera.input) +
-                                  " (or twice)");
+                                  ": camera input " + std::to_string(camera.input) + " twice");
     }
     seen[static_cast<size_t>(camera.input)] = true;
     const bool at_set = !std::isfinite(camera.capture_s) || camera.capture_s == timestamp_s;
-    T_world_capture[m] = at_set ? T_world_body : s.estimator->PredictPose(camera.capture_s);
+    // With the IMU up to the capture, as PretrackImage predicts it.
+    T_world_capture[m] =
+        at_set ? T_world_body : s.estimator->PredictPose(camera.capture_s, camera.capture_s);
     T_state_capture[m] = at_set ? core::SE3() : T_world_body.Inverse() * T_world_capture[m];
   }
   // The cameras are tracked in parallel: each has its own tracker (and its stereo partner's).
+  // Those tracked ahead are not tracked again.
   const auto track = [&](size_t m) {
     const CameraImages& camera = images[m];
-    const double capture_s = std::isfinite(camera.capture_s) ? camera.capture_s : timestamp_s;
-    return TrackCamera(s.cameras, camera.input, camera, capture_s, T_world_capture[m], use_imu);
+    return s.Observe(camera, std::isfinite(camera.capture_s) ? camera.capture_s : timestamp_s,
+                     T_world_capture[m]);
   };
   std::vector<std::future<StatusOr<std::vector<CameraObservations>>>> others;
   for (size_t m = 1; m < images.size(); ++m) {
@@ -414,6 +442,7 @@ StatusOr<FrameSetState> VisualInertialOdometry::TrackFrameSet(
   }
   for (size_t m = 0; m < images.size(); ++m)
     s.tracked.push_back({images[m].input, T_state_capture[m]});
+  s.pretracked.clear();
   const auto estimate_start = Clock::now();
   s.track_s += std::chrono::duration<double>(estimate_start - track_start).count();
   EstimatorState state = s.estimator->Track(timestamp_s, observations);
@@ -434,6 +463,24 @@ FrameSetState VisualInertialOdometry::FinishFrameSet() {
   }
   s.tracked.clear();
   return result;
+}
+
+Status VisualInertialOdometry::PretrackImage(const CameraImages& image) {
+  using Clock = std::chrono::steady_clock;
+  Impl& s = *impl_;
+  if (!s.tracked.empty()) FinishFrameSet();
+  if (!std::isfinite(image.capture_s)) {
+    return InvalidArgumentError("an image tracked ahead of its frame set needs its capture time");
+  }
+  EXO_RETURN_IF_ERROR(s.CheckInput(image, image.capture_s));
+  const auto start = Clock::now();
+  s.pretracked.erase(image.input);
+  const core::SE3 T_world_capture = s.estimator->PredictPose(image.capture_s, image.capture_s);
+  EXO_ASSIGN_OR_RETURN(std::vector<CameraObservations> observations,
+                       s.Observe(image, image.capture_s, T_world_capture));
+  s.pretracked[image.input] = {image.capture_s, std::move(observations)};
+  s.track_s += std::chrono::duration<double>(Clock::now() - start).count();
+  return Status::Ok();
 }
 
 StatusOr<CameraImages> LoadCameraImages(const VisualInertialOdometry& odometry, int input,
@@ -499,6 +546,11 @@ StatusOr<OdometryResult> RunOdometry(const Sequence& sequence, const OdometryOpt
     while (imu != nullptr && imu_next < imu->imu.size() &&
            imu->imu[imu_next].timestamp_s <= timestamp + 0.02) {
       odometry->AddImu(imu->imu[imu_next++]);
+    }
+    for (const CameraImages& camera : loaded.cameras) {
+      if (options.track_attached_ahead && std::isfinite(camera.capture_s)) {
+        EXO_RETURN_IF_ERROR(odometry->PretrackImage(camera));
+      }
     }
     EXO_ASSIGN_OR_RETURN(FrameSetState estimate, odometry->AddFrameSet(timestamp, loaded.cameras));
     for (const core::StampedPose& pose : estimate.Poses(loaded.cameras)) {

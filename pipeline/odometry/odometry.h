@@ -46,6 +46,10 @@ struct OdometryOptions {
   // kByTrigger when the IMU is used, else kByTimestamp (without an IMU, an image at another time
   // has no motion to move it by).
   FrameSetGrouping grouping = FrameSetGrouping::kByTrigger;
+  // Track each image attached to a later state before that state's set, as the live loop does
+  // while it waits for the trigger (VisualInertialOdometry::PretrackImage). The same trajectory
+  // either way; for comparing the two. Default: false.
+  bool track_attached_ahead = false;
   WindowEstimatorOptions estimator;
   // Progress: (frames done, total frames). May be empty.
   std::function<void(size_t, size_t)> progress;
@@ -128,8 +132,10 @@ class VisualInertialOdometry {
   const std::vector<Input>& inputs() const;
   const SensorStream* imu() const;  // The IMU used, or null.
 
-  // IMU samples in time order. Before a frame set at t, feed every sample up to the second one
-  // at or after t (the estimator interpolates between the neighbours of t); more do no harm.
+  // IMU samples in time order. Before TrackFrameSet at t, feed every sample up to the first one
+  // at or after t; before FinishFrameSet, the one after that too (the estimator interpolates
+  // between the neighbours of t: Track predicts without the second, Update propagates the
+  // velocity again with it). More do no harm.
   void AddImu(const core::ImuSample& sample);
   // One frame set at `timestamp_s` (strictly increasing), the members in input order. Fails
   // only on a programming error (an input out of range) or an image the tracker cannot take.
@@ -142,6 +148,14 @@ class VisualInertialOdometry {
   StatusOr<FrameSetState> TrackFrameSet(double timestamp_s,
                                         const std::vector<CameraImages>& images);
   FrameSetState FinishFrameSet();
+  // Tracks one image of a tracked camera ahead of the frame set it will be in (an RGB-D frame
+  // attached to the next trigger arrives up to a trigger period before it): TrackFrameSet then
+  // takes its features instead of tracking it on the pose path. `image.capture_s` is its time.
+  // Between the last frame set and the one it is in (a set tracked and not finished is finished
+  // first), with the IMU fed up to the first sample at or after its time. The result is the same
+  // as tracking it in its set: both predict its pose from the last state with the IMU up to its
+  // time.
+  Status PretrackImage(const CameraImages& image);
   // The grouping in use (OdometryOptions::grouping, kByTimestamp without an IMU) and, with
   // kByTrigger, the trigger camera's input.
   FrameSetGrouping grouping() const;

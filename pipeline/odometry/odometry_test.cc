@@ -101,6 +101,29 @@ class OdometryTest : public ::testing::Test {
 
 fs::path* OdometryTest::dir_ = nullptr;
 
+// The live loop tracks an RGB-D frame attached to the next trigger while it waits for that
+// trigger (PretrackImage); the estimate must not depend on when it was tracked.
+TEST_F(OdometryTest, AnImageTrackedAheadOfItsFrameSetGivesTheSameTrajectory) {
+  const Sequence sequence = Open();
+  OdometryOptions options;
+  options.cameras = kCameras;
+  auto in_set = RunOdometry(sequence, options);
+  options.track_attached_ahead = true;
+  auto ahead = RunOdometry(sequence, options);
+  ASSERT_TRUE(in_set.ok() && ahead.ok());
+  ASSERT_EQ(in_set->trajectory.size(), ahead->trajectory.size());
+  // RGB-D frames at 15 Hz between 20 Hz triggers: attached to a later state.
+  EXPECT_GT(in_set->trajectory.size(), in_set->states.size() + 20);
+  for (size_t i = 0; i < in_set->trajectory.size(); ++i) {
+    ASSERT_EQ(in_set->trajectory[i].timestamp_s, ahead->trajectory[i].timestamp_s);
+    ASSERT_EQ((in_set->trajectory[i].T_world_body.translation() -
+               ahead->trajectory[i].T_world_body.translation())
+                  .norm(),
+              0.0)
+        << "pose " << i;
+  }
+}
+
 TEST_F(OdometryTest, BlackAndFeaturelessFramesAreCarriedByTheImuAndRecover) {
   Sequence sequence = Open();
   const OdometryResult clean = Run(sequence);

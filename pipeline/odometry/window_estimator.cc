@@ -6,6 +6,8 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <unordered_map>
@@ -71,8 +73,10 @@ struct WindowEstimator::Impl {
   int64_t next_frame_id = 0;
   bool initialised = false;
   Eigen::Vector3d gravity;
-  // Between Track and Update: the newest frame's window solve is still to come.
+  // Between Track and Update: the newest frame's window solve is still to come, and the state
+  // its prediction came from (Update propagates the velocity again with the IMU sample after it).
   bool update_pending = false;
+  std::optional<Frame> predicted_from;
   int inliers = 0;                   // The newest frame's.
   std::vector<std::string> reasons;  // Why the newest frame is degraded.
 
@@ -87,8 +91,12 @@ struct WindowEstimator::Impl {
     return c.depth_sigma_a_m + c.depth_sigma_b_per_m * z * z;
   }
 
-  // Samples covering [t0, t1], or empty when the IMU does not cover it without a gap.
-  std::vector<core::ImuSample> ImuBetween(double t0, double t1, std::string* gap) const {
+  // Samples covering [t0, t1], or empty when the IMU does not cover it without a gap. Only
+  // samples up to the first at or after `horizon_s` are used (a frame's pose goes out before the
+  // sample after it has arrived: Track's horizon is the frame's time).
+  std::vector<core::ImuSample> ImuBetween(
+      double t0, double t1, std::string* gap,
+      double horizon_s = std::numeric_limits<double>::infinity()) const {
     std::vector<core::ImuSample> out;
     if (imu.empty() || imu.front().timestamp_s > t0 || imu.back().timestamp_s < t1) {
       *gap = "no IMU samples around the frame";
@@ -102,7 +110,8 @@ struct WindowEstimator::Impl {
     for (auto it = first; it != imu.end(); ++it) {
       out.push_back(*it);
       if (it->timestamp_s >= t1) {
-        if (std::next(it) != imu.end()) out.push_back(*std::next(it));
+        const bool within = it->timestamp_s < horizon_s;
+        if (std::next(it) != imu.end() && within) out.push_back(*std::next(it));
         break;
       }
     }
@@ -154,9 +163,29 @@ struct WindowEstimator::Impl {
     return state;
   }
 
+  // The body pose and world velocity at `timestamp_s` from `from` by the IMU (samples up to
+  // `horizon_s`, see ImuBetween), if it covers the time.
+  std::optional<std::pair<core::SE3, Eigen::Vector3d>> PredictByImu(const Frame& from,
+                                                                    double timestamp_s,
+                                                                    double horizon_s) const {
+    std::string gap;
+    const std::vector<core::ImuSample> samples =
+        ImuBetween(from.timestamp_s, timestamp_s, &gap, horizon_s);
+    if (samples.empty()) return std::nullopt;
+    ImuPreintegration preintegration(
+        Eigen::Vector3d(from.speed_bias[3], from.speed_bias[4], from.speed_bias[5]),
+        Eigen::Vector3d(from.speed_bias[6], from.speed_bias[7], from.speed_bias[8]),
+        options.imu_noise);
+    if (!preintegration.IntegrateBetween(samples, from.timestamp_s, timestamp_s).ok()) {
+      return std::nullopt;
+    }
+    const Eigen::Vector3d v(from.speed_bias[0], from.speed_bias[1], from.speed_bias[2]);
+    return preintegration.Predict(FromBlock(from.pose), v, gravity);
+  }
+
   // The body pose and world velocity at `timestamp_s` from the newest frame: by the IMU, else at
   // constant velocity from the last two frames (the velocity then the newest frame's).
-  std::pair<core::SE3, Eigen::Vector3d> Predict(double timestamp_s) const {
+  std::pair<core::SE3, Eigen::Vector3d> Predict(double timestamp_s, double horizon_s) const {
     if (window.empty()) {
       return {options.use_imu ? GravityAlignedStart(timestamp_s) : core::SE3(),
               Eigen::Vector3d::Zero()};
@@ -164,17 +193,7 @@ struct WindowEstimator::Impl {
     const Frame& last = window.back();
     const Eigen::Vector3d v(last.speed_bias[0], last.speed_bias[1], last.speed_bias[2]);
     if (options.use_imu) {
-      std::string gap;
-      const std::vector<core::ImuSample> samples = ImuBetween(last.timestamp_s, timestamp_s, &gap);
-      if (!samples.empty()) {
-        ImuPreintegration preintegration(
-            Eigen::Vector3d(last.speed_bias[3], last.speed_bias[4], last.speed_bias[5]),
-            Eigen::Vector3d(last.speed_bias[6], last.speed_bias[7], last.speed_bias[8]),
-            options.imu_noise);
-        if (preintegration.IntegrateBetween(samples, last.timestamp_s, timestamp_s).ok()) {
-          return preintegration.Predict(FromBlock(last.pose), v, gravity);
-        }
-      }
+      if (auto predicted = PredictByImu(last, timestamp_s, horizon_s)) return *predicted;
     }
     if (window.size() >= 2) {
       const Frame& before = window[window.size() - 2];
@@ -450,8 +469,8 @@ void WindowEstimator::AddImu(const core::ImuSample& sample) {
   while (impl_->imu.size() > 2 && impl_->imu[1].timestamp_s < keep_from) impl_->imu.pop_front();
 }
 
-core::SE3 WindowEstimator::PredictPose(double timestamp_s) const {
-  return impl_->Predict(timestamp_s).first;
+core::SE3 WindowEstimator::PredictPose(double timestamp_s, double horizon_s) const {
+  return impl_->Predict(timestamp_s, std::isfinite(horizon_s) ? horizon_s : timestamp_s).first;
 }
 
 EstimatorState WindowEstimator::AddFrame(double timestamp_s,
@@ -468,9 +487,11 @@ EstimatorState WindowEstimator::Track(double timestamp_s,
   Frame frame;
   frame.id = s.next_frame_id++;
   frame.timestamp_s = timestamp_s;
-  const auto [T_predicted, v_predicted] = s.Predict(timestamp_s);
+  const auto [T_predicted, v_predicted] = s.Predict(timestamp_s, timestamp_s);
   frame.pose = ToBlock(T_predicted);
+  s.predicted_from.reset();
   if (!s.window.empty()) {
+    s.predicted_from = s.window.back();
     // Biases carried, the velocity propagated by the IMU (a frame that is no keyframe is never
     // solved: a copied velocity would be stale by the time the next frame predicts from it).
     frame.speed_bias = s.window.back().speed_bias;
@@ -479,7 +500,7 @@ EstimatorState WindowEstimator::Track(double timestamp_s,
     frame.speed_bias[2] = v_predicted.z();
     if (s.options.use_imu) {
       std::string gap;
-      if (s.ImuBetween(s.window.back().timestamp_s, timestamp_s, &gap).empty()) {
+      if (s.ImuBetween(s.window.back().timestamp_s, timestamp_s, &gap, timestamp_s).empty()) {
         s.reasons.push_back(gap);
       }
     }
@@ -489,7 +510,7 @@ EstimatorState WindowEstimator::Track(double timestamp_s,
   s.inliers = inliers;
   if (!s.window.empty() && inliers < s.options.min_inliers) {
     s.reasons.push_back("few features (" + std::to_string(inliers) + " tracked)");
-    if (!s.options.use_imu) frame.pose = ToBlock(PredictPose(timestamp_s));
+    if (!s.options.use_imu) frame.pose = ToBlock(PredictPose(timestamp_s, timestamp_s));
   }
 
   // A non-keyframe at the head of the window is replaced by the new frame.
@@ -508,7 +529,19 @@ EstimatorState WindowEstimator::Update() {
   if (s.window.empty()) return EstimatorState();
   if (!s.update_pending) return s.StateOf(s.window.back());
   s.update_pending = false;
-  if (s.window.back().keyframe && s.window.size() >= 2) {
+  Frame& newest = s.window.back();
+  if (s.options.use_imu && s.predicted_from) {
+    // Track predicted without the sample after the frame (the cubic's last neighbour); now that
+    // it is here, the velocity the next prediction (or the window solve) starts from is the full
+    // one. The pose stays the refined one.
+    const auto predicted = s.PredictByImu(*s.predicted_from, newest.timestamp_s,
+                                          std::numeric_limits<double>::infinity());
+    if (predicted) {
+      for (int i = 0; i < 3; ++i) newest.speed_bias[static_cast<size_t>(i)] = predicted->second[i];
+    }
+  }
+  s.predicted_from.reset();
+  if (newest.keyframe && s.window.size() >= 2) {
     std::string imu_problem;
     s.OptimiseWindow(&imu_problem);
     if (!imu_problem.empty() && s.reasons.empty()) s.reasons.push_back(imu_problem);

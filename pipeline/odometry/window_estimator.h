@@ -109,13 +109,19 @@ class WindowEstimator {
   // Track refines the new frame's pose against the mapped landmarks (a few ms) and adds it to the
   // window; its state is the one a controller needs now. Update then solves the window when the
   // frame is a keyframe (tens of ms) and slides it; its state is the smoothed one. Update comes
-  // before the next Track (a Track without one runs it first).
+  // before the next Track (a Track without one runs it first). With the IMU, Track uses the
+  // samples up to the first at or after the frame's time, Update the one after that as well (the
+  // preintegration's cubic takes a neighbour on each side): feed it before Update.
   EstimatorState Track(double timestamp_s, const std::vector<CameraObservations>& cameras);
   EstimatorState Update();
 
   // Pose prediction for the front end (e.g. rotation to guide feature tracking): the body pose at
-  // `timestamp_s` from the latest state and the IMU, without changing anything.
-  core::SE3 PredictPose(double timestamp_s) const;
+  // `timestamp_s` from the latest state and the IMU samples up to the first at or after
+  // `horizon_s` (default: `timestamp_s`), without changing anything. Track predicts the same way
+  // with its frame's time as the horizon, so that a live caller can hand a frame over as soon as
+  // the first IMU sample at or after it has come; Update wants the one after that too.
+  core::SE3 PredictPose(double timestamp_s,
+                        double horizon_s = std::numeric_limits<double>::quiet_NaN()) const;
 
  private:
   struct Impl;

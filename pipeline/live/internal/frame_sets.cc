@@ -78,10 +78,10 @@ bool FrameSetAssembler::CaughtUp(double t, Clock::time_point first_arrival,
     // A live stream silent for a second is not waited for (a driver that hangs).
     if (!paced_ && Silent(s, now)) continue;
     if (s.setup.role == StreamRole::kImu) {
-      // The estimator interpolates at t between its neighbours: two samples at or after t.
-      const auto after = std::count_if(s.queue.begin(), s.queue.end(),
+      // The pose needs the IMU up to t: one sample at or after it (the window solve, the next).
+      const bool covered = std::any_of(s.queue.begin(), s.queue.end(),
                                        [t](const SensorPacket& p) { return p.timestamp_s >= t; });
-      if (after < 2) return false;
+      if (!covered) return false;
     } else if (s.watermark < t) {
       // A live camera whose next frame is not due before t has nothing for this set (a 15 Hz
       // RGB-D camera beside a 20 Hz trigger: waiting for its next frame would hold the pose up to
@@ -133,6 +133,7 @@ std::optional<FrameSet> FrameSetAssembler::Next() {
       if (!open) return std::nullopt;
       const auto [next, attach] = NextTime(Clock::now());
       if (!std::isfinite(next)) {
+        if ((set = TakePreview(next))) break;
         ready_.wait_for(lock, std::chrono::milliseconds(20));
         continue;
       }
@@ -145,6 +146,8 @@ std::optional<FrameSet> FrameSetAssembler::Next() {
       const Clock::time_point now = Clock::now();
       if (CaughtUp(next, arrival, now)) {
         set = Take(next, attach, arrival);
+      } else if ((set = TakePreview(next))) {
+        break;
       } else {
         const auto give_up = arrival + std::chrono::duration_cast<Clock::duration>(
                                            std::chrono::duration<double>(max_wait_s_));
@@ -154,6 +157,26 @@ std::optional<FrameSet> FrameSetAssembler::Next() {
   }
   space_.notify_all();
   return set;
+}
+
+std::optional<core::ImuSample> FrameSetAssembler::NextImu() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  StreamState* imu = nullptr;
+  for (StreamState& s : streams_) {
+    if (s.setup.role == StreamRole::kImu) imu = &s;
+  }
+  if (imu == nullptr) return std::nullopt;
+  const Clock::time_point give_up = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                                       std::chrono::duration<double>(max_wait_s_));
+  while (imu->queue.empty() && !imu->ended && !closed_) {
+    if (!paced_ && (Clock::now() >= give_up || Silent(*imu, Clock::now()))) return std::nullopt;
+    ready_.wait_until(lock, paced_ ? Clock::now() + std::chrono::milliseconds(20) : give_up);
+  }
+  if (imu->queue.empty()) return std::nullopt;
+  const core::ImuSample sample = imu->queue.front().imu;
+  imu->queue.pop_front();
+  ++imu->counts.used;
+  return sample;
 }
 
 FrameSet FrameSetAssembler::Take(double t, bool attach, Clock::time_point first_arrival) {
@@ -181,19 +204,58 @@ FrameSet FrameSetAssembler::Take(double t, bool attach, Clock::time_point first_
           ++s.counts.used;
         }
       }
-    } else if (s.setup.role == StreamRole::kImu) {
-      // Every sample before t and the first two at or after it.
-      size_t after = 0;
-      while (!s.queue.empty() && after < 2) {
-        if (s.queue.front().timestamp_s >= t) ++after;
-        set.imu.push_back(s.queue.front().imu);
-        s.queue.pop_front();
-        ++s.counts.used;
-      }
     }
   }
+  TakeImuUpTo(t, &set.imu);
   taken_t_ = t;
   return set;
+}
+
+void FrameSetAssembler::TakeImuUpTo(double t, std::vector<core::ImuSample>* out) {
+  for (StreamState& s : streams_) {
+    if (s.setup.role != StreamRole::kImu) continue;
+    bool after = false;
+    while (!s.queue.empty() && !after) {
+      after = s.queue.front().timestamp_s >= t;
+      out->push_back(s.queue.front().imu);
+      s.queue.pop_front();
+      ++s.counts.used;
+    }
+  }
+}
+
+std::optional<FrameSet> FrameSetAssembler::TakePreview(double next_t) {
+  const StreamState* trigger = nullptr;
+  const StreamState* imu = nullptr;
+  for (const StreamState& s : streams_) {
+    if (s.setup.trigger && s.setup.role == StreamRole::kMember) trigger = &s;
+    if (s.setup.role == StreamRole::kImu) imu = &s;
+  }
+  if (trigger == nullptr || imu == nullptr || !(trigger->spacing_s > 0.0)) return std::nullopt;
+  // The trigger's next frame is due from here (a quarter of a period early, for jitter).
+  const double trigger_due = trigger->watermark + 0.75 * trigger->spacing_s;
+  for (StreamState& s : streams_) {
+    if (s.setup.role != StreamRole::kMember || s.setup.trigger) continue;
+    for (const SensorPacket& packet : s.queue) {
+      const double c = packet.timestamp_s;
+      if (c <= s.previewed_t) continue;
+      if (c > next_t || c >= trigger_due) break;
+      const bool at_trigger =
+          std::any_of(trigger->queue.begin(), trigger->queue.end(),
+                      [c](const SensorPacket& p) { return p.timestamp_s == c; });
+      const bool imu_reached = !imu->queue.empty() && imu->queue.back().timestamp_s >= c;
+      if (at_trigger || !imu_reached) break;
+      FrameSet preview;
+      preview.preview = true;
+      preview.timestamp_s = c;
+      preview.first_arrival = packet.arrival;
+      preview.members.push_back(packet);  // Shares the images; the packet stays queued.
+      s.previewed_t = c;
+      TakeImuUpTo(c, &preview.imu);
+      return preview;
+    }
+  }
+  return std::nullopt;
 }
 
 std::vector<StreamCounts> FrameSetAssembler::counts() const {

@@ -1,6 +1,6 @@
 // The live loop's input side: per-stream queues that the source's threads fill, and the frame
 // sets the odometry takes from them in time order (live_loop.h states the rules: the camera queue
-// bound and its drop rule, waiting for every stream and two IMU samples past a set's time, not
+// bound and its drop rule, waiting for every stream and the IMU up to a set's time, not
 // waiting for a late or silent live stream). Thread-safe: Deliver and EndOfStream from the
 // source's threads, Next from the odometry's, the rest from anywhere.
 #ifndef EXO_PIPELINE_LIVE_INTERNAL_FRAME_SETS_H_
@@ -40,13 +40,19 @@ struct StreamSetup {
 };
 
 struct FrameSet {
+  // A preview: one frame of a tracked camera other than the trigger, handed over before its set
+  // so that the odometry can track it off the trigger's path (VisualInertialOdometry::
+  // PretrackImage). Its one member stays queued and comes again in its set; `imu` holds the
+  // samples up to the first at or after its time.
+  bool preview = false;
   double timestamp_s = 0.0;
   Clock::time_point first_arrival;  // The earliest arrival among its members of its time.
   // kMember and kPoseOnly frames of this time and, in a trigger's set, those attached to it
   // (earlier timestamps: at most one per stream).
   std::vector<SensorPacket> members;
   std::map<int, SensorPacket> rights;  // By their left camera's input.
-  std::vector<core::ImuSample> imu;    // To feed before it: all before its time, two after.
+  // To feed before it: all before its time and the first at or after it (NextImu: the next).
+  std::vector<core::ImuSample> imu;
 };
 
 class FrameSetAssembler {
@@ -56,9 +62,16 @@ class FrameSetAssembler {
 
   void Deliver(SensorPacket packet);
   void EndOfStream(int stream, const Status& status);
-  // The next frame set in time order; waits for it. Empty once every member stream has ended and
-  // its queue is drained, or after Close.
+  // The next frame set in time order; waits for it, handing over previews (FrameSet::preview)
+  // while it waits. Empty once every member stream has ended and its queue is drained, or after
+  // Close. A frame is previewed when its set is the next one, it is not at a time the trigger has
+  // or is due to have (such a frame is tracked beside the trigger's, in parallel), and the IMU
+  // has reached it.
   std::optional<FrameSet> Next();
+  // The IMU sample after the last one taken (the second at or after the set's time, which the
+  // window solve interpolates with); waits for it. Empty without an IMU, once it has ended, after
+  // Close, or (live) when it has not come within the wait limit.
+  std::optional<core::ImuSample> NextImu();
   // Ends Next and wakes producers waiting for room; later deliveries are counted and discarded.
   void Close();
 
@@ -75,6 +88,7 @@ class FrameSetAssembler {
     double watermark = -std::numeric_limits<double>::infinity();
     Clock::time_point last_arrival;
     double spacing_s = 0.0;  // Between its last two frames (its period, once it has two).
+    double previewed_t = -std::numeric_limits<double>::infinity();  // Its last preview's time.
     bool ended = false;
     StreamCounts counts;
   };
@@ -90,6 +104,10 @@ class FrameSetAssembler {
   // while nothing is queued.
   std::pair<double, bool> NextTime(Clock::time_point now) const;
   FrameSet Take(double t, bool attach, Clock::time_point first_arrival);
+  // A preview of a frame whose set is the one at `next_t` (see Next), or none.
+  std::optional<FrameSet> TakePreview(double next_t);
+  // Moves the IMU samples up to the first at or after `t` into `out`.
+  void TakeImuUpTo(double t, std::vector<core::ImuSample>* out);
 
   const bool paced_;
   const size_t camera_queue_;

@@ -111,5 +111,78 @@ TEST(FrameSetsTest, LiveATriggerDoesNotWaitForACameraWhoseNextFrameIsNotDue) {
   sets.Close();
 }
 
+// While the odometry waits for the trigger, an RGB-D frame that will be attached to it is handed
+// over as a preview (tracked then, off the trigger's path) once the IMU has reached it; it still
+// comes in the trigger's set. A frame at a trigger's time is not previewed: it is tracked with
+// the trigger's images, in parallel.
+TEST(FrameSetsTest, AFrameAttachedToTheNextTriggerIsPreviewedWhileTheTriggerIsAwaited) {
+  FrameSetAssembler sets(Streams(), /*paced=*/false, 8, /*max_wait_s=*/5.0);
+  size_t imu = 0;
+  sets.Deliver(Packet(kTrigger, 0, 0.0));
+  sets.Deliver(Packet(kRgbd, 0, 0.0));
+  sets.Deliver(Packet(kTrigger, 1, 0.05));   // The trigger's period is known from here.
+  sets.Deliver(Packet(kRgbd, 1, 1 / 15.0));  // Before the trigger 0.10.
+  DeliverImuUpTo(sets, 0.05, &imu);
+  std::optional<FrameSet> set = sets.Next();
+  ASSERT_TRUE(set.has_value());
+  EXPECT_FALSE(set->preview);  // 0: both at the trigger's time, no preview.
+  EXPECT_EQ(set->members.size(), 2u);
+  set = sets.Next();  // 1/15 is not previewed before the set 0.05 has gone.
+  ASSERT_TRUE(set.has_value());
+  EXPECT_FALSE(set->preview);
+  EXPECT_DOUBLE_EQ(set->timestamp_s, 0.05);
+  EXPECT_EQ(set->members.size(), 1u);
+  // The IMU up to 0.075 reaches 1/15.
+  DeliverImuUpTo(sets, 0.076, &imu);
+  set = sets.Next();
+  ASSERT_TRUE(set.has_value());
+  EXPECT_TRUE(set->preview);
+  ASSERT_EQ(set->members.size(), 1u);
+  EXPECT_DOUBLE_EQ(set->members[0].timestamp_s, 1 / 15.0);
+  ASSERT_FALSE(set->imu.empty());
+  EXPECT_GE(set->imu.back().timestamp_s, 1 / 15.0);  // Up to the first sample at or after it.
+  EXPECT_LT(set->imu.back().timestamp_s, 1 / 15.0 + 0.005);
+  // Then the trigger: the frame comes again, attached, and is not previewed twice.
+  sets.Deliver(Packet(kTrigger, 2, 0.10));
+  DeliverImuUpTo(sets, 0.10, &imu);
+  set = sets.Next();
+  ASSERT_TRUE(set.has_value());
+  EXPECT_FALSE(set->preview);
+  EXPECT_DOUBLE_EQ(set->timestamp_s, 0.10);
+  ASSERT_EQ(set->members.size(), 2u);
+  EXPECT_DOUBLE_EQ(set->members[1].timestamp_s, 1 / 15.0);
+  sets.Close();
+}
+
+// The pose needs the IMU up to the set's time, not past it: a set goes once the sample at (or
+// after) its time is in; the window solve then takes the next one through NextImu, which waits
+// for it and (live) gives up after the wait limit.
+TEST(FrameSetsTest, ASetGoesWithTheImuUpToItsTimeAndNextImuBringsTheSampleAfter) {
+  FrameSetAssembler sets(Streams(), /*paced=*/false, 8, /*max_wait_s=*/0.2);
+  size_t imu = 0;
+  sets.Deliver(Packet(kTrigger, 0, 0.0));
+  sets.Deliver(Packet(kRgbd, 0, 0.0));
+  DeliverImuUpTo(sets, 0.0, &imu);  // The sample at 0 only.
+  std::optional<FrameSet> set = sets.Next();
+  ASSERT_TRUE(set.has_value());
+  ASSERT_EQ(set->imu.size(), 1u);
+  EXPECT_DOUBLE_EQ(set->imu.back().timestamp_s, 0.0);
+  std::thread later([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(30));
+    DeliverImuUpTo(sets, 0.012, &imu);  // 0.005 and 0.010.
+  });
+  std::optional<core::ImuSample> next = sets.NextImu();
+  later.join();
+  ASSERT_TRUE(next.has_value());
+  EXPECT_DOUBLE_EQ(next->timestamp_s, 0.005);
+  next = sets.NextImu();  // Already queued.
+  ASSERT_TRUE(next.has_value());
+  EXPECT_DOUBLE_EQ(next->timestamp_s, 0.010);
+  const Clock::time_point start = Clock::now();
+  EXPECT_FALSE(sets.NextImu().has_value());  // Nothing comes: not after the 0.2 s limit.
+  EXPECT_LT(Clock::now() - start, std::chrono::seconds(2));
+  sets.Close();
+}
+
 }  // namespace
 }  // namespace exo::pipeline::live::internal
