@@ -3,6 +3,7 @@
 exo_library(exo_place
   SOURCES
     features.cc
+    internal/relocaliser_gates.cc
     localiser.cc
     place_database.cc
     relocaliser.cc
@@ -19,5 +20,5 @@ target_compile_definitions(exo_place PRIVATE
   EXO_DEFAULT_VOCABULARY="${PROJECT_SOURCE_DIR}/data/vocabulary/orb-k10l4.voc")
 
 exo_test(place_test
-  SOURCES place_test.cc
+  SOURCES place_test.cc internal/relocaliser_gates_test.cc
   DEPS exo_place exo_pipeline opencv_core opencv_features2d opencv_imgcodecs)

@@ -12,6 +12,8 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
+#include "pipeline/place/internal/relocaliser_gates.h"
+
 namespace exo::pipeline::place {
 namespace {
 
@@ -20,12 +22,6 @@ using Clock = std::chrono::steady_clock;
 double MsSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
-
-struct Match {
-  uint32_t query;  // Query feature.
-  uint32_t map;    // Map keyframe feature.
-  int distance;
-};
 
 // Residuals (pixels) of the world points against the query pixels for T_world_camera.
 bool Reproject(const core::CameraModel& camera, const core::SE3& T_world_camera,
@@ -253,6 +249,20 @@ Status Relocaliser::AddStoredKeyframe(const core::KeyframeRef& ref, const core::
   return AddKeyframe(std::move(kf));
 }
 
+struct Relocaliser::Query {
+  const std::vector<Feature>* features = nullptr;
+  std::vector<std::pair<uint32_t, uint32_t>> by_node;  // (direct-index node, feature), sorted.
+  std::vector<Eigen::Vector3d> bearing;
+  std::vector<uint8_t> bearing_ok;
+  double focal_px = 0.0;
+};
+
+struct Relocaliser::Match {
+  uint32_t query;  // Query feature.
+  uint32_t map;    // Map keyframe feature.
+  int distance;
+};
+
 // A verified candidate.
 struct Relocaliser::Verified {
   size_t entry = 0;
@@ -422,14 +432,12 @@ StatusOr<RelocalisationResult> Relocaliser::LocaliseFeatures(
 }
 
 StatusOr<RelocalisationResult> Relocaliser::LocaliseWith(
-    const core::CameraModel& camera_model, const std::vector<Feature>& features,
+    const core::CameraModel& camera, const std::vector<Feature>& features,
     const std::vector<uint32_t>& words, const std::optional<core::SE3>& prior_T_world_camera,
     const std::string& room) const {
   if (prior_T_world_camera && !core::IsFinite(*prior_T_world_camera)) {
     return InvalidArgumentError("relocalise: prior pose is not finite");
   }
-  const core::CameraModel* camera = &camera_model;
-  const core::CameraIntrinsics& intrinsics = camera_model.intrinsics();
   RelocalisationResult result;
   result.depth_agreement = -1.0;
   result.query_features = static_cast<int>(features.size());
@@ -444,22 +452,8 @@ StatusOr<RelocalisationResult> Relocaliser::LocaliseWith(
   }
 
   auto t0 = Clock::now();
-  const BowVector bow = MakeBowVector(*vocabulary_, words);
-  std::function<bool(size_t)> accept;
-  if (prior_T_world_camera || !room.empty()) {
-    accept = [&](size_t e) {
-      const MapKeyframe& kf = keyframes_[e].keyframe;
-      if (!room.empty() && kf.room != room) return false;
-      if (prior_T_world_camera &&
-          (kf.T_world_camera.translation() - prior_T_world_camera->translation()).norm() >
-              options_.prior_radius_m) {
-        return false;
-      }
-      return true;
-    };
-  }
   const std::vector<PlaceDatabase::Candidate> candidates =
-      database_.Query(bow, options_.candidates, accept);
+      FindCandidates(words, prior_T_world_camera, room);
   result.search_ms = MsSince(t0);
   if (candidates.empty()) {
     result.reason = "no similar place in the map";
@@ -467,155 +461,28 @@ StatusOr<RelocalisationResult> Relocaliser::LocaliseWith(
   }
 
   t0 = Clock::now();
-  // Query features grouped by direct-index node.
-  std::vector<std::pair<uint32_t, uint32_t>> query_by_node(features.size());
-  for (uint32_t i = 0; i < features.size(); ++i) {
-    query_by_node[i] = {vocabulary_->AncestorNode(words[i], options_.direct_index_levels_up), i};
-  }
-  std::sort(query_by_node.begin(), query_by_node.end());
-  const double focal = 0.5 * (intrinsics.fx + intrinsics.fy);
-  std::vector<Eigen::Vector3d> query_bearing(features.size());
-  std::vector<uint8_t> query_ok(features.size(), 0);
-  for (size_t i = 0; i < features.size(); ++i) {
-    query_ok[i] = camera->Unproject(features[i].uv.cast<double>(), &query_bearing[i]) &&
-                  query_bearing[i].z() > 1e-6;
-  }
-
+  const Query query = PrepareQuery(camera, features, words);
+  const size_t pnp_matches =
+      static_cast<size_t>(std::max(options_.min_matches, options_.min_inliers));
   std::vector<Verified> verified;
-  int best_matches = 0;
+  size_t best_matches = 0;
   for (const PlaceDatabase::Candidate& candidate : candidates) {
     if (candidate.score < options_.min_score_ratio * candidates.front().score) break;
     const Entry& entry = keyframes_[candidate.entry];
-    const MapKeyframe& kf = entry.keyframe;
     // Once a fix is accepted, only candidates elsewhere can change the answer (by making it
     // ambiguous); candidates near the fix are not verified.
     const bool near_accepted =
         std::any_of(verified.begin(), verified.end(), [&](const Verified& v) {
           return v.failure.empty() &&
-                 (v.T_world_camera.translation() - kf.T_world_camera.translation()).norm() <
-                     options_.skip_near_candidates_m;
+                 (v.T_world_camera.translation() - entry.keyframe.T_world_camera.translation())
+                         .norm() < options_.skip_near_candidates_m;
         });
     if (near_accepted) continue;
-    // Nearest and second-nearest map feature of each query feature within its node.
-    std::vector<Match> matches;
-    size_t m = 0;
-    for (size_t q = 0; q < query_by_node.size();) {
-      const uint32_t node = query_by_node[q].first;
-      size_t q_end = q;
-      while (q_end < query_by_node.size() && query_by_node[q_end].first == node) ++q_end;
-      while (m < entry.by_node.size() && entry.by_node[m].first < node) ++m;
-      size_t m_end = m;
-      while (m_end < entry.by_node.size() && entry.by_node[m_end].first == node) ++m_end;
-      for (size_t a = q; a < q_end && m < m_end; ++a) {
-        const uint32_t qi = query_by_node[a].second;
-        if (!query_ok[qi]) continue;
-        int best = 257, second = 257;
-        uint32_t best_map = 0;
-        for (size_t b = m; b < m_end; ++b) {
-          const uint32_t mi = entry.by_node[b].second;
-          const int d = HammingDistance(features[qi].descriptor, kf.features[mi].descriptor);
-          if (d < best) {
-            second = best;
-            best = d;
-            best_map = mi;
-          } else if (d < second) {
-            second = d;
-          }
-        }
-        if (best <= options_.max_descriptor_distance &&
-            (second > 256 || best < options_.ratio_test * second)) {
-          matches.push_back({qi, best_map, best});
-        }
-      }
-      q = q_end;
-    }
-    // One query feature per map feature: the closest.
-    std::sort(matches.begin(), matches.end(), [](const Match& a, const Match& b) {
-      return a.map < b.map || (a.map == b.map && a.distance < b.distance);
-    });
-    matches.erase(std::unique(matches.begin(), matches.end(),
-                              [](const Match& a, const Match& b) { return a.map == b.map; }),
-                  matches.end());
-    best_matches = std::max(best_matches, static_cast<int>(matches.size()));
-    // Fewer pairs than the inliers a fix needs cannot pass: skip PnP.
-    if (matches.size() <
-        static_cast<size_t>(std::max(options_.min_matches, options_.min_inliers))) {
-      continue;
-    }
-
-    Verified v;
-    v.entry = candidate.entry;
-    v.score = candidate.score;
-    v.matches = static_cast<int>(matches.size());
-    std::vector<cv::Point3d> object;
-    std::vector<cv::Point2d> image;
-    std::vector<Eigen::Vector3d> p_world;
-    std::vector<Eigen::Vector2d> normalised, uv;
-    for (const Match& match : matches) {
-      const Eigen::Vector3d p = kf.T_world_camera * kf.features[match.map].p_cam.cast<double>();
-      const Eigen::Vector3d& b = query_bearing[match.query];
-      object.emplace_back(p.x(), p.y(), p.z());
-      image.emplace_back(b.x() / b.z(), b.y() / b.z());
-      p_world.push_back(p);
-      normalised.push_back(b.head<2>() / b.z());
-      uv.push_back(features[match.query].uv.cast<double>());
-    }
-    cv::Mat rvec, tvec;
-    std::vector<int> inliers;
-    const cv::Mat identity = cv::Mat::eye(3, 3, CV_64F);
-    bool solved = false;
-    try {
-      solved = cv::solvePnPRansac(object, image, identity, cv::noArray(), rvec, tvec, false,
-                                  options_.ransac_iterations,
-                                  static_cast<float>(options_.ransac_threshold_px / focal), 0.999,
-                                  inliers, cv::SOLVEPNP_AP3P);
-    } catch (const cv::Exception&) {
-      solved = false;  // Degenerate point sets (e.g. all collinear) throw inside OpenCV.
-    }
-    if (!solved || inliers.size() < 6) {
-      v.failure = "PnP found no consistent pose";
-      verified.push_back(v);
-      continue;
-    }
-    inliers = RefineFix(*camera, p_world, normalised, uv, options_.ransac_threshold_px, inliers,
-                        FromRvecTvec(rvec, tvec), &v.T_world_camera);
-    v.inliers = static_cast<int>(inliers.size());
-    std::vector<Eigen::Vector3d> in_world;
-    std::vector<Eigen::Vector2d> in_uv;
-    int with_depth = 0, agreeing = 0;
-    const core::SE3 T_camera_world = v.T_world_camera.Inverse();
-    for (int i : inliers) {
-      in_world.push_back(p_world[static_cast<size_t>(i)]);
-      in_uv.push_back(uv[static_cast<size_t>(i)]);
-      const Feature& qf = features[matches[static_cast<size_t>(i)].query];
-      if (qf.has_point()) {
-        ++with_depth;
-        const double z_fix = (T_camera_world * p_world[static_cast<size_t>(i)]).z();
-        const double z = qf.p_cam.z();
-        if (std::abs(z_fix - z) <=
-            options_.depth_tolerance_m + options_.depth_tolerance_per_m * z) {
-          ++agreeing;
-        }
-      }
-    }
-    Eigen::VectorXd residuals;
-    if (!in_world.empty() && Reproject(*camera, v.T_world_camera, in_world, in_uv, &residuals)) {
-      v.rms_px = std::sqrt(residuals.squaredNorm() / static_cast<double>(in_world.size()));
-    }
-    v.depth_agreement = with_depth > 0 ? static_cast<double>(agreeing) / with_depth : -1.0;
-    if (v.inliers < options_.min_inliers) {
-      v.failure = "too few PnP inliers (" + std::to_string(v.inliers) + " < " +
-                  std::to_string(options_.min_inliers) + ")";
-    } else if (v.inliers < options_.min_inlier_ratio * v.matches) {
-      v.failure = "inlier ratio too low (" + std::to_string(v.inliers) + " of " +
-                  std::to_string(v.matches) + " matches)";
-    } else if (with_depth >= 10 && v.depth_agreement < options_.min_depth_agreement) {
-      v.failure = "the query's depth disagrees with the fix (" + std::to_string(agreeing) + " of " +
-                  std::to_string(with_depth) + " inliers agree)";
-    } else {
-      v.covariance = FixCovariance(*camera, v.T_world_camera, in_world, in_uv);
-    }
-    verified.push_back(v);
+    const std::vector<Match> matches = MatchDescriptors(query, entry);
+    best_matches = std::max(best_matches, matches.size());
+    // Fewer pairs than the inliers a fix needs cannot pass: no PnP.
+    if (matches.size() >= pnp_matches)
+      verified.push_back(Verify(camera, query, candidate, matches));
   }
   result.candidates_verified = static_cast<int>(verified.size());
   result.verify_ms = MsSince(t0);
@@ -624,11 +491,10 @@ StatusOr<RelocalisationResult> Relocaliser::LocaliseWith(
   for (const Verified& v : verified) {
     if (v.failure.empty() && (best == nullptr || v.inliers > best->inliers)) best = &v;
   }
-  if (best == nullptr) {
+  if (best == nullptr) {  // Why not: the candidate that came closest.
     if (verified.empty()) {
       result.reason = "too few descriptor matches with any candidate (best " +
-                      std::to_string(best_matches) + " < " +
-                      std::to_string(std::max(options_.min_matches, options_.min_inliers)) + ")";
+                      std::to_string(best_matches) + " < " + std::to_string(pnp_matches) + ")";
     } else {
       const Verified* most = &verified.front();
       for (const Verified& v : verified) {
@@ -640,30 +506,21 @@ StatusOr<RelocalisationResult> Relocaliser::LocaliseWith(
     }
     return result;
   }
-  // Another well-supported candidate elsewhere: the place is ambiguous.
+  std::vector<internal::AcceptedFix> others;
   for (const Verified& v : verified) {
-    if (&v == best || !v.failure.empty() ||
-        v.inliers < options_.ambiguity_inlier_ratio * best->inliers) {
-      continue;
-    }
-    const core::SE3 d = best->T_world_camera.Inverse() * v.T_world_camera;
-    const double angle_deg = core::RotationAngle(d.rotation()) * 180.0 / M_PI;
-    if (d.translation().norm() > options_.ambiguity_distance_m ||
-        angle_deg > options_.ambiguity_angle_deg) {
-      result.reason = "ambiguous: two places fit (" + std::to_string(best->inliers) + " and " +
-                      std::to_string(v.inliers) + " inliers, " +
-                      std::to_string(d.translation().norm()) + " m apart)";
-      return result;
-    }
+    if (&v != best && v.failure.empty()) others.push_back({v.T_world_camera, v.inliers});
   }
+  result.reason =
+      internal::AmbiguityReason(options_, {best->T_world_camera, best->inliers}, others);
+  if (!result.reason.empty()) return result;
+
   Verified fix = *best;
   const auto t_refine = Clock::now();
-  RefineWithLocalMap(*camera, features, query_bearing, query_ok, &fix);
+  RefineWithLocalMap(camera, features, query.bearing, query.bearing_ok, &fix);
   result.refine_ms = MsSince(t_refine);
-  const MapKeyframe& kf = keyframes_[best->entry].keyframe;
   result.localised = true;
   result.T_world_camera = fix.T_world_camera;
-  result.keyframe = kf.ref;
+  result.keyframe = keyframes_[best->entry].keyframe.ref;
   result.matches = fix.matches;
   result.inliers = fix.inliers;
   result.bow_score = fix.score;
@@ -671,6 +528,160 @@ StatusOr<RelocalisationResult> Relocaliser::LocaliseWith(
   result.depth_agreement = fix.depth_agreement;
   result.covariance = fix.covariance;
   return result;
+}
+
+std::vector<PlaceDatabase::Candidate> Relocaliser::FindCandidates(
+    const std::vector<uint32_t>& words, const std::optional<core::SE3>& prior_T_world_camera,
+    const std::string& room) const {
+  std::function<bool(size_t)> accept;
+  if (prior_T_world_camera || !room.empty()) {
+    accept = [&](size_t e) {
+      const MapKeyframe& kf = keyframes_[e].keyframe;
+      if (!room.empty() && kf.room != room) return false;
+      return !prior_T_world_camera ||
+             (kf.T_world_camera.translation() - prior_T_world_camera->translation()).norm() <=
+                 options_.prior_radius_m;
+    };
+  }
+  return database_.Query(MakeBowVector(*vocabulary_, words), options_.candidates, accept);
+}
+
+Relocaliser::Query Relocaliser::PrepareQuery(const core::CameraModel& camera,
+                                             const std::vector<Feature>& features,
+                                             const std::vector<uint32_t>& words) const {
+  Query query;
+  query.features = &features;
+  query.by_node.resize(features.size());
+  for (uint32_t i = 0; i < features.size(); ++i) {
+    query.by_node[i] = {vocabulary_->AncestorNode(words[i], options_.direct_index_levels_up), i};
+  }
+  std::sort(query.by_node.begin(), query.by_node.end());
+  query.bearing.resize(features.size());
+  query.bearing_ok.assign(features.size(), 0);
+  for (size_t i = 0; i < features.size(); ++i) {
+    query.bearing_ok[i] = camera.Unproject(features[i].uv.cast<double>(), &query.bearing[i]) &&
+                          query.bearing[i].z() > 1e-6;
+  }
+  query.focal_px = 0.5 * (camera.intrinsics().fx + camera.intrinsics().fy);
+  return query;
+}
+
+std::vector<Relocaliser::Match> Relocaliser::MatchDescriptors(const Query& query,
+                                                              const Entry& entry) const {
+  const std::vector<Feature>& features = *query.features;
+  const std::vector<Feature>& map_features = entry.keyframe.features;
+  // Nearest and second-nearest map feature of each query feature within its node.
+  std::vector<Match> matches;
+  size_t m = 0;
+  for (size_t q = 0; q < query.by_node.size();) {
+    const uint32_t node = query.by_node[q].first;
+    size_t q_end = q;
+    while (q_end < query.by_node.size() && query.by_node[q_end].first == node) ++q_end;
+    while (m < entry.by_node.size() && entry.by_node[m].first < node) ++m;
+    size_t m_end = m;
+    while (m_end < entry.by_node.size() && entry.by_node[m_end].first == node) ++m_end;
+    for (size_t a = q; a < q_end && m < m_end; ++a) {
+      const uint32_t qi = query.by_node[a].second;
+      if (!query.bearing_ok[qi]) continue;
+      int best = 257, second = 257;
+      uint32_t best_map = 0;
+      for (size_t b = m; b < m_end; ++b) {
+        const uint32_t mi = entry.by_node[b].second;
+        const int d = HammingDistance(features[qi].descriptor, map_features[mi].descriptor);
+        if (d < best) {
+          second = best;
+          best = d;
+          best_map = mi;
+        } else if (d < second) {
+          second = d;
+        }
+      }
+      if (best <= options_.max_descriptor_distance &&
+          (second > 256 || best < options_.ratio_test * second)) {
+        matches.push_back({qi, best_map, best});
+      }
+    }
+    q = q_end;
+  }
+  // One query feature per map feature: the closest.
+  std::sort(matches.begin(), matches.end(), [](const Match& a, const Match& b) {
+    return a.map < b.map || (a.map == b.map && a.distance < b.distance);
+  });
+  matches.erase(std::unique(matches.begin(), matches.end(),
+                            [](const Match& a, const Match& b) { return a.map == b.map; }),
+                matches.end());
+  return matches;
+}
+
+Relocaliser::Verified Relocaliser::Verify(const core::CameraModel& camera, const Query& query,
+                                          const PlaceDatabase::Candidate& candidate,
+                                          const std::vector<Match>& matches) const {
+  const std::vector<Feature>& features = *query.features;
+  const MapKeyframe& kf = keyframes_[candidate.entry].keyframe;
+  Verified v;
+  v.entry = candidate.entry;
+  v.score = candidate.score;
+  v.matches = static_cast<int>(matches.size());
+  std::vector<cv::Point3d> object;
+  std::vector<cv::Point2d> image;
+  std::vector<Eigen::Vector3d> p_world;
+  std::vector<Eigen::Vector2d> normalised, uv;
+  for (const Match& match : matches) {
+    const Eigen::Vector3d p = kf.T_world_camera * kf.features[match.map].p_cam.cast<double>();
+    const Eigen::Vector3d& b = query.bearing[match.query];
+    object.emplace_back(p.x(), p.y(), p.z());
+    image.emplace_back(b.x() / b.z(), b.y() / b.z());
+    p_world.push_back(p);
+    normalised.push_back(b.head<2>() / b.z());
+    uv.push_back(features[match.query].uv.cast<double>());
+  }
+  cv::Mat rvec, tvec;
+  std::vector<int> inliers;
+  const cv::Mat identity = cv::Mat::eye(3, 3, CV_64F);
+  bool solved = false;
+  try {
+    solved = cv::solvePnPRansac(object, image, identity, cv::noArray(), rvec, tvec, false,
+                                options_.ransac_iterations,
+                                static_cast<float>(options_.ransac_threshold_px / query.focal_px),
+                                0.999, inliers, cv::SOLVEPNP_AP3P);
+  } catch (const cv::Exception&) {
+    solved = false;  // Degenerate point sets (e.g. all collinear) throw inside OpenCV.
+  }
+  if (!solved || inliers.size() < 6) {
+    v.failure = "PnP found no consistent pose";
+    return v;
+  }
+  inliers = RefineFix(camera, p_world, normalised, uv, options_.ransac_threshold_px, inliers,
+                      FromRvecTvec(rvec, tvec), &v.T_world_camera);
+  internal::FixEvidence evidence;
+  evidence.matches = v.matches;
+  evidence.inliers = static_cast<int>(inliers.size());
+  std::vector<Eigen::Vector3d> in_world;
+  std::vector<Eigen::Vector2d> in_uv;
+  const core::SE3 T_camera_world = v.T_world_camera.Inverse();
+  for (int i : inliers) {
+    in_world.push_back(p_world[static_cast<size_t>(i)]);
+    in_uv.push_back(uv[static_cast<size_t>(i)]);
+    const Feature& qf = features[matches[static_cast<size_t>(i)].query];
+    if (qf.has_point()) {
+      ++evidence.with_depth;
+      const double z_fix = (T_camera_world * p_world[static_cast<size_t>(i)]).z();
+      const double z = qf.p_cam.z();
+      if (std::abs(z_fix - z) <= options_.depth_tolerance_m + options_.depth_tolerance_per_m * z) {
+        ++evidence.agreeing;
+      }
+    }
+  }
+  v.inliers = evidence.inliers;
+  Eigen::VectorXd residuals;
+  if (!in_world.empty() && Reproject(camera, v.T_world_camera, in_world, in_uv, &residuals)) {
+    v.rms_px = std::sqrt(residuals.squaredNorm() / static_cast<double>(in_world.size()));
+  }
+  v.depth_agreement =
+      evidence.with_depth > 0 ? static_cast<double>(evidence.agreeing) / evidence.with_depth : -1.0;
+  v.failure = internal::GateFailure(options_, evidence);
+  if (v.failure.empty()) v.covariance = FixCovariance(camera, v.T_world_camera, in_world, in_uv);
+  return v;
 }
 
 }  // namespace exo::pipeline::place

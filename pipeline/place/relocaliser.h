@@ -142,13 +142,30 @@ class Relocaliser {
     // (direct-index node, feature index), sorted; only features with a 3D point.
     std::vector<std::pair<uint32_t, uint32_t>> by_node;
   };
+  struct Query;
+  struct Match;
   struct Verified;
-  // Localise / LocaliseFeatures after their input checks, with the query's camera model.
+  // Localise / LocaliseFeatures after their input checks, with the query's camera model: the
+  // steps below in turn.
   StatusOr<RelocalisationResult> LocaliseWith(const core::CameraModel& camera,
                                               const std::vector<Feature>& features,
                                               const std::vector<uint32_t>& words,
                                               const std::optional<core::SE3>& prior_T_world_camera,
                                               const std::string& room) const;
+  // The places that look most alike (bag of words), within the prior's radius and the room.
+  std::vector<PlaceDatabase::Candidate> FindCandidates(
+      const std::vector<uint32_t>& words, const std::optional<core::SE3>& prior_T_world_camera,
+      const std::string& room) const;
+  // The query's features grouped by direct-index node, with their bearings.
+  Query PrepareQuery(const core::CameraModel& camera, const std::vector<Feature>& features,
+                     const std::vector<uint32_t>& words) const;
+  // Descriptor matches of the query with one keyframe: nearest within the node, ratio test, one
+  // query feature per map feature.
+  std::vector<Match> MatchDescriptors(const Query& query, const Entry& entry) const;
+  // PnP RANSAC on the matches, refinement, the query's depth against the fix, the gates.
+  Verified Verify(const core::CameraModel& camera, const Query& query,
+                  const PlaceDatabase::Candidate& candidate,
+                  const std::vector<Match>& matches) const;
   // Adds matches from the map points of the keyframes near the fix, projected with it, and
   // refines the fix on all of them (ORB-SLAM's search in the local map).
   void RefineWithLocalMap(const core::CameraModel& camera, const std::vector<Feature>& features,
