@@ -16,9 +16,9 @@ target_include_directories(exo_api_proto SYSTEM PUBLIC ${EXO_GEN_DIR})
 target_link_libraries(exo_api_proto PUBLIC protobuf::libprotobuf)
 
 exo_library(exo_api
-  SOURCES conversions.cc internal/parse_footprint.cc session_conversions.cc
+  SOURCES conversions.cc http_status.cc internal/parse_footprint.cc session_conversions.cc
   PUBLIC_DEPS exo_core exo_api_proto)
 
 exo_test(api_test
-  SOURCES conversions_test.cc
+  SOURCES conversions_test.cc http_status_test.cc
   DEPS exo_api)

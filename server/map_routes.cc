@@ -21,8 +21,6 @@
 namespace exo::server::internal {
 namespace {
 
-StatusOr<int64_t> MapId(const httplib::Request& req) { return ParseId(req.matches[1], "map id"); }
-
 // The 2nd and 98th percentiles of a grid's known heights (0, 0 when none is known).
 std::pair<double, double> HeightRange(const core::GridMap& grid) {
   if (!grid.HasLayer(pipeline::terrain::kElevation)) return {0.0, 0.0};

@@ -97,9 +97,6 @@ class MapServer {
   std::unique_ptr<Impl> impl_;
 };
 
-// The HTTP status for a Status code; the one place this mapping lives.
-int HttpStatusFor(StatusCode code);
-
 }  // namespace exo::server
 
 #endif  // EXO_SERVER_MAP_SERVER_H_

@@ -12,6 +12,7 @@
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
+#include "core/status_testing.h"
 #include "server/auth.h"
 #include "server/metrics.h"
 
@@ -30,21 +31,21 @@ class MapServerTest : public ::testing::Test {
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     auto store = storage::OpenSqliteMapStore((dir_ / "map.db").string());
-    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    EXO_ASSERT_OK(store);
     store_ = std::move(store).value();
     auto session = store_->BeginSession("home", {});
     core::KeyframeData kf;
     kf.intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 500, 500, 320, 240);
     kf.color = {"jpeg", "not-really-a-jpeg", 640, 480};
     kf.T_world_body = core::SE3(Eigen::Quaterniond::Identity(), Eigen::Vector3d(1, 2, 3));
-    ASSERT_TRUE(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}).ok());
-    ASSERT_TRUE(store_->CommitSession(*session, {}).ok());
-    ASSERT_TRUE(store_->BeginSession("empty", {}).ok());
+    EXO_ASSERT_OK(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}));
+    EXO_ASSERT_OK(store_->CommitSession(*session, {}));
+    EXO_ASSERT_OK(store_->BeginSession("empty", {}));
 
     ServerOptions options;
     options.port = 0;
     server_ = std::make_unique<MapServer>(store_.get(), options);
-    ASSERT_TRUE(server_->Start().ok());
+    EXO_ASSERT_OK(server_->Start());
     admin_token_ = NewToken(storage::TokenKind::kAdmin, {});
     client_ = std::make_unique<httplib::Client>("127.0.0.1", server_->port());
     client_->set_bearer_token_auth(admin_token_.c_str());
@@ -69,7 +70,7 @@ class MapServerTest : public ::testing::Test {
 
   api::v1::Error ErrorOf(const httplib::Result& result) {
     api::v1::Error error;
-    EXPECT_TRUE(api::FromJson(result->body, &error).ok()) << result->body;
+    EXO_EXPECT_OK(api::FromJson(result->body, &error)) << result->body;
     return error;
   }
 
@@ -85,11 +86,11 @@ TEST_F(MapServerTest, NegotiatesJsonAndProtobuf) {
   ASSERT_TRUE(json);
   ASSERT_EQ(json->status, 200);
   api::v1::MapDetail from_json;
-  ASSERT_TRUE(api::FromJson(json->body, &from_json).ok());
+  EXO_ASSERT_OK(api::FromJson(json->body, &from_json));
   auto binary = client_->Get("/v1/maps/1", {{"Accept", "application/x-protobuf"}});
   ASSERT_TRUE(binary);
   api::v1::MapDetail from_binary;
-  ASSERT_TRUE(api::FromBinary(binary->body, &from_binary).ok());
+  EXO_ASSERT_OK(api::FromBinary(binary->body, &from_binary));
   EXPECT_EQ(from_json.SerializeAsString(), from_binary.SerializeAsString());
   ASSERT_EQ(from_binary.trajectory_size(), 1);
   EXPECT_DOUBLE_EQ(from_binary.trajectory(0).t_world_body().ty(), 2.0);
@@ -101,7 +102,7 @@ TEST_F(MapServerTest, MapWithoutVersionsHasEmptyDetail) {
   ASSERT_TRUE(response);
   ASSERT_EQ(response->status, 200);
   api::v1::MapDetail detail;
-  ASSERT_TRUE(api::FromJson(response->body, &detail).ok());
+  EXO_ASSERT_OK(api::FromJson(response->body, &detail));
   EXPECT_EQ(detail.summary().name(), "empty");
   EXPECT_EQ(detail.keyframes_size(), 0);
   EXPECT_EQ(client_->Get("/v1/maps/2?version=1")->status, 404);
@@ -149,7 +150,7 @@ TEST_F(MapServerTest, OversizedBodyIsRejected) {
   options.port = 0;
   options.max_body_bytes = 1024;
   MapServer small(store_.get(), options);
-  ASSERT_TRUE(small.Start().ok());
+  EXO_ASSERT_OK(small.Start());
   httplib::Client client("127.0.0.1", small.port());
   auto response = client.Post("/v1/maps", std::string(4096, 'x'), "application/json");
   ASSERT_TRUE(response);
@@ -172,12 +173,12 @@ TEST_F(MapServerTest, UnsafeRequestShapesAreRefusedBeforeTheLibraryHandlesThem) 
 // A map "rooms" (id 3) with one room: floor at 0 m on x < 0.4 m, a 0.3 m platform beyond.
 int64_t AddRoomWithTerrain(storage::MapStore* store) {
   auto session = store->BeginSession("rooms", {});
-  EXPECT_TRUE(session.ok());
+  EXO_EXPECT_OK(session);
   core::KeyframeData kf;
   kf.intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 500, 500, 320, 240);
   kf.color = {"jpeg", "not-really-a-jpeg", 640, 480};
   kf.T_world_body = core::SE3(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.2, 0.4, 0.9));
-  EXPECT_TRUE(store->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}).ok());
+  EXO_EXPECT_OK(store->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}));
   core::GridMap grid(0.02, 40, 40, Eigen::Vector2d::Zero());
   grid.AddLayer("elevation", 0.0f);
   for (int i = 20; i < 40; ++i) {
@@ -185,7 +186,7 @@ int64_t AddRoomWithTerrain(storage::MapStore* store) {
   }
   core::VersionRequest request;
   request.rooms.push_back({0, "kitchen", 0, {{*session, 0}}, grid});
-  EXPECT_TRUE(store->CommitSession(*session, request).ok());
+  EXO_EXPECT_OK(store->CommitSession(*session, request));
   return store->FindMap("rooms")->id;
 }
 
@@ -196,7 +197,7 @@ TEST_F(MapServerTest, ServesRoomsAndTheirTerrainForAPatientsStepHeight) {
   ASSERT_TRUE(listed);
   ASSERT_EQ(listed->status, 200) << listed->body;
   api::v1::RoomList rooms;
-  ASSERT_TRUE(api::FromJson(listed->body, &rooms).ok());
+  EXO_ASSERT_OK(api::FromJson(listed->body, &rooms));
   ASSERT_EQ(rooms.rooms_size(), 1);
   const api::v1::Room& room = rooms.rooms(0);
   EXPECT_EQ(room.label(), "kitchen");
@@ -222,7 +223,7 @@ TEST_F(MapServerTest, ServesRoomsAndTheirTerrainForAPatientsStepHeight) {
     EXPECT_TRUE(r);
     EXPECT_EQ(r->status, 200) << r->body;
     api::v1::TerrainGrid grid;
-    EXPECT_TRUE(api::FromBinary(r->body, &grid).ok());
+    EXO_EXPECT_OK(api::FromBinary(r->body, &grid));
     EXPECT_EQ(grid.values_size(), 40 * 40);
     return grid;
   };
@@ -299,17 +300,6 @@ TEST_F(MapServerTest, MetricsCountRequestsByRouteAndStatus) {
   EXPECT_EQ(text.find("a\"b"), std::string::npos);  // No client text in a label.
 }
 
-TEST(HttpStatusTest, OneMappingForEveryCode) {
-  EXPECT_EQ(HttpStatusFor(StatusCode::kInvalidArgument), 400);
-  EXPECT_EQ(HttpStatusFor(StatusCode::kUnauthenticated), 401);
-  EXPECT_EQ(HttpStatusFor(StatusCode::kPermissionDenied), 403);
-  EXPECT_EQ(HttpStatusFor(StatusCode::kNotFound), 404);
-  EXPECT_EQ(HttpStatusFor(StatusCode::kAlreadyExists), 409);
-  EXPECT_EQ(HttpStatusFor(StatusCode::kResourceExhausted), 429);
-  EXPECT_EQ(HttpStatusFor(StatusCode::kUnavailable), 503);
-  EXPECT_EQ(HttpStatusFor(StatusCode::kInternal), 500);
-}
-
 TEST(ServerOptionsTest, Validates) {
   ServerOptions options;
   options.port = 70000;
@@ -332,23 +322,23 @@ TEST_F(MapServerTest, ServesVersionsTheirContentAndTheirDifference) {
   kf.intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 500, 500, 320, 240);
   kf.color = {"jpeg", "second", 640, 480};
   kf.T_world_body = core::SE3(Eigen::Quaterniond::Identity(), Eigen::Vector3d(4, 2, 3));
-  ASSERT_TRUE(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}).ok());
+  EXO_ASSERT_OK(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}));
   StatusOr<int64_t> pending = store_->CommitSession(*session, {});
-  ASSERT_TRUE(pending.ok());
+  EXO_ASSERT_OK(pending);
   // Pending until merged: a merge (here of the poses as they are) makes the served version.
   storage::VersionWrite merge;
   merge.parent_ids = {store_->GetVersion(1, std::nullopt)->id, *pending};
   const StatusOr<std::vector<storage::KeyframeRecord>> keyframes_of =
       store_->ListKeyframes(1, *pending);
-  ASSERT_TRUE(keyframes_of.ok());
+  EXO_ASSERT_OK(keyframes_of);
   for (const storage::KeyframeRecord& k : *keyframes_of) {
     merge.content.poses.push_back({{k.session_id, k.seq}, k.T_world_body});
   }
   StatusOr<int64_t> second = store_->WriteVersion(1, merge);
-  ASSERT_TRUE(second.ok()) << second.status().ToString();
+  EXO_ASSERT_OK(second);
 
   api::v1::VersionList versions;
-  ASSERT_TRUE(api::FromJson(client_->Get("/v1/maps/1/versions")->body, &versions).ok());
+  EXO_ASSERT_OK(api::FromJson(client_->Get("/v1/maps/1/versions")->body, &versions));
   ASSERT_EQ(versions.versions_size(), 3);
   ASSERT_EQ(versions.versions(1).parent_ids_size(), 1);
   EXPECT_EQ(versions.versions(1).parent_ids(0), versions.versions(0).id());
@@ -370,7 +360,7 @@ TEST_F(MapServerTest, ServesVersionsTheirContentAndTheirDifference) {
   EXPECT_DOUBLE_EQ(trajectory.sessions(1).poses(0).t_world_body().tx(), 4.0);
 
   api::v1::PoseGraph graph;
-  ASSERT_TRUE(api::FromJson(client_->Get("/v1/maps/1/versions/latest/graph")->body, &graph).ok());
+  EXO_ASSERT_OK(api::FromJson(client_->Get("/v1/maps/1/versions/latest/graph")->body, &graph));
   EXPECT_EQ(graph.nodes_size(), 2);
 
   const std::string first = std::to_string(versions.versions(0).id());

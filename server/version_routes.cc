@@ -12,8 +12,6 @@
 namespace exo::server::internal {
 namespace {
 
-StatusOr<int64_t> MapId(const httplib::Request& req) { return ParseId(req.matches[1], "map id"); }
-
 // A version from a route capture: an id or "latest".
 StatusOr<storage::VersionRecord> VersionOf(storage::MapStore* store, int64_t map_id,
                                            const std::string& capture) {

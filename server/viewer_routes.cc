@@ -22,8 +22,6 @@ namespace {
 
 namespace terrain = pipeline::terrain;
 
-StatusOr<int64_t> MapId(const httplib::Request& req) { return ParseId(req.matches[1], "map id"); }
-
 // The stored profile, or the paper's defaults when the home has none.
 StatusOr<api::v1::PatientProfile> LoadProfile(storage::MapStore* store, int64_t map_id) {
   api::v1::PatientProfile out;

@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "api/conversions.h"
+#include "api/http_status.h"
 #include "api/session_conversions.h"
 
 // Last: <resolv.h>, which httplib.h includes, defines a macro `_res` that breaks Eigen.
@@ -23,38 +24,6 @@ constexpr char kProtobuf[] = "application/x-protobuf";
 
 // What a failed attempt means for the next one.
 enum class Retry { kNo, kIfNotSent, kYes };
-
-StatusCode CodeOfHttp(int status) {
-  switch (status) {
-    case 400:
-    case 411:
-    case 413:
-    case 415:
-    case 416:
-    case 431:
-      return StatusCode::kInvalidArgument;
-    case 401:
-      return StatusCode::kUnauthenticated;
-    case 403:
-      return StatusCode::kPermissionDenied;
-    case 404:
-      return StatusCode::kNotFound;
-    case 409:
-      return StatusCode::kAlreadyExists;
-    case 412:
-      return StatusCode::kFailedPrecondition;
-    case 429:
-      return StatusCode::kResourceExhausted;
-    case 501:
-      return StatusCode::kUnimplemented;
-    case 503:
-      return StatusCode::kUnavailable;
-    case 504:
-      return StatusCode::kDeadlineExceeded;
-    default:
-      return status >= 500 ? StatusCode::kInternal : StatusCode::kInvalidArgument;
-  }
-}
 
 }  // namespace
 
@@ -126,7 +95,7 @@ class DeviceClient::Impl {
         std::string message = api::FromBinary(result->body, &error).ok() && !error.message().empty()
                                   ? error.message()
                                   : "HTTP " + std::to_string(result->status);
-        last = Status(CodeOfHttp(result->status), message);
+        last = Status(api::StatusCodeForHttp(result->status), message);
         // The server's fault or overload: worth another try when the request may be repeated.
         const bool transient = result->status >= 500 || result->status == 429;
         again = transient && retry == Retry::kYes;

@@ -13,6 +13,7 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "core/status_testing.h"
 #include "pipeline/place/features.h"
 #include "pipeline/place/localiser.h"
 #include "pipeline/place/place_database.h"
@@ -28,7 +29,7 @@ const std::string kKitchen = std::string(EXO_SHARED_DATA_DIR) + "/7scenes-redkit
 std::shared_ptr<const Vocabulary> ShippedVocabulary() {
   static const std::shared_ptr<const Vocabulary> vocabulary = [] {
     StatusOr<Vocabulary> v = Vocabulary::Load(kVocabulary);
-    EXPECT_TRUE(v.ok()) << v.status().message();
+    EXO_EXPECT_OK(v);
     return v.ok() ? std::make_shared<const Vocabulary>(std::move(*v)) : nullptr;
   }();
   return vocabulary;
@@ -60,7 +61,7 @@ TEST(FeaturesTest, EncodeDecodeRoundTripsWithinTheCodecsResolution) {
   EXPECT_EQ(blob.codec, "orb-v1");
   EXPECT_EQ(blob.bytes.size(), 4 + 43 * features.size());  // The header's documented layout.
   StatusOr<std::vector<Feature>> decoded = DecodeFeatures(blob);
-  ASSERT_TRUE(decoded.ok()) << decoded.status().message();
+  EXO_ASSERT_OK(decoded);
   ASSERT_EQ(decoded->size(), features.size());
   for (size_t i = 0; i < features.size(); ++i) {
     const Feature& a = features[i];
@@ -99,10 +100,10 @@ TEST(FeaturesTest, DepthGivesCameraFramePointsAndBadInputIsAnError) {
   cv::Mat depth(240, 320, CV_16UC1, cv::Scalar(2000));  // Half resolution, 1 mm units.
   StatusOr<std::unique_ptr<core::CameraModel>> camera =
       core::CreateCameraModel(core::CameraIntrinsics::Pinhole(640, 480, 500, 500, 320, 240));
-  ASSERT_TRUE(camera.ok());
+  EXO_ASSERT_OK(camera);
   StatusOr<std::vector<Feature>> features =
       ExtractFeatures(image, depth, 1e-3, **camera, FeatureOptions{});
-  ASSERT_TRUE(features.ok()) << features.status().message();
+  EXO_ASSERT_OK(features);
   ASSERT_GT(features->size(), 500u);
   for (const Feature& f : *features) {
     ASSERT_TRUE(f.has_point());
@@ -119,7 +120,7 @@ TEST(FeaturesTest, DepthGivesCameraFramePointsAndBadInputIsAnError) {
   // A black frame has no features, and that is not an error.
   const cv::Mat black(480, 640, CV_8UC1, cv::Scalar(0));
   StatusOr<std::vector<Feature>> none = ExtractFeatures(black, depth, 1e-3, **camera, {});
-  ASSERT_TRUE(none.ok());
+  EXO_ASSERT_OK(none);
   EXPECT_TRUE(none->empty());
 }
 
@@ -128,7 +129,7 @@ TEST(FeaturesTest, DepthGivesCameraFramePointsAndBadInputIsAnError) {
 TEST(FeaturesTest, LevelByLevelDetectionIsOpenCvsOrbBitForBit) {
   StatusOr<std::unique_ptr<core::CameraModel>> camera =
       core::CreateCameraModel(core::CameraIntrinsics::Pinhole(640, 480, 525, 525, 320, 240));
-  ASSERT_TRUE(camera.ok());
+  EXO_ASSERT_OK(camera);
   for (const char* frame : {"000000", "000300", "000930"}) {
     const cv::Mat grey =
         cv::imread(kKitchen + "/rgb/frame-" + frame + ".color.jpg", cv::IMREAD_GRAYSCALE);
@@ -144,7 +145,7 @@ TEST(FeaturesTest, LevelByLevelDetectionIsOpenCvsOrbBitForBit) {
       cv::Mat descriptors;
       orb->detectAndCompute(grey, cv::noArray(), keypoints, descriptors);
       StatusOr<std::vector<Feature>> features = DetectFeatures(grey, **camera, options);
-      ASSERT_TRUE(features.ok()) << features.status().message();
+      EXO_ASSERT_OK(features);
       ASSERT_EQ(features->size(), keypoints.size()) << frame;
       ASSERT_GT(keypoints.size(), 400u) << frame;
       for (size_t i = 0; i < keypoints.size(); ++i) {
@@ -179,7 +180,7 @@ TEST(VocabularyTest, TrainingSeparatesClustersAndSerialisationRoundTrips) {
   options.branching = 4;
   options.levels = 3;
   StatusOr<Vocabulary> v = Vocabulary::Train(images, options);
-  ASSERT_TRUE(v.ok()) << v.status().message();
+  EXO_ASSERT_OK(v);
   EXPECT_LE(v->word_count(), 64u);  // At most k^L leaves.
   EXPECT_GE(v->word_count(), 20u);  // At least one word per true cluster.
   // Copies of one centre share a word far more often than copies of different centres. Random
@@ -194,7 +195,7 @@ TEST(VocabularyTest, TrainingSeparatesClustersAndSerialisationRoundTrips) {
 
   const std::string bytes = v->Serialise();
   StatusOr<Vocabulary> parsed = Vocabulary::Parse(bytes);
-  ASSERT_TRUE(parsed.ok()) << parsed.status().message();
+  EXO_ASSERT_OK(parsed);
   EXPECT_EQ(parsed->id(), v->id());
   EXPECT_EQ(parsed->word_count(), v->word_count());
   for (int c = 0; c < 20; ++c) {
@@ -209,7 +210,7 @@ TEST(VocabularyTest, TrainingSeparatesClustersAndSerialisationRoundTrips) {
 TEST(VocabularyTest, DamagedFilesAreRefused) {
   std::vector<Descriptor> centres;
   StatusOr<Vocabulary> v = Vocabulary::Train(ClusteredImages(&centres), {});
-  ASSERT_TRUE(v.ok());
+  EXO_ASSERT_OK(v);
   const std::string bytes = v->Serialise();
   for (size_t at : {size_t{0}, size_t{9}, bytes.size() / 2, bytes.size() - 1}) {
     std::string damaged = bytes;
@@ -227,7 +228,7 @@ TEST(VocabularyTest, ShippedVocabularyLoadsInWellUnderASecond) {
   const auto t0 = std::chrono::steady_clock::now();
   StatusOr<Vocabulary> v = Vocabulary::Load(kVocabulary);
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  ASSERT_TRUE(v.ok()) << v.status().message();
+  EXO_ASSERT_OK(v);
   EXPECT_GT(v->word_count(), 5000u);  // k = 10, L = 4 trained on 270k descriptors: ~10^4 words.
   EXPECT_EQ(v->branching(), 10);
   EXPECT_EQ(v->levels(), 4);
@@ -239,7 +240,7 @@ TEST(VocabularyTest, ShippedVocabularyLoadsInWellUnderASecond) {
 TEST(BowTest, ScoresMatchHandComputedValues) {
   std::vector<Descriptor> centres;
   StatusOr<Vocabulary> v = Vocabulary::Train(ClusteredImages(&centres), {});
-  ASSERT_TRUE(v.ok());
+  EXO_ASSERT_OK(v);
   BowVector a, b;
   a.words = {1, 2, 5};
   a.weights = {0.5f, 0.25f, 0.25f};
@@ -265,7 +266,7 @@ TEST(BowTest, ScoresMatchHandComputedValues) {
   // Words survive the payload codec and are refused with another vocabulary.
   const core::Blob blob = EncodeWords(*v, {w0, w1, w0});
   StatusOr<std::vector<uint32_t>> words = DecodeWords(blob, *v);
-  ASSERT_TRUE(words.ok());
+  EXO_ASSERT_OK(words);
   EXPECT_EQ(*words, (std::vector<uint32_t>{w0, w1, w0}));
   auto shipped = ShippedVocabulary();
   ASSERT_TRUE(shipped);

@@ -6,6 +6,7 @@
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
+#include "api/http_status.h"
 #include "server/internal/response_cache.h"
 #include "server/map_server.h"
 
@@ -62,7 +63,7 @@ void ReplyError(const httplib::Request& req, httplib::Response& res, const Statu
   // Internal details (SQL, file paths) stay in the server's log, not in the client's answer.
   const bool internal =
       status.code() == StatusCode::kInternal || status.code() == StatusCode::kDataLoss;
-  ReplyHttpError(req, res, HttpStatusFor(status.code()), StatusCodeName(status.code()),
+  ReplyHttpError(req, res, api::HttpStatusFor(status.code()), StatusCodeName(status.code()),
                  internal ? "internal error; the server log has the details" : status.message());
   if (internal) std::fprintf(stderr, "exosense serve: %s\n", status.ToString().c_str());
 }

@@ -44,6 +44,10 @@ void KeepInCache(ResponseCache* cache, const std::string& key, const httplib::Re
 
 // A decimal id from a route capture or query value (1..2^63-1).
 StatusOr<int64_t> ParseId(const std::string& text, std::string_view what);
+// The map id of a route under /v1/maps/{id} (the first capture).
+inline StatusOr<int64_t> MapId(const httplib::Request& req) {
+  return ParseId(req.matches[1], "map id");
+}
 // A room id (0..2^31-1); past int32 is NotFound.
 StatusOr<int32_t> ParseRoomId(const std::string& text);
 // ?version=V|latest (absent = latest).
