@@ -139,89 +139,83 @@ Status SimOptions::Validate() const {
   return gait.Validate();
 }
 
-StatusOr<SimResult> SimulateSequence(const SimOptions& options) {
-  EXO_RETURN_IF_ERROR(options.Validate());
-  EXO_ASSIGN_OR_RETURN(const SceneSpec scene, LoadScene(options.scene));
-  if (static_cast<size_t>(options.session) >= scene.routes.size()) {
-    return InvalidArgumentError("scene '" + scene.name + "' has " +
-                                std::to_string(scene.routes.size()) +
-                                " routes; --session must be below that");
-  }
-  EXO_ASSIGN_OR_RETURN(const RigSpec rig, MakeRig(options.rig));
-  EXO_ASSIGN_OR_RETURN(
-      const GaitTrajectory gait,
-      GaitTrajectory::Create(scene.routes[static_cast<size_t>(options.session)], options.gait));
-  const double duration =
-      options.duration_s > 0 ? std::min(options.duration_s, gait.duration_s()) : gait.duration_s();
-  const fs::path out(options.out_dir);
-  std::error_code ec;
-  if (fs::exists(out, ec) && !fs::is_empty(out, ec)) {
-    return AlreadyExistsError("output folder '" + options.out_dir + "' exists and is not empty");
-  }
-  fs::create_directories(out / "groundtruth", ec);
-  if (ec) return InvalidArgumentError("cannot create '" + options.out_dir + "': " + ec.message());
-  auto progress = [&](double fraction, const std::string& what) {
+namespace {
+
+// What every step of a simulation reads.
+struct SimRun {
+  const SimOptions& options;
+  const SceneSpec& scene;
+  const RigSpec& rig;
+  const GaitTrajectory& gait;
+  const fs::path out;
+  const double duration_s;
+  void Progress(double fraction, const std::string& what) const {
     if (options.progress) options.progress(fraction, what);
-  };
+  }
+};
 
-  const SceneGeometry geometry = BuildGeometry(scene);
-  const Raycaster raycaster(geometry);
-
-  // Cameras and their frame times.
-  std::vector<std::unique_ptr<core::CameraModel>> models;
-  std::vector<std::vector<double>> times(rig.cameras.size());
-  std::vector<CameraJob> jobs;
-  for (size_t c = 0; c < rig.cameras.size(); ++c) {
-    const RigCamera& cam = rig.cameras[c];
-    EXO_ASSIGN_OR_RETURN(auto model, core::CreateCameraModel(cam.intrinsics));
-    models.push_back(std::move(model));
-    fs::create_directories(out / cam.name / (cam.rgbd ? "color" : ""), ec);
-    if (cam.rgbd) fs::create_directories(out / cam.name / "depth", ec);
+// Each camera's frame times over the walk, and the folders its images go to.
+std::vector<std::vector<double>> PlanFrames(const SimRun& run) {
+  std::vector<std::vector<double>> times(run.rig.cameras.size());
+  std::error_code ec;
+  for (size_t c = 0; c < run.rig.cameras.size(); ++c) {
+    const RigCamera& cam = run.rig.cameras[c];
+    fs::create_directories(run.out / cam.name / (cam.rgbd ? "color" : ""), ec);
+    if (cam.rgbd) fs::create_directories(run.out / cam.name / "depth", ec);
     for (size_t i = 0;; ++i) {
       const double t = static_cast<double>(i) / cam.rate_hz;
-      if (t > duration + 1e-9) break;
+      if (t > run.duration_s + 1e-9) break;
       times[c].push_back(t);
-      jobs.push_back({c, i, t});
     }
   }
+  return times;
+}
 
-  // Render in parallel; every frame's noise is seeded by (seed, camera, frame).
+// Renders and writes one frame: its noise is seeded by (seed, camera, frame).
+Status RenderFrame(const SimRun& run, const Raycaster& raycaster, const core::CameraModel& model,
+                   const CameraJob& job) {
+  const RigCamera& cam = run.rig.cameras[job.camera];
+  const core::SE3 T_world_camera = run.gait.Evaluate(job.t_s).T_world_body * cam.T_body_sensor;
+  RenderOptions render;
+  render.threads = 1;
+  render.exposure = 1.0 + run.options.exposure_variation * std::sin(2 * M_PI * job.t_s / 7.0);
+  if (run.options.motion_blur) {
+    for (double dt : {-0.5 * kExposureTime_s, 0.0, 0.5 * kExposureTime_s}) {
+      render.blur_T_world_camera.push_back(run.gait.Evaluate(job.t_s + dt).T_world_body *
+                                           cam.T_body_sensor);
+    }
+  }
+  RenderedView view = Render(raycaster, model, T_world_camera, render);
+  std::mt19937_64 rng(FrameSeed(run.options.seed, job.camera, job.frame));
+  if (!cam.rgbd) {
+    cv::Mat grey = ToGrey(view.color);
+    AddImageNoise(grey, cam.image_noise_sigma, rng);
+    return WriteImage(run.out / cam.name / FrameName(job.frame, "png"), grey, FramePngParams());
+  }
+  AddImageNoise(view.color, cam.image_noise_sigma, rng);
+  const cv::Mat depth = ApplyDepthNoise(view.depth_m, cam.depth_noise, cam.depth_scale_m, rng);
+  EXO_RETURN_IF_ERROR(WriteImage(run.out / cam.name / "color" / FrameName(job.frame, "jpg"),
+                                 view.color, {cv::IMWRITE_JPEG_QUALITY, 92}));
+  return WriteImage(run.out / cam.name / "depth" / FrameName(job.frame, "png"), depth,
+                    FramePngParams());
+}
+
+// Every camera's frames, on options.threads threads; the first error stops the rest.
+Status RenderFrames(const SimRun& run, const Raycaster& raycaster,
+                    const std::vector<std::vector<double>>& times) {
+  std::vector<std::unique_ptr<core::CameraModel>> models;
+  std::vector<CameraJob> jobs;
+  for (size_t c = 0; c < run.rig.cameras.size(); ++c) {
+    EXO_ASSIGN_OR_RETURN(auto model, core::CreateCameraModel(run.rig.cameras[c].intrinsics));
+    models.push_back(std::move(model));
+    for (size_t i = 0; i < times[c].size(); ++i) jobs.push_back({c, i, times[c][i]});
+  }
   std::atomic<size_t> next{0}, done{0};
   std::mutex error_mutex;
   Status first_error;
   auto worker = [&] {
-    RenderOptions render;
-    render.threads = 1;
     for (size_t k = next++; k < jobs.size(); k = next++) {
-      const CameraJob& job = jobs[k];
-      const RigCamera& cam = rig.cameras[job.camera];
-      const core::SE3 T_world_camera = gait.Evaluate(job.t_s).T_world_body * cam.T_body_sensor;
-      render.exposure = 1.0 + options.exposure_variation * std::sin(2 * M_PI * job.t_s / 7.0);
-      render.blur_T_world_camera.clear();
-      if (options.motion_blur) {
-        for (double dt : {-0.5 * kExposureTime_s, 0.0, 0.5 * kExposureTime_s}) {
-          render.blur_T_world_camera.push_back(gait.Evaluate(job.t_s + dt).T_world_body *
-                                               cam.T_body_sensor);
-        }
-      }
-      RenderedView view = Render(raycaster, *models[job.camera], T_world_camera, render);
-      std::mt19937_64 rng(FrameSeed(options.seed, job.camera, job.frame));
-      Status status;
-      if (cam.rgbd) {
-        AddImageNoise(view.color, cam.image_noise_sigma, rng);
-        const cv::Mat depth =
-            ApplyDepthNoise(view.depth_m, cam.depth_noise, cam.depth_scale_m, rng);
-        status = WriteImage(out / cam.name / "color" / FrameName(job.frame, "jpg"), view.color,
-                            {cv::IMWRITE_JPEG_QUALITY, 92});
-        if (status.ok()) {
-          status = WriteImage(out / cam.name / "depth" / FrameName(job.frame, "png"), depth,
-                              FramePngParams());
-        }
-      } else {
-        cv::Mat grey = ToGrey(view.color);
-        AddImageNoise(grey, cam.image_noise_sigma, rng);
-        status = WriteImage(out / cam.name / FrameName(job.frame, "png"), grey, FramePngParams());
-      }
+      const Status status = RenderFrame(run, raycaster, *models[jobs[k].camera], jobs[k]);
       if (!status.ok()) {
         std::lock_guard<std::mutex> lock(error_mutex);
         if (first_error.ok()) first_error = status;
@@ -231,18 +225,21 @@ StatusOr<SimResult> SimulateSequence(const SimOptions& options) {
     }
   };
   std::vector<std::thread> workers;
-  for (int i = 0; i < options.threads; ++i) workers.emplace_back(worker);
+  for (int i = 0; i < run.options.threads; ++i) workers.emplace_back(worker);
   while (done < jobs.size() && first_error.ok()) {
-    progress(0.9 * static_cast<double>(done) / std::max<size_t>(1, jobs.size()), "rendering");
+    run.Progress(0.9 * static_cast<double>(done) / std::max<size_t>(1, jobs.size()), "rendering");
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
   }
   for (std::thread& w : workers) w.join();
-  EXO_RETURN_IF_ERROR(first_error);
+  return first_error;
+}
 
-  // Frame lists, per-sensor ground-truth poses, manifest.
+// Each camera's frame list and ground-truth poses; their manifest entries.
+StatusOr<Json> WriteCameraStreams(const SimRun& run,
+                                  const std::vector<std::vector<double>>& times) {
   Json sensors = Json::array();
-  for (size_t c = 0; c < rig.cameras.size(); ++c) {
-    const RigCamera& cam = rig.cameras[c];
+  for (size_t c = 0; c < run.rig.cameras.size(); ++c) {
+    const RigCamera& cam = run.rig.cameras[c];
     std::string frames = "# t " + std::string(cam.rgbd ? "color depth" : "image") + "\n";
     core::Trajectory poses;
     char buffer[128];
@@ -255,11 +252,12 @@ StatusOr<SimResult> SimulateSequence(const SimOptions& options) {
       } else {
         frames += " " + cam.name + "/" + FrameName(i, "png") + "\n";
       }
-      poses.push_back({times[c][i], gait.Evaluate(times[c][i]).T_world_body * cam.T_body_sensor});
+      poses.push_back(
+          {times[c][i], run.gait.Evaluate(times[c][i]).T_world_body * cam.T_body_sensor});
     }
-    EXO_RETURN_IF_ERROR(WriteText(out / cam.name / "frames.txt", frames));
+    EXO_RETURN_IF_ERROR(WriteText(run.out / cam.name / "frames.txt", frames));
     EXO_RETURN_IF_ERROR(core::WriteTumTrajectory(
-        (out / "groundtruth" / ("T_world_" + cam.name + ".txt")).string(), poses));
+        (run.out / "groundtruth" / ("T_world_" + cam.name + ".txt")).string(), poses));
     Json sensor = {{"name", cam.name},
                    {"kind", cam.rgbd ? "rgbd" : "camera"},
                    {"rate_hz", cam.rate_hz},
@@ -273,43 +271,120 @@ StatusOr<SimResult> SimulateSequence(const SimOptions& options) {
     }
     sensors.push_back(std::move(sensor));
   }
+  return sensors;
+}
 
-  progress(0.92, "imu");
+struct ImuWritten {
+  size_t samples = 0;
+  double path_length_m = 0.0;
+  Json sensor;  // Its manifest entry.
+};
+
+// The IMU's samples and the body's ground truth at their times.
+StatusOr<ImuWritten> WriteImu(const SimRun& run) {
   ImuSimOptions imu_options;
-  imu_options.rate_hz = rig.imu_rate_hz;
-  imu_options.noise = rig.imu_noise;
-  imu_options.seed = options.seed;
-  std::vector<core::ImuSample> imu = SimulateImu(gait, imu_options);
-  while (!imu.empty() && imu.back().timestamp_s > duration + 1e-9) imu.pop_back();
-  fs::create_directories(out / "imu0", ec);
+  imu_options.rate_hz = run.rig.imu_rate_hz;
+  imu_options.noise = run.rig.imu_noise;
+  imu_options.seed = run.options.seed;
+  std::vector<core::ImuSample> imu = SimulateImu(run.gait, imu_options);
+  while (!imu.empty() && imu.back().timestamp_s > run.duration_s + 1e-9) imu.pop_back();
+  std::error_code ec;
+  fs::create_directories(run.out / "imu0", ec);
   std::string imu_text = "# t gx gy gz ax ay az (rad/s, m/s^2, body = IMU frame)\n";
   core::Trajectory body;
-  double path_length = 0.0;
+  ImuWritten written;
   for (const core::ImuSample& s : imu) {
     char line[256];
     std::snprintf(line, sizeof(line), "%.6f %.9f %.9f %.9f %.9f %.9f %.9f\n", s.timestamp_s,
                   s.gyro_rad_s.x(), s.gyro_rad_s.y(), s.gyro_rad_s.z(), s.accel_m_s2.x(),
                   s.accel_m_s2.y(), s.accel_m_s2.z());
     imu_text += line;
-    body.push_back({s.timestamp_s, gait.Evaluate(s.timestamp_s).T_world_body});
+    body.push_back({s.timestamp_s, run.gait.Evaluate(s.timestamp_s).T_world_body});
     if (body.size() > 1) {
-      path_length += (body.back().T_world_body.translation() -
-                      body[body.size() - 2].T_world_body.translation())
-                         .norm();
+      written.path_length_m += (body.back().T_world_body.translation() -
+                                body[body.size() - 2].T_world_body.translation())
+                                   .norm();
     }
   }
-  EXO_RETURN_IF_ERROR(WriteText(out / "imu0" / "imu.csv", imu_text));
-  EXO_RETURN_IF_ERROR(core::WriteTumTrajectory((out / "groundtruth.txt").string(), body));
-  const core::ImuNoise& n = rig.imu_noise;
-  sensors.push_back({{"name", "imu0"},
-                     {"kind", "imu"},
-                     {"rate_hz", rig.imu_rate_hz},
-                     {"noise",
-                      {{"gyro_noise_density", n.gyro_noise_density},
-                       {"gyro_random_walk", n.gyro_random_walk},
-                       {"accel_noise_density", n.accel_noise_density},
-                       {"accel_random_walk", n.accel_random_walk}}},
-                     {"samples", "imu0/imu.csv"}});
+  EXO_RETURN_IF_ERROR(WriteText(run.out / "imu0" / "imu.csv", imu_text));
+  EXO_RETURN_IF_ERROR(core::WriteTumTrajectory((run.out / "groundtruth.txt").string(), body));
+  const core::ImuNoise& n = run.rig.imu_noise;
+  written.samples = imu.size();
+  written.sensor = {{"name", "imu0"},
+                    {"kind", "imu"},
+                    {"rate_hz", run.rig.imu_rate_hz},
+                    {"noise",
+                     {{"gyro_noise_density", n.gyro_noise_density},
+                      {"gyro_random_walk", n.gyro_random_walk},
+                      {"accel_noise_density", n.accel_noise_density},
+                      {"accel_random_walk", n.accel_random_walk}}},
+                    {"samples", "imu0/imu.csv"}};
+  return written;
+}
+
+// Room labels at the frame times of the first camera (RGB-D when the rig has one).
+Status WriteRoomLabels(const SimRun& run, const std::vector<std::vector<double>>& times) {
+  size_t label_camera = 0;
+  for (size_t c = 0; c < run.rig.cameras.size(); ++c) {
+    if (run.rig.cameras[c].rgbd) {
+      label_camera = c;
+      break;
+    }
+  }
+  std::string labels = "# t room_index room_type floor (room of the body; -1 none)\n";
+  for (double t : times[label_camera]) {
+    const Eigen::Vector3d p = run.gait.Evaluate(t).T_world_body.translation();
+    const int floor = run.scene.FloorOf(p.z() - run.options.gait.sensor_height_m);
+    const int room = run.scene.RoomAt(p.head<2>(), floor);
+    char line[160];
+    std::snprintf(
+        line, sizeof(line), "%.6f %d %s %d\n", t, room,
+        room >= 0
+            ? std::string(RoomTypeName(run.scene.rooms[static_cast<size_t>(room)].type)).c_str()
+            : "none",
+        floor);
+    labels += line;
+  }
+  return WriteText(run.out / "groundtruth" / "rooms_per_frame.txt", labels);
+}
+
+}  // namespace
+
+StatusOr<SimResult> SimulateSequence(const SimOptions& options) {
+  EXO_RETURN_IF_ERROR(options.Validate());
+  EXO_ASSIGN_OR_RETURN(const SceneSpec scene, LoadScene(options.scene));
+  if (static_cast<size_t>(options.session) >= scene.routes.size()) {
+    return InvalidArgumentError("scene '" + scene.name + "' has " +
+                                std::to_string(scene.routes.size()) +
+                                " routes; --session must be below that");
+  }
+  EXO_ASSIGN_OR_RETURN(const RigSpec rig, MakeRig(options.rig));
+  EXO_ASSIGN_OR_RETURN(
+      const GaitTrajectory gait,
+      GaitTrajectory::Create(scene.routes[static_cast<size_t>(options.session)], options.gait));
+  const fs::path out(options.out_dir);
+  std::error_code ec;
+  if (fs::exists(out, ec) && !fs::is_empty(out, ec)) {
+    return AlreadyExistsError("output folder '" + options.out_dir + "' exists and is not empty");
+  }
+  fs::create_directories(out / "groundtruth", ec);
+  if (ec) return InvalidArgumentError("cannot create '" + options.out_dir + "': " + ec.message());
+  const SimRun run{
+      options,
+      scene,
+      rig,
+      gait,
+      out,
+      options.duration_s > 0 ? std::min(options.duration_s, gait.duration_s()) : gait.duration_s()};
+
+  const SceneGeometry geometry = BuildGeometry(scene);
+  const Raycaster raycaster(geometry);
+  const std::vector<std::vector<double>> times = PlanFrames(run);
+  EXO_RETURN_IF_ERROR(RenderFrames(run, raycaster, times));
+  EXO_ASSIGN_OR_RETURN(Json sensors, WriteCameraStreams(run, times));
+  run.Progress(0.92, "imu");
+  EXO_ASSIGN_OR_RETURN(ImuWritten imu, WriteImu(run));
+  sensors.push_back(std::move(imu.sensor));
   const Json manifest = {{"format", "exosense-sequence"},
                          {"version", 1},
                          {"sensors", sensors},
@@ -317,46 +392,24 @@ StatusOr<SimResult> SimulateSequence(const SimOptions& options) {
                          {"groundtruth_up", {0.0, 0.0, 1.0}}};  // The scene's world is z-up.
   EXO_RETURN_IF_ERROR(WriteText(out / "manifest.json", manifest.dump(1)));
   EXO_RETURN_IF_ERROR(WriteText(out / "scene.json", SceneToJson(scene)));
+  EXO_RETURN_IF_ERROR(WriteRoomLabels(run, times));
 
-  // Room labels at the frame times of the first camera (RGB-D when the rig has one).
-  size_t label_camera = 0;
-  for (size_t c = 0; c < rig.cameras.size(); ++c) {
-    if (rig.cameras[c].rgbd) {
-      label_camera = c;
-      break;
-    }
-  }
-  std::string labels = "# t room_index room_type floor (room of the body; -1 none)\n";
-  for (double t : times[label_camera]) {
-    const Eigen::Vector3d p = gait.Evaluate(t).T_world_body.translation();
-    const int floor = scene.FloorOf(p.z() - options.gait.sensor_height_m);
-    const int room = scene.RoomAt(p.head<2>(), floor);
-    char line[160];
-    std::snprintf(
-        line, sizeof(line), "%.6f %d %s %d\n", t, room,
-        room >= 0 ? std::string(RoomTypeName(scene.rooms[static_cast<size_t>(room)].type)).c_str()
-                  : "none",
-        floor);
-    labels += line;
-  }
-  EXO_RETURN_IF_ERROR(WriteText(out / "groundtruth" / "rooms_per_frame.txt", labels));
-
-  progress(0.94, "ground truth");
+  run.Progress(0.94, "ground truth");
   const int floors = FloorCount(scene);
   EXO_RETURN_IF_ERROR(
       WriteGroundTruthMaps(scene, geometry, options.ground_truth, out / "groundtruth", floors));
   if (options.point_cloud) {
-    progress(0.97, "point cloud");
+    run.Progress(0.97, "point cloud");
     EXO_RETURN_IF_ERROR(
         WritePly((out / "groundtruth" / "surfaces.ply").string(), SampleSurfacePoints(geometry)));
   }
-  progress(1.0, "done");
+  run.Progress(1.0, "done");
 
   SimResult result;
-  result.duration_s = duration;
-  result.path_length_m = path_length;
+  result.duration_s = run.duration_s;
+  result.path_length_m = imu.path_length_m;
   for (const auto& t : times) result.images += t.size();
-  result.imu_samples = imu.size();
+  result.imu_samples = imu.samples;
   result.floors = floors;
   return result;
 }

@@ -87,24 +87,24 @@ RoomKeyframe MakeRoomKeyframe(const core::KeyframeData& keyframe, int64_t sessio
   return out;
 }
 
-StatusOr<RoomSegmentation> SegmentRooms(const std::vector<RoomKeyframe>& keyframes,
-                                        const RoomSegmentationOptions& options) {
-  EXO_RETURN_IF_ERROR(options.Validate());
-  RoomSegmentation out;
-  const size_t n = keyframes.size();
-  if (n == 0) return out;
+namespace {
 
-  // States: every label seen, plus stairs.
-  std::map<std::string, int> state_of;
-  std::vector<std::string> states;
-  auto state = [&](const std::string& label) {
-    auto [it, inserted] = state_of.emplace(label, static_cast<int>(states.size()));
-    if (inserted) states.push_back(label);
+// The hidden states: every label seen, plus stairs.
+struct States {
+  std::map<std::string, int> index_of;
+  std::vector<std::string> labels;
+  int stairs = 0;
+  int Add(const std::string& label) {
+    auto [it, inserted] = index_of.emplace(label, static_cast<int>(labels.size()));
+    if (inserted) labels.push_back(label);
     return it->second;
-  };
-  const int stairs = state(options.stairs_label);
+  }
+};
+
+// Checks the keyframes and collects their labels; returns the lowest height (the first floor's).
+StatusOr<double> CollectStates(const std::vector<RoomKeyframe>& keyframes, States* states) {
   double z0 = std::numeric_limits<double>::infinity();
-  for (size_t k = 0; k < n; ++k) {
+  for (size_t k = 0; k < keyframes.size(); ++k) {
     const RoomKeyframe& kf = keyframes[k];
     const std::string where = "keyframe " + std::to_string(kf.ref.seq);
     if (!kf.p_world.allFinite() || !std::isfinite(kf.timestamp_s)) {
@@ -117,73 +117,83 @@ StatusOr<RoomSegmentation> SegmentRooms(const std::vector<RoomKeyframe>& keyfram
       if (s.label.empty() || !std::isfinite(s.score) || s.score < 0.0f) {
         return InvalidArgumentError(where + ": label scores need a class and a score >= 0");
       }
-      state(s.label);
+      states->Add(s.label);
     }
     z0 = std::min(z0, kf.p_world.z());
   }
-  if (options.floor0_z_m) z0 = *options.floor0_z_m;
+  return z0;
+}
 
-  // Floors and stairs from heights.
-  const size_t S = states.size();
-  out.floors.resize(n);
-  std::vector<bool> between_floors(n, false);
-  for (size_t k = 0; k < n; ++k) {
-    const double level = (keyframes[k].p_world.z() - z0) / options.floor_height_m;
-    const int nearest = static_cast<int>(std::lround(level));
-    between_floors[k] =
-        std::abs(level - nearest) * options.floor_height_m > options.stairs_tolerance_m;
-    out.floors[k] = keyframes[k].floor.value_or(nearest);
-  }
-
-  // Whose image is each keyframe's evidence: the keyframe view_lead_m behind it on the path.
+// Whose image is each keyframe's evidence: the keyframe view_lead_m behind it on the path.
+std::vector<size_t> EvidenceKeyframes(const std::vector<RoomKeyframe>& keyframes,
+                                      double view_lead_m) {
+  const size_t n = keyframes.size();
   std::vector<double> path_m(n, 0.0);
   for (size_t k = 1; k < n; ++k) {
     path_m[k] = path_m[k - 1] + (keyframes[k].p_world - keyframes[k - 1].p_world).norm();
   }
   std::vector<size_t> evidence(n, 0);
   for (size_t k = 0, j = 0; k < n; ++k) {
-    while (j + 1 <= k && path_m[j + 1] <= path_m[k] - options.view_lead_m) ++j;
+    while (j + 1 <= k && path_m[j + 1] <= path_m[k] - view_lead_m) ++j;
     evidence[k] = j;
   }
+  return evidence;
+}
 
-  // Emissions and smoothing.
-  const double log_min = std::log(options.min_probability);
-  std::vector<std::vector<double>> emission(n, std::vector<double>(S, 0.0));
-  for (size_t k = 0; k < n; ++k) {
+// Log-probabilities of every state per keyframe: stairs between floors, else the evidence
+// keyframe's normalised label scores (all states alike without any).
+std::vector<std::vector<double>> Emissions(const std::vector<RoomKeyframe>& keyframes,
+                                           const States& states,
+                                           const std::vector<bool>& between_floors,
+                                           const std::vector<size_t>& evidence,
+                                           double min_probability) {
+  const size_t S = states.labels.size();
+  const double log_min = std::log(min_probability);
+  std::vector<std::vector<double>> emission(keyframes.size(), std::vector<double>(S, 0.0));
+  for (size_t k = 0; k < keyframes.size(); ++k) {
     std::vector<double>& e = emission[k];
     if (between_floors[k]) {
       std::fill(e.begin(), e.end(), log_min);
-      e[static_cast<size_t>(stairs)] = 0.0;
+      e[static_cast<size_t>(states.stairs)] = 0.0;
       continue;
     }
     const std::vector<core::LabelScore>& labels = keyframes[evidence[k]].labels;
-    if (labels.empty()) continue;  // No evidence: all states alike.
+    if (labels.empty()) continue;
     double total = 0.0;
     for (const core::LabelScore& s : labels) total += s.score;
     std::vector<double> p(S, 0.0);
     for (const core::LabelScore& s : labels) {
-      p[static_cast<size_t>(state_of[s.label])] += total > 0.0 ? s.score / total : 1.0 / S;
+      p[static_cast<size_t>(states.index_of.at(s.label))] +=
+          total > 0.0 ? s.score / total : 1.0 / S;
     }
-    for (size_t s = 0; s < S; ++s) e[s] = std::log(std::max(p[s], options.min_probability));
+    for (size_t s = 0; s < S; ++s) e[s] = std::log(std::max(p[s], min_probability));
   }
-  std::vector<int> path = Viterbi(emission, S, options.switch_probability);
+  return emission;
+}
 
-  // Runs of one label (and floor, except on stairs), cut at gaps.
-  auto make_runs = [&]() {
-    std::vector<Segment> runs;
-    for (size_t k = 0; k < n; ++k) {
-      const bool cut =
-          k == 0 || path[k] != path[k - 1] ||
-          (path[k] != stairs && out.floors[k] != out.floors[k - 1]) ||
-          (keyframes[k].p_world - keyframes[k - 1].p_world).norm() > options.max_step_m;
-      if (cut) runs.push_back({k, k, path[k], out.floors[k]});
-      runs.back().end = k + 1;
-      runs.back().floor = std::min(runs.back().floor, out.floors[k]);
-    }
-    return runs;
-  };
-  std::vector<Segment> runs = make_runs();
-  // Short runs take a neighbour's label (the longer one on the same floor); repeat until stable.
+// Runs of one label (and floor, except on stairs), cut at gaps in the path.
+std::vector<Segment> Runs(const std::vector<RoomKeyframe>& keyframes, const std::vector<int>& path,
+                          const std::vector<int>& floors, int stairs, double max_step_m) {
+  std::vector<Segment> runs;
+  for (size_t k = 0; k < keyframes.size(); ++k) {
+    const bool cut = k == 0 || path[k] != path[k - 1] ||
+                     (path[k] != stairs && floors[k] != floors[k - 1]) ||
+                     (keyframes[k].p_world - keyframes[k - 1].p_world).norm() > max_step_m;
+    if (cut) runs.push_back({k, k, path[k], floors[k]});
+    runs.back().end = k + 1;
+    runs.back().floor = std::min(runs.back().floor, floors[k]);
+  }
+  return runs;
+}
+
+// Short runs take a neighbour's label (the longer one on the same floor), except stairs the
+// heights show; repeated until stable. Returns the final runs.
+std::vector<Segment> AbsorbShortRuns(const std::vector<RoomKeyframe>& keyframes,
+                                     const std::vector<int>& floors,
+                                     const std::vector<bool>& between_floors, int stairs,
+                                     const RoomSegmentationOptions& options,
+                                     std::vector<int>* path) {
+  std::vector<Segment> runs = Runs(keyframes, *path, floors, stairs, options.max_step_m);
   for (bool changed = true; changed && runs.size() > 1;) {
     changed = false;
     for (size_t r = 0; r < runs.size(); ++r) {
@@ -201,13 +211,18 @@ StatusOr<RoomSegmentation> SegmentRooms(const std::vector<RoomKeyframe>& keyfram
         if (best == nullptr || nb->size() > best->size()) best = nb;
       }
       if (best == nullptr || best->label == run.label) continue;
-      for (size_t k = run.begin; k < run.end; ++k) path[k] = best->label;
+      for (size_t k = run.begin; k < run.end; ++k) (*path)[k] = best->label;
       changed = true;
     }
-    if (changed) runs = make_runs();
+    if (changed) runs = Runs(keyframes, *path, floors, stairs, options.max_step_m);
   }
+  return runs;
+}
 
-  // Join segments into rooms (union-find over segments).
+// Which runs are one room: same label (and floor, except stairs) and within join_distance_m
+// somewhere (union-find). Returns each run's root run.
+std::vector<size_t> JoinRuns(const std::vector<RoomKeyframe>& keyframes,
+                             const std::vector<Segment>& runs, int stairs, double join_distance_m) {
   std::vector<size_t> parent(runs.size());
   std::iota(parent.begin(), parent.end(), 0);
   auto find = [&](size_t a) {
@@ -222,23 +237,59 @@ StatusOr<RoomSegmentation> SegmentRooms(const std::vector<RoomKeyframe>& keyfram
       bool near = false;
       for (size_t i = runs[a].begin; i < runs[a].end && !near; ++i) {
         for (size_t j = runs[b].begin; j < runs[b].end && !near; ++j) {
-          near = HorizontalDistance(keyframes[i].p_world, keyframes[j].p_world) <=
-                 options.join_distance_m;
+          near = HorizontalDistance(keyframes[i].p_world, keyframes[j].p_world) <= join_distance_m;
         }
       }
       if (near) parent[find(b)] = find(a);
     }
   }
+  for (size_t r = 0; r < runs.size(); ++r) parent[r] = find(r);
+  return parent;
+}
+
+}  // namespace
+
+StatusOr<RoomSegmentation> SegmentRooms(const std::vector<RoomKeyframe>& keyframes,
+                                        const RoomSegmentationOptions& options) {
+  EXO_RETURN_IF_ERROR(options.Validate());
+  RoomSegmentation out;
+  const size_t n = keyframes.size();
+  if (n == 0) return out;
+  States states;
+  states.stairs = states.Add(options.stairs_label);
+  EXO_ASSIGN_OR_RETURN(double z0, CollectStates(keyframes, &states));
+  if (options.floor0_z_m) z0 = *options.floor0_z_m;
+
+  // Floors and stairs from heights.
+  out.floors.resize(n);
+  std::vector<bool> between_floors(n, false);
+  for (size_t k = 0; k < n; ++k) {
+    const double level = (keyframes[k].p_world.z() - z0) / options.floor_height_m;
+    const int nearest = static_cast<int>(std::lround(level));
+    between_floors[k] =
+        std::abs(level - nearest) * options.floor_height_m > options.stairs_tolerance_m;
+    out.floors[k] = keyframes[k].floor.value_or(nearest);
+  }
+
+  // The most likely labels (HMM, Viterbi), short runs absorbed, runs joined into rooms.
+  std::vector<int> path =
+      Viterbi(Emissions(keyframes, states, between_floors,
+                        EvidenceKeyframes(keyframes, options.view_lead_m), options.min_probability),
+              states.labels.size(), options.switch_probability);
+  const std::vector<Segment> runs =
+      AbsorbShortRuns(keyframes, out.floors, between_floors, states.stairs, options, &path);
+  const std::vector<size_t> root =
+      JoinRuns(keyframes, runs, states.stairs, options.join_distance_m);
+
   std::map<size_t, int> room_of_root;  // Roots in order of first segment = first keyframe.
   out.room_of_keyframe.assign(n, -1);
   out.labels.resize(n);
   for (size_t r = 0; r < runs.size(); ++r) {
-    const size_t root = find(r);
-    auto [it, inserted] = room_of_root.emplace(root, static_cast<int>(out.rooms.size()));
+    auto [it, inserted] = room_of_root.emplace(root[r], static_cast<int>(out.rooms.size()));
     if (inserted) {
       core::RoomData room;
       room.room_id = it->second;
-      room.label = states[static_cast<size_t>(runs[r].label)];
+      room.label = states.labels[static_cast<size_t>(runs[r].label)];
       room.floor = runs[r].floor;
       out.rooms.push_back(std::move(room));
     }
