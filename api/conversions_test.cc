@@ -1,5 +1,6 @@
 #include "api/conversions.h"
 #include "api/internal/parse_footprint.h"
+#include "core/status_testing.h"
 
 #include <cmath>
 
@@ -13,7 +14,7 @@ TEST(ConversionsTest, PoseRoundTrip) {
       Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized())),
       Eigen::Vector3d(1.5, -2.0, 0.25));
   auto back = FromProto(ToProto(T));
-  ASSERT_TRUE(back.ok());
+  EXO_ASSERT_OK(back);
   EXPECT_TRUE(back->IsApprox(T, 1e-12));
 }
 
@@ -30,7 +31,7 @@ TEST(ConversionsTest, IntrinsicsRoundTripAndValidation) {
       core::CameraIntrinsics::Pinhole(752, 480, 458.654, 457.296, 367.215, 248.375);
   c.distortion = {-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05};
   auto back = FromProto(ToProto(c));
-  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXO_ASSERT_OK(back);
   EXPECT_EQ(back->width, 752);
   EXPECT_EQ(back->distortion, c.distortion);
   v1::CameraIntrinsics bad = ToProto(c);
@@ -50,7 +51,7 @@ TEST(ConversionsTest, JsonUsesProtoFieldNamesAndRejectsUnknownFields) {
   EXPECT_NE(json.find("\"keyframe_count\":0"), std::string::npos) << json;
   EXPECT_NE(json.find("\"id\":\"7\""), std::string::npos) << json;  // int64 as string (proto3 JSON)
   v1::MapSummary parsed;
-  ASSERT_TRUE(FromJson(json, &parsed).ok());
+  EXO_ASSERT_OK(FromJson(json, &parsed));
   EXPECT_EQ(parsed.name(), "home");
   const Status unknown = FromJson(R"({"id": 1, "bogus": 2})", &parsed);
   EXPECT_EQ(unknown.code(), StatusCode::kInvalidArgument);
@@ -63,7 +64,7 @@ TEST(ConversionsTest, BinaryRoundTripAndGarbage) {
   list.add_maps()->set_name("a");
   list.add_maps()->set_name("b");
   v1::MapList parsed;
-  ASSERT_TRUE(FromBinary(ToBinary(list), &parsed).ok());
+  EXO_ASSERT_OK(FromBinary(ToBinary(list), &parsed));
   ASSERT_EQ(parsed.maps_size(), 2);
   EXPECT_EQ(parsed.maps(1).name(), "b");
   EXPECT_FALSE(FromBinary(std::string("\xff\xff\xff\xff\xff", 5), &parsed).ok());
@@ -125,7 +126,7 @@ TEST(ConversionsTest, FootprintOfARealChunkIsNearWhatParsingTakes) {
   for (int i = 0; i < 40000; ++i) layer->add_values(1.0f);
   const std::string wire = ToBinary(chunk);
   v1::SessionChunk parsed;
-  ASSERT_TRUE(FromBinary(wire, &parsed).ok());
+  EXO_ASSERT_OK(FromBinary(wire, &parsed));
   const size_t actual = parsed.SpaceUsedLong();
   const size_t estimate =
       internal::ProtobufFootprint(wire, *v1::SessionChunk::descriptor(), size_t{1} << 40);
@@ -144,7 +145,7 @@ TEST(ConversionsTest, FootprintOfARealChunkIsNearWhatParsingTakes) {
     }
   }
   const std::string grid_wire = ToBinary(grids);
-  ASSERT_TRUE(FromBinary(grid_wire, &parsed).ok());
+  EXO_ASSERT_OK(FromBinary(grid_wire, &parsed));
   const size_t grid_actual = parsed.SpaceUsedLong();
   const size_t grid_estimate =
       internal::ProtobufFootprint(grid_wire, *v1::SessionChunk::descriptor(), size_t{1} << 40);

@@ -7,7 +7,9 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+
 #include <opencv2/calib3d.hpp>
+#include "core/status_testing.h"
 
 namespace exo::core {
 namespace {
@@ -47,7 +49,7 @@ CameraIntrinsics WideFisheye() {
 
 std::unique_ptr<CameraModel> MakeCamera(const CameraIntrinsics& k) {
   StatusOr<std::unique_ptr<CameraModel>> camera = CreateCameraModel(k);
-  EXPECT_TRUE(camera.ok()) << camera.status().ToString();
+  EXO_EXPECT_OK(camera);
   return camera.ok() ? std::move(camera).value() : nullptr;
 }
 
@@ -95,12 +97,12 @@ TEST(CameraModelTest, TypeNamesAndAliases) {
   for (const char* name :
        {"pinhole-radtan", "pinhole", "radtan", "radial-tangential", "Pinhole_RadTan"}) {
     const StatusOr<CameraModelType> type = ParseCameraModelType(name);
-    ASSERT_TRUE(type.ok()) << name;
+    EXO_ASSERT_OK(type) << name;
     EXPECT_EQ(*type, CameraModelType::kPinholeRadTan) << name;
   }
   for (const char* name : {"equidistant", "fisheye", "kannala-brandt", "Kannala_Brandt"}) {
     const StatusOr<CameraModelType> type = ParseCameraModelType(name);
-    ASSERT_TRUE(type.ok()) << name;
+    EXO_ASSERT_OK(type) << name;
     EXPECT_EQ(*type, CameraModelType::kEquidistant) << name;
   }
   const StatusOr<CameraModelType> bad = ParseCameraModelType("omni");
@@ -111,13 +113,13 @@ TEST(CameraModelTest, TypeNamesAndAliases) {
 }
 
 TEST(CameraModelTest, EurocCalibrationValidates) {
-  EXPECT_TRUE(EurocCam0().Validate().ok()) << EurocCam0().Validate().ToString();
-  EXPECT_TRUE(WideFisheye().Validate().ok());
+  EXO_EXPECT_OK(EurocCam0().Validate());
+  EXO_EXPECT_OK(WideFisheye().Validate());
   CameraIntrinsics five = EurocCam0();
   five.distortion.push_back(0.001);  // k3.
-  EXPECT_TRUE(five.Validate().ok());
+  EXO_EXPECT_OK(five.Validate());
   const CameraIntrinsics ideal = CameraIntrinsics::Pinhole(640, 480, 525.0, 525.0, 319.5, 239.5);
-  EXPECT_TRUE(ideal.Validate().ok());
+  EXO_EXPECT_OK(ideal.Validate());
   EXPECT_EQ(ideal.model, CameraModelType::kPinholeRadTan);
   EXPECT_TRUE(ideal.distortion.empty());
   EXPECT_DOUBLE_EQ(ideal.cy, 239.5);

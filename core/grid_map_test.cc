@@ -6,6 +6,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::core {
 namespace {
 
@@ -39,12 +41,12 @@ TEST(GridMapTest, CreateRejectsBadGeometry) {
   }
   EXPECT_FALSE(GridMap::Create(0.1, 10, 10, Eigen::Vector2d(std::nan(""), 0)).ok());
   // Exactly at the limit is allowed (no layer is allocated yet).
-  EXPECT_TRUE(GridMap::Create(0.1, 10000, 10000, origin).ok());
+  EXO_EXPECT_OK(GridMap::Create(0.1, 10000, 10000, origin));
 }
 
 TEST(GridMapTest, CreateKeepsGeometry) {
   const StatusOr<GridMap> map = GridMap::Create(0.05, 40, 20, Eigen::Vector2d(-1.0, 2.0));
-  ASSERT_TRUE(map.ok());
+  EXO_ASSERT_OK(map);
   EXPECT_EQ(map->size_x(), 40);
   EXPECT_EQ(map->size_y(), 20);
   EXPECT_DOUBLE_EQ(map->resolution_m(), 0.05);
@@ -122,7 +124,7 @@ TEST(GridMapTest, SetLayerChecksShape) {
 
   GridMap::Layer values = GridMap::Layer::Constant(4, 3, kNaN);
   values(1, 2) = 7.0f;
-  ASSERT_TRUE(map.SetLayer("elevation", values).ok());
+  EXO_ASSERT_OK(map.SetLayer("elevation", values));
   EXPECT_EQ(map.CountKnown("elevation"), 1);
   EXPECT_FLOAT_EQ(map.ValueAt("elevation", {1.5, 2.5}), 7.0f);
 }

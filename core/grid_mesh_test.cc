@@ -11,6 +11,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::core {
 namespace {
 
@@ -126,9 +128,9 @@ TEST(GridMeshTest, WrittenPlyReadsBackItsVertices) {
   TriangleMesh mesh;
   mesh.vertices = {{0.25f, -1, 3}, {1, 2, 0.5f}};
   const std::string path = TempPath("roundtrip.ply");
-  ASSERT_TRUE(WriteMeshPly(path, mesh).ok());
+  EXO_ASSERT_OK(WriteMeshPly(path, mesh));
   const StatusOr<std::vector<Eigen::Vector3f>> points = ReadPlyVertices(path);
-  ASSERT_TRUE(points.ok()) << points.status().message();
+  EXO_ASSERT_OK(points);
   ASSERT_EQ(points->size(), 2u);
   EXPECT_EQ((*points)[0], mesh.vertices[0]);
   EXPECT_EQ((*points)[1], mesh.vertices[1]);
@@ -143,7 +145,7 @@ TEST(GridMeshTest, ReadsAsciiPlyWithExtraPropertiesAndRejectsBrokenFiles) {
            "property double y\nproperty double z\nend_header\n7 1 2 3\n8 4 5 6\n";
   }
   StatusOr<std::vector<Eigen::Vector3f>> points = ReadPlyVertices(path);
-  ASSERT_TRUE(points.ok()) << points.status().message();
+  EXO_ASSERT_OK(points);
   ASSERT_EQ(points->size(), 2u);
   EXPECT_EQ((*points)[1], Eigen::Vector3f(4, 5, 6));
   {

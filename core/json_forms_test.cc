@@ -3,7 +3,9 @@
 #include <cmath>
 
 #include <gtest/gtest.h>
+
 #include <nlohmann/json.hpp>
+#include "core/status_testing.h"
 
 namespace exo::core {
 namespace {
@@ -15,7 +17,7 @@ TEST(JsonFormsTest, PoseRoundTripAndForm) {
   EXPECT_EQ(j["translation"][1].get<double>(), -2.0);
   EXPECT_NEAR(j["quaternion_xyzw"][1].get<double>(), std::sin(0.2), 1e-12);
   auto back = PoseFromJson(j);
-  ASSERT_TRUE(back.ok());
+  EXO_ASSERT_OK(back);
   EXPECT_TRUE(back->IsApprox(T, 1e-12));
   EXPECT_FALSE(PoseFromJson(nlohmann::json{{"translation", {1, 2}}}).ok());
   EXPECT_FALSE(
@@ -29,7 +31,7 @@ TEST(JsonFormsTest, IntrinsicsRoundTripAndValidation) {
   nlohmann::json j = IntrinsicsToJson(c);
   EXPECT_EQ(j["model"], "pinhole-radtan");
   auto back = IntrinsicsFromJson(j);
-  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXO_ASSERT_OK(back);
   EXPECT_EQ(back->distortion, c.distortion);
   EXPECT_EQ(back->width, 640);
   j["fx"] = -1.0;

@@ -2,14 +2,17 @@
 
 #include <string>
 
+#include <gtest/gtest-spi.h>
 #include <gtest/gtest.h>
+
+#include "core/status_testing.h"
 
 namespace exo {
 namespace {
 
 TEST(StatusTest, DefaultIsOk) {
   const Status status;
-  EXPECT_TRUE(status.ok());
+  EXO_EXPECT_OK(status);
   EXPECT_EQ(status.code(), StatusCode::kOk);
   EXPECT_EQ(status.ToString(), "OK");
   EXPECT_EQ(status, Status::Ok());
@@ -46,7 +49,7 @@ TEST(StatusTest, WithContextPrefixesErrorsOnly) {
   const Status wrapped = error.WithContext("GET /maps/7");
   EXPECT_EQ(wrapped.code(), StatusCode::kNotFound);
   EXPECT_EQ(wrapped.message(), "GET /maps/7: no such map");
-  EXPECT_TRUE(Status::Ok().WithContext("ignored").ok());
+  EXO_EXPECT_OK(Status::Ok().WithContext("ignored"));
   EXPECT_EQ(Status::Ok().WithContext("ignored").message(), "");
 }
 
@@ -74,7 +77,7 @@ StatusOr<int> DoubledPositive(int x) {
 
 TEST(StatusOrTest, HoldsValueOrError) {
   const StatusOr<int> good = ParsePositive(3);
-  ASSERT_TRUE(good.ok());
+  EXO_ASSERT_OK(good);
   EXPECT_EQ(*good, 3);
   EXPECT_EQ(good.value(), 3);
 
@@ -86,22 +89,34 @@ TEST(StatusOrTest, HoldsValueOrError) {
 
 TEST(StatusOrTest, MovesOutNonCopyableValue) {
   StatusOr<std::string> s(std::string("payload"));
-  ASSERT_TRUE(s.ok());
+  EXO_ASSERT_OK(s);
   EXPECT_EQ(s->size(), 7u);
   const std::string moved = std::move(s).value();
   EXPECT_EQ(moved, "payload");
 }
 
 TEST(StatusOrTest, MacrosPropagateTheFirstError) {
-  EXPECT_TRUE(CheckTwice(5).ok());
+  EXO_EXPECT_OK(CheckTwice(5));
   const Status second = CheckTwice(1);
   EXPECT_EQ(second.code(), StatusCode::kOutOfRange);
   EXPECT_EQ(second.message(), "not positive: 0");
 
   const StatusOr<int> doubled = DoubledPositive(21);
-  ASSERT_TRUE(doubled.ok());
+  EXO_ASSERT_OK(doubled);
   EXPECT_EQ(*doubled, 42);
   EXPECT_EQ(DoubledPositive(0).status().message(), "not positive: 0");
+}
+
+// The test helpers (core/status_testing.h) say what the error was.
+TEST(StatusTestingTest, AFailedCheckPrintsTheExpressionAndTheStatus) {
+  EXPECT_NONFATAL_FAILURE(EXO_EXPECT_OK(NotFoundError("no map 'home'")),
+                          "NotFoundError(\"no map 'home'\") is NOT_FOUND: no map 'home'");
+  EXPECT_NONFATAL_FAILURE(EXO_EXPECT_OK(StatusOr<int>(DataLossError("blob missing"))),
+                          "is DATA_LOSS: blob missing");
+  EXPECT_FATAL_FAILURE(EXO_ASSERT_OK(InvalidArgumentError("bad")), "is INVALID_ARGUMENT: bad");
+  EXO_EXPECT_OK(Status::Ok());
+  EXO_ASSERT_OK_AND_ASSIGN(const int doubled, DoubledPositive(21));
+  EXPECT_EQ(doubled, 42);
 }
 
 }  // namespace

@@ -8,6 +8,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::core {
 namespace {
 
@@ -38,7 +40,7 @@ TEST(TrajectoryTest, ParsesCommentsBlankLinesAndCrlf) {
       "\t1305031102.2 +1.0\t2.0 3.0 0 0 0 2\n"
       "1305031102.3 1e-3 -2E2 3 0 0 0.7071067811865476 0.7071067811865476";  // No final newline.
   const StatusOr<Trajectory> trajectory = ParseTumTrajectory(text, "groundtruth.txt");
-  ASSERT_TRUE(trajectory.ok()) << trajectory.status().ToString();
+  EXO_ASSERT_OK(trajectory);
   ASSERT_EQ(trajectory->size(), 3u);
   EXPECT_DOUBLE_EQ((*trajectory)[0].timestamp_s, 1305031102.175304);
   EXPECT_TRUE((*trajectory)[0].T_world_body.translation().isApprox(
@@ -57,7 +59,7 @@ TEST(TrajectoryTest, ParsesCommentsBlankLinesAndCrlf) {
 
 TEST(TrajectoryTest, EmptyTextIsEmptyTrajectory) {
   const StatusOr<Trajectory> trajectory = ParseTumTrajectory("# nothing\n\n", "empty.txt");
-  ASSERT_TRUE(trajectory.ok());
+  EXO_ASSERT_OK(trajectory);
   EXPECT_TRUE(trajectory->empty());
 }
 
@@ -96,7 +98,7 @@ TEST(TrajectoryTest, RepeatedTimestampsKeepTheFirstPoseWithOneWarning) {
       "3.0 8 8 8 0 0 0 1\n4.0 3 0 0 0 0 0 1\n";
   std::vector<std::string> warnings;
   const StatusOr<Trajectory> trajectory = ParseTumTrajectory(text, "gt.txt", &warnings);
-  ASSERT_TRUE(trajectory.ok()) << trajectory.status().ToString();
+  EXO_ASSERT_OK(trajectory);
   ASSERT_EQ(trajectory->size(), 4u);
   for (size_t i = 0; i < 4; ++i) {
     EXPECT_EQ((*trajectory)[i].timestamp_s, 1.0 + static_cast<double>(i));
@@ -116,7 +118,7 @@ TEST(TrajectoryTest, FormatParseRoundTrip) {
   const std::string text = FormatTumTrajectory(trajectory);
   EXPECT_THAT(text, HasSubstr("\n1305031102.175304 0.000000000 0.000000000 0.000000000 "));
   const StatusOr<Trajectory> back = ParseTumTrajectory(text, "formatted");
-  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXO_ASSERT_OK(back);
   ASSERT_EQ(back->size(), 2u);
   for (size_t i = 0; i < 2; ++i) {
     EXPECT_EQ((*back)[i].timestamp_s, trajectory[i].timestamp_s);  // Exact.
@@ -127,11 +129,11 @@ TEST(TrajectoryTest, FormatParseRoundTrip) {
 TEST(TrajectoryTest, WriteReadFileRoundTrip) {
   const std::string path = TempPath("trajectory_test_roundtrip.txt");
   const Trajectory trajectory = TwoPoseTrajectory();
-  ASSERT_TRUE(WriteTumTrajectory(path, trajectory).ok());
+  EXO_ASSERT_OK(WriteTumTrajectory(path, trajectory));
   // Writing again truncates rather than appends.
-  ASSERT_TRUE(WriteTumTrajectory(path, trajectory).ok());
+  EXO_ASSERT_OK(WriteTumTrajectory(path, trajectory));
   const StatusOr<Trajectory> back = ReadTumTrajectory(path);
-  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXO_ASSERT_OK(back);
   ASSERT_EQ(back->size(), 2u);
   EXPECT_TRUE((*back)[1].T_world_body.IsApprox(trajectory[1].T_world_body, 1e-8));
   std::filesystem::remove(path);
@@ -159,12 +161,12 @@ TEST(TrajectoryTest, ReadErrorsNameThePath) {
 TEST(TrajectoryTest, InterpolatePoseMidpoint) {
   const Trajectory trajectory = TwoPoseTrajectory();
   const StatusOr<SE3> mid = InterpolatePose(trajectory, 10.1);
-  ASSERT_TRUE(mid.ok()) << mid.status().ToString();
+  EXO_ASSERT_OK(mid);
   EXPECT_TRUE(mid->translation().isApprox(Eigen::Vector3d(1.0, 0.0, 0.5), 1e-12));
   EXPECT_NEAR(RotationAngle(mid->rotation()), kPi / 4, 1e-12);
 
   const StatusOr<SE3> quarter = InterpolatePose(trajectory, 10.05);
-  ASSERT_TRUE(quarter.ok());
+  EXO_ASSERT_OK(quarter);
   EXPECT_TRUE(quarter->translation().isApprox(Eigen::Vector3d(0.5, 0.0, 0.25), 1e-12));
   EXPECT_NEAR(RotationAngle(quarter->rotation()), kPi / 8, 1e-12);
 }
@@ -173,12 +175,12 @@ TEST(TrajectoryTest, InterpolatePoseAtSamplesAndWithinTolerance) {
   const Trajectory trajectory = TwoPoseTrajectory();
   for (const double t : {10.0, 10.0 - 5e-7}) {
     const StatusOr<SE3> pose = InterpolatePose(trajectory, t);
-    ASSERT_TRUE(pose.ok()) << t;
+    EXO_ASSERT_OK(pose) << t;
     EXPECT_TRUE(pose->IsApprox(trajectory[0].T_world_body, 1e-12));
   }
   for (const double t : {10.2, 10.2 + 5e-7}) {
     const StatusOr<SE3> pose = InterpolatePose(trajectory, t);
-    ASSERT_TRUE(pose.ok()) << t;
+    EXO_ASSERT_OK(pose) << t;
     EXPECT_TRUE(pose->IsApprox(trajectory[1].T_world_body, 1e-12));
   }
 }
@@ -193,7 +195,7 @@ TEST(TrajectoryTest, InterpolatePoseOutOfRangeRejected) {
   EXPECT_EQ(InterpolatePose(Trajectory{}, 1.0).status().code(), StatusCode::kOutOfRange);
   EXPECT_FALSE(InterpolatePose(trajectory, std::nan("")).ok());
   // A wider tolerance admits the same time.
-  EXPECT_TRUE(InterpolatePose(trajectory, 9.99, 0.5, 0.02).ok());
+  EXO_EXPECT_OK(InterpolatePose(trajectory, 9.99, 0.5, 0.02));
 }
 
 TEST(TrajectoryTest, InterpolatePoseGapRejected) {
@@ -206,13 +208,13 @@ TEST(TrajectoryTest, InterpolatePoseGapRejected) {
   EXPECT_EQ(in_gap.status().code(), StatusCode::kOutOfRange);
   EXPECT_THAT(in_gap.status().message(), HasSubstr("gap"));
   // The samples on either side of the gap are still exact.
-  EXPECT_TRUE(InterpolatePose(trajectory, 12.0).ok());
-  EXPECT_TRUE(InterpolatePose(trajectory, 10.2).ok());
-  EXPECT_TRUE(InterpolatePose(trajectory, 10.2 + 1e-7).ok());
+  EXO_EXPECT_OK(InterpolatePose(trajectory, 12.0));
+  EXO_EXPECT_OK(InterpolatePose(trajectory, 10.2));
+  EXO_EXPECT_OK(InterpolatePose(trajectory, 10.2 + 1e-7));
   // A larger max gap allows interpolating across it.
-  EXPECT_TRUE(InterpolatePose(trajectory, 11.0, 2.0).ok());
+  EXO_EXPECT_OK(InterpolatePose(trajectory, 11.0, 2.0));
   // And the first interval (0.2 s) interpolates as before.
-  EXPECT_TRUE(InterpolatePose(trajectory, 10.1).ok());
+  EXO_EXPECT_OK(InterpolatePose(trajectory, 10.1));
 }
 
 }  // namespace

@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::eval {
 namespace {
 
@@ -24,7 +26,7 @@ TEST(AteTest, RigidlyMovedEstimateHasZeroErrorAndRecoversTheMotion) {
   core::Trajectory est = gt;
   for (auto& p : est) p.T_world_body = T_est_gt * p.T_world_body;
   auto ate = ComputeAte(gt, est);
-  ASSERT_TRUE(ate.ok()) << ate.status().ToString();
+  EXO_ASSERT_OK(ate);
   EXPECT_EQ(ate->matched, 5u);
   EXPECT_NEAR(ate->rmse_m, 0.0, 1e-9);
   EXPECT_TRUE(ate->T_gt_est.IsApprox(T_est_gt.Inverse(), 1e-9));
@@ -45,7 +47,7 @@ TEST(AteTest, HandComputedErrorOfOneDisplacedPose) {
   const double d = 0.1;
   est[4].T_world_body = core::SE3(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.5, 0.5, d));
   auto ate = ComputeAte(gt, est);
-  ASSERT_TRUE(ate.ok());
+  EXO_ASSERT_OK(ate);
   EXPECT_NEAR(ate->rmse_m, 0.4 * d, 1e-6);
   EXPECT_NEAR(ate->max_m, 0.8 * d, 1e-6);
 }
@@ -58,11 +60,11 @@ TEST(AteTest, ScaleIsRecoveredOnlyWhenAsked) {
   AteOptions sim3;
   sim3.estimate_scale = true;
   auto with_scale = ComputeAte(gt, est, sim3);
-  ASSERT_TRUE(with_scale.ok());
+  EXO_ASSERT_OK(with_scale);
   EXPECT_NEAR(with_scale->scale, 0.5, 1e-9);
   EXPECT_NEAR(with_scale->rmse_m, 0.0, 1e-9);
   auto rigid = ComputeAte(gt, est);
-  ASSERT_TRUE(rigid.ok());
+  EXO_ASSERT_OK(rigid);
   EXPECT_GT(rigid->rmse_m, 0.1);
 }
 

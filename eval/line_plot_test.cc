@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
 #include "eval/room_map_plot.h"
 
 namespace exo::eval {
@@ -43,7 +44,7 @@ TEST_F(PlotTest, LineSitsAtItsValueAndSeriesKeepTheirColours) {
   options.y_min = 0.0;
   options.y_max = 1.0;
   options.x_label = "t [s]";
-  ASSERT_TRUE(WriteLinePlot(Path("p.png"), series, options).ok());
+  EXO_ASSERT_OK(WriteLinePlot(Path("p.png"), series, options));
   const cv::Mat image = cv::imread(Path("p.png"), cv::IMREAD_COLOR);
   ASSERT_EQ(image.cols, 900);
   ASSERT_EQ(image.rows, 500);
@@ -88,7 +89,7 @@ TEST_F(PlotTest, RoomMapHasAPanelPerFloorAndColoursRoomsByType) {
                                      {&upstairs, "elevation", "bedroom", 1}};
   RoomMapPlotOptions options;
   options.panel_px = 200;
-  ASSERT_TRUE(WriteRoomMapPlot(Path("r.png"), rooms, options).ok());
+  EXO_ASSERT_OK(WriteRoomMapPlot(Path("r.png"), rooms, options));
   const cv::Mat image = cv::imread(Path("r.png"), cv::IMREAD_COLOR);
   ASSERT_EQ(image.cols, 20 + 2 * (200 + 20));
   // Types take tab10 in alphabetical order: bedroom blue, kitchen orange; a level room is drawn

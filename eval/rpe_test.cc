@@ -8,6 +8,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::eval {
 namespace {
 
@@ -49,12 +51,12 @@ TEST(RpeTest, IdenticalAndRigidlyMovedEstimatesHaveZeroError) {
   for (auto& p : moved) p.T_world_body = T_est_gt * p.T_world_body;
   for (const core::Trajectory* est : {&gt, const_cast<const core::Trajectory*>(&moved)}) {
     auto by_time = ComputeRpeAtTimeDelta(gt, *est, 1.0);
-    ASSERT_TRUE(by_time.ok()) << by_time.status().ToString();
+    EXO_ASSERT_OK(by_time);
     EXPECT_EQ(by_time->pair_count(), 191u);  // Starts 0..19 s with a pose 1 s later.
     EXPECT_NEAR(by_time->translation_m.max, 0.0, 1e-9);
     EXPECT_NEAR(by_time->rotation_deg.max, 0.0, 1e-6);
     auto by_distance = ComputeRpeAtDistance(gt, *est, 1.0);
-    ASSERT_TRUE(by_distance.ok()) << by_distance.status().ToString();
+    EXO_ASSERT_OK(by_distance);
     EXPECT_GT(by_distance->pair_count(), 150u);
     EXPECT_NEAR(by_distance->translation_m.max, 0.0, 1e-9);
     EXPECT_NEAR(by_distance->rotation_deg.max, 0.0, 1e-6);
@@ -74,7 +76,7 @@ TEST(RpeTest, EstimateScaledByTenPercentDriftsTenCentimetresPerMetre) {
   exact.max_distance_difference = 0.005;
   for (double d : {1.0, 5.0}) {
     auto rpe = ComputeRpeAtDistance(gt, est, d, exact);
-    ASSERT_TRUE(rpe.ok()) << rpe.status().ToString();
+    EXO_ASSERT_OK(rpe);
     // Starts 0 .. 10 - d metres, one per 0.1 m.
     EXPECT_EQ(rpe->pair_count(), static_cast<size_t>(std::lround((10 - d) * 10)) + 1);
     EXPECT_NEAR(rpe->translation_m.rmse, 0.1 * d, 1e-9);
@@ -88,7 +90,7 @@ TEST(RpeTest, EstimateScaledByTenPercentDriftsTenCentimetresPerMetre) {
   }
   // The same drift over 1 s at 1 m/s.
   auto by_time = ComputeRpeAtTimeDelta(gt, est, 1.0);
-  ASSERT_TRUE(by_time.ok());
+  EXO_ASSERT_OK(by_time);
   EXPECT_EQ(by_time->pair_count(), 91u);
   EXPECT_NEAR(by_time->translation_m.rmse, 0.1, 1e-9);
   EXPECT_EQ(by_time->translation_rmse_percent, 0.0);  // Distance mode only.
@@ -96,7 +98,7 @@ TEST(RpeTest, EstimateScaledByTenPercentDriftsTenCentimetresPerMetre) {
   RpeOptions rescaled = exact;
   rescaled.estimate_scale = 1.0 / 1.1;
   auto corrected = ComputeRpeAtDistance(gt, est, 1.0, rescaled);
-  ASSERT_TRUE(corrected.ok());
+  EXO_ASSERT_OK(corrected);
   EXPECT_NEAR(corrected->translation_m.max, 0.0, 1e-9);
 }
 
@@ -107,7 +109,7 @@ TEST(RpeTest, DefaultDistanceToleranceKeepsNearEndSegmentsWithinTwentyPercent) {
   core::Trajectory est = gt;
   for (auto& p : est) p.T_world_body = Pose(1.1 * p.T_world_body.translation().x(), 0, 0);
   auto rpe = ComputeRpeAtDistance(gt, est, 1.0);
-  ASSERT_TRUE(rpe.ok());
+  EXO_ASSERT_OK(rpe);
   EXPECT_GE(rpe->pair_count(), 92u);
   bool found_short = false;
   for (const RpePair& pair : rpe->pairs) {
@@ -133,7 +135,7 @@ TEST(RpeTest, OneRotatedPoseGivesTheExactRotationAndLeverArmErrors) {
   const double theta = 10 * kDeg;
   est[5].T_world_body = Pose(0.5, 0, 0, theta);
   auto rpe = ComputeRpeAtTimeDelta(gt, est, 0.1);
-  ASSERT_TRUE(rpe.ok()) << rpe.status().ToString();
+  EXO_ASSERT_OK(rpe);
   ASSERT_EQ(rpe->pair_count(), 10u);
   EXPECT_NEAR(rpe->pairs[4].rotation_error_deg, 10.0, 1e-9);
   EXPECT_NEAR(rpe->pairs[4].translation_error_m, 0.0, 1e-12);
@@ -167,7 +169,7 @@ TEST(RpeTest, YawDriftOfKDegreesPerMetreGivesKTimesDDegrees) {
   exact.max_distance_difference = 0.005;
   for (double d : {1.0, 5.0}) {
     auto rpe = ComputeRpeAtDistance(gt, est, d, exact);
-    ASSERT_TRUE(rpe.ok()) << rpe.status().ToString();
+    EXO_ASSERT_OK(rpe);
     const int m = static_cast<int>(std::lround(d / step));
     EXPECT_EQ(rpe->pair_count(), static_cast<size_t>(201 - m));
     EXPECT_NEAR(rpe->rotation_deg.rmse, k_deg_per_m * d, 1e-9);
@@ -197,7 +199,7 @@ TEST(RpeTest, TimeDeltaOnFivePosesByHand) {
   // delta 1 s: pairs (0,1) (1,2) (2,3) (3,4); est steps 1, 1.5, 0.5, 1.5 against 1:
   // translation errors 0, 0.5, 0.5, 0.5; rotation errors 0, 0, 0, 30.
   auto one = ComputeRpeAtTimeDelta(gt, est, 1.0);
-  ASSERT_TRUE(one.ok()) << one.status().ToString();
+  EXO_ASSERT_OK(one);
   ASSERT_EQ(one->pair_count(), 4u);
   EXPECT_EQ(one->associated, 5u);
   for (size_t k = 0; k < 4; ++k) {
@@ -218,7 +220,7 @@ TEST(RpeTest, TimeDeltaOnFivePosesByHand) {
   // delta 2 s: pairs (0,2) (1,3) (2,4) -- a start at 3 s has nothing 2 s later. Est 2.5, 2, 2
   // against 2: errors 0.5, 0, 0; rotation 0, 0, 30.
   auto two = ComputeRpeAtTimeDelta(gt, est, 2.0);
-  ASSERT_TRUE(two.ok());
+  EXO_ASSERT_OK(two);
   ASSERT_EQ(two->pair_count(), 3u);
   EXPECT_EQ(two->pairs[2].i, 2u);
   EXPECT_EQ(two->pairs[2].j, 4u);
@@ -231,7 +233,7 @@ TEST(RpeTest, TimeDeltaOnFivePosesByHand) {
   RpeOptions stride;
   stride.start_stride = 2;
   auto strided = ComputeRpeAtTimeDelta(gt, est, 1.0, stride);
-  ASSERT_TRUE(strided.ok());
+  EXO_ASSERT_OK(strided);
   ASSERT_EQ(strided->pair_count(), 2u);
   EXPECT_EQ(strided->pairs[1].i, 2u);
   EXPECT_NEAR(strided->translation_m.mean, 0.25, 1e-12);
@@ -281,7 +283,7 @@ TEST(RpeTest, TimestampsThatDoNotAssociateAreAnError) {
   // Within a looser tolerance they do associate.
   RpeOptions loose;
   loose.max_time_difference_s = 0.5;
-  EXPECT_TRUE(ComputeRpeAtTimeDelta(gt, est, 1.0, loose).ok());
+  EXO_EXPECT_OK(ComputeRpeAtTimeDelta(gt, est, 1.0, loose));
 }
 
 // ---- Independent O(n^2) reference, written from the definitions with 4x4 matrices. ----
@@ -450,14 +452,14 @@ TEST(RpeTest, MatchesANaiveReferenceOnARandomTrajectory) {
       for (double d : {1.0, 3.0}) {
         SCOPED_TRACE("distance " + std::to_string(d) + " stride " + std::to_string(stride));
         auto rpe = ComputeRpeAtDistance(gt, est, d, options);
-        ASSERT_TRUE(rpe.ok()) << rpe.status().ToString();
+        EXO_ASSERT_OK(rpe);
         EXPECT_EQ(rpe->associated, naive.size());
         ExpectSame(*rpe, NaiveByDistance(naive, d, static_cast<size_t>(stride), scale));
       }
       for (double delta : {1.0, 2.5}) {
         SCOPED_TRACE("delta " + std::to_string(delta) + " stride " + std::to_string(stride));
         auto rpe = ComputeRpeAtTimeDelta(gt, est, delta, options);
-        ASSERT_TRUE(rpe.ok()) << rpe.status().ToString();
+        EXO_ASSERT_OK(rpe);
         ExpectSame(*rpe, NaiveByTime(naive, delta, static_cast<size_t>(stride), scale));
       }
     }

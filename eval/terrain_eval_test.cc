@@ -10,6 +10,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
 #include "eval/point_index.h"
 #include "eval/yaw_alignment.h"
 
@@ -64,7 +65,7 @@ TEST(YawAlignmentTest, RecoversYawAndTranslation) {
     target.push_back(truth * source.back());
   }
   const StatusOr<YawAlignment> aligned = AlignYawTranslation(source, target);
-  ASSERT_TRUE(aligned.ok()) << aligned.status().message();
+  EXO_ASSERT_OK(aligned);
   EXPECT_NEAR(aligned->T_target_source.yaw_rad, 2.5, 1e-9);
   EXPECT_TRUE(aligned->T_target_source.translation_m.isApprox(truth.translation_m, 1e-9));
   EXPECT_LT(aligned->rmse_m, 1e-9);
@@ -84,7 +85,7 @@ TEST(TerrainEvalTest, FlatGridAboveAFlatScanIsOffByTheHeightDifference) {
   AddRectangle({-0.1f, -0.1f, 0.1f}, {1.3f, 0, 0}, {0, 1.3f, 0}, 0.01f, &scan);
   const StatusOr<TerrainEvalResult> result =
       EvaluateTerrain(grid, "elevation", PointIndex(scan, 0.05));
-  ASSERT_TRUE(result.ok()) << result.status().message();
+  EXO_ASSERT_OK(result);
   EXPECT_NEAR(result->mesh_area_m2, 1.0, 1e-6);
   EXPECT_EQ(result->all.count, 10000u);
   EXPECT_EQ(result->horizontal.count, 10000u);
@@ -99,7 +100,7 @@ TEST(TerrainEvalTest, FlatGridAboveAFlatScanIsOffByTheHeightDifference) {
   const StatusOr<TerrainEvalResult> cropped =
       EvaluateTerrain(grid, "elevation", PointIndex(scan, 0.05), {},
                       Eigen::AlignedBox2d(Eigen::Vector2d(0, 0), Eigen::Vector2d(0.5, 1.0)));
-  ASSERT_TRUE(cropped.ok());
+  EXO_ASSERT_OK(cropped);
   EXPECT_EQ(cropped->all.count, 3600u);
 }
 
@@ -120,7 +121,7 @@ TEST(TerrainEvalTest, StepRiserBridgedByTheGridDominatesTheError) {
   options.error_grid = true;
   const StatusOr<TerrainEvalResult> result =
       EvaluateTerrain(grid, "elevation", PointIndex(scan, 0.05), options);
-  ASSERT_TRUE(result.ok()) << result.status().message();
+  EXO_ASSERT_OK(result);
   const double slope_area = std::sqrt(0.01 + 0.25) * 1.0, flat_area = 2 * 0.3 * 1.0;
   EXPECT_NEAR(result->mesh_area_m2, slope_area + flat_area, 1e-5);
   EXPECT_EQ(result->all.count, static_cast<size_t>(std::llround(1e4 * (slope_area + flat_area))));
@@ -147,7 +148,7 @@ TEST(TerrainEvalTest, SamplesFarFromTheScanCountAsTheSearchLimit) {
   options.max_distance_m = 0.2;
   const StatusOr<TerrainEvalResult> result =
       EvaluateTerrain(grid, "elevation", PointIndex({Eigen::Vector3f(0, 0, 5)}), options);
-  ASSERT_TRUE(result.ok());
+  EXO_ASSERT_OK(result);
   EXPECT_EQ(result->all.count, 400u);
   EXPECT_EQ(result->beyond_search, 400u);
   EXPECT_NEAR(result->all.mean_m, 0.2, 1e-6);
@@ -198,7 +199,7 @@ class TraversabilityEvalTest : public ::testing::Test {
 TEST_F(TraversabilityEvalTest, CountsPrecisionRecallAndCoverageByHand) {
   const StatusOr<TraversabilityEvalResult> result = EvaluateTraversability(
       prediction_, "traversability", groundtruth_, "traversable", T_gt_pred_);
-  ASSERT_TRUE(result.ok()) << result.status().message();
+  EXO_ASSERT_OK(result);
   EXPECT_EQ(result->evaluated_cells, 7u);  // 9 cells, one unknown, one without ground truth.
   EXPECT_EQ(result->unlabelled_cells, 1u);
   ASSERT_EQ(result->thresholds.size(), 9u);
@@ -236,7 +237,7 @@ TEST_F(TraversabilityEvalTest, RegionAndPoolingAndErrors) {
   const RegionXy west = [](const Eigen::Vector2d& xy) { return xy.x() < 2.0; };
   StatusOr<TraversabilityEvalResult> result = EvaluateTraversability(
       prediction_, "traversability", groundtruth_, "traversable", T_gt_pred_, west);
-  ASSERT_TRUE(result.ok());
+  EXO_ASSERT_OK(result);
   EXPECT_EQ(result->evaluated_cells, 4u);  // Column j = 0 maps to x = 2.6.
   EXPECT_EQ(result->thresholds[4].false_positive, 1u);
   EXPECT_EQ(result->groundtruth_surface_cells, 23u);  // 4 x 6 cells with x < 2, one labelless.

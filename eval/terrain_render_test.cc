@@ -15,6 +15,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::eval {
 namespace {
 
@@ -51,7 +53,7 @@ TEST(TerrainRenderTest, TraversabilityRunsFromPaperRedThroughLightToBlue) {
   options.colouring = TerrainColouring::kTraversability;
   options.pixels_per_cell = 5;
   const StatusOr<std::string> png = RenderGridPng(grid, "traversability", options);
-  ASSERT_TRUE(png.ok()) << png.status().message();
+  EXO_ASSERT_OK(png);
   const cv::Mat image = Decode(*png);
   const TerrainRenderLayout layout = ComputeTerrainRenderLayout(grid, options);
   ASSERT_EQ(image.cols, layout.width_px);
@@ -122,11 +124,11 @@ TEST(TerrainRenderTest, WritesTheSameBytesAndRejectsBadInput) {
   core::GridMap grid(0.1, 2, 2, Eigen::Vector2d::Zero());
   grid.AddLayer("elevation", 1.0f);  // Degenerate range: still renders.
   const StatusOr<std::string> png = RenderGridPng(grid, "elevation");
-  ASSERT_TRUE(png.ok());
+  EXO_ASSERT_OK(png);
   const std::string path = (std::filesystem::temp_directory_path() /
                             ("exo_terrain_render_" + std::to_string(::getpid()) + ".png"))
                                .string();
-  ASSERT_TRUE(WriteGridPng(path, grid, "elevation").ok());
+  EXO_ASSERT_OK(WriteGridPng(path, grid, "elevation"));
   std::ifstream in(path, std::ios::binary);
   EXPECT_EQ(std::string(std::istreambuf_iterator<char>(in), {}), *png);
   std::filesystem::remove(path);

@@ -9,6 +9,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::eval {
 namespace {
 
@@ -63,7 +65,7 @@ TEST_F(TrajectoryPlotTest, StraightLinesAreDrawnWhereTheLayoutPutsThem) {
   options.width_px = 640;
   options.height_px = 480;
   options.title = "straight line";
-  ASSERT_TRUE(WriteTrajectoryPlot(Path("plot.png"), input, options).ok());
+  EXO_ASSERT_OK(WriteTrajectoryPlot(Path("plot.png"), input, options));
 
   const cv::Mat image = cv::imread(Path("plot.png"), cv::IMREAD_COLOR);
   ASSERT_FALSE(image.empty());
@@ -102,7 +104,7 @@ TEST_F(TrajectoryPlotTest, StraightLinesAreDrawnWhereTheLayoutPutsThem) {
 TEST_F(TrajectoryPlotTest, MarkersAreOrangeTrianglesAndWidenTheLayout) {
   TrajectoryPlotInput input = TwoParallelLines();
   input.markers_m = {{5.0, 3.0, 0.0}};  // Above both lines: the layout must reach y = 3.
-  ASSERT_TRUE(WriteTrajectoryPlot(Path("markers.png"), input).ok());
+  EXO_ASSERT_OK(WriteTrajectoryPlot(Path("markers.png"), input));
   const cv::Mat image = cv::imread(Path("markers.png"), cv::IMREAD_COLOR);
   const PlotLayout layout = ComputePlotLayout(input);
   const Eigen::Vector2d at = layout.ToPixel({5.0, 3.0});
@@ -115,7 +117,7 @@ TEST_F(TrajectoryPlotTest, ColourByErrorRampsAlongTheEstimate) {
   TrajectoryPlotInput input = TwoParallelLines();
   for (size_t k = 0; k < input.estimate_m.size(); ++k) input.estimate_error_m.push_back(0.01 * k);
   TrajectoryPlotOptions options;
-  ASSERT_TRUE(WriteTrajectoryPlot(Path("errors.png"), input, options).ok());
+  EXO_ASSERT_OK(WriteTrajectoryPlot(Path("errors.png"), input, options));
   const cv::Mat image = cv::imread(Path("errors.png"), cv::IMREAD_COLOR);
   ASSERT_EQ(image.cols, options.width_px);
   ASSERT_EQ(image.rows, options.height_px);
@@ -149,7 +151,7 @@ TEST_F(TrajectoryPlotTest, BadInputsAreInvalidArguments) {
 TEST_F(TrajectoryPlotTest, OnePointStillGivesAPlot) {
   TrajectoryPlotInput input;
   input.groundtruth_m.emplace_back(3.0, 4.0, 0.0);
-  ASSERT_TRUE(WriteTrajectoryPlot(Path("point.png"), input).ok());
+  EXO_ASSERT_OK(WriteTrajectoryPlot(Path("point.png"), input));
   const PlotLayout layout = ComputePlotLayout(input);
   EXPECT_TRUE(std::isfinite(layout.pixels_per_metre()));
   EXPECT_GT(layout.pixels_per_metre(), 10.0);

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
 
+#include "core/status_testing.h"
 #include "pipeline/dataset/sequence.h"
 
 namespace exo::pipeline {
@@ -47,12 +48,12 @@ TEST(KeyframeEncoderTest, StoredDepthIsHalfSizeAndCloserToTheTruthThanOnePixel) 
   const NoisyDepth d = MakeRamp(noise);
   const ImageEncoderOptions options;  // Half resolution, step sigma / 2.
   auto encoded = EncodeKeyframeDepth(d.units, kScale, noise, options);
-  ASSERT_TRUE(encoded.ok()) << encoded.status().message();
+  EXO_ASSERT_OK(encoded);
   EXPECT_EQ(encoded->codec, "depth-vst16");
   EXPECT_EQ(encoded->width, 160);
   EXPECT_EQ(encoded->height, 120);
   auto decoded = DecodeImage(*encoded);
-  ASSERT_TRUE(decoded.ok()) << decoded.status().message();
+  EXO_ASSERT_OK(decoded);
   ASSERT_EQ(decoded->type(), CV_16UC1);
   ASSERT_EQ(decoded->cols, 160);
   // Error against the exact depth at the block centre, in units of sigma(z): one noisy pixel has
@@ -89,9 +90,9 @@ TEST(KeyframeEncoderTest, QuantisationErrorIsBoundedByHalfAStep) {
   for (const double step : {0.5, 1.0, 2.0}) {
     options.depth_step_sigmas = step;
     auto encoded = EncodeKeyframeDepth(d.units, kScale, noise, options);
-    ASSERT_TRUE(encoded.ok());
+    EXO_ASSERT_OK(encoded);
     auto decoded = DecodeImage(*encoded);
-    ASSERT_TRUE(decoded.ok());
+    EXO_ASSERT_OK(decoded);
     for (int v = 0; v < d.units.rows; v += 7) {
       for (int u = 0; u < d.units.cols; u += 5) {
         const uint16_t in = d.units.at<uint16_t>(v, u), out = decoded->at<uint16_t>(v, u);
@@ -117,10 +118,10 @@ TEST(KeyframeEncoderTest, BlocksAcrossADepthEdgeKeepTheNearSurface) {
   ImageEncoderOptions options;
   options.depth_step_sigmas = 0.0;  // Lossless: see the averaging alone.
   auto encoded = EncodeKeyframeDepth(depth, kScale, noise, options);
-  ASSERT_TRUE(encoded.ok());
+  EXO_ASSERT_OK(encoded);
   EXPECT_EQ(encoded->codec, "png16");
   auto decoded = DecodeImage(*encoded);
-  ASSERT_TRUE(decoded.ok());
+  EXO_ASSERT_OK(decoded);
   EXPECT_EQ(decoded->at<uint16_t>(0, 0), 1000);  // Not (1000 + 3 * 3000) / 4.
   EXPECT_EQ(decoded->at<uint16_t>(0, 1), 3000);
   EXPECT_EQ(decoded->at<uint16_t>(1, 1), 3003);  // (3000 + 3010 + 3000) / 3, rounded.
@@ -147,10 +148,10 @@ TEST(KeyframeEncoderTest, NoiseModelsThatCannotBeIndexedFallBackToLossless) {
   tiny.sigma_b_per_m = 1e-9;  // Would need far more than 65535 indices.
   const cv::Mat depth(8, 8, CV_16UC1, cv::Scalar(1234));
   auto encoded = EncodeKeyframeDepth(depth, kScale, tiny, ImageEncoderOptions{});
-  ASSERT_TRUE(encoded.ok());
+  EXO_ASSERT_OK(encoded);
   EXPECT_EQ(encoded->codec, "png16");
   auto decoded = DecodeImage(*encoded);
-  ASSERT_TRUE(decoded.ok());
+  EXO_ASSERT_OK(decoded);
   EXPECT_EQ(decoded->at<uint16_t>(3, 3), 1234);
 }
 
@@ -170,7 +171,7 @@ TEST(KeyframeEncoderTest, BadInputAndCorruptBytesGiveClearErrors) {
       StatusCode::kInvalidArgument);
 
   auto good = EncodeKeyframeDepth(MakeRamp(noise).units, kScale, noise, {});
-  ASSERT_TRUE(good.ok());
+  EXO_ASSERT_OK(good);
   core::EncodedImage truncated = *good;
   truncated.bytes.resize(30);
   EXPECT_EQ(DecodeImage(truncated).status().code(), StatusCode::kDataLoss);

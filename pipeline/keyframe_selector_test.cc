@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::pipeline {
 namespace {
 
@@ -95,7 +97,7 @@ TEST(KeyframeSelectorTest, OptionsAreValidated) {
   options.up_world = Eigen::Vector3d(0, 0, 2);
   EXPECT_EQ(options.Validate().code(), StatusCode::kInvalidArgument);
   options.up_world = Eigen::Vector3d(0, 0, 1);
-  EXPECT_TRUE(options.Validate().ok());
+  EXO_EXPECT_OK(options.Validate());
 }
 
 }  // namespace

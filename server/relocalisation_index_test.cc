@@ -2,6 +2,7 @@
 // Kinect images): fixes where the map was recorded, "not localised" with a reason elsewhere, and
 // the same answers after the store is closed and reopened.
 #include "server/relocalisation_index.h"
+#include "core/status_testing.h"
 #include "server/relocaliser_cache.h"
 
 #include <filesystem>
@@ -40,23 +41,23 @@ class RelocalisationIndexTest : public ::testing::Test {
     // with 525 all within 2; BENCHMARKS.md "Relocalisation").
     so.tum_intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 525, 525, 320, 240);
     StatusOr<pipeline::Sequence> sequence = pipeline::OpenSequence(kKitchen, so);
-    ASSERT_TRUE(sequence.ok()) << sequence.status().message();
+    EXO_ASSERT_OK(sequence);
     sequence_ = new pipeline::Sequence(std::move(*sequence));
     StatusOr<pipeline::place::Vocabulary> v =
         pipeline::place::Vocabulary::Load(pipeline::place::DefaultVocabularyPath());
-    ASSERT_TRUE(v.ok()) << v.status().message();
+    EXO_ASSERT_OK(v);
     vocabulary_ = new std::shared_ptr<const pipeline::place::Vocabulary>(
         std::make_shared<const pipeline::place::Vocabulary>(std::move(*v)));
 
     StatusOr<std::unique_ptr<storage::MapStore>> store = storage::OpenSqliteMapStore(DbPath());
-    ASSERT_TRUE(store.ok()) << store.status().message();
+    EXO_ASSERT_OK(store);
     pipeline::OfflineMapperOptions options;
     options.vocabulary = *vocabulary_;
     options.terrain = false;
     options.end_frame = 701;  // The map: frames 0-700.
     StatusOr<pipeline::OfflineMapResult> mapped =
         pipeline::MapSequence(*sequence_, "kitchen", options, store->get());
-    ASSERT_TRUE(mapped.ok()) << mapped.status().message();
+    EXO_ASSERT_OK(mapped);
   }
   static void TearDownTestSuite() {
     fs::remove_all(*dir_);
@@ -69,11 +70,11 @@ class RelocalisationIndexTest : public ::testing::Test {
   static std::unique_ptr<pipeline::place::Relocaliser> Load(storage::MapStore* store,
                                                             RelocalisationIndexStats* stats) {
     StatusOr<storage::MapSummary> map = store->FindMap("kitchen");
-    EXPECT_TRUE(map.ok());
+    EXO_EXPECT_OK(map);
     if (!map.ok()) return nullptr;
     StatusOr<std::unique_ptr<pipeline::place::Relocaliser>> r =
         LoadRelocaliser(store, map->id, std::nullopt, *vocabulary_, {}, stats);
-    EXPECT_TRUE(r.ok()) << r.status().message();
+    EXO_EXPECT_OK(r);
     return r.ok() ? std::move(*r) : nullptr;
   }
 
@@ -81,7 +82,7 @@ class RelocalisationIndexTest : public ::testing::Test {
                                     bool black = false) {
     const pipeline::SensorStream& stream = sequence_->streams.front();
     StatusOr<core::RgbdFrame> frame = pipeline::LoadRgbdFrame(stream, frame_index);
-    EXPECT_TRUE(frame.ok());
+    EXO_EXPECT_OK(frame);
     if (black) frame->color.setTo(cv::Scalar::all(0));
     RelocalisationQuery query;
     query.color = &frame->color;
@@ -89,14 +90,14 @@ class RelocalisationIndexTest : public ::testing::Test {
     query.depth_scale_m = frame->depth_scale_m;
     query.intrinsics = frame->intrinsics;
     StatusOr<RelocalisationResult> result = r.Localise(query);
-    EXPECT_TRUE(result.ok()) << result.status().message();
+    EXO_EXPECT_OK(result);
     return result.ok() ? *result : RelocalisationResult{};
   }
 
   static core::SE3 GroundTruth(size_t frame_index) {
     const double t = sequence_->streams.front().frames[frame_index].timestamp_s;
     StatusOr<core::SE3> gt = core::InterpolatePose(sequence_->groundtruth, t);
-    EXPECT_TRUE(gt.ok());
+    EXO_EXPECT_OK(gt);
     return gt.ok() ? *gt : core::SE3();
   }
 
@@ -111,7 +112,7 @@ std::shared_ptr<const pipeline::place::Vocabulary>* RelocalisationIndexTest::voc
 
 TEST_F(RelocalisationIndexTest, RevisitedPlaceIsLocalisedNearGroundTruth) {
   StatusOr<std::unique_ptr<storage::MapStore>> store = storage::OpenSqliteMapStore(DbPath());
-  ASSERT_TRUE(store.ok());
+  EXO_ASSERT_OK(store);
   RelocalisationIndexStats stats;
   std::unique_ptr<pipeline::place::Relocaliser> r = Load(store->get(), &stats);
   ASSERT_TRUE(r);
@@ -135,7 +136,7 @@ TEST_F(RelocalisationIndexTest, RevisitedPlaceIsLocalisedNearGroundTruth) {
 
 TEST_F(RelocalisationIndexTest, UnmappedPlaceAndBlackFrameAreNotLocalised) {
   StatusOr<std::unique_ptr<storage::MapStore>> store = storage::OpenSqliteMapStore(DbPath());
-  ASSERT_TRUE(store.ok());
+  EXO_ASSERT_OK(store);
   std::unique_ptr<pipeline::place::Relocaliser> r = Load(store->get(), nullptr);
   ASSERT_TRUE(r);
   // Frames 760-880 see a part of the kitchen the first 700 frames never did: candidates exist
@@ -154,7 +155,7 @@ TEST_F(RelocalisationIndexTest, ReopenedStoreGivesIdenticalResults) {
   std::vector<RelocalisationResult> first;
   {
     StatusOr<std::unique_ptr<storage::MapStore>> store = storage::OpenSqliteMapStore(DbPath());
-    ASSERT_TRUE(store.ok());
+    EXO_ASSERT_OK(store);
     std::unique_ptr<pipeline::place::Relocaliser> r = Load(store->get(), nullptr);
     ASSERT_TRUE(r);
     for (size_t frame : {700u, 800u, 940u}) first.push_back(Query(*r, frame));
@@ -163,7 +164,7 @@ TEST_F(RelocalisationIndexTest, ReopenedStoreGivesIdenticalResults) {
   read_only.read_only = true;
   StatusOr<std::unique_ptr<storage::MapStore>> store =
       storage::OpenSqliteMapStore(DbPath(), read_only);
-  ASSERT_TRUE(store.ok());
+  EXO_ASSERT_OK(store);
   std::unique_ptr<pipeline::place::Relocaliser> r = Load(store->get(), nullptr);
   ASSERT_TRUE(r);
   size_t i = 0;
@@ -182,7 +183,7 @@ TEST_F(RelocalisationIndexTest, ReopenedStoreGivesIdenticalResults) {
 
 TEST_F(RelocalisationIndexTest, BadQueriesAreErrorsNotCrashes) {
   StatusOr<std::unique_ptr<storage::MapStore>> store = storage::OpenSqliteMapStore(DbPath());
-  ASSERT_TRUE(store.ok());
+  EXO_ASSERT_OK(store);
   std::unique_ptr<pipeline::place::Relocaliser> r = Load(store->get(), nullptr);
   ASSERT_TRUE(r);
   RelocalisationQuery query;
@@ -211,19 +212,19 @@ TEST_F(RelocalisationIndexTest, CacheKeepsIndexesWarmAndServesTheOldVersionWhile
   const std::string copy = (*dir_ / "cache.db").string();
   {
     StatusOr<std::unique_ptr<storage::MapStore>> store = storage::OpenSqliteMapStore(DbPath());
-    ASSERT_TRUE(store.ok());
-    ASSERT_TRUE((*store)->Backup(copy).ok());
+    EXO_ASSERT_OK(store);
+    EXO_ASSERT_OK((*store)->Backup(copy));
   }
   StatusOr<std::unique_ptr<storage::MapStore>> store = storage::OpenSqliteMapStore(copy);
-  ASSERT_TRUE(store.ok());
+  EXO_ASSERT_OK(store);
   const int64_t map_id = (*store)->FindMap("kitchen")->id;
   const int64_t first = (*store)->GetVersion(map_id, std::nullopt)->id;
 
   RelocaliserCache cache(store->get(), {});
   StatusOr<std::shared_ptr<const RelocalisationIndex>> a = cache.Get(map_id, std::nullopt);
-  ASSERT_TRUE(a.ok()) << a.status().message();
+  EXO_ASSERT_OK(a);
   StatusOr<std::shared_ptr<const RelocalisationIndex>> b = cache.Get(map_id, first);
-  ASSERT_TRUE(b.ok());
+  EXO_ASSERT_OK(b);
   EXPECT_EQ(a->get(), b->get());  // One load, shared.
   EXPECT_EQ(cache.stats().loads, 1);
   EXPECT_EQ(cache.stats().hits, 1);
@@ -235,35 +236,35 @@ TEST_F(RelocalisationIndexTest, CacheKeepsIndexesWarmAndServesTheOldVersionWhile
   core::KeyframeData kf;
   kf.intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 525, 525, 320, 240);
   kf.color = {"jpeg", "bytes", 640, 480};
-  ASSERT_TRUE((*store)->AppendChunk(*session, {.chunk_id = "c", .keyframes = {kf}}).ok());
+  EXO_ASSERT_OK((*store)->AppendChunk(*session, {.chunk_id = "c", .keyframes = {kf}}));
   StatusOr<int64_t> pending = (*store)->CommitSession(*session, {});
-  ASSERT_TRUE(pending.ok());
+  EXO_ASSERT_OK(pending);
   storage::VersionWrite merge;
   merge.parent_ids = {first, *pending};
   const StatusOr<std::vector<storage::KeyframeRecord>> keyframes_of =
       (*store)->ListKeyframes(map_id, *pending);
-  ASSERT_TRUE(keyframes_of.ok());
+  EXO_ASSERT_OK(keyframes_of);
   for (const storage::KeyframeRecord& k : *keyframes_of) {
     merge.content.poses.push_back({{k.session_id, k.seq}, k.T_world_body});
   }
   StatusOr<int64_t> second = (*store)->WriteVersion(map_id, merge);
-  ASSERT_TRUE(second.ok()) << second.status().ToString();
+  EXO_ASSERT_OK(second);
   // "Latest" is answered at once from the loaded version while the new one loads.
   StatusOr<std::shared_ptr<const RelocalisationIndex>> stale = cache.Get(map_id, std::nullopt);
-  ASSERT_TRUE(stale.ok());
+  EXO_ASSERT_OK(stale);
   EXPECT_EQ((*stale)->version_id, first);
   EXPECT_EQ(cache.stats().stale, 1);
   // Naming the new version waits for it.
   StatusOr<std::shared_ptr<const RelocalisationIndex>> fresh = cache.Get(map_id, *second);
-  ASSERT_TRUE(fresh.ok()) << fresh.status().message();
+  EXO_ASSERT_OK(fresh);
   EXPECT_EQ((*fresh)->version_id, *second);
   EXPECT_EQ(cache.Get(map_id, std::nullopt).value()->version_id, *second);
   EXPECT_EQ(cache.stats().loads, 2);
 
   // A budget of one version's keyframes keeps only the most recently used one.
   RelocaliserCache small(store->get(), {.max_keyframes = (*a)->relocaliser->size()});
-  ASSERT_TRUE(small.Get(map_id, first).ok());
-  ASSERT_TRUE(small.Get(map_id, *second).ok());
+  EXO_ASSERT_OK(small.Get(map_id, first));
+  EXO_ASSERT_OK(small.Get(map_id, *second));
   EXPECT_EQ(small.stats().evictions, 1);
   EXPECT_EQ(small.stats().cached_versions, 1u);
   // Unknown maps and versions are NotFound.

@@ -275,7 +275,7 @@ TEST_F(ServerSecurityTest, BadInputSuite) {
     }
     if (!c.mention.empty()) {
       api::v1::Error error;
-      ASSERT_TRUE(api::FromJson(result->body, &error).ok()) << c.name << ": " << result->body;
+      EXO_ASSERT_OK(api::FromJson(result->body, &error)) << c.name << ": " << result->body;
       EXPECT_NE(error.message().find(c.mention), std::string::npos)
           << c.name << ": " << error.message();
     }
@@ -322,7 +322,7 @@ TEST_F(ServerSecurityTest, BadInputSuite) {
   ASSERT_TRUE(health);
   EXPECT_EQ(health->status, 200);
   StatusOr<storage::SessionRecord> session = store_->GetSession(open_session_);
-  ASSERT_TRUE(session.ok());
+  EXO_ASSERT_OK(session);
   EXPECT_EQ(session->keyframe_count, 0);
   EXPECT_EQ(session->chunk_count, 0);
   EXPECT_EQ(store_->ListVersions(1)->size(), 1u);

@@ -18,6 +18,7 @@
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
+#include "core/status_testing.h"
 #include "server/auth.h"
 #include "server/map_server.h"
 
@@ -153,15 +154,15 @@ class ServerSecurityTest : public ::testing::Test {
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     auto store = storage::OpenSqliteMapStore((dir_ / "map.db").string());
-    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    EXO_ASSERT_OK(store);
     store_ = std::move(store).value();
     // "home" (map 1) with one committed version; "other" (map 2) with an open session.
     auto session = store_->BeginSession("home", {});
     core::KeyframeData kf;
     kf.intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 500, 500, 320, 240);
     kf.color = {"jpeg", "not-really-a-jpeg", 640, 480};
-    ASSERT_TRUE(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}).ok());
-    ASSERT_TRUE(store_->CommitSession(*session, {}).ok());
+    EXO_ASSERT_OK(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}));
+    EXO_ASSERT_OK(store_->CommitSession(*session, {}));
     open_session_ = *store_->BeginSession("home", {});
     other_session_ = *store_->BeginSession("other", {});
 
@@ -170,7 +171,7 @@ class ServerSecurityTest : public ::testing::Test {
     other_device_ = Token(storage::TokenKind::kDevice, {"other"});
     clinician_ = Token(storage::TokenKind::kClinician, {"home"});
     revoked_ = Token(storage::TokenKind::kAdmin, {});
-    ASSERT_TRUE(store_->RevokeToken(store_->ListTokens()->back().id).ok());
+    EXO_ASSERT_OK(store_->RevokeToken(store_->ListTokens()->back().id));
 
     ServerOptions options;
     options.port = 0;
@@ -179,7 +180,7 @@ class ServerSecurityTest : public ::testing::Test {
     options.keep_alive_timeout_s = 1;
     options.head_timeout_s = 2;
     server_ = std::make_unique<MapServer>(store_.get(), options);
-    ASSERT_TRUE(server_->Start().ok());
+    EXO_ASSERT_OK(server_->Start());
     // A job of "home" (created after Start, so the merge worker never takes it).
     job_ = *store_->CreateJob(1, "merge", R"({"version_id": 1})");
   }

@@ -94,10 +94,10 @@ TEST_F(ServerSecurityTest, AuthMatrixOverEveryRoute) {
   }
   // The map list shows only the caller's homes.
   api::v1::MapList list;
-  ASSERT_TRUE(api::FromJson(Client(other_device_)->Get("/v1/maps")->body, &list).ok());
+  EXO_ASSERT_OK(api::FromJson(Client(other_device_)->Get("/v1/maps")->body, &list));
   ASSERT_EQ(list.maps_size(), 1);
   EXPECT_EQ(list.maps(0).name(), "other");
-  ASSERT_TRUE(api::FromJson(Client(admin_)->Get("/v1/maps")->body, &list).ok());
+  EXO_ASSERT_OK(api::FromJson(Client(admin_)->Get("/v1/maps")->body, &list));
   EXPECT_EQ(list.maps_size(), 2);
   // HEAD runs the GET handler, so it gets the GET route's checks.
   auto head = Client(other_device_)->Head("/v1/maps/1/keyframes/1/image");
@@ -117,7 +117,7 @@ TEST_F(ServerSecurityTest, EachTokenIsRateLimitedOnItsOwn) {
   options.rate_limit_per_s = 1.0;
   options.rate_limit_burst = 5.0;
   MapServer limited(store_.get(), options);
-  ASSERT_TRUE(limited.Start().ok());
+  EXO_ASSERT_OK(limited.Start());
   httplib::Client flooding("127.0.0.1", limited.port());
   flooding.set_bearer_token_auth(clinician_.c_str());
   int ok = 0, refused = 0;
@@ -183,18 +183,18 @@ TEST_F(ServerSecurityTest, AnswersAreNeitherSniffedNorKeptInSharedCaches) {
 // short stride is served.
 TEST_F(ServerSecurityTest, TraversabilityWorkIsBoundedInCells) {
   auto session = store_->BeginSession("fine", {});
-  ASSERT_TRUE(session.ok());
+  EXO_ASSERT_OK(session);
   core::KeyframeData kf;
   kf.intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 500, 500, 320, 240);
   kf.color = {"jpeg", "not-really-a-jpeg", 640, 480};
-  ASSERT_TRUE(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}).ok());
+  EXO_ASSERT_OK(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}));
   auto grid = core::GridMap::Create(0.002, 100, 100, {-0.1, -0.1});
-  ASSERT_TRUE(grid.ok());
-  ASSERT_TRUE(grid->SetLayer("elevation", core::GridMap::Layer::Zero(100, 100)).ok());
+  EXO_ASSERT_OK(grid);
+  EXO_ASSERT_OK(grid->SetLayer("elevation", core::GridMap::Layer::Zero(100, 100)));
   core::VersionRequest commit;
   commit.rooms.push_back(
       {.room_id = 0, .label = "hall", .keyframes = {{*session, 0}}, .terrain = *grid});
-  ASSERT_TRUE(store_->CommitSession(*session, commit).ok());
+  EXO_ASSERT_OK(store_->CommitSession(*session, commit));
   const int64_t map = store_->FindMap("fine")->id;
   const std::string base = "/v1/maps/" + std::to_string(map);
 

@@ -10,6 +10,7 @@
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
+#include "core/status_testing.h"
 #include "server/auth.h"
 #include "server/map_server.h"
 #include "storage/map_store.h"
@@ -35,7 +36,7 @@ class ViewerRoutesTest : public ::testing::Test {
     kf.intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 500, 500, 320, 240);
     kf.color = {"jpeg", "not-really-a-jpeg", 640, 480};
     kf.T_world_body = core::SE3(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.3, 0.4, 0.6));
-    ASSERT_TRUE(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}).ok());
+    EXO_ASSERT_OK(store_->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {kf}}));
     core::GridMap grid(0.02, 80, 40, Eigen::Vector2d::Zero());
     grid.AddLayer("elevation", 0.0f);
     for (int i = 40; i < 80; ++i) {
@@ -43,14 +44,14 @@ class ViewerRoutesTest : public ::testing::Test {
     }
     core::VersionRequest request;
     request.rooms.push_back({0, "kitchen", 0, {{*session, 0}}, grid});
-    ASSERT_TRUE(store_->CommitSession(*session, request).ok());
+    EXO_ASSERT_OK(store_->CommitSession(*session, request));
     map_id_ = store_->FindMap("home")->id;
     base_ = "/v1/maps/" + std::to_string(map_id_);
 
     ServerOptions options;
     options.port = 0;
     server_ = std::make_unique<MapServer>(store_.get(), options);
-    ASSERT_TRUE(server_->Start().ok());
+    EXO_ASSERT_OK(server_->Start());
     const std::string token = GenerateToken();
     ASSERT_TRUE(store_
                     ->CreateToken({.name = "dr-lee",
@@ -72,7 +73,7 @@ class ViewerRoutesTest : public ::testing::Test {
     Message m;
     EXPECT_TRUE(r);
     EXPECT_EQ(r->status, status) << r->body;
-    EXPECT_TRUE(api::FromJson(r->body, &m).ok()) << r->body;
+    EXO_EXPECT_OK(api::FromJson(r->body, &m)) << r->body;
     return m;
   }
 
@@ -143,7 +144,7 @@ TEST_F(ViewerRoutesTest, ALabelCorrectionIsANewEditVersionAndTheOldOneStays) {
   EXPECT_EQ(unknown->status, 404) << unknown->body;
   EXPECT_EQ(store_->ListVersions(map_id_)->size(), 2u);
   auto audit = store_->ListAudit(map_id_, 5);
-  ASSERT_TRUE(audit.ok());
+  EXO_ASSERT_OK(audit);
   EXPECT_EQ(audit->front().action, "room.relabel");
   EXPECT_NE(audit->front().actor.find("dr-lee"), std::string::npos);
 }

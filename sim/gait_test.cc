@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
 #include "sim/imu_model.h"
 
 namespace exo::sim {
@@ -18,7 +19,7 @@ const std::vector<Vector3d> kCornerRoute = {{0, 0, 0}, {3, 0, 0}, {3, 3, 0}};
 
 GaitTrajectory MakeGait(const std::vector<Vector3d>& route, const GaitOptions& options = {}) {
   auto gait = GaitTrajectory::Create(route, options);
-  EXPECT_TRUE(gait.ok()) << gait.status().ToString();
+  EXO_EXPECT_OK(gait);
   return *gait;
 }
 
@@ -189,7 +190,7 @@ TEST(GaitTrajectoryTest, RejectsInvalidOptions) {
     return status.code() == StatusCode::kInvalidArgument &&
            gait.status().code() == StatusCode::kInvalidArgument;
   };
-  EXPECT_TRUE(GaitOptions().Validate().ok());
+  EXO_EXPECT_OK(GaitOptions().Validate());
   EXPECT_TRUE(rejects([](GaitOptions& o) { o.speed_m_s = 0.0; }));
   EXPECT_TRUE(rejects([](GaitOptions& o) { o.speed_m_s = 2.5; }));
   EXPECT_TRUE(rejects([](GaitOptions& o) { o.speed_m_s = std::nan(""); }));
@@ -206,7 +207,7 @@ TEST(GaitTrajectoryTest, RejectsInvalidOptions) {
   EXPECT_TRUE(rejects([](GaitOptions& o) { o.ramp_s = 0.0; }));
   GaitOptions slow;
   slow.speed_m_s = 2.0;  // The closed upper bound is accepted.
-  EXPECT_TRUE(slow.Validate().ok());
+  EXO_EXPECT_OK(slow.Validate());
 }
 
 TEST(GaitTrajectoryTest, RejectsDegenerateRoutes) {

@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::sim {
 namespace {
 
@@ -15,7 +17,7 @@ float At(const core::GridMap& map, const char* layer, double x, double y) {
 
 TEST(GroundTruthTest, StaircaseHasTheDesignedRises) {
   auto lab = BuiltinScene("lab-stairs");
-  ASSERT_TRUE(lab.ok());
+  EXO_ASSERT_OK(lab);
   const SceneGeometry geometry = BuildGeometry(*lab);
   const core::GridMap map = FloorGroundTruth(*lab, geometry, 0);
   // Steps start at x = 2.5, run 0.3 m, rise 0.16 m; the platform beyond is at 0.64 m.
@@ -83,7 +85,7 @@ TEST(GroundTruthTest, PointCloudCoversSurfacesAndIsWrittenAsPly) {
   for (const auto& p : points) on_floor += std::abs(p.z()) < 1e-6;
   EXPECT_GT(on_floor, points.size() / 10);
   const auto path = std::filesystem::temp_directory_path() / "exo_gt_test.ply";
-  ASSERT_TRUE(WritePly(path.string(), points).ok());
+  EXO_ASSERT_OK(WritePly(path.string(), points));
   std::ifstream in(path, std::ios::binary);
   std::string header;
   std::getline(in, header);

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "core/se3.h"
+#include "core/status_testing.h"
 
 namespace exo::sim {
 namespace {
@@ -22,7 +23,7 @@ const Vector3d kGravityWorld(0.0, 0.0, -kGravity_m_s2);
 
 GaitTrajectory MakeGait() {
   auto gait = GaitTrajectory::Create(kRoute);
-  EXPECT_TRUE(gait.ok()) << gait.status().ToString();
+  EXO_EXPECT_OK(gait);
   return *gait;
 }
 
@@ -245,7 +246,7 @@ TEST(ImuModelTest, SeedDeterminesTheNoise) {
 }
 
 TEST(ImuModelTest, ValidateRejectsBadOptions) {
-  EXPECT_TRUE(ImuSimOptions().Validate().ok());
+  EXO_EXPECT_OK(ImuSimOptions().Validate());
   ImuSimOptions options;
   options.rate_hz = 0.0;
   EXPECT_EQ(options.Validate().code(), StatusCode::kInvalidArgument);

@@ -5,6 +5,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::sim {
 namespace {
 
@@ -13,7 +15,7 @@ using ::testing::HasSubstr;
 TEST(SceneTest, BuiltinsAreValidAndMeetTheirBriefs) {
   for (const std::string& name : BuiltinSceneNames()) {
     auto scene = BuiltinScene(name);
-    ASSERT_TRUE(scene.ok()) << name << ": " << scene.status().ToString();
+    EXO_ASSERT_OK(scene) << name << ": " << scene.status().ToString();
     EXPECT_GE(scene->routes.size(), 2u) << name << ": two sessions per home";
   }
   auto flat = BuiltinScene("flat-small");
@@ -48,16 +50,16 @@ TEST(SceneTest, BuiltinsAreValidAndMeetTheirBriefs) {
 
 TEST(SceneTest, JsonRoundTrip) {
   auto home = BuiltinScene("home-2floor");
-  ASSERT_TRUE(home.ok());
+  EXO_ASSERT_OK(home);
   auto again = ParseSceneJson(SceneToJson(*home), "round-trip");
-  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  EXO_ASSERT_OK(again);
   EXPECT_EQ(SceneToJson(*again), SceneToJson(*home));
 }
 
 TEST(SceneTest, StrictParsingNamesTheProblem) {
   const std::string base = R"({"name": "x", "rooms": [{"name": "a", "type": "kitchen",
       "min_xy": [0, 0], "max_xy": [3, 3]}], "routes": [[[0.5, 0.5, 0], [2, 2, 0]]])";
-  ASSERT_TRUE(ParseSceneJson(base + "}", "t").ok());
+  EXO_ASSERT_OK(ParseSceneJson(base + "}", "t"));
   auto unknown = ParseSceneJson(base + R"(, "colour": 1})", "t.json");
   EXPECT_THAT(unknown.status().message(), HasSubstr("unknown key 'colour'"));
   auto bad_type = ParseSceneJson(

@@ -4,8 +4,10 @@
 #include <fstream>
 
 #include <gtest/gtest.h>
+
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include "core/status_testing.h"
 
 namespace exo::sim {
 namespace {
@@ -43,7 +45,7 @@ TEST_F(SequenceWriterTest, WritesTheOwnLayoutWithGroundTruth) {
   double last_progress = -1;
   options.progress = [&](double fraction, const std::string&) { last_progress = fraction; };
   auto result = SimulateSequence(options);
-  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXO_ASSERT_OK(result);
   EXPECT_DOUBLE_EQ(last_progress, 1.0);
   EXPECT_NEAR(result->duration_s, 0.5, 1e-9);
   // 0.5 s: 11 frames per 20 Hz camera (3) and 8 per 15 Hz RGB-D camera (2); IMU at 200 Hz.
@@ -76,10 +78,10 @@ TEST_F(SequenceWriterTest, WritesTheOwnLayoutWithGroundTruth) {
 }
 
 TEST_F(SequenceWriterTest, SameSeedGivesByteIdenticalOutput) {
-  ASSERT_TRUE(SimulateSequence(Options("a")).ok());
+  EXO_ASSERT_OK(SimulateSequence(Options("a")));
   SimOptions single = Options("b");
   single.threads = 1;  // Also independent of the number of threads.
-  ASSERT_TRUE(SimulateSequence(single).ok());
+  EXO_ASSERT_OK(SimulateSequence(single));
   size_t files = 0;
   for (const auto& entry : fs::recursive_directory_iterator(dir_ / "a")) {
     if (!entry.is_regular_file()) continue;
@@ -93,7 +95,7 @@ TEST_F(SequenceWriterTest, SameSeedGivesByteIdenticalOutput) {
   EXPECT_EQ(files, 85u);
   SimOptions other = Options("c");
   other.seed = 6;
-  ASSERT_TRUE(SimulateSequence(other).ok());
+  EXO_ASSERT_OK(SimulateSequence(other));
   EXPECT_NE(Read(dir_ / "a" / "cam0" / "000000.png"), Read(dir_ / "c" / "cam0" / "000000.png"));
 }
 

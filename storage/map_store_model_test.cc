@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
 #include "storage/internal/writer_lock.h"
 #include "storage/map_store.h"
 
@@ -59,7 +60,7 @@ class MapStoreModelTest : public ::testing::TestWithParam<std::string> {
     StatusOr<std::unique_ptr<MapStore>> store = GetParam() == "sqlite"
                                                     ? OpenSqliteMapStore((dir_ / "map.db").string())
                                                     : OpenInMemoryMapStore();
-    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    EXO_ASSERT_OK(store);
     store_ = *std::move(store);
   }
   void TearDown() override {
@@ -70,11 +71,11 @@ class MapStoreModelTest : public ::testing::TestWithParam<std::string> {
   // A committed session of `n` keyframes along x; returns its session id.
   int64_t CommittedSession(const std::string& map, int n, const std::string& tag = "") {
     auto session = store_->BeginSession(map, {"unit-1", "test", "{}", "odometry", 10.0});
-    EXPECT_TRUE(session.ok());
+    EXO_EXPECT_OK(session);
     std::vector<core::KeyframeData> kfs;
     for (int i = 0; i < n; ++i) kfs.push_back(Keyframe(i, 0.5 * i, tag));
-    EXPECT_TRUE(store_->AppendChunk(*session, Chunk("c0", kfs)).ok());
-    EXPECT_TRUE(store_->CommitSession(*session, {}).ok());
+    EXO_EXPECT_OK(store_->AppendChunk(*session, Chunk("c0", kfs)));
+    EXO_EXPECT_OK(store_->CommitSession(*session, {}));
     return *session;
   }
 
@@ -87,7 +88,7 @@ class MapStoreModelTest : public ::testing::TestWithParam<std::string> {
 TEST_P(MapStoreModelTest, EveryPayloadRoundTrips) {
   auto session =
       store_->BeginSession("home", {"unit-7", "live", R"({"rig":"default"})", "odometry", 10.0});
-  ASSERT_TRUE(session.ok());
+  EXO_ASSERT_OK(session);
   core::KeyframeData kf0 = Keyframe(0, 0.0);
   kf0.features = {"orb-v1", std::string("\x01\x02\x00\x03", 4)};
   kf0.bow = {"bow-v1", "words"};
@@ -100,10 +101,10 @@ TEST_P(MapStoreModelTest, EveryPayloadRoundTrips) {
     chunk.imu.push_back(
         {10.0 + 0.005 * i, Eigen::Vector3d(0.1 * i, 0, 0), Eigen::Vector3d(0, 0, 9.81)});
   }
-  ASSERT_TRUE(store_->AppendChunk(*session, chunk).ok());
+  EXO_ASSERT_OK(store_->AppendChunk(*session, chunk));
   core::SessionChunk later{.chunk_id = "imu-2"};
   later.imu.push_back({11.0, Eigen::Vector3d(1, 2, 3), Eigen::Vector3d(4, 5, 6)});
-  ASSERT_TRUE(store_->AppendChunk(*session, later).ok());
+  EXO_ASSERT_OK(store_->AppendChunk(*session, later));
 
   // The optimised version: poses differ from odometry, one loop edge, one room with terrain.
   core::VersionContent content;
@@ -114,11 +115,11 @@ TEST_P(MapStoreModelTest, EveryPayloadRoundTrips) {
   content.edges = {edge};
   content.rooms = {{4, "kitchen", 0, {{*session, 0}, {*session, 1}}, Grid(0.02f, 16)}};
   auto version = store_->CommitSession(*session, {"optimised", R"({"loop":true})", content});
-  ASSERT_TRUE(version.ok()) << version.status().ToString();
+  EXO_ASSERT_OK(version);
 
   const int64_t map_id = store_->FindMap("home")->id;
   auto keyframes = store_->ListKeyframes(map_id, std::nullopt);
-  ASSERT_TRUE(keyframes.ok()) << keyframes.status().ToString();
+  EXO_ASSERT_OK(keyframes);
   ASSERT_EQ(keyframes->size(), 2u);
   const KeyframeRecord& k0 = (*keyframes)[0];
   EXPECT_NEAR(k0.T_world_body.translation().y(), 0.1, 1e-12);       // Version pose.
@@ -132,7 +133,7 @@ TEST_P(MapStoreModelTest, EveryPayloadRoundTrips) {
   EXPECT_FLOAT_EQ(k0.room_labels[0].score, 0.75f);
 
   auto features = store_->GetKeyframeFeatures(map_id, k0.id);
-  ASSERT_TRUE(features.ok());
+  EXO_ASSERT_OK(features);
   EXPECT_EQ(features->codec, "orb-v1");
   EXPECT_EQ(features->bytes, kf0.features.bytes);
   EXPECT_EQ(store_->GetKeyframeBow(map_id, k0.id)->bytes, "words");
@@ -140,7 +141,7 @@ TEST_P(MapStoreModelTest, EveryPayloadRoundTrips) {
             StatusCode::kNotFound);
 
   auto submap = store_->GetSubmap(map_id, k0.id);
-  ASSERT_TRUE(submap.ok()) << submap.status().ToString();
+  EXO_ASSERT_OK(submap);
   EXPECT_EQ(submap->size_x(), 8);
   EXPECT_EQ(submap->size_y(), 9);
   EXPECT_DOUBLE_EQ(submap->origin_m().y(), -0.1);
@@ -150,13 +151,13 @@ TEST_P(MapStoreModelTest, EveryPayloadRoundTrips) {
   EXPECT_NEAR(submap->layer("variance")(3, 3), 1e-4f, 0.0055f * 1e-4f);
 
   auto imu = store_->GetSessionImu(*session);
-  ASSERT_TRUE(imu.ok());
+  EXO_ASSERT_OK(imu);
   ASSERT_EQ(imu->size(), 6u);
   EXPECT_DOUBLE_EQ((*imu)[4].gyro_rad_s.x(), 0.4);
   EXPECT_DOUBLE_EQ((*imu)[5].accel_m_s2.z(), 6.0);
 
   auto edges = store_->ListEdges(map_id, std::nullopt);
-  ASSERT_TRUE(edges.ok());
+  EXO_ASSERT_OK(edges);
   ASSERT_EQ(edges->size(), 1u);
   EXPECT_EQ((*edges)[0].edge.kind, core::EdgeKind::kLoop);
   EXPECT_EQ((*edges)[0].edge.to, (core::KeyframeRef{*session, 1}));
@@ -164,7 +165,7 @@ TEST_P(MapStoreModelTest, EveryPayloadRoundTrips) {
   EXPECT_EQ((*edges)[0].edge.information, edge.information);
 
   auto rooms = store_->ListRooms(map_id, std::nullopt);
-  ASSERT_TRUE(rooms.ok());
+  EXO_ASSERT_OK(rooms);
   ASSERT_EQ(rooms->size(), 1u);
   EXPECT_EQ((*rooms)[0].room_id, 4);
   EXPECT_EQ((*rooms)[0].label, "kitchen");
@@ -173,19 +174,19 @@ TEST_P(MapStoreModelTest, EveryPayloadRoundTrips) {
   EXPECT_EQ((*rooms)[0].terrain->size_x, 16);
   EXPECT_EQ((*rooms)[0].terrain->layers, (std::vector<std::string>{"elevation", "variance"}));
   auto terrain = store_->GetRoomTerrain(map_id, std::nullopt, 4);
-  ASSERT_TRUE(terrain.ok());
+  EXO_ASSERT_OK(terrain);
   EXPECT_FLOAT_EQ(terrain->layer("elevation")(5, 5), 0.02f);
   EXPECT_EQ(store_->GetRoomTerrain(map_id, std::nullopt, 5).status().code(), StatusCode::kNotFound);
 
   auto record = store_->GetVersion(map_id, std::nullopt);
-  ASSERT_TRUE(record.ok());
+  EXO_ASSERT_OK(record);
   EXPECT_EQ(record->keyframe_count, 2);
   EXPECT_EQ(record->edge_count, 1);
   EXPECT_EQ(record->room_count, 1);
   EXPECT_EQ(record->parameters_json, R"({"loop":true})");
 
   auto sessions = store_->ListSessions(map_id);
-  ASSERT_TRUE(sessions.ok());
+  EXO_ASSERT_OK(sessions);
   ASSERT_EQ(sessions->size(), 1u);
   EXPECT_EQ((*sessions)[0].state, SessionState::kCommitted);
   EXPECT_EQ((*sessions)[0].info.device, "unit-7");
@@ -200,9 +201,9 @@ TEST_P(MapStoreModelTest, EveryPayloadRoundTrips) {
 TEST_P(MapStoreModelTest, ChunksAreIdempotentByIdAndContent) {
   auto session = store_->BeginSession("home", {});
   const core::SessionChunk chunk = Chunk("c-1", {Keyframe(0, 0.0), Keyframe(1, 0.5)});
-  ASSERT_TRUE(store_->AppendChunk(*session, chunk).ok());
+  EXO_ASSERT_OK(store_->AppendChunk(*session, chunk));
   // The same chunk again (a retry after a lost acknowledgement) is accepted and stores nothing.
-  ASSERT_TRUE(store_->AppendChunk(*session, chunk).ok());
+  EXO_ASSERT_OK(store_->AppendChunk(*session, chunk));
   EXPECT_EQ(store_->GetSession(*session)->keyframe_count, 2);
   // The same id with other content is refused, naming the chunk.
   const Status conflict = store_->AppendChunk(*session, Chunk("c-1", {Keyframe(2, 1.0)}));
@@ -213,9 +214,9 @@ TEST_P(MapStoreModelTest, ChunksAreIdempotentByIdAndContent) {
       store_->AppendChunk(*session, Chunk("c-2", {Keyframe(3, 1.5), Keyframe(1, 2.0)})).code(),
       StatusCode::kAlreadyExists);
   EXPECT_EQ(store_->GetSession(*session)->keyframe_count, 2);
-  ASSERT_TRUE(store_->CommitSession(*session, {}).ok());
+  EXO_ASSERT_OK(store_->CommitSession(*session, {}));
   // After the commit a resent chunk is still acknowledged; a new one is refused.
-  EXPECT_TRUE(store_->AppendChunk(*session, chunk).ok());
+  EXO_EXPECT_OK(store_->AppendChunk(*session, chunk));
   EXPECT_EQ(store_->AppendChunk(*session, Chunk("c-3", {Keyframe(5, 0)})).code(),
             StatusCode::kFailedPrecondition);
 }
@@ -253,13 +254,13 @@ TEST_P(MapStoreModelTest, BadChunksNameTheProblemAndWriteNothing) {
 
 TEST_P(MapStoreModelTest, PlainCommitCarriesTheParentsGraphAndRooms) {
   auto first = store_->BeginSession("home", {});
-  ASSERT_TRUE(store_->AppendChunk(*first, Chunk("a", {Keyframe(0, 0), Keyframe(1, 1)})).ok());
+  EXO_ASSERT_OK(store_->AppendChunk(*first, Chunk("a", {Keyframe(0, 0), Keyframe(1, 1)})));
   core::VersionContent content;
   content.poses = {{{*first, 0}, Pose(0, 0)}, {{*first, 1}, Pose(1, 0)}};
   content.edges = {{core::EdgeKind::kOdometry, {*first, 0}, {*first, 1}, Pose(1, 0)}};
   content.rooms = {{1, "office", 0, {{*first, 0}, {*first, 1}}, std::nullopt}};
   auto v1 = store_->CommitSession(*first, {"first", "{}", content});
-  ASSERT_TRUE(v1.ok()) << v1.status().ToString();
+  EXO_ASSERT_OK(v1);
   const int64_t second = CommittedSession("home", 3, "b");
   const int64_t map_id = store_->FindMap("home")->id;
   // The second session's version (pending: not served until merged, see VersionRecord).
@@ -281,7 +282,7 @@ TEST_P(MapStoreModelTest, WrittenVersionsAreValidatedAsAWhole) {
   const int64_t s2 = CommittedSession("home", 2, "b");
   const int64_t elsewhere = CommittedSession("elsewhere", 1, "c");
   auto open = store_->BeginSession("home", {});
-  ASSERT_TRUE(store_->AppendChunk(*open, Chunk("x", {Keyframe(0, 0, "d")})).ok());
+  EXO_ASSERT_OK(store_->AppendChunk(*open, Chunk("x", {Keyframe(0, 0, "d")})));
   const int64_t map_id = store_->FindMap("home")->id;
   auto versions = store_->ListVersions(map_id);
   ASSERT_EQ(versions->size(), 2u);
@@ -325,7 +326,7 @@ TEST_P(MapStoreModelTest, WrittenVersionsAreValidatedAsAWhole) {
   merge.expected_latest_id = v1;
 
   auto merged = store_->WriteVersion(map_id, merge);
-  ASSERT_TRUE(merged.ok()) << merged.status().ToString();
+  EXO_ASSERT_OK(merged);
   auto record = store_->GetVersion(map_id, std::nullopt);
   EXPECT_EQ(record->id, *merged);
   EXPECT_EQ(record->kind, "merge");
@@ -339,9 +340,9 @@ TEST_P(MapStoreModelTest, JobsFollowTheirLifecycleAndEverythingIsAudited) {
   CommittedSession("home", 1);
   const int64_t map_id = store_->FindMap("home")->id;
   auto job = store_->CreateJob(map_id, "merge", R"({"session":1})");
-  ASSERT_TRUE(job.ok());
+  EXO_ASSERT_OK(job);
   EXPECT_EQ(store_->GetJob(*job)->state, JobState::kQueued);
-  ASSERT_TRUE(store_->UpdateJob(*job, {JobState::kRunning, 0.5}).ok());
+  EXO_ASSERT_OK(store_->UpdateJob(*job, {JobState::kRunning, 0.5}));
   EXPECT_DOUBLE_EQ(store_->GetJob(*job)->progress, 0.5);
   EXPECT_EQ(store_->UpdateJob(*job, {JobState::kRunning, 1.5}).code(),
             StatusCode::kInvalidArgument);
@@ -367,7 +368,7 @@ TEST_P(MapStoreModelTest, JobsFollowTheirLifecycleAndEverythingIsAudited) {
                                  .details_json = R"({"room":1})"})
                   .ok());
   auto audit = store_->ListAudit(map_id, 100);
-  ASSERT_TRUE(audit.ok());
+  EXO_ASSERT_OK(audit);
   std::vector<std::string> actions;
   for (const AuditEntry& entry : *audit) actions.push_back(entry.action);
   // Newest first.
@@ -386,11 +387,11 @@ TEST_P(MapStoreModelTest, GarbageCollectionRemovesOnlyWhatNothingReferences) {
   core::SessionChunk chunk = Chunk("x", {Keyframe(0, 0, "shared"), Keyframe(5, 1, "own")});
   chunk.submaps = {{5, Grid(0.1f)}};
   chunk.imu = {{1.0, {}, {}}};
-  ASSERT_TRUE(store_->AppendChunk(*aborted, chunk).ok());
-  ASSERT_TRUE(store_->AbortSession(*aborted).ok());
+  EXO_ASSERT_OK(store_->AppendChunk(*aborted, chunk));
+  EXO_ASSERT_OK(store_->AbortSession(*aborted));
 
   auto report = store_->CollectGarbage();
-  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  EXO_ASSERT_OK(report);
   EXPECT_EQ(report->sessions_purged, 1);
   EXPECT_EQ(report->blobs_removed, 4);  // "own5" colour and depth, the submap, the IMU run.
   EXPECT_GT(report->bytes_freed, 0);
@@ -398,8 +399,8 @@ TEST_P(MapStoreModelTest, GarbageCollectionRemovesOnlyWhatNothingReferences) {
   auto keyframes = store_->ListKeyframes(map_id, std::nullopt);
   ASSERT_EQ(keyframes->size(), 2u);
   for (const KeyframeRecord& k : *keyframes) {
-    EXPECT_TRUE(store_->GetKeyframeImage(map_id, k.id, ImageKind::kColor).ok());
-    EXPECT_TRUE(store_->GetKeyframeImage(map_id, k.id, ImageKind::kDepth).ok());
+    EXO_EXPECT_OK(store_->GetKeyframeImage(map_id, k.id, ImageKind::kColor));
+    EXO_EXPECT_OK(store_->GetKeyframeImage(map_id, k.id, ImageKind::kDepth));
   }
   auto purged = store_->GetSession(*aborted);
   EXPECT_TRUE(purged->purged);
@@ -413,7 +414,7 @@ TEST_P(MapStoreModelTest, GarbageCollectionRemovesOnlyWhatNothingReferences) {
 TEST_P(MapStoreModelTest, StatsMeasureSizeAndDistanceWalked) {
   CommittedSession("home", 5);  // Keyframes 0.5 m apart: 2 m walked.
   auto stats = store_->Stats();
-  ASSERT_TRUE(stats.ok()) << stats.status().ToString();
+  EXO_ASSERT_OK(stats);
   ASSERT_EQ(stats->maps.size(), 1u);
   EXPECT_NEAR(stats->maps[0].walked_m, 2.0, 1e-9);
   ASSERT_EQ(stats->sessions.size(), 1u);
@@ -472,9 +473,9 @@ TEST_F(MapStoreFileTest, MigratesAStoredVersionOneFile) {
   Sql(path_, sql.str());
 
   auto store = OpenSqliteMapStore(path_);
-  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  EXO_ASSERT_OK(store);
   auto maps = (*store)->ListMaps();
-  ASSERT_TRUE(maps.ok());
+  EXO_ASSERT_OK(maps);
   ASSERT_EQ(maps->size(), 2u);
   const MapSummary& home = (*maps)[0];
   EXPECT_EQ(home.name, "fixture-home");
@@ -485,13 +486,13 @@ TEST_F(MapStoreFileTest, MigratesAStoredVersionOneFile) {
   EXPECT_EQ(home.keyframe_count, 3);
   EXPECT_TRUE((*store)->ListVersions(home.id)->back().pending());
   auto keyframes = (*store)->ListKeyframes(home.id, (*store)->ListVersions(home.id)->back().id);
-  ASSERT_TRUE(keyframes.ok());
+  EXO_ASSERT_OK(keyframes);
   ASSERT_EQ(keyframes->size(), 6u);
   EXPECT_NEAR((*keyframes)[5].T_world_body.translation().y(), 0.1, 1e-12);
   EXPECT_FALSE((*keyframes)[0].has_features);  // Columns added by migration 2 are empty.
   EXPECT_TRUE((*keyframes)[0].room_labels.empty());
   auto image = (*store)->GetKeyframeImage(home.id, (*keyframes)[0].id, ImageKind::kColor);
-  ASSERT_TRUE(image.ok()) << image.status().ToString();  // Hash still matches.
+  EXO_ASSERT_OK(image);  // Hash still matches.
   EXPECT_EQ(image->width, 16);
   auto sessions = (*store)->ListSessions(home.id);
   ASSERT_EQ(sessions->size(), 3u);
@@ -514,7 +515,7 @@ TEST_F(MapStoreFileTest, MigratesAStoredVersionOneFile) {
 }
 
 TEST_F(MapStoreFileTest, NewerFileIsRefusedAndLeftByteForByte) {
-  { ASSERT_TRUE(OpenSqliteMapStore(path_).ok()); }
+  { EXO_ASSERT_OK(OpenSqliteMapStore(path_)); }
   Sql(path_, "PRAGMA user_version = " + std::to_string(CurrentSchemaVersion() + 1));
   std::ifstream before_file(path_, std::ios::binary);
   const std::string before((std::istreambuf_iterator<char>(before_file)), {});
@@ -529,19 +530,19 @@ TEST_F(MapStoreFileTest, NewerFileIsRefusedAndLeftByteForByte) {
 
 TEST_F(MapStoreFileTest, BackupIsAVerifiedCopy) {
   auto store = OpenSqliteMapStore(path_);
-  ASSERT_TRUE(store.ok());
+  EXO_ASSERT_OK(store);
   auto session = (*store)->BeginSession("home", {});
-  ASSERT_TRUE((*store)->AppendChunk(*session, Chunk("a", {Keyframe(0, 0), Keyframe(1, 1)})).ok());
-  ASSERT_TRUE((*store)->CommitSession(*session, {}).ok());
+  EXO_ASSERT_OK((*store)->AppendChunk(*session, Chunk("a", {Keyframe(0, 0), Keyframe(1, 1)})));
+  EXO_ASSERT_OK((*store)->CommitSession(*session, {}));
   // An open session's chunk in the WAL is part of the copy too.
   auto open = (*store)->BeginSession("home", {});
-  ASSERT_TRUE((*store)->AppendChunk(*open, Chunk("b", {Keyframe(0, 3, "x")})).ok());
+  EXO_ASSERT_OK((*store)->AppendChunk(*open, Chunk("b", {Keyframe(0, 3, "x")})));
   const std::string copy_path = (dir_ / "copy.db").string();
-  ASSERT_TRUE((*store)->Backup(copy_path).ok());
+  EXO_ASSERT_OK((*store)->Backup(copy_path));
   EXPECT_EQ((*store)->Backup(copy_path).code(), StatusCode::kAlreadyExists);
 
   auto copy = OpenSqliteMapStore(copy_path);
-  ASSERT_TRUE(copy.ok()) << copy.status().ToString();
+  EXO_ASSERT_OK(copy);
   EXPECT_EQ((*copy)->FindMap("home")->keyframe_count, 2);
   EXPECT_EQ((*copy)->GetSession(*open)->keyframe_count, 1);
   EXPECT_TRUE((*copy)->Check(CheckLevel::kFull)->ok());
@@ -551,10 +552,10 @@ TEST_F(MapStoreFileTest, CheckFindsBrokenInvariantsAndHashes) {
   {
     auto store = OpenSqliteMapStore(path_);
     auto session = (*store)->BeginSession("home", {});
-    ASSERT_TRUE((*store)->AppendChunk(*session, Chunk("a", {Keyframe(0, 0)})).ok());
-    ASSERT_TRUE((*store)->CommitSession(*session, {}).ok());
+    EXO_ASSERT_OK((*store)->AppendChunk(*session, Chunk("a", {Keyframe(0, 0)})));
+    EXO_ASSERT_OK((*store)->CommitSession(*session, {}));
     auto open = (*store)->BeginSession("home", {});
-    ASSERT_TRUE((*store)->AppendChunk(*open, Chunk("b", {Keyframe(0, 1, "o")})).ok());
+    EXO_ASSERT_OK((*store)->AppendChunk(*open, Chunk("b", {Keyframe(0, 1, "o")})));
   }
   // Damage that SQLite cannot see: a version naming an open session's keyframe, and a blob whose
   // bytes no longer match their hash.
@@ -563,9 +564,9 @@ TEST_F(MapStoreFileTest, CheckFindsBrokenInvariantsAndHashes) {
       "session_id = 2; UPDATE blobs SET bytes = X'00', size = 1 WHERE codec = 'png16' AND rowid "
       "= (SELECT min(rowid) FROM blobs WHERE codec = 'png16')");
   auto store = OpenSqliteMapStore(path_);
-  ASSERT_TRUE(store.ok());
+  EXO_ASSERT_OK(store);
   auto quick = (*store)->Check(CheckLevel::kQuick);
-  ASSERT_TRUE(quick.ok());
+  EXO_ASSERT_OK(quick);
   ASSERT_EQ(quick->problems.size(), 1u);
   EXPECT_NE(quick->problems[0].find("open session"), std::string::npos) << quick->problems[0];
   auto full = (*store)->Check(CheckLevel::kFull);
@@ -579,16 +580,16 @@ TEST_F(MapStoreFileTest, WritesWaitForAnotherProcesssWriterLock) {
   SqliteMapStoreOptions options;
   options.busy_timeout_ms = 50;
   auto store = OpenSqliteMapStore(path_, options);
-  ASSERT_TRUE(store.ok());
+  EXO_ASSERT_OK(store);
   auto other = internal::WriterLock::Open(path_);
-  ASSERT_TRUE(other.ok());
-  ASSERT_TRUE(other->Lock(0).ok());
+  EXO_ASSERT_OK(other);
+  EXO_ASSERT_OK(other->Lock(0));
   auto blocked = (*store)->BeginSession("home", {});
   EXPECT_EQ(blocked.status().code(), StatusCode::kUnavailable);
   EXPECT_NE(blocked.status().message().find("another process"), std::string::npos);
   EXPECT_TRUE((*store)->ListMaps()->empty());
   other->Unlock();
-  EXPECT_TRUE((*store)->BeginSession("home", {}).ok());
+  EXO_EXPECT_OK((*store)->BeginSession("home", {}));
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
 #include "storage/map_store.h"
 
 namespace exo::storage {
@@ -38,7 +39,7 @@ class SqliteMapStoreTest : public ::testing::Test {
 
   std::unique_ptr<MapStore> Open() {
     auto store = OpenSqliteMapStore(path_);
-    EXPECT_TRUE(store.ok()) << store.status().ToString();
+    EXO_EXPECT_OK(store);
     return std::move(store).value();
   }
 
@@ -73,11 +74,11 @@ TEST_F(SqliteMapStoreTest, FilesAreReadableByTheOwnerOnly) {
   {
     auto store = Open();
     auto session = store->BeginSession("home", {});
-    ASSERT_TRUE(session.ok());
+    EXO_ASSERT_OK(session);
     ASSERT_TRUE(
         store->AppendChunk(*session, {.chunk_id = "c0", .keyframes = {Keyframe(0, 0)}}).ok());
-    ASSERT_TRUE(store->CommitSession(*session, {}).ok());
-    ASSERT_TRUE(store->Backup((dir_ / "backup.db").string()).ok());
+    EXO_ASSERT_OK(store->CommitSession(*session, {}));
+    EXO_ASSERT_OK(store->Backup((dir_ / "backup.db").string()));
     int checked = 0;
     for (const fs::directory_entry& entry : fs::directory_iterator(dir_)) {
       const fs::perms perms = entry.status().permissions();
@@ -93,48 +94,48 @@ TEST_F(SqliteMapStoreTest, FilesAreReadableByTheOwnerOnly) {
 TEST_F(SqliteMapStoreTest, SessionCommitCreatesVersionWithKeyframes) {
   auto store = Open();
   auto session = store->BeginSession("home", {"dev", "src", "{}", "groundtruth", 0.0});
-  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  EXO_ASSERT_OK(session);
   std::vector<core::KeyframeData> kfs = {Keyframe(0, 0.0), Keyframe(1, 0.5)};
-  ASSERT_TRUE(Add(store.get(), *session, kfs).ok());
+  EXO_ASSERT_OK(Add(store.get(), *session, kfs));
   auto version = store->CommitSession(*session, {"first", "{\"a\":1}"});
-  ASSERT_TRUE(version.ok()) << version.status().ToString();
+  EXO_ASSERT_OK(version);
 
   auto summary = store->FindMap("home");
-  ASSERT_TRUE(summary.ok());
+  EXO_ASSERT_OK(summary);
   EXPECT_EQ(summary->keyframe_count, 2);
   EXPECT_EQ(summary->version_count, 1);
   EXPECT_EQ(summary->session_count, 1);
   EXPECT_EQ(summary->latest_version_id, *version);
 
   auto keyframes = store->ListKeyframes(summary->id, std::nullopt);
-  ASSERT_TRUE(keyframes.ok());
+  EXO_ASSERT_OK(keyframes);
   ASSERT_EQ(keyframes->size(), 2u);
   EXPECT_NEAR((*keyframes)[1].T_world_body.translation().x(), 0.5, 1e-12);
   EXPECT_EQ((*keyframes)[1].intrinsics.fx, 585);
   EXPECT_TRUE((*keyframes)[1].has_depth);
 
   auto image = store->GetKeyframeImage(summary->id, (*keyframes)[1].id, ImageKind::kColor);
-  ASSERT_TRUE(image.ok());
+  EXO_ASSERT_OK(image);
   EXPECT_EQ(image->bytes, "jpeg-bytes1");
   EXPECT_EQ(image->codec, "jpeg");
   auto depth = store->GetKeyframeImage(summary->id, (*keyframes)[1].id, ImageKind::kDepth);
-  ASSERT_TRUE(depth.ok());
+  EXO_ASSERT_OK(depth);
   EXPECT_EQ(depth->bytes, "depth1");
 }
 
 TEST_F(SqliteMapStoreTest, SecondSessionStacksOnLatestVersionAndSharesBlobs) {
   auto store = Open();
   auto s1 = store->BeginSession("home", {});
-  ASSERT_TRUE(Add(store.get(), *s1, std::vector{Keyframe(0, 0.0, "same")}).ok());
+  EXO_ASSERT_OK(Add(store.get(), *s1, std::vector{Keyframe(0, 0.0, "same")}));
   auto v1 = store->CommitSession(*s1, {});
   auto s2 = store->BeginSession("home", {});
-  ASSERT_TRUE(Add(store.get(), *s2, std::vector{Keyframe(0, 1.0, "same")}).ok());
+  EXO_ASSERT_OK(Add(store.get(), *s2, std::vector{Keyframe(0, 1.0, "same")}));
   auto v2 = store->CommitSession(*s2, {});
   ASSERT_TRUE(v1.ok() && v2.ok());
 
   auto summary = store->FindMap("home");
   auto versions = store->ListVersions(summary->id);
-  ASSERT_TRUE(versions.ok());
+  EXO_ASSERT_OK(versions);
   ASSERT_EQ(versions->size(), 2u);
   EXPECT_TRUE((*versions)[0].parent_ids.empty());
   EXPECT_EQ((*versions)[1].parent_ids, std::vector<int64_t>{*v1});
@@ -142,7 +143,7 @@ TEST_F(SqliteMapStoreTest, SecondSessionStacksOnLatestVersionAndSharesBlobs) {
   EXPECT_EQ((*versions)[1].keyframe_count, 2);
   // Old versions stay readable as they were.
   auto old_keyframes = store->ListKeyframes(summary->id, *v1);
-  ASSERT_TRUE(old_keyframes.ok());
+  EXO_ASSERT_OK(old_keyframes);
   EXPECT_EQ(old_keyframes->size(), 1u);
   // Identical colour bytes ("same0") are stored once; depth bytes too.
   EXPECT_EQ(CountRows("blobs"), 2);
@@ -155,7 +156,7 @@ TEST_F(SqliteMapStoreTest, LaterSessionsArePendingUntilMergedAndNeverServed) {
   auto store = Open();
   const auto commit = [&](double x) {
     auto session = store->BeginSession("home", {});
-    EXPECT_TRUE(Add(store.get(), *session, std::vector{Keyframe(0, x)}).ok());
+    EXO_EXPECT_OK(Add(store.get(), *session, std::vector{Keyframe(0, x)}));
     return *store->CommitSession(*session, {});
   };
   const int64_t v1 = commit(0.0);
@@ -166,7 +167,7 @@ TEST_F(SqliteMapStoreTest, LaterSessionsArePendingUntilMergedAndNeverServed) {
   const int64_t v3 = commit(2.0);
   for (int64_t pending : {v2, v3}) {
     auto version = store->GetVersion(map, pending);
-    ASSERT_TRUE(version.ok());
+    EXO_ASSERT_OK(version);
     EXPECT_TRUE(version->pending());
     // Each stacks on the served map, never on another pending session.
     EXPECT_EQ(version->parent_ids, std::vector<int64_t>{v1});
@@ -186,7 +187,7 @@ TEST_F(SqliteMapStoreTest, LaterSessionsArePendingUntilMergedAndNeverServed) {
   }
   merge.expected_latest_id = v1;  // v2 and v3 landing did not change the served version.
   auto merged = store->WriteVersion(map, merge);
-  ASSERT_TRUE(merged.ok()) << merged.status().ToString();
+  EXO_ASSERT_OK(merged);
   EXPECT_EQ(store->GetVersion(map, std::nullopt)->id, *merged);
   EXPECT_TRUE(store->GetVersion(map, v3)->pending());
 }
@@ -199,14 +200,14 @@ TEST_F(SqliteMapStoreTest, SessionRoomsStackOnTheParentsWithShiftedIds) {
     return core::RoomData{id, std::move(label), 0, {{session, seq}}, terrain};
   };
   auto s1 = store->BeginSession("home", {});
-  ASSERT_TRUE(Add(store.get(), *s1, {Keyframe(0, 0.0), Keyframe(1, 1.0)}).ok());
+  EXO_ASSERT_OK(Add(store.get(), *s1, {Keyframe(0, 0.0), Keyframe(1, 1.0)}));
   core::VersionRequest r1;
   r1.rooms = {room(0, "kitchen", *s1, 0), room(1, "corridor", *s1, 1)};
   auto v1 = store->CommitSession(*s1, r1);
-  ASSERT_TRUE(v1.ok()) << v1.status().ToString();
+  EXO_ASSERT_OK(v1);
 
   auto s2 = store->BeginSession("home", {});
-  ASSERT_TRUE(Add(store.get(), *s2, {Keyframe(0, 2.0)}).ok());
+  EXO_ASSERT_OK(Add(store.get(), *s2, {Keyframe(0, 2.0)}));
   core::VersionRequest bad;
   bad.rooms = {room(0, "bedroom", *s1, 0)};  // Another session's keyframe.
   auto refused = store->CommitSession(*s2, bad);
@@ -216,17 +217,17 @@ TEST_F(SqliteMapStoreTest, SessionRoomsStackOnTheParentsWithShiftedIds) {
   core::VersionRequest r2;
   r2.rooms = {room(0, "bedroom", *s2, 0)};
   auto v2 = store->CommitSession(*s2, r2);
-  ASSERT_TRUE(v2.ok()) << v2.status().ToString();
+  EXO_ASSERT_OK(v2);
 
   const int64_t map_id = store->FindMap("home")->id;
   auto rooms = store->ListRooms(map_id, *v2);
-  ASSERT_TRUE(rooms.ok());
+  EXO_ASSERT_OK(rooms);
   ASSERT_EQ(rooms->size(), 3u);
   EXPECT_EQ((*rooms)[2].room_id, 2);
   EXPECT_EQ((*rooms)[2].label, "bedroom");
   ASSERT_TRUE((*rooms)[2].terrain.has_value());
   auto grid = store->GetRoomTerrain(map_id, *v2, 2);
-  ASSERT_TRUE(grid.ok()) << grid.status().ToString();
+  EXO_ASSERT_OK(grid);
   EXPECT_FLOAT_EQ(grid->ValueAt("elevation", {1.03, 2.01}), 0.25f);
   EXPECT_EQ(store->ListRooms(map_id, *v1)->size(), 2u);  // The parent is unchanged.
 }
@@ -241,14 +242,14 @@ TEST_F(SqliteMapStoreTest, SessionPosesAndEdgesGoOnTopOfTheParent) {
     return e;
   };
   auto s1 = store->BeginSession("home", {});
-  ASSERT_TRUE(Add(store.get(), *s1, {Keyframe(0, 0.0), Keyframe(1, 1.0)}).ok());
+  EXO_ASSERT_OK(Add(store.get(), *s1, {Keyframe(0, 0.0), Keyframe(1, 1.0)}));
   core::VersionRequest r1;
   r1.edges = {edge(core::EdgeKind::kOdometry, {*s1, 0}, {*s1, 1})};
   auto v1 = store->CommitSession(*s1, r1);
-  ASSERT_TRUE(v1.ok()) << v1.status().ToString();
+  EXO_ASSERT_OK(v1);
 
   auto s2 = store->BeginSession("home", {});
-  ASSERT_TRUE(Add(store.get(), *s2, {Keyframe(0, 2.0), Keyframe(1, 3.0)}).ok());
+  EXO_ASSERT_OK(Add(store.get(), *s2, {Keyframe(0, 2.0), Keyframe(1, 3.0)}));
   core::VersionRequest bad;
   bad.edges = {edge(core::EdgeKind::kLoop, {*s1, 0}, {*s1, 1})};  // Not this session.
   EXPECT_EQ(store->CommitSession(*s2, bad).status().code(), StatusCode::kInvalidArgument);
@@ -264,16 +265,16 @@ TEST_F(SqliteMapStoreTest, SessionPosesAndEdgesGoOnTopOfTheParent) {
   r2.edges = {edge(core::EdgeKind::kOdometry, {*s2, 0}, {*s2, 1}),
               edge(core::EdgeKind::kInterSession, {*s1, 1}, {*s2, 0})};
   auto v2 = store->CommitSession(*s2, r2);
-  ASSERT_TRUE(v2.ok()) << v2.status().ToString();
+  EXO_ASSERT_OK(v2);
 
   const int64_t map_id = store->FindMap("home")->id;
   auto edges = store->ListEdges(map_id, *v2);
-  ASSERT_TRUE(edges.ok());
+  EXO_ASSERT_OK(edges);
   ASSERT_EQ(edges->size(), 3u);  // The parent's edge, then the session's two.
   EXPECT_EQ((*edges)[0].edge.from, (core::KeyframeRef{*s1, 0}));
   EXPECT_EQ((*edges)[2].edge.kind, core::EdgeKind::kInterSession);
   auto keyframes = store->ListKeyframes(map_id, *v2);
-  ASSERT_TRUE(keyframes.ok());
+  EXO_ASSERT_OK(keyframes);
   ASSERT_EQ(keyframes->size(), 4u);
   EXPECT_TRUE((*keyframes)[3].T_world_body.IsApprox(moved, 1e-12));       // Optimised pose...
   EXPECT_FALSE((*keyframes)[3].T_world_body_odom.IsApprox(moved, 1e-6));  // ...odometry kept.
@@ -283,7 +284,7 @@ TEST_F(SqliteMapStoreTest, SessionPosesAndEdgesGoOnTopOfTheParent) {
 TEST_F(SqliteMapStoreTest, FailedChunkChangesNothing) {
   auto store = Open();
   auto session = store->BeginSession("home", {});
-  ASSERT_TRUE(Add(store.get(), *session, std::vector{Keyframe(0, 0.0)}).ok());
+  EXO_ASSERT_OK(Add(store.get(), *session, std::vector{Keyframe(0, 0.0)}));
   // Second chunk: a valid keyframe then a duplicate seq: the whole chunk is rejected.
   const Status duplicate =
       Add(store.get(), *session, std::vector{Keyframe(1, 1.0), Keyframe(0, 2.0)});
@@ -300,7 +301,7 @@ TEST_F(SqliteMapStoreTest, SessionStateIsEnforced) {
   auto store = Open();
   auto empty = store->BeginSession("home", {});
   EXPECT_EQ(store->CommitSession(*empty, {}).status().code(), StatusCode::kFailedPrecondition);
-  ASSERT_TRUE(store->AbortSession(*empty).ok());
+  EXO_ASSERT_OK(store->AbortSession(*empty));
   EXPECT_EQ(Add(store.get(), *empty, std::vector{Keyframe(0, 0)}).code(),
             StatusCode::kFailedPrecondition);
   EXPECT_EQ(store->AbortSession(*empty).code(), StatusCode::kFailedPrecondition);
@@ -309,7 +310,7 @@ TEST_F(SqliteMapStoreTest, SessionStateIsEnforced) {
   EXPECT_EQ(store->CommitSession(*empty, {"", "not json"}).status().code(),
             StatusCode::kInvalidArgument);
   auto summary = store->FindMap("home");
-  ASSERT_TRUE(summary.ok());
+  EXO_ASSERT_OK(summary);
   EXPECT_EQ(summary->version_count, 0);
   EXPECT_FALSE(summary->latest_version_id.has_value());
   EXPECT_EQ(store->ListKeyframes(summary->id, std::nullopt).status().code(), StatusCode::kNotFound);
@@ -320,10 +321,10 @@ TEST_F(SqliteMapStoreTest, ReadsNameMissingThings) {
   EXPECT_EQ(store->GetMap(42).status().code(), StatusCode::kNotFound);
   EXPECT_NE(store->GetMap(42).status().message().find("42"), std::string::npos);
   auto session = store->BeginSession("home", {});
-  ASSERT_TRUE(Add(store.get(), *session, std::vector{Keyframe(0, 0)}).ok());
-  ASSERT_TRUE(store->CommitSession(*session, {}).ok());
+  EXO_ASSERT_OK(Add(store.get(), *session, std::vector{Keyframe(0, 0)}));
+  EXO_ASSERT_OK(store->CommitSession(*session, {}));
   auto other = store->BeginSession("other", {});
-  ASSERT_TRUE(other.ok());
+  EXO_ASSERT_OK(other);
   auto home = store->FindMap("home");
   auto other_map = store->FindMap("other");
   auto kfs = store->ListKeyframes(home->id, std::nullopt);
@@ -337,15 +338,15 @@ TEST_F(SqliteMapStoreTest, PersistsAcrossReopenAndReadOnly) {
   {
     auto store = Open();
     auto session = store->BeginSession("home", {});
-    ASSERT_TRUE(Add(store.get(), *session, std::vector{Keyframe(0, 0.25)}).ok());
-    ASSERT_TRUE(store->CommitSession(*session, {}).ok());
+    EXO_ASSERT_OK(Add(store.get(), *session, std::vector{Keyframe(0, 0.25)}));
+    EXO_ASSERT_OK(store->CommitSession(*session, {}));
   }
   SqliteMapStoreOptions options;
   options.read_only = true;
   auto store = OpenSqliteMapStore(path_, options);
-  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  EXO_ASSERT_OK(store);
   auto maps = (*store)->ListMaps();
-  ASSERT_TRUE(maps.ok());
+  EXO_ASSERT_OK(maps);
   ASSERT_EQ(maps->size(), 1u);
   EXPECT_EQ((*maps)[0].keyframe_count, 1);
   EXPECT_EQ((*store)->BeginSession("x", {}).status().code(), StatusCode::kPermissionDenied);
@@ -355,8 +356,8 @@ TEST_F(SqliteMapStoreTest, CorruptBlobIsDetected) {
   {
     auto store = Open();
     auto session = store->BeginSession("home", {});
-    ASSERT_TRUE(Add(store.get(), *session, std::vector{Keyframe(0, 0)}).ok());
-    ASSERT_TRUE(store->CommitSession(*session, {}).ok());
+    EXO_ASSERT_OK(Add(store.get(), *session, std::vector{Keyframe(0, 0)}));
+    EXO_ASSERT_OK(store->CommitSession(*session, {}));
   }
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
@@ -366,7 +367,7 @@ TEST_F(SqliteMapStoreTest, CorruptBlobIsDetected) {
   sqlite3_close(db);
   auto store = Open();
   auto kfs = store->ListKeyframes(1, std::nullopt);
-  ASSERT_TRUE(kfs.ok());
+  EXO_ASSERT_OK(kfs);
   EXPECT_EQ(store->GetKeyframeImage(1, (*kfs)[0].id, ImageKind::kColor).status().code(),
             StatusCode::kDataLoss);
 }
@@ -424,9 +425,9 @@ TEST_F(SqliteMapStoreTest, ReadersSeeWholeVersionsWhileWriterCommits) {
   });
   for (int s = 0; s < 10; ++s) {
     auto session = store->BeginSession("home", {});
-    ASSERT_TRUE(Add(store.get(), *session, std::vector{Keyframe(0, s), Keyframe(1, s)}).ok());
-    ASSERT_TRUE(Add(store.get(), *session, std::vector{Keyframe(2, s)}).ok());
-    ASSERT_TRUE(store->CommitSession(*session, {}).ok());
+    EXO_ASSERT_OK(Add(store.get(), *session, std::vector{Keyframe(0, s), Keyframe(1, s)}));
+    EXO_ASSERT_OK(Add(store.get(), *session, std::vector{Keyframe(2, s)}));
+    EXO_ASSERT_OK(store->CommitSession(*session, {}));
   }
   done = true;
   reader.join();
@@ -442,7 +443,7 @@ TEST_F(SqliteMapStoreTest, ReadersSeeWholeVersionsWhileWriterCommits) {
 TEST_F(SqliteMapStoreTest, WalIsCheckpointedWhileChunksWithSubmapsAndImuArrive) {
   auto store = Open();
   auto session = store->BeginSession("home", {"dev", "src", "{}", "groundtruth", 0.0});
-  ASSERT_TRUE(session.ok());
+  EXO_ASSERT_OK(session);
   std::mt19937 rng(3);
   std::uniform_real_distribution<float> height(0.0f, 0.05f);
   for (int c = 0; c < 30; ++c) {
@@ -463,7 +464,7 @@ TEST_F(SqliteMapStoreTest, WalIsCheckpointedWhileChunksWithSubmapsAndImuArrive) 
       chunk.imu.push_back(
           {c * 0.4 + i * 0.01, Eigen::Vector3d::Zero(), Eigen::Vector3d(0, 0, 9.81)});
     }
-    ASSERT_TRUE(store->AppendChunk(*session, chunk).ok()) << c;
+    EXO_ASSERT_OK(store->AppendChunk(*session, chunk)) << c;
   }
   // 30 chunks x 4 x (~70 kB grid + 20 kB image) = ~11 MB, measured while the store is open.
   const auto db_bytes = fs::file_size(path_);
@@ -480,14 +481,14 @@ TEST_F(SqliteMapStoreTest, TokensAreStoredByHashWithTheirHomesAndCanBeRevoked) {
                                                      .kind = TokenKind::kDevice,
                                                      .map_names = {"flat"},
                                                      .secret_hash = hash_a});
-  ASSERT_TRUE(device.ok()) << device.status().ToString();
+  EXO_ASSERT_OK(device);
   EXPECT_EQ(device->map_names, std::vector<std::string>{"flat"});
   EXPECT_FALSE(device->revoked_at_s);
   StatusOr<TokenRecord> clinician = store->CreateToken({.name = "dr-lee",
                                                         .kind = TokenKind::kClinician,
                                                         .map_names = {"house", "flat"},
                                                         .secret_hash = hash_b});
-  ASSERT_TRUE(clinician.ok()) << clinician.status().ToString();
+  EXO_ASSERT_OK(clinician);
   EXPECT_EQ(clinician->map_names, (std::vector<std::string>{"flat", "house"}));
 
   // The hash is the key; a second token with the same hash is refused.
@@ -496,7 +497,7 @@ TEST_F(SqliteMapStoreTest, TokensAreStoredByHashWithTheirHomesAndCanBeRevoked) {
                 .code(),
             StatusCode::kAlreadyExists);
   StatusOr<TokenRecord> found = store->FindToken(hash_b);
-  ASSERT_TRUE(found.ok());
+  EXO_ASSERT_OK(found);
   EXPECT_EQ(found->id, clinician->id);
   EXPECT_EQ(found->kind, TokenKind::kClinician);
   EXPECT_EQ(store->FindToken(std::string(64, 'c')).status().code(), StatusCode::kNotFound);
@@ -521,17 +522,17 @@ TEST_F(SqliteMapStoreTest, TokensAreStoredByHashWithTheirHomesAndCanBeRevoked) {
     EXPECT_EQ(store->CreateToken(spec).status().code(), StatusCode::kInvalidArgument) << spec.name;
   }
 
-  ASSERT_TRUE(store->RevokeToken(device->id).ok());
-  ASSERT_TRUE(store->RevokeToken(device->id).ok());  // No-op.
+  EXO_ASSERT_OK(store->RevokeToken(device->id));
+  EXO_ASSERT_OK(store->RevokeToken(device->id));  // No-op.
   EXPECT_EQ(store->RevokeToken(999).code(), StatusCode::kNotFound);
   StatusOr<std::vector<TokenRecord>> tokens = store->ListTokens();
-  ASSERT_TRUE(tokens.ok());
+  EXO_ASSERT_OK(tokens);
   ASSERT_EQ(tokens->size(), 2u);
   EXPECT_TRUE(tokens->at(0).revoked_at_s);
   EXPECT_FALSE(tokens->at(1).revoked_at_s);
   // Create and one revoke are audited (the no-op is not); no secret or hash is.
   StatusOr<std::vector<AuditEntry>> audit = store->ListAudit(std::nullopt, 10);
-  ASSERT_TRUE(audit.ok());
+  EXO_ASSERT_OK(audit);
   ASSERT_EQ(audit->size(), 3u);
   EXPECT_EQ(audit->at(0).action, "token.revoke");
   for (const AuditEntry& e : *audit) EXPECT_EQ(e.details_json.find("aaaa"), std::string::npos);
@@ -540,7 +541,7 @@ TEST_F(SqliteMapStoreTest, TokensAreStoredByHashWithTheirHomesAndCanBeRevoked) {
 TEST_F(SqliteMapStoreTest, PatientProfileIsSetPerHomeReplacedAndAudited) {
   auto store = Open();
   auto session = store->BeginSession("flat", {});
-  ASSERT_TRUE(session.ok());
+  EXO_ASSERT_OK(session);
   const int64_t map_id = store->FindMap("flat")->id;
   EXPECT_EQ(store->GetPatientProfile(map_id).status().code(), StatusCode::kNotFound);
   ASSERT_TRUE(
@@ -554,7 +555,7 @@ TEST_F(SqliteMapStoreTest, PatientProfileIsSetPerHomeReplacedAndAudited) {
               map_id, {.stride_m = 0.25, .step_height_m = 0.1, .updated_by = "clinician:2:dr-lee"})
           .ok());
   StatusOr<PatientProfile> profile = store->GetPatientProfile(map_id);
-  ASSERT_TRUE(profile.ok()) << profile.status().ToString();
+  EXO_ASSERT_OK(profile);
   EXPECT_DOUBLE_EQ(profile->stride_m, 0.25);
   EXPECT_DOUBLE_EQ(profile->step_height_m, 0.1);
   EXPECT_EQ(profile->updated_by, "clinician:2:dr-lee");
@@ -572,7 +573,7 @@ TEST_F(SqliteMapStoreTest, PatientProfileIsSetPerHomeReplacedAndAudited) {
             StatusCode::kNotFound);
   EXPECT_DOUBLE_EQ(store->GetPatientProfile(map_id)->step_height_m, 0.1);
   auto audit = store->ListAudit(map_id, 10);
-  ASSERT_TRUE(audit.ok());
+  EXO_ASSERT_OK(audit);
   EXPECT_EQ(std::count_if(audit->begin(), audit->end(),
                           [](const AuditEntry& e) { return e.action == "profile.set"; }),
             2);

@@ -13,6 +13,7 @@
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
+#include "core/status_testing.h"
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/keyframe_selector.h"
 #include "tests/subprocess.h"
@@ -54,7 +55,7 @@ size_t ExpectedKeyframes() {
   pipeline::SequenceOptions options;
   options.tum_depth_scale_m = 1e-3;
   auto sequence = pipeline::OpenSequence(kRedKitchen, options);
-  EXPECT_TRUE(sequence.ok()) << sequence.status().ToString();
+  EXO_EXPECT_OK(sequence);
   const pipeline::SensorStream* rgbd = sequence->FindFirst(pipeline::SensorKind::kRgbd);
   std::vector<core::SE3> poses;
   for (const auto& frame : rgbd->frames) {
@@ -120,7 +121,7 @@ TEST_F(EndToEndTest, MapThenServeOverRealSocket) {
   ASSERT_EQ(maps->status, 200);
   EXPECT_EQ(maps->get_header_value("Content-Type"), "application/json");
   api::v1::MapList list;
-  ASSERT_TRUE(api::FromJson(maps->body, &list).ok()) << maps->body;
+  EXO_ASSERT_OK(api::FromJson(maps->body, &list)) << maps->body;
   ASSERT_EQ(list.maps_size(), 1);
   EXPECT_EQ(list.maps(0).name(), "redkitchen");
   EXPECT_EQ(static_cast<size_t>(list.maps(0).keyframe_count()), expected);
@@ -131,7 +132,7 @@ TEST_F(EndToEndTest, MapThenServeOverRealSocket) {
   ASSERT_EQ(detail_response->status, 200);
   EXPECT_EQ(detail_response->get_header_value("Content-Type"), "application/x-protobuf");
   api::v1::MapDetail detail;
-  ASSERT_TRUE(api::FromBinary(detail_response->body, &detail).ok());
+  EXO_ASSERT_OK(api::FromBinary(detail_response->body, &detail));
   ASSERT_EQ(static_cast<size_t>(detail.keyframes_size()), expected);
   EXPECT_EQ(detail.trajectory_size(), detail.keyframes_size());
   EXPECT_EQ(detail.versions_size(), 1);
@@ -186,7 +187,7 @@ TEST_F(EndToEndTest, MapThenServeOverRealSocket) {
   ASSERT_TRUE(fix);
   ASSERT_EQ(fix->status, 200) << fix->body;
   api::v1::RelocaliseResult answer;
-  ASSERT_TRUE(api::FromBinary(fix->body, &answer).ok());
+  EXO_ASSERT_OK(api::FromBinary(fix->body, &answer));
   ASSERT_TRUE(answer.localised()) << answer.reason();
   EXPECT_EQ(answer.version_id(), detail.version().id());
   EXPECT_GE(answer.inliers(), 30);
@@ -218,7 +219,7 @@ TEST_F(EndToEndTest, MapThenServeOverRealSocket) {
                               api::ToBinary(query), "application/x-protobuf");
   ASSERT_TRUE(half_fix);
   ASSERT_EQ(half_fix->status, 200) << half_fix->body;
-  ASSERT_TRUE(api::FromBinary(half_fix->body, &answer).ok());
+  EXO_ASSERT_OK(api::FromBinary(half_fix->body, &answer));
   ASSERT_TRUE(answer.localised()) << answer.reason();
   EXPECT_LT((Eigen::Vector3d(answer.t_world_body().tx(), answer.t_world_body().ty(),
                              answer.t_world_body().tz()) -

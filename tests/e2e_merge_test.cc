@@ -18,6 +18,7 @@
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
+#include "core/status_testing.h"
 #include "core/trajectory.h"
 #include "pipeline/place/vocabulary.h"
 #include "server/auth.h"
@@ -68,10 +69,10 @@ class MergeTest : public ::testing::Test {
     }
     // b's poses in the shifted frame, as an external odometry would give them.
     auto truth = core::ReadTumTrajectory(Path("b") + "/groundtruth.txt");
-    ASSERT_TRUE(truth.ok()) << truth.status().ToString();
+    EXO_ASSERT_OK(truth);
     core::Trajectory shifted = *truth;
     for (auto& pose : shifted) pose.T_world_body = Offset() * pose.T_world_body;
-    ASSERT_TRUE(core::WriteTumTrajectory(Path("b_shifted.txt"), shifted).ok());
+    EXO_ASSERT_OK(core::WriteTumTrajectory(Path("b_shifted.txt"), shifted));
     ASSERT_EQ(testing::RunCommand({kBinary, "map", "--dataset", Path("a"), "--db", Path("base.db"),
                                    "--map", "flat", "--poses", "groundtruth", "--quiet"},
                                   Path("map.log"))
@@ -79,7 +80,7 @@ class MergeTest : public ::testing::Test {
               0)
         << Log("map.log");
     auto vocabulary = pipeline::place::Vocabulary::Load(pipeline::place::DefaultVocabularyPath());
-    ASSERT_TRUE(vocabulary.ok()) << vocabulary.status().ToString();
+    EXO_ASSERT_OK(vocabulary);
     vocabulary_ = std::make_shared<const pipeline::place::Vocabulary>(*std::move(vocabulary));
   }
   static void TearDownTestSuite() { fs::remove_all(dir_); }
@@ -139,7 +140,7 @@ class MergeTest : public ::testing::Test {
 
   static std::unique_ptr<storage::MapStore> Open(const std::string& db) {
     auto store = storage::OpenSqliteMapStore(db);
-    EXPECT_TRUE(store.ok()) << store.status().ToString();
+    EXO_EXPECT_OK(store);
     return store.ok() ? std::move(store).value() : nullptr;
   }
 
@@ -175,7 +176,7 @@ TEST_F(MergeTest, ShiftedSessionOfTheSameHomeIsAlignedAndFolded) {
   const core::SE3 error = found * Offset();
   EXPECT_LT(core::RotationAngle(error.rotation()) * 180.0 / M_PI, 1.0);
   auto truth = core::ReadTumTrajectory(Path("b") + "/groundtruth.txt");
-  ASSERT_TRUE(truth.ok());
+  EXO_ASSERT_OK(truth);
   double worst = 0.0;
   for (const auto& pose : *truth) {
     const Eigen::Vector3d p = pose.T_world_body.translation();
@@ -189,12 +190,12 @@ TEST_F(MergeTest, ShiftedSessionOfTheSameHomeIsAlignedAndFolded) {
   // Every keyframe of b, kept or absorbed, lies within the 3 cm ATE of the truth in the
   // map frame (measured: 2.0 mm RMSE).
   auto poses = server::SessionPosesInVersion(store.get(), 1, version, 2);
-  ASSERT_TRUE(poses.ok()) << poses.status().ToString();
+  EXO_ASSERT_OK(poses);
   double sum2 = 0.0;
   size_t absorbed = 0;
   for (const server::SessionKeyframePose& p : *poses) {
     auto expected = core::InterpolatePose(*truth, p.timestamp_s);
-    ASSERT_TRUE(expected.ok());
+    EXO_ASSERT_OK(expected);
     sum2 += (p.T_world_body.translation() - expected->translation()).squaredNorm();
     absorbed += p.absorbed ? 1 : 0;
   }
@@ -220,7 +221,7 @@ TEST_F(MergeTest, ShiftedSessionOfTheSameHomeIsAlignedAndFolded) {
   EXPECT_TRUE(r["terrain_changes"].empty()) << r["terrain_changes"].dump();  // Nothing moved.
   // Every kept keyframe of b is joined to the graph.
   auto edges = store->ListEdges(1, version);
-  ASSERT_TRUE(edges.ok());
+  EXO_ASSERT_OK(edges);
   size_t inter_session = 0;
   for (const storage::EdgeRecord& e : *edges) {
     inter_session += e.edge.kind == core::EdgeKind::kInterSession ? 1 : 0;
@@ -235,13 +236,13 @@ TEST_F(MergeTest, ShiftedSessionOfTheSameHomeIsAlignedAndFolded) {
     EXPECT_TRUE(joined) << "keyframe " << p.keyframe.seq << " has no edge";
   }
   auto check = store->Check(storage::CheckLevel::kQuick);
-  ASSERT_TRUE(check.ok());
+  EXO_ASSERT_OK(check);
   EXPECT_TRUE(check->ok());
 
   // The same merge again is the version already written, not another one.
   server::MergeSpec spec{.map_id = 1, .session_id = 2};
   auto again = server::RunMerge(store.get(), spec, vocabulary_, {}, {});
-  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  EXO_ASSERT_OK(again);
   EXPECT_TRUE(again->reused);
   EXPECT_EQ(again->version_id, version);
   EXPECT_EQ(store->ListVersions(1)->size(), 3u);
@@ -252,12 +253,12 @@ TEST_F(MergeTest, MovedFurnitureFollowsTheNewestSessionAndIsRecorded) {
   auto store = Open(db);
   ASSERT_NE(store, nullptr);
   auto outcome = server::RunMerge(store.get(), {.map_id = 1, .session_id = 2}, vocabulary_, {}, {});
-  ASSERT_TRUE(outcome.ok()) << outcome.status().ToString();
+  EXO_ASSERT_OK(outcome);
   // One change: the box's new place, 40 cm higher than the floor the base saw there (measured:
   // 155 cells, 0.403 m, on the box's side nearest the walk: only there did both walks see a level
   // surface). The box's old place was seen by neither walk.
   auto version = store->GetVersion(1, outcome->version_id);
-  ASSERT_TRUE(version.ok());
+  EXO_ASSERT_OK(version);
   const nlohmann::json changes =
       nlohmann::json::parse(version->parameters_json)["merge"]["terrain_changes"];
   ASSERT_EQ(changes.size(), 1u) << changes.dump();
@@ -288,14 +289,14 @@ TEST_F(MergeTest, SessionOfAnotherHomeIsRefusedAndNothingIsWritten) {
   EXPECT_TRUE(pending.pending());
   EXPECT_EQ(pending.session_id, 2);
   auto served = store->GetVersion(1, std::nullopt);
-  ASSERT_TRUE(served.ok());
+  EXO_ASSERT_OK(served);
   EXPECT_EQ(served->id, 1);
   const int32_t served_keyframes = served->keyframe_count;
   EXPECT_EQ(store->FindMap("flat")->latest_version_id, 1);
   auto job_id = store->CreateJob(1, "merge", server::MergeSpecJson({.map_id = 1, .session_id = 2}));
-  ASSERT_TRUE(job_id.ok());
+  EXO_ASSERT_OK(job_id);
   auto job = server::RunMergeJob(store.get(), *job_id, vocabulary_, {});
-  ASSERT_TRUE(job.ok()) << job.status().ToString();
+  EXO_ASSERT_OK(job);
   EXPECT_EQ(job->state, storage::JobState::kFailed);
   EXPECT_NE(job->error.find("too few verified matches"), std::string::npos) << job->error;
   EXPECT_FALSE(job->result_version_id.has_value());
@@ -325,12 +326,12 @@ TEST_F(MergeTest, MergeKilledHalfWayLeavesNoVersionAndReruns) {
   EXPECT_EQ(store->ListVersions(1)->size(), 2u);  // Base and b's commit: no merge version.
   EXPECT_EQ(store->GetJob(first_job)->state, storage::JobState::kRunning);  // Left by the crash.
   auto check = store->Check(storage::CheckLevel::kQuick);
-  ASSERT_TRUE(check.ok());
+  EXO_ASSERT_OK(check);
   EXPECT_TRUE(check->ok());
   // The rerun writes the version and marks the dead job interrupted.
   const int64_t rerun = *store->CreateJob(1, "merge", spec);
   auto job = server::RunMergeJob(store.get(), rerun, vocabulary_, {}, {}, /*stale_after_s=*/0.0);
-  ASSERT_TRUE(job.ok()) << job.status().ToString();
+  EXO_ASSERT_OK(job);
   EXPECT_EQ(job->state, storage::JobState::kSucceeded) << job->error;
   EXPECT_EQ(store->ListVersions(1)->size(), 3u);
   auto dead = store->GetJob(first_job);
@@ -351,7 +352,7 @@ TEST_F(MergeTest, ServerRunsMergeJobsForAdmins) {
   server::ServerOptions options;
   options.port = 0;
   server::MapServer server(store.get(), options);
-  ASSERT_TRUE(server.Start().ok());
+  EXO_ASSERT_OK(server.Start());
   httplib::Client client("127.0.0.1", server.port());
   client.set_bearer_token_auth(admin.c_str());
   client.set_read_timeout(30, 0);
@@ -390,7 +391,7 @@ TEST_F(MergeTest, ServerRunsMergeJobsForAdmins) {
   EXPECT_EQ(job.merge().keyframes_kept() + job.merge().keyframes_absorbed(),
             job.merge().incoming_keyframes());
   auto latest = store->GetVersion(1, std::nullopt);
-  ASSERT_TRUE(latest.ok());
+  EXO_ASSERT_OK(latest);
   EXPECT_EQ(latest->id, 3);
   EXPECT_EQ(latest->kind, "merge");
   auto listed = client.Get("/v1/maps/1/jobs");
@@ -419,7 +420,7 @@ TEST_F(MergeTest, ServerResumesAMergeLeftRunningByADeadProcess) {
   options.port = 0;
   options.merge_job_stale_after_s = 0.0;
   server::MapServer server(store.get(), options);
-  ASSERT_TRUE(server.Start().ok());
+  EXO_ASSERT_OK(server.Start());
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
   storage::JobRecord job;
   do {

@@ -12,6 +12,7 @@
 
 #include "api/conversions.h"
 #include "api/exosense.pb.h"
+#include "core/status_testing.h"
 #include "tests/subprocess.h"
 
 // Last: <resolv.h>, which httplib.h includes, defines a macro `_res` that breaks Eigen.
@@ -127,12 +128,12 @@ TEST(ServerFlowTest, SimulatedSessionIsPushedRelocalisedAgainstAndBrowsed) {
   auto maps = client.Get("/v1/maps");
   ASSERT_TRUE(maps);
   api::v1::MapList list;
-  ASSERT_TRUE(api::FromJson(maps->body, &list).ok());
+  EXO_ASSERT_OK(api::FromJson(maps->body, &list));
   ASSERT_EQ(list.maps_size(), 1);
   auto rooms = client.Get("/v1/maps/" + std::to_string(list.maps(0).id()) + "/rooms");
   ASSERT_TRUE(rooms);
   api::v1::RoomList room_list;
-  ASSERT_TRUE(api::FromJson(rooms->body, &room_list).ok()) << rooms->body;
+  EXO_ASSERT_OK(api::FromJson(rooms->body, &room_list)) << rooms->body;
   ASSERT_EQ(room_list.rooms_size(), 1);
   EXPECT_EQ(room_list.rooms(0).label(), "living_room");
   auto terrain = client.Get(room_list.rooms(0).terrain_url() + "&layer=traversability&step=0.1");

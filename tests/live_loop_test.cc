@@ -16,6 +16,7 @@
 #include <gtest/gtest.h>
 
 #include "clients/device/device_client.h"
+#include "core/status_testing.h"
 #include "pipeline/live/sensor_source.h"
 #include "pipeline/odometry/odometry.h"
 #include "pipeline/offline_mapper.h"
@@ -61,12 +62,12 @@ class LiveLoopTest : public ::testing::Test {
     options.duration_s = 5.0;
     options.point_cloud = false;
     options.out_dir = (*dir_ / "seq").string();
-    ASSERT_TRUE(sim::SimulateSequence(options).ok());
+    EXO_ASSERT_OK(sim::SimulateSequence(options));
     auto sequence = OpenSequence(options.out_dir);
-    ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
+    EXO_ASSERT_OK(sequence);
     sequence_ = new Sequence(*std::move(sequence));
     auto vocabulary = place::Vocabulary::Load(place::DefaultVocabularyPath());
-    ASSERT_TRUE(vocabulary.ok()) << vocabulary.status().ToString();
+    EXO_ASSERT_OK(vocabulary);
     vocabulary_ = new std::shared_ptr<const place::Vocabulary>(
         std::make_shared<const place::Vocabulary>(*std::move(vocabulary)));
   }
@@ -80,7 +81,7 @@ class LiveLoopTest : public ::testing::Test {
   void SetUp() override {
     const std::string name = ::testing::UnitTest::GetInstance()->current_test_info()->name();
     auto store = storage::OpenSqliteMapStore((*dir_ / (name + ".db")).string());
-    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    EXO_ASSERT_OK(store);
     store_ = *std::move(store);
   }
 
@@ -149,15 +150,15 @@ TEST_F(LiveLoopTest, AtMaxRateItMakesTheBatchMap) {
   OdometryOptions odometry;
   odometry.cameras = kCameras;
   StatusOr<OdometryResult> estimated = RunOdometry(*sequence_, odometry);
-  ASSERT_TRUE(estimated.ok()) << estimated.status().ToString();
+  EXO_ASSERT_OK(estimated);
   OfflineMapperOptions batch_options = Mapper();
   batch_options.poses = estimated->trajectory;
   batch_options.pose_source = "odometry";
   StatusOr<OfflineMapResult> batch = MapSequence(*sequence_, "batch", batch_options, store_.get());
-  ASSERT_TRUE(batch.ok()) << batch.status().ToString();
+  EXO_ASSERT_OK(batch);
 
   StatusOr<LiveResult> live = RunAt(0.0, Live(kCameras));
-  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  EXO_ASSERT_OK(live);
 
   // One state per trigger (cam0, 20 Hz; the 15 Hz RGB-D frames attached), and one per RGB-D
   // frame after the last trigger.
@@ -233,7 +234,7 @@ TEST_F(LiveLoopTest, AtMaxRateItMakesTheBatchMap) {
 // their threads interleave (a stream waiting for room once looked delivered to the odometry).
 TEST_F(LiveLoopTest, FramesOfOneTimeFromTwoStreamsAreOneFrameSet) {
   StatusOr<LiveResult> live = RunAt(0.0, Live({"rgbd_d435i", "rgbd_d455"}));
-  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  EXO_ASSERT_OK(live);
   std::set<double> times;
   for (const char* name : {"rgbd_d435i", "rgbd_d455"}) {
     for (const FrameRecord& f : sequence_->Find(name)->frames) times.insert(f.timestamp_s);
@@ -252,12 +253,12 @@ TEST_F(LiveLoopTest, InRealTimeASlowTerrainStageDropsDepthNotPoses) {
     }
   };
   StatusOr<LiveResult> live = RunAt(kRealTime, options);
-  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  EXO_ASSERT_OK(live);
   // Two 15 Hz depth streams into a stage that takes 120 ms a frame: most depth is dropped...
   EXPECT_GT(live->depth_dropped, live->map.terrain.frames);
   // ... but no keyframe loses its submap (markers are never dropped) ...
   auto keyframes = store_->ListKeyframes(store_->FindMap("live")->id, std::nullopt);
-  ASSERT_TRUE(keyframes.ok());
+  EXO_ASSERT_OK(keyframes);
   EXPECT_GT(keyframes->size(), 3u);
   for (const storage::KeyframeRecord& k : *keyframes) EXPECT_TRUE(k.has_submap) << k.seq;
   // ... and the pose path went on: poses up to the end of the walk, without a gap.
@@ -274,7 +275,7 @@ TEST_F(LiveLoopTest, InRealTimeASlowOdometryDropsOldFramesAndStaysCurrent) {
     }
   };
   StatusOr<LiveResult> live = RunAt(kRealTime, options);
-  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  EXO_ASSERT_OK(live);
   // 250 ms a frame set against 15 Hz frames: the queue keeps the newest, the oldest go.
   EXPECT_GT(Dropped(*live), 10u);
   EXPECT_LT(live->frame_sets, 30u);
@@ -286,7 +287,7 @@ TEST_F(LiveLoopTest, InRealTimeASlowOdometryDropsOldFramesAndStaysCurrent) {
 
 TEST_F(LiveLoopTest, AnImuThatStopsMidWalkEndsItsStreamAndTheWalkGoesOn) {
   StatusOr<LiveResult> live = RunAt(0.0, Live(kRgbdOnly), "live", nullptr, "imu0", 2.0);
-  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  EXO_ASSERT_OK(live);
   // Without the IMU the frame sets after 2 s are degraded, not lost, and the session commits.
   EXPECT_GT(live->degraded, 0u);
   ASSERT_FALSE(live->trajectory.empty());
@@ -314,7 +315,7 @@ TEST_F(LiveLoopTest, StreamsToAServerThatGoesAwayMidWalkAndLosesNothing) {
     options.port = port;
     options.keep_alive_timeout_s = 1;
     server = std::make_unique<server::MapServer>(store_.get(), options);
-    ASSERT_TRUE(server->Start().ok());
+    EXO_ASSERT_OK(server->Start());
     port = server->port();
   };
   start_server();
@@ -326,7 +327,7 @@ TEST_F(LiveLoopTest, StreamsToAServerThatGoesAwayMidWalkAndLosesNothing) {
   client_options.backoff_max_s = 0.02;
   client_options.connect_timeout_s = 0.5;
   auto client = client::DeviceClient::Create(client_options);
-  ASSERT_TRUE(client.ok()) << client.status().ToString();
+  EXO_ASSERT_OK(client);
   client::HttpMapSink sink(client->get(), (*dir_ / "queue").string());
 
   LiveLoopOptions options = Live(kRgbdOnly);
@@ -341,14 +342,14 @@ TEST_F(LiveLoopTest, StreamsToAServerThatGoesAwayMidWalkAndLosesNothing) {
   });
   StatusOr<LiveResult> live = RunAt(kRealTime, options, "home", &sink);
   outage.join();
-  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  EXO_ASSERT_OK(live);
   EXPECT_GT(client->get()->retries(), 0);  // The outage was seen.
   EXPECT_EQ(sink.queued(live->map.session_id), 0u);
   // The pose stream had no gap while the server was away.
   EXPECT_LT(LargestGap(live->trajectory), 0.5);
   // Every keyframe landed, in order, in the committed version.
   auto keyframes = store_->ListKeyframes(store_->FindMap("home")->id, live->map.version_id);
-  ASSERT_TRUE(keyframes.ok()) << keyframes.status().ToString();
+  EXO_ASSERT_OK(keyframes);
   ASSERT_EQ(keyframes->size(), live->map.keyframe_frames.size());
   for (size_t k = 0; k < keyframes->size(); ++k) {
     EXPECT_EQ((*keyframes)[k].seq, static_cast<int32_t>(k));
@@ -364,10 +365,10 @@ class LiveLocalisationTest : public LiveLoopTest {
     LiveLoopTest::SetUp();
     OfflineMapperOptions prior = Mapper();
     prior.terrain = false;
-    ASSERT_TRUE(MapSequence(*sequence_, "prior", prior, store_.get()).ok());
+    EXO_ASSERT_OK(MapSequence(*sequence_, "prior", prior, store_.get()));
     auto relocaliser = server::LoadRelocaliser(store_.get(), store_->FindMap("prior")->id,
                                                std::nullopt, *vocabulary_, {});
-    ASSERT_TRUE(relocaliser.ok()) << relocaliser.status().ToString();
+    EXO_ASSERT_OK(relocaliser);
     relocaliser_ = *std::move(relocaliser);
   }
 
@@ -393,7 +394,7 @@ TEST_F(LiveLocalisationTest, FixesAreFusedWhileWalking) {
   LiveLoopOptions options = Live(kRgbdOnly);
   options.relocalise = Relocalise();
   StatusOr<LiveResult> live = RunAt(0.0, options);
-  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  EXO_ASSERT_OK(live);
   const LocalisationCounts& l = live->localisation;
   EXPECT_EQ(l.queries, live->map.keyframe_frames.size());
   EXPECT_GE(l.accepted, l.queries / 2);
@@ -403,13 +404,13 @@ TEST_F(LiveLocalisationTest, FixesAreFusedWhileWalking) {
   double sq = 0.0;
   for (const core::StampedPose& p : l.map_poses) {
     StatusOr<core::SE3> gt = core::InterpolatePose(sequence_->groundtruth, p.timestamp_s);
-    ASSERT_TRUE(gt.ok());
+    EXO_ASSERT_OK(gt);
     sq += (gt->translation() - p.T_world_body.translation()).squaredNorm();
   }
   EXPECT_LT(std::sqrt(sq / l.map_poses.size()), 0.05);
   for (const core::StampedPose& fix : l.fixes) {
     StatusOr<core::SE3> gt = core::InterpolatePose(sequence_->groundtruth, fix.timestamp_s);
-    ASSERT_TRUE(gt.ok());
+    EXO_ASSERT_OK(gt);
     EXPECT_LT((gt->translation() - fix.T_world_body.translation()).norm(), 0.25);
   }
 }
@@ -418,7 +419,7 @@ TEST_F(LiveLocalisationTest, ASlowRelocaliserNeverHoldsThePosePath) {
   LiveLoopOptions options = Live(kRgbdOnly);
   options.relocalise = Relocalise(Stretched(700));
   StatusOr<LiveResult> live = RunAt(kRealTime, options);
-  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  EXO_ASSERT_OK(live);
   // Keyframes come faster than 700 ms answers: waiting queries are replaced by newer ones ...
   EXPECT_GT(live->localisation.replaced, 0u);
   EXPECT_LT(live->localisation.queries, live->map.keyframe_frames.size());

@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
 #include "storage/map_store.h"
 
 namespace exo {
@@ -49,12 +50,12 @@ class OfflineMapperTest : public ::testing::Test {
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     auto store = storage::OpenSqliteMapStore((dir_ / "map.db").string());
-    ASSERT_TRUE(store.ok());
+    EXO_ASSERT_OK(store);
     store_ = std::move(store).value();
     pipeline::SequenceOptions options;
     options.tum_depth_scale_m = 1e-3;
     auto sequence = pipeline::OpenSequence(kRedKitchen, options);
-    ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
+    EXO_ASSERT_OK(sequence);
     sequence_ = std::move(sequence).value();
   }
   void TearDown() override {
@@ -76,7 +77,7 @@ TEST_F(OfflineMapperTest, WriteFailureMidSessionAbortsAndWritesNoVersion) {
   EXPECT_NE(result.status().message().find("injected"), std::string::npos);
   EXPECT_EQ(sink.aborts, 1);
   auto map = store_->FindMap("home");
-  ASSERT_TRUE(map.ok());
+  EXO_ASSERT_OK(map);
   EXPECT_EQ(map->version_count, 0);
   EXPECT_EQ(map->session_count, 0);  // Counts committed sessions only.
 }
@@ -86,22 +87,22 @@ TEST_F(OfflineMapperTest, KeyframeSpacingFollowsOptions) {
   coarse.keyframes.min_distance_m = 1.0;
   coarse.keyframes.min_angle_rad = M_PI;  // Distance only.
   auto few = pipeline::MapSequence(sequence_, "coarse", coarse, store_.get());
-  ASSERT_TRUE(few.ok()) << few.status().ToString();
+  EXO_ASSERT_OK(few);
   pipeline::OfflineMapperOptions fine;
   auto many = pipeline::MapSequence(sequence_, "fine", fine, store_.get());
-  ASSERT_TRUE(many.ok());
+  EXO_ASSERT_OK(many);
   // 7.4 m of path: at 1 m spacing at most 8 keyframes; 0.3 m / 15 degrees gives several times more.
   EXPECT_LE(few->keyframe_frames.size(), 8u);
   EXPECT_GE(few->keyframe_frames.size(), 3u);
   EXPECT_GT(many->keyframe_frames.size(), 2 * few->keyframe_frames.size());
   // Stored poses are the groundtruth interpolated at the keyframes' times.
   auto keyframes = store_->ListKeyframes(store_->FindMap("coarse")->id, std::nullopt);
-  ASSERT_TRUE(keyframes.ok());
+  EXO_ASSERT_OK(keyframes);
   ASSERT_EQ(keyframes->size(), few->keyframe_frames.size());
   for (size_t k = 0; k < keyframes->size(); ++k) {
     const auto& frame = sequence_.streams[0].frames[few->keyframe_frames[k]];
     auto expected = core::InterpolatePose(sequence_.groundtruth, frame.timestamp_s);
-    ASSERT_TRUE(expected.ok());
+    EXO_ASSERT_OK(expected);
     EXPECT_TRUE((*keyframes)[k].T_world_body.IsApprox(*expected, 1e-9)) << k;
     EXPECT_DOUBLE_EQ((*keyframes)[k].timestamp_s, frame.timestamp_s);
   }
@@ -118,14 +119,14 @@ TEST_F(OfflineMapperTest, ExternalTrajectoryReplacesTheGroundtruth) {
   }
   options.pose_source = "external:openvins.txt";
   auto result = pipeline::MapSequence(sequence_, "external", options, store_.get());
-  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXO_ASSERT_OK(result);
   const int64_t map_id = store_->FindMap("external")->id;
   auto keyframes = store_->ListKeyframes(map_id, std::nullopt);
-  ASSERT_TRUE(keyframes.ok());
+  EXO_ASSERT_OK(keyframes);
   ASSERT_FALSE(keyframes->empty());
   for (const auto& k : *keyframes) {
     auto truth = core::InterpolatePose(sequence_.groundtruth, k.timestamp_s);
-    ASSERT_TRUE(truth.ok());
+    EXO_ASSERT_OK(truth);
     EXPECT_TRUE(k.T_world_body.IsApprox(offset * *truth, 1e-6));
   }
   EXPECT_EQ(store_->ListSessions(map_id)->front().info.pose_source, "external:openvins.txt");

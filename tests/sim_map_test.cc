@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "core/status_testing.h"
 #include "core/trajectory.h"
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/keyframe_selector.h"
@@ -38,7 +39,7 @@ TEST(SimMapTest, SimulatedSequenceIsReadAndMapped) {
   EXPECT_LT(simulated["path_length_m"].get<double>(), 2.5);
 
   auto sequence = pipeline::OpenSequence(seq);
-  ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
+  EXO_ASSERT_OK(sequence);
   EXPECT_EQ(sequence->format, "exosense");
   const pipeline::SensorStream* cam0 = sequence->Find("cam0");
   ASSERT_NE(cam0, nullptr);
@@ -48,7 +49,7 @@ TEST(SimMapTest, SimulatedSequenceIsReadAndMapped) {
   ASSERT_NE(imu, nullptr);
   EXPECT_EQ(imu->imu.size(), 601u);
   auto frame = pipeline::LoadRgbdFrame(*sequence->Find("rgbd_d435i"), 10);
-  ASSERT_TRUE(frame.ok()) << frame.status().ToString();
+  EXO_ASSERT_OK(frame);
   EXPECT_NEAR(frame->depth_scale_m, 1e-3, 1e-12);
 
   const std::string db = (dir / "map.db").string();
@@ -66,17 +67,17 @@ TEST(SimMapTest, SimulatedSequenceIsReadAndMapped) {
   EXPECT_GT(result["terrain"]["depth_frames"].get<int>(), 80);  // Both RGB-D streams, 15 Hz.
   {
     auto store = storage::OpenSqliteMapStore(db);
-    ASSERT_TRUE(store.ok());
+    EXO_ASSERT_OK(store);
     const int64_t map_id = (*store)->FindMap("flat")->id;
     auto rooms = (*store)->ListRooms(map_id, std::nullopt);
-    ASSERT_TRUE(rooms.ok());
+    EXO_ASSERT_OK(rooms);
     ASSERT_EQ(rooms->size(), 1u);
     EXPECT_EQ((*rooms)[0].label, "living_room");
     auto keyframes = (*store)->ListKeyframes(map_id, std::nullopt);
-    ASSERT_TRUE(keyframes.ok());
+    EXO_ASSERT_OK(keyframes);
     for (const storage::KeyframeRecord& k : *keyframes) EXPECT_TRUE(k.has_submap);
     auto terrain = (*store)->GetRoomTerrain(map_id, std::nullopt, (*rooms)[0].room_id);
-    ASSERT_TRUE(terrain.ok()) << terrain.status().ToString();
+    EXO_ASSERT_OK(terrain);
     const cv::Mat gt = cv::imread(seq + "/groundtruth/floor0_elevation.tiff", cv::IMREAD_UNCHANGED);
     ASSERT_EQ(gt.type(), CV_32FC1);  // 1 cm cells, row = x index, origin (0, 0) (floor0.json).
     double sum = 0;
@@ -170,7 +171,7 @@ TEST(SimMapTest, SimulatedSequenceIsReadAndMapped) {
   EXPECT_GT(report["processing_realtime_factor"].get<double>(), 0.0);
   EXPECT_LT(report["ate_rmse_m"].get<double>(), 0.02);  // Measured 1-3 mm on such walks.
   auto written = core::ReadTumTrajectory(traj);
-  ASSERT_TRUE(written.ok());
+  EXO_ASSERT_OK(written);
   EXPECT_EQ(written->size(), 61u);
   fs::remove_all(dir);
 }
@@ -209,15 +210,15 @@ TEST(SimMapTest, RoomLabellerGivesTheRoomsOfTheWalk) {
   EXPECT_EQ(nlohmann::json::parse(mapped.out)["rooms"].get<int>(), 2);
   {
     auto store = storage::OpenSqliteMapStore(db);
-    ASSERT_TRUE(store.ok());
+    EXO_ASSERT_OK(store);
     const int64_t map_id = (*store)->FindMap("flat")->id;
     auto rooms = (*store)->ListRooms(map_id, std::nullopt);
-    ASSERT_TRUE(rooms.ok());
+    EXO_ASSERT_OK(rooms);
     ASSERT_EQ(rooms->size(), 2u);
     EXPECT_EQ((*rooms)[0].label, "living_room");  // In the order walked.
     EXPECT_EQ((*rooms)[1].label, "kitchen");
     auto keyframes = (*store)->ListKeyframes(map_id, std::nullopt);
-    ASSERT_TRUE(keyframes.ok());
+    EXO_ASSERT_OK(keyframes);
     for (const storage::KeyframeRecord& k : *keyframes) {
       EXPECT_FALSE(k.room_labels.empty());    // The labeller's distribution is kept...
       EXPECT_TRUE(k.room_embedding.empty());  // ...not its 23 kB appearance descriptor.

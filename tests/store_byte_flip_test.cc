@@ -15,6 +15,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
 #include "storage/map_store.h"
 #include "tests/store_reliability.h"
 #include "tests/store_test_data.h"
@@ -102,22 +103,22 @@ class ByteFlipTest : public StoreReliabilityTest {
     pristine_ = Path("pristine.db");
     {
       StatusOr<std::unique_ptr<MapStore>> store = storage::OpenSqliteMapStore(pristine_);
-      ASSERT_TRUE(store.ok()) << store.status().ToString();
+      EXO_ASSERT_OK(store);
       // Two sessions of small keyframes (blobs inside b-tree leaf pages) and one keyframe whose
       // 9 KB colour image spills into overflow pages.
       for (int i = 0; i < 2; ++i) {
         StatusOr<std::pair<int64_t, int64_t>> written =
             WriteSession(store->get(), kMap, 2, ChunkShape{});
-        ASSERT_TRUE(written.ok()) << written.status().ToString();
+        EXO_ASSERT_OK(written);
         small_sessions_.push_back(written->first);
       }
       StatusOr<std::pair<int64_t, int64_t>> big = WriteSession(
           store->get(), kMap, 1,
           ChunkShape{.keyframes_per_chunk = 1, .color_bytes = 9000, .depth_bytes = 1024});
-      ASSERT_TRUE(big.ok()) << big.status().ToString();
+      EXO_ASSERT_OK(big);
       big_session_ = big->first;
       StatusOr<StoreContent> content = ReadContent(store->get(), kMap);
-      ASSERT_TRUE(content.ok()) << content.status().ToString();
+      EXO_ASSERT_OK(content);
       content_ = *std::move(content);
     }
     // Closing the last connection checkpoints the WAL into the file and deletes it. If a -wal
@@ -226,7 +227,7 @@ TEST_F(ByteFlipTest, PristineCopyIsSound) {
   read_only.read_only = true;
   const std::string again = FlippedCopy("copy-ro.db", 0, 0x00);
   StatusOr<std::unique_ptr<MapStore>> store = storage::OpenSqliteMapStore(again, read_only);
-  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  EXO_ASSERT_OK(store);
   const std::vector<std::string> problems = CheckProblems(store->get(), CheckLevel::kFull);
   EXPECT_TRUE(problems.empty()) << Join(problems);
 }
@@ -379,7 +380,7 @@ TEST_F(ByteFlipTest, FlippedBlobPayloadIsDataLossOnRead) {
     const std::string path = FlippedCopy("blob.db", offset, 0x10);
 
     StatusOr<std::unique_ptr<MapStore>> opened = storage::OpenSqliteMapStore(path);
-    ASSERT_TRUE(opened.ok()) << opened.status().ToString();  // The structure is intact.
+    EXO_ASSERT_OK(opened);  // The structure is intact.
     MapStore* store = opened->get();
     const std::vector<std::string> problems = CheckProblems(store, CheckLevel::kFull);
     ASSERT_EQ(problems.size(), 1u) << Join(problems);
@@ -397,13 +398,13 @@ TEST_F(ByteFlipTest, FlippedBlobPayloadIsDataLossOnRead) {
       if (id == keyframe) continue;
       StatusOr<core::EncodedImage> other =
           store->GetKeyframeImage(content_.map_id, id, storage::ImageKind::kColor);
-      ASSERT_TRUE(other.ok()) << "keyframe " << id << ": " << other.status().ToString();
+      EXO_ASSERT_OK(other) << "keyframe " << id << ": " << other.status().ToString();
       EXPECT_EQ(other->bytes + "|", bytes.substr(0, other->bytes.size() + 1));
     }
     // The versions themselves are unchanged.
     for (const auto& [id, fingerprint] : content_.versions) {
       StatusOr<std::string> now = VersionFingerprint(store, content_.map_id, id);
-      ASSERT_TRUE(now.ok()) << now.status().ToString();
+      EXO_ASSERT_OK(now);
       EXPECT_EQ(*now, fingerprint);
     }
   }

@@ -13,6 +13,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
 #include "storage/map_store.h"
 #include "tests/store_reliability.h"
 #include "tests/store_test_data.h"
@@ -36,19 +37,19 @@ TEST_F(ConcurrencyTest, ReadersSeeOnlyCompleteVersionsWhileWriterCommits) {
   const ChunkShape shape{.keyframes_per_chunk = 2, .color_bytes = 1024, .depth_bytes = 512};
   const std::string db = Path("map.db");
   StatusOr<std::unique_ptr<MapStore>> opened = storage::OpenSqliteMapStore(db);
-  ASSERT_TRUE(opened.ok()) << opened.status().ToString();
+  EXO_ASSERT_OK(opened);
   MapStore* store = opened->get();
   // A first version before the readers start, so that the map exists.
   StatusOr<std::pair<int64_t, int64_t>> first = WriteSession(store, kMap, 1, shape);
-  ASSERT_TRUE(first.ok()) << first.status().ToString();
+  EXO_ASSERT_OK(first);
   StatusOr<storage::MapSummary> map = store->FindMap(kMap);
-  ASSERT_TRUE(map.ok());
+  EXO_ASSERT_OK(map);
   const int64_t map_id = map->id;
   // A second handle, as another process (the server beside an ingest) would have.
   storage::SqliteMapStoreOptions read_only;
   read_only.read_only = true;
   StatusOr<std::unique_ptr<MapStore>> other = storage::OpenSqliteMapStore(db, read_only);
-  ASSERT_TRUE(other.ok()) << other.status().ToString();
+  EXO_ASSERT_OK(other);
 
   std::mutex mutex;
   std::vector<std::string> errors;  // Guarded by mutex.
@@ -150,7 +151,7 @@ TEST_F(ConcurrencyTest, ReadersSeeOnlyCompleteVersionsWhileWriterCommits) {
   }
   // Afterwards: every committed session has its version, every version is complete.
   StatusOr<std::vector<VersionRecord>> versions = store->ListVersions(map_id);
-  ASSERT_TRUE(versions.ok());
+  EXO_ASSERT_OK(versions);
   EXPECT_EQ(versions->size(), 1u + kWriterSessions - kWriterSessions / 5);
   const std::vector<std::string> problems = CheckAllVersions(store, map_id);
   EXPECT_TRUE(problems.empty()) << Join(problems);

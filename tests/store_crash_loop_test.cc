@@ -26,6 +26,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
 #include "storage/map_store.h"
 #include "tests/store_reliability.h"
 #include "tests/store_test_data.h"
@@ -194,7 +195,7 @@ class CrashLoopTest : public StoreReliabilityTest {
                    bool thorough) {
     SCOPED_TRACE("after run " + std::to_string(run));
     StatusOr<std::unique_ptr<MapStore>> opened = storage::OpenSqliteMapStore(Path("map.db"));
-    ASSERT_TRUE(opened.ok()) << opened.status().ToString();
+    EXO_ASSERT_OK(opened);
     MapStore* store = opened->get();
     // What `exosense db check` runs by default (SQLite's integrity_check and the store's own
     // checks), after every kill.
@@ -210,9 +211,9 @@ class CrashLoopTest : public StoreReliabilityTest {
       ASSERT_TRUE(model.acked_chunks.empty() && model.committed.empty());
       return;
     }
-    ASSERT_TRUE(map.ok()) << map.status().ToString();
+    EXO_ASSERT_OK(map);
     StatusOr<std::vector<SessionRecord>> sessions = store->ListSessions(map->id);
-    ASSERT_TRUE(sessions.ok()) << sessions.status().ToString();
+    EXO_ASSERT_OK(sessions);
 
     // Chunks are atomic and idempotent: each session holds chunks c0..c(n-1) (the child writes
     // them in order), each once, with all their keyframes; acknowledged ones are among them.
@@ -237,7 +238,7 @@ class CrashLoopTest : public StoreReliabilityTest {
       for (int c = 0; c < s.chunk_count; ++c) stored.insert(testing::ChunkId(c));
       if (thorough || touched.count(s.id) > 0 || s.state == SessionState::kOpen) {
         StatusOr<std::vector<std::string>> ids = store->ListChunkIds(s.id);
-        ASSERT_TRUE(ids.ok()) << ids.status().ToString();
+        EXO_ASSERT_OK(ids);
         EXPECT_EQ(std::set<std::string>(ids->begin(), ids->end()), stored)
             << name << " holds chunks other than c0..c" << s.chunk_count - 1;
         EXPECT_EQ(ids->size(), stored.size()) << name << " lists a chunk twice";
@@ -263,7 +264,7 @@ class CrashLoopTest : public StoreReliabilityTest {
     EXPECT_LE(open_sessions, 1);
 
     StatusOr<std::vector<VersionRecord>> versions = store->ListVersions(map->id);
-    ASSERT_TRUE(versions.ok()) << versions.status().ToString();
+    EXO_ASSERT_OK(versions);
     // A session is committed exactly when its version exists: the commit is one transaction.
     const auto session_versions =
         std::count_if(versions->begin(), versions->end(),

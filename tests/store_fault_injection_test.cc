@@ -13,6 +13,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
 #include "storage/internal/fault_vfs.h"
 #include "storage/map_store.h"
 #include "tests/store_reliability.h"
@@ -55,7 +56,7 @@ class FaultInjectionTest : public StoreReliabilityTest,
   void SetUp() override {
     StoreReliabilityTest::SetUp();
     StatusOr<const char*> vfs = storage::internal::RegisterFaultVfs();
-    ASSERT_TRUE(vfs.ok()) << vfs.status().ToString();
+    EXO_ASSERT_OK(vfs);
     vfs_ = *vfs;
     storage::internal::ClearFaultPlan();
   }
@@ -75,23 +76,23 @@ class FaultInjectionTest : public StoreReliabilityTest,
   // Returns how many versions are new.
   int VerifyAndLearn(std::map<int64_t, std::string>* known) {
     StatusOr<std::unique_ptr<MapStore>> opened = storage::OpenSqliteMapStore(Path("map.db"));
-    EXPECT_TRUE(opened.ok()) << opened.status().ToString();
+    EXO_EXPECT_OK(opened);
     if (!opened.ok()) return -1;
     MapStore* store = opened->get();
     const std::vector<std::string> problems = CheckProblems(store, CheckLevel::kFull);
     EXPECT_TRUE(problems.empty()) << Join(problems);
     StatusOr<storage::MapSummary> map = store->FindMap(kMap);
-    EXPECT_TRUE(map.ok()) << map.status().ToString();
+    EXO_EXPECT_OK(map);
     if (!map.ok()) return -1;
     const std::vector<std::string> version_problems = CheckAllVersions(store, map->id);
     EXPECT_TRUE(version_problems.empty()) << Join(version_problems);
     StatusOr<std::vector<VersionRecord>> versions = store->ListVersions(map->id);
-    EXPECT_TRUE(versions.ok()) << versions.status().ToString();
+    EXO_EXPECT_OK(versions);
     if (!versions.ok()) return -1;
     int added = 0;
     for (const VersionRecord& v : *versions) {
       StatusOr<std::string> fingerprint = VersionFingerprint(store, map->id, v.id);
-      EXPECT_TRUE(fingerprint.ok()) << fingerprint.status().ToString();
+      EXO_EXPECT_OK(fingerprint);
       if (!fingerprint.ok()) continue;
       auto [it, inserted] = known->emplace(v.id, *fingerprint);
       if (inserted) {
@@ -103,7 +104,7 @@ class FaultInjectionTest : public StoreReliabilityTest,
     EXPECT_EQ(versions->size(), known->size()) << "a version disappeared";
     // Sessions that a fault left open hold whole chunks only (AppendChunk is atomic).
     StatusOr<std::vector<SessionRecord>> sessions = store->ListSessions(map->id);
-    EXPECT_TRUE(sessions.ok()) << sessions.status().ToString();
+    EXO_EXPECT_OK(sessions);
     if (sessions.ok()) {
       for (const SessionRecord& s : *sessions) {
         EXPECT_EQ(s.keyframe_count, s.chunk_count * shape_.keyframes_per_chunk)
@@ -126,9 +127,9 @@ TEST_P(FaultInjectionTest, NthWriteFailsCleanlyAndNewVersionIsCompleteOrAbsent) 
   const FaultCase fault = GetParam();
   {
     StatusOr<std::unique_ptr<MapStore>> store = OpenFaulty();
-    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    EXO_ASSERT_OK(store);
     StatusOr<std::pair<int64_t, int64_t>> good = WriteSession(store->get(), kMap, 1, shape_);
-    ASSERT_TRUE(good.ok()) << good.status().ToString();
+    EXO_ASSERT_OK(good);
   }
   // Every attempt starts from this file (closed, WAL folded in): the same state, so the same
   // sequence of write calls, and the loop ends exactly when N passes their number. (Stacking the
@@ -150,7 +151,7 @@ TEST_P(FaultInjectionTest, NthWriteFailsCleanlyAndNewVersionIsCompleteOrAbsent) 
     fs::remove(db + "-shm");
     WriteFile(db, base);
     StatusOr<std::unique_ptr<MapStore>> opened = OpenFaulty();  // Before the plan: no fault.
-    ASSERT_TRUE(opened.ok()) << opened.status().ToString();
+    EXO_ASSERT_OK(opened);
     MapStore* store = opened->get();
     storage::internal::SetFaultPlan(
         FaultPlan{.fail_after_writes = n, .kind = fault.kind, .sticky = fault.sticky});
@@ -166,7 +167,7 @@ TEST_P(FaultInjectionTest, NthWriteFailsCleanlyAndNewVersionIsCompleteOrAbsent) 
       if (fault.sticky) return false;
       ++retries;
       status = call();
-      EXPECT_TRUE(status.ok()) << "retry after a transient fault: " << status.ToString();
+      EXO_EXPECT_OK(status) << "retry after a transient fault: " << status.ToString();
       return status.ok();
     };
     int64_t session = 0;

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "clients/cli/commands.h"
+#include "core/status_testing.h"
 #include "storage/map_store.h"
 
 namespace exo::cli {
@@ -26,7 +27,7 @@ class DbCommandTest : public ::testing::Test {
     fs::create_directories(dir_);
     db_ = (dir_ / "map.db").string();
     auto store = storage::OpenSqliteMapStore(db_);
-    ASSERT_TRUE(store.ok());
+    EXO_ASSERT_OK(store);
     for (int s = 0; s < 2; ++s) {
       auto session = (*store)->BeginSession("home", {});
       core::SessionChunk chunk{.chunk_id = "c"};
@@ -38,11 +39,11 @@ class DbCommandTest : public ::testing::Test {
         kf.color = {"jpeg", "colour-" + std::to_string(s) + std::to_string(i), 64, 48};
         chunk.keyframes.push_back(kf);
       }
-      ASSERT_TRUE((*store)->AppendChunk(*session, chunk).ok());
+      EXO_ASSERT_OK((*store)->AppendChunk(*session, chunk));
       if (s == 0) {
-        ASSERT_TRUE((*store)->CommitSession(*session, {}).ok());
+        EXO_ASSERT_OK((*store)->CommitSession(*session, {}));
       } else {
-        ASSERT_TRUE((*store)->AbortSession(*session).ok());
+        EXO_ASSERT_OK((*store)->AbortSession(*session));
       }
     }
   }

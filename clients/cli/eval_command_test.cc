@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 
 #include "clients/cli/commands.h"
+#include "core/status_testing.h"
 #include "core/trajectory.h"
 
 namespace exo::cli {
@@ -41,8 +42,8 @@ class EvalCommandTest : public ::testing::Test {
     }
     gt_ = Path("gt.txt");
     est_ = Path("est.txt");
-    ASSERT_TRUE(core::WriteTumTrajectory(gt_, gt).ok());
-    ASSERT_TRUE(core::WriteTumTrajectory(est_, est).ok());
+    EXO_ASSERT_OK(core::WriteTumTrajectory(gt_, gt));
+    EXO_ASSERT_OK(core::WriteTumTrajectory(est_, est));
   }
   void TearDown() override { fs::remove_all(dir_); }
 
@@ -167,9 +168,9 @@ TEST_F(EvalCommandTest, ErrorsNameTheFileOrFlag) {
 
   // Timestamps 50 ms off never associate within the default 20 ms.
   auto shifted = core::ReadTumTrajectory(est_);
-  ASSERT_TRUE(shifted.ok());
+  EXO_ASSERT_OK(shifted);
   for (auto& p : *shifted) p.timestamp_s += 0.05;
-  ASSERT_TRUE(core::WriteTumTrajectory(Path("late.txt"), *shifted).ok());
+  EXO_ASSERT_OK(core::WriteTumTrajectory(Path("late.txt"), *shifted));
   EXPECT_EQ(Run({"odometry", "--gt", gt_, "--est", Path("late.txt")}), 1);
   EXPECT_NE(err_.str().find("late.txt"), std::string::npos) << err_.str();
   EXPECT_NE(err_.str().find("associated"), std::string::npos) << err_.str();

@@ -17,6 +17,7 @@
 #include <gtest/gtest.h>
 
 #include "clients/cli/commands.h"
+#include "core/status_testing.h"
 #include "core/trajectory.h"
 #include "pipeline/terrain/elevation_map.h"
 #include "sim/ground_truth.h"
@@ -49,7 +50,7 @@ class EvalTerrainCommandTest : public ::testing::Test {
     fs::remove_all(*dir_);
     fs::create_directories(*dir_ / "sim" / "groundtruth");
     StatusOr<sim::SceneSpec> scene = sim::ParseSceneJson(kScene, "test scene");
-    ASSERT_TRUE(scene.ok()) << scene.status().message();
+    EXO_ASSERT_OK(scene);
     std::ofstream(*dir_ / "sim" / "scene.json") << sim::SceneToJson(*scene);
     const sim::SceneGeometry geometry = sim::BuildGeometry(*scene);
     ASSERT_TRUE(sim::WritePly((*dir_ / "sim" / "groundtruth" / "surfaces.ply").string(),
@@ -66,7 +67,7 @@ class EvalTerrainCommandTest : public ::testing::Test {
       gt.push_back(
           {t, core::SE3(q, Eigen::Vector3d(0.3 + 0.3 * t, 1.25 + 0.4 * std::sin(t), 1.0))});
     }
-    ASSERT_TRUE(core::WriteTumTrajectory((*dir_ / "sim" / "groundtruth.txt").string(), gt).ok());
+    EXO_ASSERT_OK(core::WriteTumTrajectory((*dir_ / "sim" / "groundtruth.txt").string(), gt));
 
     // Terrain in the map frame: the exact 2 cm height field looked up through T_gt_map, + noise.
     sim::GroundTruthOptions gt_options;
@@ -93,11 +94,11 @@ class EvalTerrainCommandTest : public ::testing::Test {
 
     db_ = new std::string((*dir_ / "map.db").string());
     auto store = storage::OpenSqliteMapStore(*db_);
-    ASSERT_TRUE(store.ok()) << store.status().message();
+    EXO_ASSERT_OK(store);
     core::SessionInfo info;
     info.source = (*dir_ / "sim").string();
     auto session = (*store)->BeginSession("lab", info);
-    ASSERT_TRUE(session.ok());
+    EXO_ASSERT_OK(session);
     core::SessionChunk chunk;
     chunk.chunk_id = "c0";
     for (int k = 0; k <= 10; ++k) {
@@ -127,7 +128,7 @@ class EvalTerrainCommandTest : public ::testing::Test {
       }
       chunk.submaps.push_back({k, std::move(submap)});
     }
-    ASSERT_TRUE((*store)->AppendChunk(*session, chunk).ok());
+    EXO_ASSERT_OK((*store)->AppendChunk(*session, chunk));
     chunk.submaps.clear();
     core::VersionRequest request;
     core::RoomData lab{.room_id = 0, .label = "lab", .floor = 0, .keyframes = {{*session, 0}}};
@@ -136,16 +137,16 @@ class EvalTerrainCommandTest : public ::testing::Test {
         .room_id = 1, .label = "corridor", .floor = 0, .keyframes = {{*session, 1}}};
     request.rooms = {lab, corridor};
     const StatusOr<int64_t> version = (*store)->CommitSession(*session, request);
-    ASSERT_TRUE(version.ok()) << version.status().message();
+    EXO_ASSERT_OK(version);
 
     // A second map whose only room has no terrain.
     auto bare = (*store)->BeginSession("bare", info);
     chunk.chunk_id = "c1";
-    ASSERT_TRUE((*store)->AppendChunk(*bare, chunk).ok());
+    EXO_ASSERT_OK((*store)->AppendChunk(*bare, chunk));
     core::VersionRequest bare_request;
     bare_request.rooms = {corridor};
     bare_request.rooms[0].keyframes = {{*bare, 0}};
-    ASSERT_TRUE((*store)->CommitSession(*bare, bare_request).ok());
+    EXO_ASSERT_OK((*store)->CommitSession(*bare, bare_request));
   }
   static void TearDownTestSuite() {
     fs::remove_all(*dir_);

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::cli {
 namespace {
 
@@ -21,7 +23,7 @@ struct Fixture {
 
 TEST(FlagSetTest, ParsesBothSpellingsAndBools) {
   Fixture f;
-  ASSERT_TRUE(f.flags.Parse({"--db", "a.db", "--distance=0.5", "--port", "0", "--json"}).ok());
+  EXO_ASSERT_OK(f.flags.Parse({"--db", "a.db", "--distance=0.5", "--port", "0", "--json"}));
   EXPECT_EQ(f.db, "a.db");
   EXPECT_DOUBLE_EQ(f.distance, 0.5);
   EXPECT_EQ(f.port, 0);
@@ -58,7 +60,7 @@ TEST(FlagSetTest, ErrorsNameTheFlag) {
 
 TEST(FlagSetTest, HelpListsFlagsWithDefaults) {
   Fixture f;
-  ASSERT_TRUE(f.flags.Parse({"--help"}).ok());
+  EXO_ASSERT_OK(f.flags.Parse({"--help"}));
   EXPECT_TRUE(f.flags.help_requested());
   const std::string usage = f.flags.Usage();
   EXPECT_NE(usage.find("--db VALUE"), std::string::npos);
@@ -68,10 +70,10 @@ TEST(FlagSetTest, HelpListsFlagsWithDefaults) {
 
 TEST(ParseIdTest, TheWholeTextIsAPositiveIdOrTheKeyword) {
   const StatusOr<std::optional<int64_t>> id = ParseId("version", "12", "latest");
-  ASSERT_TRUE(id.ok()) << id.status().ToString();
+  EXO_ASSERT_OK(id);
   EXPECT_EQ(**id, 12);
   const StatusOr<std::optional<int64_t>> latest = ParseId("version", "latest", "latest");
-  ASSERT_TRUE(latest.ok());
+  EXO_ASSERT_OK(latest);
   EXPECT_FALSE(latest->has_value());
   for (const char* bad :
        {"12abc", " 12", "+12", "0", "-1", "1 OR 1=1", "", "0x10", "1e3", "99999999999999999999"}) {

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "clients/cli/commands.h"
+#include "core/status_testing.h"
 #include "core/trajectory.h"
 
 namespace exo::cli {
@@ -101,13 +102,13 @@ TEST_F(RelocalizeCommandTest, RelocalizesMappedFramesNearGroundTruthAndRefusesOt
 // 2 m off; relocalize first aligns the map's keyframes to their recording's truth (issue 24).
 TEST_F(RelocalizeCommandTest, AMapInAFrameOfItsOwnIsScoredAfterAligningItToTheTruth) {
   StatusOr<core::Trajectory> truth = core::ReadTumTrajectory(kKitchen + "/groundtruth.txt");
-  ASSERT_TRUE(truth.ok()) << truth.status().message();
+  EXO_ASSERT_OK(truth);
   const core::SE3 T_map_truth(
       Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitY())),
       Eigen::Vector3d(2.0, 0.3, -1.0));
   for (core::StampedPose& pose : *truth) pose.T_world_body = T_map_truth * pose.T_world_body;
   const std::string moved = (*dir_ / "moved.txt").string();
-  ASSERT_TRUE(core::WriteTumTrajectory(moved, *truth).ok());
+  EXO_ASSERT_OK(core::WriteTumTrajectory(moved, *truth));
   ASSERT_EQ(
       Run(&RunMapCommand, {"--dataset", kKitchen, "--db", Db(), "--map", "moved", "--poses", moved,
                            "--frames", "0:300", "--terrain", "off", "--loop-closure", "off"}),
@@ -143,11 +144,11 @@ TEST_F(RelocalizeCommandTest, LocalizeWritesTheFusedTrajectoryWithoutWrongFixes)
   EXPECT_EQ(j["wrong_accepted_fixes"], 0);
   EXPECT_LT(j["fused_rmse_m"].get<double>(), 0.05);
   StatusOr<core::Trajectory> written = core::ReadTumTrajectory(traj);
-  ASSERT_TRUE(written.ok()) << written.status().message();
+  EXO_ASSERT_OK(written);
   EXPECT_EQ(written->size(), j["localised_frames"].get<size_t>());
   // One body pose per accepted fix, each within 25 cm of the fused pose at its time.
   StatusOr<core::Trajectory> fix_poses = core::ReadTumTrajectory(fixes);
-  ASSERT_TRUE(fix_poses.ok()) << fix_poses.status().message();
+  EXO_ASSERT_OK(fix_poses);
   EXPECT_EQ(fix_poses->size(), j["fixes_accepted"].get<size_t>());
   for (const core::StampedPose& p : *fix_poses) {
     StatusOr<core::SE3> fused = core::InterpolatePose(*written, p.timestamp_s);

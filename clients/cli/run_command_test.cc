@@ -11,6 +11,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "clients/cli/commands.h"
+#include "core/status_testing.h"
 #include "core/trajectory.h"
 #include "sim/sequence_writer.h"
 
@@ -29,7 +30,7 @@ class RunCommandTest : public ::testing::Test {
     options.duration_s = 3.0;
     options.point_cloud = false;
     options.out_dir = (*dir_ / "walk").string();
-    ASSERT_TRUE(sim::SimulateSequence(options).ok());
+    EXO_ASSERT_OK(sim::SimulateSequence(options));
   }
   static void TearDownTestSuite() {
     fs::remove_all(*dir_);
@@ -64,7 +65,7 @@ TEST_F(RunCommandTest, WritesThePoseAndTerrainStreamsAndASummary) {
   EXPECT_EQ(summary["rate"], "max");
   // One pose line per frame set, readable as a TUM trajectory.
   StatusOr<core::Trajectory> written = core::ReadTumTrajectory(poses);
-  ASSERT_TRUE(written.ok()) << written.status().message();
+  EXO_ASSERT_OK(written);
   EXPECT_EQ(written->size(), summary["frame_sets"].get<size_t>());
   // The window around the body: a PNG of its cells, its geometry, one log line per refresh.
   const cv::Mat png = cv::imread(terrain + "/window.png", cv::IMREAD_UNCHANGED);

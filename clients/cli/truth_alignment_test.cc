@@ -7,6 +7,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::cli {
 namespace {
 
@@ -30,7 +32,7 @@ TEST(TruthAlignmentTest, FixesGiveTheMapFrameOrientationIncludedAndAWrongFixIsLe
   pairs[7].first = pairs[7].first * core::SE3(Eigen::Quaterniond::Identity(),
                                               Eigen::Vector3d(1.0, 0.0, 0.0));  // Wrong by 1 m.
   StatusOr<TruthAlignment> fit = FitFixesToTruth(pairs);
-  ASSERT_TRUE(fit.ok()) << fit.status().ToString();
+  EXO_ASSERT_OK(fit);
   EXPECT_EQ(fit->basis, "fixes");
   EXPECT_EQ(fit->pairs, 19u);  // The wrong one is not in the mean.
   const core::SE3 d = fit->T_map_truth.Inverse() * T_map_truth;

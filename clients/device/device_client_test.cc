@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
 #include "server/auth.h"
 #include "server/map_server.h"
 #include "storage/map_store.h"
@@ -32,7 +33,7 @@ class DeviceClientTest : public ::testing::Test {
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     auto store = storage::OpenSqliteMapStore((dir_ / "server.db").string());
-    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    EXO_ASSERT_OK(store);
     store_ = std::move(store).value();
     token_ = server::GenerateToken();
     ASSERT_TRUE(store_
@@ -50,7 +51,7 @@ class DeviceClientTest : public ::testing::Test {
     options.max_attempts = 3;
     options.connect_timeout_s = 1.0;
     auto client = DeviceClient::Create(options);
-    ASSERT_TRUE(client.ok()) << client.status().ToString();
+    EXO_ASSERT_OK(client);
     client_ = std::move(client).value();
   }
   void TearDown() override {
@@ -64,7 +65,7 @@ class DeviceClientTest : public ::testing::Test {
     options.port = port;
     options.keep_alive_timeout_s = 1;  // Stop() waits for idle connections to time out.
     server_ = std::make_unique<server::MapServer>(store_.get(), options);
-    ASSERT_TRUE(server_->Start().ok());
+    EXO_ASSERT_OK(server_->Start());
     port_ = server_->port();
   }
 
@@ -79,7 +80,7 @@ class DeviceClientTest : public ::testing::Test {
 TEST_F(DeviceClientTest, UploadSurvivesResendsARestartAndAnOutageThenCommits) {
   HttpMapSink sink(client_.get(), (dir_ / "queue").string());
   StatusOr<int64_t> session = sink.BeginSession("home", {.device = "unit-03"});
-  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  EXO_ASSERT_OK(session);
   ASSERT_TRUE(
       sink.AppendChunk(*session, {.chunk_id = "kf-0-1", .keyframes = {Keyframe(0), Keyframe(1)}})
           .ok());
@@ -97,16 +98,16 @@ TEST_F(DeviceClientTest, UploadSurvivesResendsARestartAndAnOutageThenCommits) {
   server_.reset();
   StartServer(port_);
   StatusOr<api::v1::Session> resumed = client_->GetSession(*session);
-  ASSERT_TRUE(resumed.ok()) << resumed.status().ToString();
+  EXO_ASSERT_OK(resumed);
   EXPECT_EQ(resumed->state(), "open");
   ASSERT_EQ(resumed->chunk_ids_size(), 1);
   EXPECT_EQ(resumed->chunk_ids(0), "kf-0-1");
-  ASSERT_TRUE(sink.AppendChunk(*session, {.chunk_id = "kf-2", .keyframes = {Keyframe(2)}}).ok());
+  EXO_ASSERT_OK(sink.AppendChunk(*session, {.chunk_id = "kf-2", .keyframes = {Keyframe(2)}}));
 
   // The server is gone: chunks go to the offline queue, in order, and commit cannot happen yet.
   server_.reset();
-  ASSERT_TRUE(sink.AppendChunk(*session, {.chunk_id = "kf-3", .keyframes = {Keyframe(3)}}).ok());
-  ASSERT_TRUE(sink.AppendChunk(*session, {.chunk_id = "kf-4", .keyframes = {Keyframe(4)}}).ok());
+  EXO_ASSERT_OK(sink.AppendChunk(*session, {.chunk_id = "kf-3", .keyframes = {Keyframe(3)}}));
+  EXO_ASSERT_OK(sink.AppendChunk(*session, {.chunk_id = "kf-4", .keyframes = {Keyframe(4)}}));
   EXPECT_EQ(sink.queued(*session), 2u);
   EXPECT_GT(client_->retries(), 0);
   EXPECT_EQ(sink.CommitSession(*session, {}).status().code(), StatusCode::kUnavailable);
@@ -114,20 +115,20 @@ TEST_F(DeviceClientTest, UploadSurvivesResendsARestartAndAnOutageThenCommits) {
   // Back: commit sends the queue first, then writes the version with every keyframe.
   StartServer(port_);
   StatusOr<int64_t> version = sink.CommitSession(*session, {.description = "walk"});
-  ASSERT_TRUE(version.ok()) << version.status().ToString();
+  EXO_ASSERT_OK(version);
   EXPECT_EQ(sink.queued(*session), 0u);
   StatusOr<std::vector<storage::KeyframeRecord>> keyframes =
       store_->ListKeyframes(store_->FindMap("home")->id, *version);
-  ASSERT_TRUE(keyframes.ok());
+  EXO_ASSERT_OK(keyframes);
   ASSERT_EQ(keyframes->size(), 5u);
   for (int i = 0; i < 5; ++i) EXPECT_EQ(keyframes->at(i).seq, i);
   // A second commit (as after a lost answer) reports the same version.
   StatusOr<api::v1::CommitResult> again = client_->Commit(*session, {});
-  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  EXO_ASSERT_OK(again);
   EXPECT_EQ(again->version_id(), *version);
   // Who did it is in the audit log, by token, never the secret.
   StatusOr<std::vector<storage::AuditEntry>> audit = store_->ListAudit(std::nullopt, 50);
-  ASSERT_TRUE(audit.ok());
+  EXO_ASSERT_OK(audit);
   bool commit_audited = false;
   for (const storage::AuditEntry& e : *audit) {
     EXPECT_EQ(e.details_json.find(token_), std::string::npos);
@@ -141,11 +142,11 @@ TEST_F(DeviceClientTest, UploadSurvivesResendsARestartAndAnOutageThenCommits) {
 TEST_F(DeviceClientTest, AQueuedChunkRefusedForGoodIsSetAsideAndDoesNotBlockTheQueue) {
   HttpMapSink sink(client_.get(), (dir_ / "queue").string());
   StatusOr<int64_t> session = sink.BeginSession("home", {});
-  ASSERT_TRUE(session.ok());
-  ASSERT_TRUE(sink.AppendChunk(*session, {.chunk_id = "a", .keyframes = {Keyframe(0)}}).ok());
+  EXO_ASSERT_OK(session);
+  EXO_ASSERT_OK(sink.AppendChunk(*session, {.chunk_id = "a", .keyframes = {Keyframe(0)}}));
   server_.reset();
   // Queued while the server is away: the same id with other content, which it will refuse.
-  ASSERT_TRUE(sink.AppendChunk(*session, {.chunk_id = "a", .keyframes = {Keyframe(5)}}).ok());
+  EXO_ASSERT_OK(sink.AppendChunk(*session, {.chunk_id = "a", .keyframes = {Keyframe(5)}}));
   ASSERT_EQ(sink.queued(*session), 1u);
   StartServer(port_);
   const Status refused = sink.AppendChunk(*session, {.chunk_id = "b", .keyframes = {Keyframe(1)}});
@@ -153,9 +154,9 @@ TEST_F(DeviceClientTest, AQueuedChunkRefusedForGoodIsSetAsideAndDoesNotBlockTheQ
   EXPECT_NE(refused.message().find(".rejected"), std::string::npos) << refused.message();
   EXPECT_EQ(sink.queued(*session), 0u);
   // The queue goes on: the next chunk is sent, and commit holds keyframes 0 and 1.
-  ASSERT_TRUE(sink.AppendChunk(*session, {.chunk_id = "b", .keyframes = {Keyframe(1)}}).ok());
+  EXO_ASSERT_OK(sink.AppendChunk(*session, {.chunk_id = "b", .keyframes = {Keyframe(1)}}));
   StatusOr<int64_t> version = sink.CommitSession(*session, {});
-  ASSERT_TRUE(version.ok()) << version.status().ToString();
+  EXO_ASSERT_OK(version);
   EXPECT_EQ(store_->ListKeyframes(store_->FindMap("home")->id, *version)->size(), 2u);
 }
 
@@ -171,8 +172,8 @@ TEST_F(DeviceClientTest, RefusalsAreNotRetriedAndNameTheProblem) {
   EXPECT_EQ(client_->retries(), 0);
   // A revoked token stops at once.
   auto tokens = store_->ListTokens();
-  ASSERT_TRUE(tokens.ok());
-  ASSERT_TRUE(store_->RevokeToken(tokens->front().id).ok());
+  EXO_ASSERT_OK(tokens);
+  EXO_ASSERT_OK(store_->RevokeToken(tokens->front().id));
   EXPECT_EQ(client_->ListMaps().status().code(), StatusCode::kUnauthenticated);
   // Options are checked up front.
   EXPECT_FALSE(DeviceClient::Create({.server = "ftp://x", .token = "t"}).ok());

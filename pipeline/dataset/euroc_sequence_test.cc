@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
 
+#include "core/status_testing.h"
 #include "pipeline/dataset/internal/test_util.h"
 #include "pipeline/dataset/sequence.h"
 
@@ -63,7 +64,7 @@ void MakeSmallEuroc(const fs::path& dir) {
 TEST(EurocSequenceTest, MicroDatasetOpens) {
   EXO_REQUIRE_SHARED_DATA();
   const auto sequence = OpenSequence(Euroc().string());
-  ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
+  EXO_ASSERT_OK(sequence);
   EXPECT_EQ(sequence->format, "euroc");
   const SensorStream* cam0 = sequence->Find("cam0");
   const SensorStream* cam1 = sequence->Find("cam1");
@@ -115,7 +116,7 @@ TEST(EurocSequenceTest, MicroDatasetOpens) {
   EXPECT_EQ(sequence->groundtruth.size(), 95u);
 
   const auto image = LoadGreyImage(*cam0, 0);
-  ASSERT_TRUE(image.ok()) << image.status().ToString();
+  EXO_ASSERT_OK(image);
   EXPECT_EQ(image->type(), CV_8UC1);
   EXPECT_EQ(image->cols, 752);
   EXPECT_EQ(image->rows, 480);
@@ -128,7 +129,7 @@ TEST(EurocSequenceTest, SmallCopyOpensWithCam1Warnings) {
   TempDir dir;
   MakeSmallEuroc(dir.path());
   const auto sequence = OpenEurocSequence(dir.str());
-  ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
+  EXO_ASSERT_OK(sequence);
   EXPECT_EQ(sequence->Find("cam0")->frames.size(), 3u);
   EXPECT_EQ(sequence->Find("cam1")->frames.size(), 3u);
   EXPECT_EQ(sequence->Find("imu0")->imu.size(), 40u);
@@ -170,7 +171,7 @@ TEST(EurocSequenceTest, MissingCam0ImageIsAnErrorUnlessSkipped) {
   SequenceOptions skip;
   skip.skip_missing_frames = true;
   const auto skipped = OpenSequence(dir.str(), skip);
-  ASSERT_TRUE(skipped.ok()) << skipped.status().ToString();
+  EXO_ASSERT_OK(skipped);
   EXPECT_EQ(skipped->Find("cam0")->frames.size(), 2u);
   // cam1's image of that timestamp has no cam0 partner now: a warning, and cam1 stays paired.
   EXPECT_EQ(skipped->Find("cam1")->frames.size(), 2u);

@@ -9,6 +9,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "core/status_testing.h"
 #include "pipeline/dataset/internal/test_util.h"
 #include "pipeline/dataset/sequence.h"
 
@@ -91,7 +92,7 @@ TEST(ExosenseSequenceTest, RoundTrip) {
   TempDir dir;
   WriteExosenseFolder(dir.path());
   const auto sequence = OpenSequence(dir.str());
-  ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
+  EXO_ASSERT_OK(sequence);
   EXPECT_EQ(sequence->format, "exosense");
   EXPECT_TRUE(sequence->warnings.empty());
   ASSERT_EQ(sequence->streams.size(), 3u);
@@ -119,7 +120,7 @@ TEST(ExosenseSequenceTest, RoundTrip) {
   EXPECT_THAT(rgbd->frames[2].depth_path, HasSubstr("rgbd_front/depth2.png"));
 
   const auto frame = LoadRgbdFrame(*rgbd, 1);
-  ASSERT_TRUE(frame.ok()) << frame.status().ToString();
+  EXO_ASSERT_OK(frame);
   EXPECT_FLOAT_EQ(frame->DepthAt(5, 5), 1.5f);
   EXPECT_EQ(frame->color.at<cv::Vec3b>(0, 0), cv::Vec3b(10, 20, 30));
 
@@ -130,11 +131,11 @@ TEST(ExosenseSequenceTest, RoundTrip) {
   EXPECT_TRUE(cam0->sensor.T_body_sensor.rotation().isApprox(Eigen::Quaterniond::Identity()));
   EXPECT_TRUE(cam0->frames[0].depth_path.empty());
   const auto grey = LoadGreyImage(*cam0, 2);
-  ASSERT_TRUE(grey.ok()) << grey.status().ToString();
+  EXO_ASSERT_OK(grey);
   EXPECT_EQ(grey->at<uint8_t>(3, 3), 102);
   // A colour image read as grey is converted.
   const auto rgbd_as_grey = LoadGreyImage(*rgbd, 0);
-  ASSERT_TRUE(rgbd_as_grey.ok());
+  EXO_ASSERT_OK(rgbd_as_grey);
   EXPECT_EQ(rgbd_as_grey->type(), CV_8UC1);
 
   const SensorStream* imu = sequence->FindFirst(SensorKind::kImu);
@@ -222,7 +223,7 @@ TEST(ExosenseSequenceTest, FrameListErrorsNameFileAndLine) {
   SequenceOptions skip;
   skip.skip_missing_frames = true;
   const auto skipped = OpenSequence(dir.str(), skip);
-  ASSERT_TRUE(skipped.ok()) << skipped.status().ToString();
+  EXO_ASSERT_OK(skipped);
   EXPECT_EQ(skipped->Find("cam0")->frames.size(), 2u);
   ASSERT_EQ(skipped->warnings.size(), 1u);
   EXPECT_THAT(skipped->warnings[0], HasSubstr("image1.png"));

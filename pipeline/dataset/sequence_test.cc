@@ -10,6 +10,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "core/status_testing.h"
 #include "pipeline/dataset/internal/test_util.h"
 
 namespace exo::pipeline {
@@ -91,7 +92,7 @@ TEST(SequenceTest, FindByKindAndName) {
 TEST(TumSequenceTest, SevenScenesOpensWithIntrinsicsAndGroundtruth) {
   EXO_REQUIRE_SHARED_DATA();
   const auto sequence = OpenSequence(SevenScenes().string(), SevenScenesOptions());
-  ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
+  EXO_ASSERT_OK(sequence);
   EXPECT_EQ(sequence->format, "tum");
   EXPECT_TRUE(sequence->warnings.empty()) << sequence->warnings.front();
   ASSERT_EQ(sequence->streams.size(), 1u);
@@ -113,7 +114,7 @@ TEST(TumSequenceTest, SevenScenesOpensWithIntrinsicsAndGroundtruth) {
   EXPECT_EQ(sequence->groundtruth.size(), 1000u);
 
   const auto frame = LoadRgbdFrame(*rgbd, 0);
-  ASSERT_TRUE(frame.ok()) << frame.status().ToString();
+  EXO_ASSERT_OK(frame);
   EXPECT_EQ(frame->color.type(), CV_8UC3);
   EXPECT_EQ(frame->depth.type(), CV_16UC1);
   EXPECT_EQ(frame->color.cols, 640);
@@ -137,7 +138,7 @@ TEST(TumSequenceTest, AssociatesRgbAndDepthByNearestTimestamp) {
   WriteFile(dir.path() / "depth.txt", "0.010 " + DepthName(0) + "\n0.043 " + DepthName(1) +
                                           "\n0.0967 " + DepthName(2) + "\n");
   const auto sequence = OpenTumSequence(dir.str(), SevenScenesOptions());
-  ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
+  EXO_ASSERT_OK(sequence);
   const SensorStream& rgbd = sequence->streams.at(0);
   ASSERT_EQ(rgbd.frames.size(), 2u);
   EXPECT_THAT(rgbd.frames[1].depth_path, HasSubstr("frame-000001.depth.png"));
@@ -163,7 +164,7 @@ TEST(TumSequenceTest, MissingImageNamesIndexLineAndFile) {
     SequenceOptions skip = SevenScenesOptions();
     skip.skip_missing_frames = true;
     const auto skipped = OpenSequence(dir.str(), skip);
-    ASSERT_TRUE(skipped.ok()) << skipped.status().ToString();
+    EXO_ASSERT_OK(skipped);
     EXPECT_EQ(skipped->streams.at(0).frames.size(), 2u);
     EXPECT_TRUE(AnyWarningContains(*skipped, "frame-000001.color.jpg"));
   }
@@ -206,13 +207,13 @@ TEST(TumSequenceTest, EightBitDepthIsRejectedOnLoad) {
   ASSERT_TRUE(cv::imwrite((dir.path() / DepthName(0)).string(),
                           cv::Mat(480, 640, CV_8UC3, cv::Scalar(10, 20, 30))));
   const auto sequence = OpenSequence(dir.str(), SevenScenesOptions());
-  ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
+  EXO_ASSERT_OK(sequence);
   const auto frame = LoadRgbdFrame(sequence->streams.at(0), 0);
   ASSERT_FALSE(frame.ok());
   EXPECT_THAT(frame.status().message(), HasSubstr("16-bit"));
   EXPECT_THAT(frame.status().message(), HasSubstr("got 8-bit 3-channel"));
   EXPECT_THAT(frame.status().message(), HasSubstr("frame-000000.depth.png"));
-  EXPECT_TRUE(LoadRgbdFrame(sequence->streams.at(0), 1).ok());
+  EXO_EXPECT_OK(LoadRgbdFrame(sequence->streams.at(0), 1));
 }
 
 TEST(TumSequenceTest, CorruptImagesFailNamingTheFile) {
@@ -225,7 +226,7 @@ TEST(TumSequenceTest, CorruptImagesFailNamingTheFile) {
   const std::string png = ReadFile(dir.path() / DepthName(2));
   WriteFile(dir.path() / DepthName(2), png.substr(0, png.size() / 3));  // Truncated PNG.
   const auto sequence = OpenSequence(dir.str(), SevenScenesOptions());
-  ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
+  EXO_ASSERT_OK(sequence);
   for (int i = 0; i < 3; ++i) {
     const auto frame = LoadRgbdFrame(sequence->streams.at(0), static_cast<size_t>(i));
     ASSERT_FALSE(frame.ok()) << "frame " << i;
@@ -242,7 +243,7 @@ TEST(TumSequenceTest, IntrinsicsFallbacksAndSizeCheck) {
   MakeSmallTum(dir.path(), true);
   fs::remove(dir.path() / "camera-intrinsics.txt");
   const auto tum_default = OpenSequence(dir.str(), SevenScenesOptions());
-  ASSERT_TRUE(tum_default.ok()) << tum_default.status().ToString();
+  EXO_ASSERT_OK(tum_default);
   EXPECT_DOUBLE_EQ(tum_default->streams.at(0).sensor.intrinsics.fx, 525.0);
   EXPECT_DOUBLE_EQ(tum_default->streams.at(0).sensor.intrinsics.cx, 319.5);
   EXPECT_TRUE(AnyWarningContains(*tum_default, "525"));
@@ -250,7 +251,7 @@ TEST(TumSequenceTest, IntrinsicsFallbacksAndSizeCheck) {
   SequenceOptions options = SevenScenesOptions();
   options.tum_intrinsics = core::CameraIntrinsics::Pinhole(320, 240, 300, 300, 160, 120);
   const auto given = OpenSequence(dir.str(), options);
-  ASSERT_TRUE(given.ok()) << given.status().ToString();
+  EXO_ASSERT_OK(given);
   EXPECT_TRUE(given->warnings.empty());
   const auto frame = LoadRgbdFrame(given->streams.at(0), 0);
   ASSERT_FALSE(frame.ok());

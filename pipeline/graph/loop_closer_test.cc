@@ -11,6 +11,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/camera_model.h"
+#include "core/status_testing.h"
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/place/features.h"
 #include "pipeline/place/vocabulary.h"
@@ -36,9 +37,9 @@ class LoopCloserTest : public ::testing::Test {
     so.tum_depth_scale_m = 1e-3;
     so.tum_intrinsics = core::CameraIntrinsics::Pinhole(640, 480, 525, 525, 320, 240);
     StatusOr<Sequence> sequence = OpenSequence(kKitchen, so);
-    ASSERT_TRUE(sequence.ok()) << sequence.status().message();
+    EXO_ASSERT_OK(sequence);
     StatusOr<place::Vocabulary> v = place::Vocabulary::Load(place::DefaultVocabularyPath());
-    ASSERT_TRUE(v.ok()) << v.status().message();
+    EXO_ASSERT_OK(v);
     vocabulary_ = new std::shared_ptr<const place::Vocabulary>(
         std::make_shared<const place::Vocabulary>(std::move(*v)));
     const SensorStream* stream = sequence->FindFirst(SensorKind::kRgbd);
@@ -46,17 +47,17 @@ class LoopCloserTest : public ::testing::Test {
     T_body_camera_ = new core::SE3(stream->sensor.T_body_sensor);
     intrinsics_ = new core::CameraIntrinsics(stream->sensor.intrinsics);
     StatusOr<std::unique_ptr<core::CameraModel>> camera = core::CreateCameraModel(*intrinsics_);
-    ASSERT_TRUE(camera.ok());
+    EXO_ASSERT_OK(camera);
     // Twelve keyframes 30 frames (1 s) apart along the recorded walk.
     frames_ = new std::vector<Frame>();
     for (size_t i = 0; i < 12; ++i) {
       StatusOr<core::RgbdFrame> f = LoadRgbdFrame(*stream, 30 * i);
-      ASSERT_TRUE(f.ok()) << f.status().message();
+      EXO_ASSERT_OK(f);
       StatusOr<core::SE3> pose = core::InterpolatePose(sequence->groundtruth, f->timestamp_s);
-      ASSERT_TRUE(pose.ok());
+      EXO_ASSERT_OK(pose);
       StatusOr<std::vector<place::Feature>> features =
           place::ExtractFeatures(f->color, f->depth, f->depth_scale_m, **camera, {});
-      ASSERT_TRUE(features.ok());
+      EXO_ASSERT_OK(features);
       std::vector<uint32_t> words = place::QuantiseFeatures(**vocabulary_, *features);
       frames_->push_back({*pose, std::move(*features), std::move(words)});
     }
@@ -103,7 +104,7 @@ core::CameraIntrinsics* LoopCloserTest::intrinsics_ = nullptr;
 TEST_F(LoopCloserTest, DriftedRevisitIsClosedAndPulledBack) {
   const Eigen::Vector3d drift(0.04, -0.03, 0.0);  // 5 cm: within the drift gate's 0.1 m floor.
   StatusOr<LoopClosureResult> result = Run(drift);
-  ASSERT_TRUE(result.ok()) << result.status().message();
+  EXO_ASSERT_OK(result);
   EXPECT_EQ(result->loop_candidates, 2u);
   EXPECT_EQ(result->loops_accepted, 2u);
   EXPECT_EQ(result->loops_inconsistent, 0u);
@@ -120,7 +121,7 @@ TEST_F(LoopCloserTest, DriftedRevisitIsClosedAndPulledBack) {
 TEST_F(LoopCloserTest, AliasedPlaceMetresAwayIsDroppedAndTheOdometryKept) {
   const Eigen::Vector3d offset(3.0, 0.0, 0.0);  // The odometry is sure the walker is 3 m away.
   StatusOr<LoopClosureResult> result = Run(offset);
-  ASSERT_TRUE(result.ok()) << result.status().message();
+  EXO_ASSERT_OK(result);
   EXPECT_EQ(result->loops_inconsistent, 2u);  // Both verified by PnP, both dropped.
   EXPECT_EQ(result->loop_candidates, 0u);
   EXPECT_EQ(result->loops_accepted, 0u);

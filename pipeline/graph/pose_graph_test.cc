@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
 #include "pipeline/graph/loop_closer.h"
 #include "pipeline/graph/odometry_edges.h"
 
@@ -56,7 +57,7 @@ TEST(PoseGraphTest, TwoNodesConvergeToTheMeasurement) {
   const std::vector<GraphEdge> edges = {
       Edge(EdgeKind::kOdometry, Ref(0), Ref(1), measured, 0.01, 0.01)};
   auto result = OptimizePoseGraph(nodes, edges);
-  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXO_ASSERT_OK(result);
   ASSERT_EQ(result->poses.size(), 2u);
   // Node 0 is the gauge: returned bit for bit.
   EXPECT_TRUE(result->poses[0].T_world_body.IsApprox(T_world_0, 0.0));
@@ -135,7 +136,7 @@ class SquareRouteTest : public ::testing::Test {
       odometry_.push_back({Ref(i), odometry_.back().T_world_body * T_measured});
     }
     auto edges = MakeOdometryEdges(odometry_, model_);
-    ASSERT_TRUE(edges.ok()) << edges.status().ToString();
+    EXO_ASSERT_OK(edges);
     odometry_edges_ = *edges;
   }
 
@@ -189,7 +190,7 @@ class SquareRouteTest : public ::testing::Test {
 
 TEST_F(SquareRouteTest, OdometryOnlyKeepsTheOdometry) {
   auto result = OptimizePoseGraph(odometry_, odometry_edges_);
-  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXO_ASSERT_OK(result);
   // A chain has zero residual at the odometry poses, so Ceres takes no step; 1e-9 m: rounding of
   // the edges' T_from^-1 T_to only.
   for (size_t i = 0; i < odometry_.size(); ++i) {
@@ -205,7 +206,7 @@ TEST_F(SquareRouteTest, CorrectLoopRemovesSystematicDrift) {
   std::vector<GraphEdge> edges = odometry_edges_;
   edges.push_back(Loop(kEdges, 0));  // Back at the start.
   auto result = OptimizePoseGraph(odometry_, edges);
-  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXO_ASSERT_OK(result);
   const double ate_odometry = Ate(odometry_);
   const double ate_graph = Ate(result->poses);
   std::printf("systematic drift: ATE odometry %.4f m, with the loop %.4f m (%.1fx), chi2 %.2f\n",
@@ -235,14 +236,14 @@ TEST_F(SquareRouteTest, CorrectLoopReducesRandomWalkDriftLess) {
 
 TEST_F(SquareRouteTest, WrongLoopIsRejectedAndDoesNotBendTheMap) {
   auto baseline = OptimizePoseGraph(odometry_, odometry_edges_);
-  ASSERT_TRUE(baseline.ok());
+  EXO_ASSERT_OK(baseline);
   // Nodes 24 and 40 (corners (8, 8) side and (0, 8) side, 16 edges apart): the loop claims them
   // 2 m from where they are. The odometry between them is good to ~0.1 m (16 edges of 1.5 cm
   // and 0.34 degrees), so the claim is ~20 sigma off.
   std::vector<GraphEdge> edges = odometry_edges_;
   edges.push_back(Loop(40, 24, 2.0));
   auto result = OptimizePoseGraph(odometry_, edges);
-  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXO_ASSERT_OK(result);
   EXPECT_FALSE(result->edges.back().accepted);
   EXPECT_EQ(result->rejected_edges, 1u);
   // 2 m at 2 cm sigma: chi2 ~ 100^2 = 1e4, far past the 22.5 gate.
@@ -258,7 +259,7 @@ TEST_F(SquareRouteTest, WrongLoopBesideACorrectOne) {
   std::vector<GraphEdge> correct = odometry_edges_;
   correct.push_back(Loop(kEdges, 0));
   auto baseline = OptimizePoseGraph(odometry_, correct);
-  ASSERT_TRUE(baseline.ok());
+  EXO_ASSERT_OK(baseline);
   std::vector<GraphEdge> edges = correct;
   edges.push_back(Loop(40, 24, 2.0));
   PoseGraphOptions no_gate;
@@ -290,10 +291,10 @@ TEST_F(SquareRouteTest, WithoutRobustLossAWrongLoopBendsTheMap) {
   plain.robust_loss_scale = 0.0;
   plain.max_rejection_rounds = 0;
   auto result = OptimizePoseGraph(odometry_, edges, plain);
-  ASSERT_TRUE(result.ok());
+  EXO_ASSERT_OK(result);
   EXPECT_TRUE(result->edges.back().accepted);
   auto baseline = OptimizePoseGraph(odometry_, odometry_edges_);
-  ASSERT_TRUE(baseline.ok());
+  EXO_ASSERT_OK(baseline);
   // The loop's 2 cm sigma against ~0.1 m of odometry: the chain takes most of the 2 m (measured
   // 2.12 m at the worst node; > 1 m).
   EXPECT_GT(MaxDistance(result->poses, baseline->poses), 1.0);
@@ -306,14 +307,14 @@ TEST(PoseGraphTest, FixedNodesDoNotMove) {
   for (int i = 0; i < 3; ++i) nodes.push_back({Ref(i, 1), Pose(i, 0, 0, 0), true});
   for (int i = 0; i < 3; ++i) nodes.push_back({Ref(i, 2), Pose(i + 0.1, 1.0, 0, 0.01)});
   auto edges = MakeOdometryEdges(nodes);
-  ASSERT_TRUE(edges.ok());
+  EXO_ASSERT_OK(edges);
   ASSERT_EQ(edges->size(), 4u);  // Two per session, none between them.
   edges->push_back(
       Edge(EdgeKind::kInterSession, Ref(0, 1), Ref(0, 2), Pose(0, 1, 0, 0), 0.02, 0.01));
   edges->push_back(
       Edge(EdgeKind::kInterSession, Ref(2, 1), Ref(2, 2), Pose(0, 1, 0, 0), 0.02, 0.01));
   auto result = OptimizePoseGraph(nodes, *edges);
-  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXO_ASSERT_OK(result);
   for (int i = 0; i < 3; ++i) {
     // Bit for bit: the prior map's poses are not re-estimated.
     EXPECT_TRUE(result->poses[i].T_world_body.IsApprox(nodes[i].T_world_body, 0.0));
@@ -332,13 +333,13 @@ TEST(PoseGraphTest, WrongInterSessionEdgeIsRejected) {
   for (int i = 0; i < 5; ++i) nodes.push_back({Ref(i, 1), Pose(0.3 * i, 0, 0, 0), true});
   for (int i = 0; i < 5; ++i) nodes.push_back({Ref(i, 2), Pose(0.3 * i + 0.05, 0.02, 0, 0)});
   auto edges = MakeOdometryEdges(nodes);
-  ASSERT_TRUE(edges.ok());
+  EXO_ASSERT_OK(edges);
   for (int i : {0, 2, 4}) {
     const SE3 T = i == 2 ? Pose(1.5, 0, 0, 0) : SE3();
     edges->push_back(Edge(EdgeKind::kInterSession, Ref(i, 1), Ref(i, 2), T, 0.02, 0.01));
   }
   auto result = OptimizePoseGraph(nodes, *edges);
-  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXO_ASSERT_OK(result);
   const size_t n = edges->size();
   EXPECT_TRUE(result->edges[n - 3].accepted);
   EXPECT_FALSE(result->edges[n - 2].accepted);
@@ -382,7 +383,7 @@ TEST(PoseGraphTest, EachFreeComponentHasItsFirstNodeAsGauge) {
       Edge(EdgeKind::kOdometry, Ref(1), Ref(0), Pose(-2, 0, 0, 0), 0.01, 0.01),
       Edge(EdgeKind::kOdometry, Ref(2), Ref(3), Pose(2, 0, 0, 0), 0.01, 0.01)};
   auto result = OptimizePoseGraph(nodes, edges);
-  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXO_ASSERT_OK(result);
   for (int i : {0, 2, 4}) {
     EXPECT_TRUE(result->poses[i].T_world_body.IsApprox(nodes[i].T_world_body, 0.0)) << i;
   }
@@ -394,7 +395,7 @@ TEST(PoseGraphTest, EachFreeComponentHasItsFirstNodeAsGauge) {
 
 TEST(PoseGraphTest, EmptyGraph) {
   auto result = OptimizePoseGraph({}, {});
-  ASSERT_TRUE(result.ok());
+  EXO_ASSERT_OK(result);
   EXPECT_TRUE(result->poses.empty());
   EXPECT_EQ(result->solves, 1);
 }
@@ -471,7 +472,7 @@ TEST(OdometryEdgesTest, ChainsEachSessionInInputOrder) {
                                             {Ref(1, 1), Pose(1, 0, 0, 0.2)},
                                             {Ref(1, 2), Pose(5, 1, 0, 0)}};
   auto edges = MakeOdometryEdges(nodes);
-  ASSERT_TRUE(edges.ok());
+  EXO_ASSERT_OK(edges);
   ASSERT_EQ(edges->size(), 2u);
   EXPECT_EQ((*edges)[0].from, Ref(0, 1));
   EXPECT_EQ((*edges)[0].to, Ref(1, 1));

@@ -14,6 +14,7 @@
 
 #include <time.h>
 
+#include "core/status_testing.h"
 #include "pipeline/odometry/internal/tracking_test_data.h"
 #include "pipeline/odometry/stereo_matcher.h"
 
@@ -141,7 +142,7 @@ TEST(FeatureTrackerTest, BlackFrameDropsFeaturesAndTrackingRecovers) {
       std::optional<Eigen::Matrix3d> prior;
       if (k > 0) prior = walk.GyroPrior(0, k);
       auto features = tracker->Track(k == kBlank ? blank : frames[k].grey, frames[k].t_s, prior);
-      ASSERT_TRUE(features.ok()) << features.status().ToString();
+      EXO_ASSERT_OK(features);
       total[k] = static_cast<int>(features->size());
       tracked[k] = CountTracked(*features);
       if (k == kBlank) dropout = tracker->last_stats().dropout;
@@ -173,14 +174,14 @@ TEST(FeatureTrackerTest, StartsOnABlackFrameAndPicksUpWhenTextureAppears) {
   const cv::Mat black = cv::Mat::zeros(walk.frames[0][0].grey.size(), CV_8UC1);
   for (int k = 0; k < 3; ++k) {
     auto features = tracker->Track(black, 0.1 * k, std::nullopt);
-    ASSERT_TRUE(features.ok());
+    EXO_ASSERT_OK(features);
     EXPECT_TRUE(features->empty());
   }
   auto first = tracker->Track(walk.frames[0][1].grey, 1.0, std::nullopt);
-  ASSERT_TRUE(first.ok());
+  EXO_ASSERT_OK(first);
   EXPECT_GE(first->size(), 150u);
   auto second = tracker->Track(walk.frames[0][2].grey, 1.05, walk.GyroPrior(0, 2));
-  ASSERT_TRUE(second.ok());
+  EXO_ASSERT_OK(second);
   EXPECT_GE(CountTracked(*second), 100);
 }
 
@@ -191,17 +192,17 @@ TEST(FeatureTrackerTest, ALongBlackoutForgetsTheOldFeatures) {
   const auto& frames = walk.frames[0];
   const cv::Mat black = cv::Mat::zeros(frames[0].grey.size(), CV_8UC1);
   auto before = tracker->Track(frames[0].grey, frames[0].t_s, std::nullopt);
-  ASSERT_TRUE(before.ok());
+  EXO_ASSERT_OK(before);
   int64_t max_id = 0;
   for (const TrackedFeature& f : *before) max_id = std::max(max_id, f.id);
   for (size_t k = 1; k <= 3; ++k) {
     auto blank = tracker->Track(black, frames[k].t_s, std::nullopt);
-    ASSERT_TRUE(blank.ok());
+    EXO_ASSERT_OK(blank);
     EXPECT_TRUE(blank->empty());
     EXPECT_EQ(tracker->last_stats().dropout, k <= 2) << k;  // The third one resets.
   }
   auto after = tracker->Track(frames[4].grey, frames[4].t_s, std::nullopt);
-  ASSERT_TRUE(after.ok());
+  EXO_ASSERT_OK(after);
   EXPECT_GE(after->size(), 150u);
   for (const TrackedFeature& f : *after) {
     EXPECT_GT(f.id, max_id);
@@ -223,14 +224,14 @@ TEST(FeatureTrackerTest, SmallAndOddSizedImages) {
     for (int k = 0; k < 3; ++k) {
       rng.fill(image, cv::RNG::UNIFORM, 0, 256);
       auto features = tracker->Track(image, k, Eigen::Matrix3d::Identity());
-      ASSERT_TRUE(features.ok()) << features.status().ToString();
+      EXO_ASSERT_OK(features);
       for (const TrackedFeature& f : *features) {
         EXPECT_TRUE(tracker->camera().IsInImage({f.pixel.x, f.pixel.y}));
       }
       auto matches =
           MatchStereo(*features, image, image,
                       core::SE3(Eigen::Quaterniond::Identity(), {0.1, 0, 0}), intrinsics);
-      ASSERT_TRUE(matches.ok()) << matches.status().ToString();
+      EXO_ASSERT_OK(matches);
     }
   }
 }
@@ -245,7 +246,7 @@ TEST(FeatureTrackerTest, MaskKeepsFeaturesOut) {
   for (size_t k = 0; k < 8; ++k) {
     auto features = tracker->Track(walk.frames[0][k].grey, walk.frames[0][k].t_s,
                                    k > 0 ? std::optional(walk.GyroPrior(0, k)) : std::nullopt);
-    ASSERT_TRUE(features.ok());
+    EXO_ASSERT_OK(features);
     EXPECT_GT(features->size(), 60u);
     for (const TrackedFeature& f : *features) {
       EXPECT_GE(cvRound(f.pixel.x), intrinsics.width / 2) << "frame " << k;
@@ -263,7 +264,7 @@ TEST(FeatureTrackerTest, FeaturesAreSpreadAndUnique) {
   for (size_t k = 0; k < 10; ++k) {
     auto features = tracker->Track(walk.frames[2][k].grey, walk.frames[2][k].t_s,
                                    k > 0 ? std::optional(walk.GyroPrior(2, k)) : std::nullopt);
-    ASSERT_TRUE(features.ok());
+    EXO_ASSERT_OK(features);
     EXPECT_LE(static_cast<int>(features->size()), options.max_features);
     std::set<int64_t> ids;
     for (size_t i = 0; i < features->size(); ++i) {
@@ -286,7 +287,7 @@ TEST(FeatureTrackerTest, FeaturesAreSpreadAndUnique) {
   // Spread: features in most 96 px cells of the first frame's grid.
   auto fresh = MakeTracker(walk.rig.cameras[2].intrinsics, options);
   auto features = fresh->Track(walk.frames[2][0].grey, 0.0, std::nullopt);
-  ASSERT_TRUE(features.ok());
+  EXO_ASSERT_OK(features);
   EXPECT_EQ(static_cast<int>(features->size()), options.max_features);
   std::set<int> cells;
   for (const TrackedFeature& f : *features) {
@@ -311,13 +312,13 @@ TEST(FeatureTrackerTest, RejectsBadInput) {
   cv::cvtColor(grey, colour, cv::COLOR_GRAY2BGR);
   EXPECT_FALSE(tracker->Track(colour, 0.0, std::nullopt).ok());
   EXPECT_FALSE(tracker->Track(grey, std::nan(""), std::nullopt).ok());
-  ASSERT_TRUE(tracker->Track(grey, 1.0, std::nullopt).ok());
+  EXO_ASSERT_OK(tracker->Track(grey, 1.0, std::nullopt));
   EXPECT_FALSE(tracker->Track(grey, 1.0, std::nullopt).ok());  // Not increasing.
   EXPECT_FALSE(tracker->Track(grey, 2.0, Eigen::Matrix3d::Constant(0.5)).ok());
   // Errors leave the state alone.
   EXPECT_GE(tracker->features().size(), 150u);
   auto again = tracker->Track(grey, 1.1, Eigen::Matrix3d::Identity());
-  ASSERT_TRUE(again.ok());
+  EXO_ASSERT_OK(again);
   EXPECT_GE(CountTracked(*again), 150);
 
   FeatureTrackerOptions bad;
@@ -341,10 +342,10 @@ TEST_F(EurocTest, TracksTwentyFramesAndPassesRansac) {
   int lost_ransac = 0, tracked_total = 0;
   for (size_t k = 0; k < 20; ++k) {
     auto grey = LoadGreyImage(*cam0_, k);
-    ASSERT_TRUE(grey.ok()) << grey.status().ToString();
+    EXO_ASSERT_OK(grey);
     auto features = tracker->Track(*grey, cam0_->frames[k].timestamp_s,
                                    k > 0 ? std::optional(GyroPrior(k)) : std::nullopt);
-    ASSERT_TRUE(features.ok()) << features.status().ToString();
+    EXO_ASSERT_OK(features);
     const TrackStats& stats = tracker->last_stats();
     if (k == 0) {
       EXPECT_GE(features->size(), 120u);
@@ -435,7 +436,7 @@ TEST(FeatureTrackerSpeed, TimePerCallOnOneCore) {
       } else {
         track.Time(call);
       }
-      ASSERT_TRUE(features.ok());
+      EXO_ASSERT_OK(features);
       if (k % kStereoEvery != 0) continue;
       stereo.Time([&] {
         ASSERT_TRUE(MatchStereo(*features, walk.frames[0][k].grey, walk.frames[1][k].grey,
@@ -450,15 +451,15 @@ TEST(FeatureTrackerSpeed, TimePerCallOnOneCore) {
   const std::string dir = std::string(EXO_SHARED_DATA_DIR) + "/euroc-v101-micro";
   if (std::filesystem::exists(dir)) {
     auto sequence = OpenSequence(dir);
-    ASSERT_TRUE(sequence.ok());
+    EXO_ASSERT_OK(sequence);
     const SensorStream* cam0 = sequence->Find("cam0");
     auto euroc = MakeTracker(cam0->sensor.intrinsics);
     Timings timings;
     for (size_t k = 0; k < 20; ++k) {
       auto grey = LoadGreyImage(*cam0, k);
-      ASSERT_TRUE(grey.ok());
+      EXO_ASSERT_OK(grey);
       const auto call = [&] {
-        ASSERT_TRUE(euroc->Track(*grey, cam0->frames[k].timestamp_s, std::nullopt).ok());
+        EXO_ASSERT_OK(euroc->Track(*grey, cam0->frames[k].timestamp_s, std::nullopt));
       };
       if (k == 0) {
         call();

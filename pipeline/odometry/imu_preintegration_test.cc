@@ -14,6 +14,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "core/se3.h"
+#include "core/status_testing.h"
 #include "pipeline/odometry/imu_factor.h"
 #include "sim/gait.h"
 #include "sim/imu_model.h"
@@ -35,7 +36,7 @@ const Vector3d kGravityWorld(0.0, 0.0, -sim::kGravity_m_s2);
 struct Walk {
   Walk() {
     auto created = sim::GaitTrajectory::Create(kRoute);
-    EXPECT_TRUE(created.ok()) << created.status().ToString();
+    EXO_EXPECT_OK(created);
     gait = std::make_unique<sim::GaitTrajectory>(*created);
     sim::ImuSimOptions options;
     options.add_noise = false;
@@ -81,7 +82,7 @@ ImuPreintegration Integrated(double t0, double t1, const Vector3d& bg = Vector3d
                              const std::vector<core::ImuSample>* samples = nullptr) {
   ImuPreintegration preintegration(bg, ba, core::ImuNoise());
   const Status status = preintegration.IntegrateBetween(samples ? *samples : TheWalk().imu, t0, t1);
-  EXPECT_TRUE(status.ok()) << status.ToString();
+  EXO_EXPECT_OK(status);
   return preintegration;
 }
 
@@ -162,8 +163,8 @@ TEST(ImuPreintegrationTest, SplittingAWindowOffTheGridChangesNothing) {
   const double t1 = 3.0071;
   const ImuPreintegration whole = Integrated(t0, t1);
   ImuPreintegration split(Vector3d::Zero(), Vector3d::Zero(), core::ImuNoise());
-  ASSERT_TRUE(split.IntegrateBetween(TheWalk().imu, t0, t_split).ok());
-  ASSERT_TRUE(split.IntegrateBetween(TheWalk().imu, t_split, t1).ok());
+  EXO_ASSERT_OK(split.IntegrateBetween(TheWalk().imu, t0, t_split));
+  EXO_ASSERT_OK(split.IntegrateBetween(TheWalk().imu, t_split, t1));
   EXPECT_NEAR(split.dt_s(), t1 - t0, 1e-12);
   EXPECT_LT(core::RotationAngle(whole.delta_R().conjugate() * split.delta_R()), 1e-8);
   EXPECT_LT((whole.delta_v() - split.delta_v()).norm(), 1e-6);

@@ -12,6 +12,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "core/status_testing.h"
 #include "eval/ate.h"
 #include "sim/sequence_writer.h"
 
@@ -35,7 +36,7 @@ class OdometryTest : public ::testing::Test {
     options.duration_s = 4.0;
     options.point_cloud = false;
     options.out_dir = (*dir_ / "seq").string();
-    ASSERT_TRUE(sim::SimulateSequence(options).ok());
+    EXO_ASSERT_OK(sim::SimulateSequence(options));
     fs::create_directories(*dir_ / "damaged");
   }
   static void TearDownTestSuite() {
@@ -45,7 +46,7 @@ class OdometryTest : public ::testing::Test {
 
   static Sequence Open() {
     auto sequence = OpenSequence((*dir_ / "seq").string());
-    EXPECT_TRUE(sequence.ok()) << sequence.status().ToString();
+    EXO_EXPECT_OK(sequence);
     return *std::move(sequence);
   }
 
@@ -53,13 +54,13 @@ class OdometryTest : public ::testing::Test {
     OdometryOptions options;
     options.cameras = kCameras;
     auto result = RunOdometry(sequence, options);
-    EXPECT_TRUE(result.ok()) << result.status().ToString();
+    EXO_EXPECT_OK(result);
     return *std::move(result);
   }
 
   static double Ate(const Sequence& sequence, const OdometryResult& result) {
     auto ate = eval::ComputeAte(sequence.groundtruth, result.trajectory);
-    EXPECT_TRUE(ate.ok());
+    EXO_EXPECT_OK(ate);
     return ate.ok() ? ate->rmse_m : 1e9;
   }
 

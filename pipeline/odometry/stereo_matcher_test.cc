@@ -12,6 +12,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "core/status_testing.h"
 #include "pipeline/odometry/internal/tracking_test_data.h"
 
 namespace exo::pipeline {
@@ -32,7 +33,7 @@ TEST(FeatureTrackerTest, StereoMatchesAgreeWithTrueGeometryAndDepth) {
     const SimFrame& right_frame = walk.frames[1][k];
     const std::vector<TrackedFeature>& features = run.features[k];
     auto matches = MatchStereo(features, left_frame.grey, right_frame.grey, T_left_right, right);
-    ASSERT_TRUE(matches.ok()) << matches.status().ToString();
+    EXO_ASSERT_OK(matches);
     ASSERT_EQ(matches->size(), features.size());
     for (size_t i = 0; i < features.size(); ++i) {
       const TrackedFeature& f = features[i];
@@ -74,7 +75,7 @@ TEST(FeatureTrackerTest, StereoMatchesAgreeWithTrueGeometryAndDepth) {
       core::SE3(core::ExpSO3(Eigen::Vector3d(M_PI / 180.0, 0, 0)), Eigen::Vector3d::Zero());
   auto tracker = MakeTracker(walk.rig.cameras[0].intrinsics);
   auto features = tracker->Track(walk.frames[0][0].grey, 0.0, std::nullopt);
-  ASSERT_TRUE(features.ok());
+  EXO_ASSERT_OK(features);
   auto good =
       MatchStereo(*features, walk.frames[0][0].grey, walk.frames[1][0].grey, T_left_right, right);
   auto bad = MatchStereo(*features, walk.frames[0][0].grey, walk.frames[1][0].grey, T_wrong, right);
@@ -94,7 +95,7 @@ TEST(StereoMatcherTest, RejectsBadInput) {
   EXPECT_FALSE(MatchStereo({}, grey, cv::Mat(10, 10, CV_8UC1), T_left_right, intrinsics).ok());
   EXPECT_FALSE(MatchStereo({}, grey, grey, core::SE3(), intrinsics).ok());  // No baseline.
   auto none = MatchStereo({}, grey, grey, T_left_right, intrinsics);
-  ASSERT_TRUE(none.ok());
+  EXO_ASSERT_OK(none);
   EXPECT_TRUE(none->empty());
 }
 
@@ -111,9 +112,9 @@ TEST_F(EurocTest, StereoMatchesFollowTheCalibratedEpipolarGeometry) {
     ASSERT_NEAR(cam0_->frames[k].timestamp_s, cam1_->frames[k].timestamp_s, 1e-6);
     auto tracker = MakeTracker(cam0_->sensor.intrinsics);
     auto features = tracker->Track(*left, 0.0, std::nullopt);
-    ASSERT_TRUE(features.ok());
+    EXO_ASSERT_OK(features);
     auto matches = MatchStereo(*features, *left, *right, T_left_right, cam1_->sensor.intrinsics);
-    ASSERT_TRUE(matches.ok()) << matches.status().ToString();
+    EXO_ASSERT_OK(matches);
     for (size_t i = 0; i < matches->size(); ++i) {
       ++total;
       const StereoMatch& m = (*matches)[i];

@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
 #include "eval/rpe.h"
 #include "sim/gait.h"
 #include "sim/imu_model.h"
@@ -122,7 +123,7 @@ struct CaptureTiming {
 SimulatedRun Simulate(bool use_imu, double duration_s, std::pair<int, int> blind_frames = {-1, -1},
                       std::pair<double, double> imu_gap = {-1, -1}, CaptureTiming timing = {}) {
   auto gait = sim::GaitTrajectory::Create({{0, 0, 0}, {3, 0, 0}, {3, 2, 0}});
-  EXPECT_TRUE(gait.ok());
+  EXO_EXPECT_OK(gait);
   sim::ImuSimOptions imu_options;
   imu_options.seed = 5;
   const std::vector<core::ImuSample> imu = sim::SimulateImu(*gait, imu_options);
@@ -160,7 +161,7 @@ SimulatedRun Simulate(bool use_imu, double duration_s, std::pair<int, int> blind
 TEST(WindowEstimatorTest, DepthAndImuGiveCentimetreDriftPerMetre) {
   const SimulatedRun run = Simulate(/*use_imu=*/true, 6.0);
   auto rpe = eval::ComputeRpeAtDistance(run.truth, run.estimate, 1.0);
-  ASSERT_TRUE(rpe.ok()) << rpe.status().ToString();
+  EXO_ASSERT_OK(rpe);
   // Issue 5 target for the whole system: <= 0.03 m at 1 m; with exact data association the back
   // end alone must do clearly better.
   EXPECT_LT(rpe->translation_m.rmse, 0.02);
@@ -173,7 +174,7 @@ TEST(WindowEstimatorTest, DepthAndImuGiveCentimetreDriftPerMetre) {
 TEST(WindowEstimatorTest, AnImageTakenBeforeItsStateIsMovedToItByTheBodysMotion) {
   const auto rpe = [](const SimulatedRun& run) {
     auto r = eval::ComputeRpeAtDistance(run.truth, run.estimate, 1.0);
-    EXPECT_TRUE(r.ok()) << r.status().ToString();
+    EXO_EXPECT_OK(r);
     return r.ok() ? r->translation_m.rmse : 1e9;
   };
   const double together = rpe(Simulate(true, 6.0));
@@ -188,7 +189,7 @@ TEST(WindowEstimatorTest, AnImageTakenBeforeItsStateIsMovedToItByTheBodysMotion)
 TEST(WindowEstimatorTest, VisualOnlyWithDepthTracks) {
   const SimulatedRun run = Simulate(/*use_imu=*/false, 4.0);
   auto rpe = eval::ComputeRpeAtDistance(run.truth, run.estimate, 1.0);
-  ASSERT_TRUE(rpe.ok()) << rpe.status().ToString();
+  EXO_ASSERT_OK(rpe);
   EXPECT_LT(rpe->translation_m.rmse, 0.03);
 }
 
@@ -219,7 +220,7 @@ TEST(WindowEstimatorTest, ImuGapIsReportedAndVisionCarriesOn) {
   EXPECT_TRUE(reported);
   EXPECT_FALSE(run.states.back().degraded) << run.states.back().degraded_reason;
   auto rpe = eval::ComputeRpeAtDistance(run.truth, run.estimate, 1.0);
-  ASSERT_TRUE(rpe.ok());
+  EXO_ASSERT_OK(rpe);
   EXPECT_LT(rpe->translation_m.rmse, 0.05);
 }
 

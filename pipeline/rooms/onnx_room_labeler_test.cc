@@ -16,6 +16,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "core/status_testing.h"
 #include "pipeline/rooms/onnx_room_labeler.h"
 #include "pipeline/rooms/room_classes.h"
 #include "pipeline/rooms/room_labeler.h"
@@ -145,10 +146,10 @@ class OnnxRoomLabelerTest : public ::testing::Test {
 
 TEST_F(OnnxRoomLabelerTest, OpenCvRunsTheHandWrittenModelAndTheLabelFollowsTheColour) {
   auto labeler = CreateOnnxRoomLabeler({.model_path = model_}, Classes(4));
-  ASSERT_TRUE(labeler.ok()) << labeler.status().ToString();
+  EXO_ASSERT_OK(labeler);
   const cv::Mat red(48, 64, CV_8UC3, cv::Scalar(0, 0, 255));  // BGR
   auto result = (*labeler)->LabelImage(red);
-  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXO_ASSERT_OK(result);
   ASSERT_EQ(result->embedding.size(), 4u);
   EXPECT_NEAR(result->embedding[0], 1.0, 1e-4);  // R first: the tensor is RGB.
   EXPECT_NEAR(result->embedding[1], 0.0, 1e-4);
@@ -169,10 +170,10 @@ TEST_F(OnnxRoomLabelerTest, OpenCvRunsTheHandWrittenModelAndTheLabelFollowsTheCo
 
 TEST_F(OnnxRoomLabelerTest, MixedImageGetsTheSoftmaxOfCosinesTimes100) {
   auto labeler = CreateOnnxRoomLabeler({.model_path = model_}, Classes(4));
-  ASSERT_TRUE(labeler.ok()) << labeler.status().ToString();
+  EXO_ASSERT_OK(labeler);
   cv::Mat image(40, 40, CV_8UC3, cv::Scalar(255, 255, 255));  // White: (1, 1, 1, 3).
   auto result = (*labeler)->LabelImage(image);
-  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXO_ASSERT_OK(result);
   // cos with office (1,1,1,3)/sqrt(12) is 1; with the others (1+3)/(sqrt(12)*sqrt(2)) = 0.8165.
   const double other = std::exp(100.0 * (4.0 / std::sqrt(24.0) - 1.0));
   EXPECT_EQ(result->labels[0].label, "office");
@@ -182,16 +183,16 @@ TEST_F(OnnxRoomLabelerTest, MixedImageGetsTheSoftmaxOfCosinesTimes100) {
 
 TEST_F(OnnxRoomLabelerTest, DeviceEmbeddingIsUsedWithoutAnImage) {
   auto labeler = CreateOnnxRoomLabeler({.model_path = model_}, Classes(4));
-  ASSERT_TRUE(labeler.ok());
+  EXO_ASSERT_OK(labeler);
   auto result = (*labeler)->Label(cv::Mat(), {0.0f, 0.0f, 2.0f, 2.0f});
-  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXO_ASSERT_OK(result);
   EXPECT_EQ(result->labels[0].label, "bathroom");
   EXPECT_FALSE((*labeler)->Label(cv::Mat(), {1.0f, 2.0f}).ok());  // Wrong size.
 }
 
 TEST_F(OnnxRoomLabelerTest, BadInputsAreErrorsNotCrashes) {
   auto labeler = CreateOnnxRoomLabeler({.model_path = model_}, Classes(4));
-  ASSERT_TRUE(labeler.ok());
+  EXO_ASSERT_OK(labeler);
   EXPECT_EQ((*labeler)->LabelImage(cv::Mat()).status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ((*labeler)->LabelImage(cv::Mat(8, 8, CV_8UC1, cv::Scalar(3))).status().code(),
             StatusCode::kInvalidArgument);
@@ -232,7 +233,7 @@ TEST(EncoderBlobTest, CropsTheCentreAndNormalisesPerChannel) {
   cv::Mat image(4, 8, CV_8UC3, cv::Scalar(0, 0, 0));
   image(cv::Rect(2, 0, 4, 4)).setTo(cv::Scalar(255, 51, 0));  // B=255 G=51 R=0
   auto blob = EncoderBlob(image, input);
-  ASSERT_TRUE(blob.ok()) << blob.status().ToString();
+  EXO_ASSERT_OK(blob);
   ASSERT_EQ(blob->dims, 4);
   EXPECT_EQ(blob->size[1], 3);
   const float* p = blob->ptr<float>();
@@ -243,12 +244,12 @@ TEST(EncoderBlobTest, CropsTheCentreAndNormalisesPerChannel) {
 
 TEST(DeviceEmbeddingLabelerTest, LabelsKeyframesFromTheirStoredEmbedding) {
   auto labeler = CreateDeviceEmbeddingLabeler(Classes(3));
-  ASSERT_TRUE(labeler.ok());
+  EXO_ASSERT_OK(labeler);
   core::KeyframeData kf;
   kf.seq = 12;
   EXPECT_EQ(LabelKeyframe(**labeler, cv::Mat(), &kf).code(), StatusCode::kFailedPrecondition);
   kf.room_embedding = {0.1f, 0.9f, 0.0f};
-  ASSERT_TRUE(LabelKeyframe(**labeler, cv::Mat(), &kf).ok());
+  EXO_ASSERT_OK(LabelKeyframe(**labeler, cv::Mat(), &kf));
   EXPECT_EQ(TopLabel(kf.room_labels), "bedroom");
   kf.room_embedding = {0.1f, 0.9f, 0.0f, 1.0f};
   const Status wrong = LabelKeyframe(**labeler, cv::Mat(), &kf);

@@ -3,6 +3,8 @@
 // Its accuracy on the simulated homes is measured by exo_room_label_eval (BENCHMARKS.md).
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 #include <random>
 
 #include <opencv2/core.hpp>
@@ -57,18 +59,17 @@ cv::Mat View(const RoomLook& look, std::mt19937& rng) {
 
 TEST(PrototypeRoomLabelerTest, ThreeExamplesPerRoomLabelUnseenViews) {
   auto labeler = PrototypeRoomLabeler::Create({});
-  ASSERT_TRUE(labeler.ok()) << labeler.status().ToString();
+  EXO_ASSERT_OK(labeler);
   std::mt19937 rng(7);
   for (const RoomLook& look : Looks()) {
-    for (int i = 0; i < 3; ++i)
-      ASSERT_TRUE((*labeler)->AddExample(View(look, rng), look.label).ok());
+    for (int i = 0; i < 3; ++i) EXO_ASSERT_OK((*labeler)->AddExample(View(look, rng), look.label));
   }
   EXPECT_EQ((*labeler)->prototypes(), 12u);
   int correct = 0, total = 0;
   for (int i = 0; i < 25; ++i) {
     for (const RoomLook& look : Looks()) {
       auto result = (*labeler)->LabelImage(View(look, rng));
-      ASSERT_TRUE(result.ok()) << result.status().ToString();
+      EXO_ASSERT_OK(result);
       ASSERT_EQ(result->labels.size(), 4u);
       float sum = 0;
       for (const core::LabelScore& s : result->labels) sum += s.score;
@@ -86,28 +87,28 @@ TEST(PrototypeRoomLabelerTest, RejectsAViewLikeNoPrototype) {
   PrototypeLabelerOptions options;
   options.reject_similarity = 0.5f;
   auto labeler = PrototypeRoomLabeler::Create(options);
-  ASSERT_TRUE(labeler.ok());
+  EXO_ASSERT_OK(labeler);
   std::mt19937 rng(3);
   for (const RoomLook& look : Looks())
-    ASSERT_TRUE((*labeler)->AddExample(View(look, rng), look.label).ok());
+    EXO_ASSERT_OK((*labeler)->AddExample(View(look, rng), look.label));
   const cv::Mat red(480, 640, CV_8UC3, cv::Scalar(0, 0, 255));
   auto result = (*labeler)->LabelImage(red);
-  ASSERT_TRUE(result.ok());
+  EXO_ASSERT_OK(result);
   EXPECT_TRUE(result->rejected);
   EXPECT_NEAR(result->labels[0].score, 0.25f, 1e-5f);  // Uniform: no evidence.
   auto kitchen = (*labeler)->LabelImage(View(Looks()[0], rng));
-  ASSERT_TRUE(kitchen.ok());
+  EXO_ASSERT_OK(kitchen);
   EXPECT_FALSE(kitchen->rejected);
 }
 
 TEST(PrototypeRoomLabelerTest, SavedPrototypesLabelIdentically) {
   auto labeler = PrototypeRoomLabeler::Create({});
-  ASSERT_TRUE(labeler.ok());
+  EXO_ASSERT_OK(labeler);
   std::mt19937 rng(11);
   for (const RoomLook& look : Looks())
-    ASSERT_TRUE((*labeler)->AddExample(View(look, rng), look.label).ok());
+    EXO_ASSERT_OK((*labeler)->AddExample(View(look, rng), look.label));
   auto loaded = PrototypeRoomLabeler::FromJson((*labeler)->ToJson(), "prototypes.json");
-  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  EXO_ASSERT_OK(loaded);
   EXPECT_EQ((*loaded)->labels(), (*labeler)->labels());
   const cv::Mat view = View(Looks()[2], rng);
   auto a = (*labeler)->LabelImage(view);
@@ -123,14 +124,14 @@ TEST(PrototypeRoomLabelerTest, SavedPrototypesLabelIdentically) {
 
 TEST(PrototypeRoomLabelerTest, BadInputsAreErrors) {
   auto labeler = PrototypeRoomLabeler::Create({});
-  ASSERT_TRUE(labeler.ok());
+  EXO_ASSERT_OK(labeler);
   const cv::Mat grey(48, 64, CV_8UC3, cv::Scalar::all(128));
   EXPECT_EQ((*labeler)->LabelImage(grey).status().code(), StatusCode::kFailedPrecondition);
   EXPECT_FALSE((*labeler)->AddExample(cv::Mat(), "kitchen").ok());
   EXPECT_FALSE((*labeler)->AddExample(cv::Mat(4, 4, CV_16UC1), "kitchen").ok());
   EXPECT_FALSE((*labeler)->AddExample(grey, "").ok());
   EXPECT_FALSE((*labeler)->AddDescriptor({1.0f, 2.0f}, "kitchen").ok());
-  ASSERT_TRUE((*labeler)->AddExample(grey, "kitchen").ok());
+  EXO_ASSERT_OK((*labeler)->AddExample(grey, "kitchen"));
   EXPECT_FALSE((*labeler)->LabelImage(cv::Mat()).ok());
   EXPECT_FALSE(PrototypeRoomLabeler::Create({.smoothing = 0.0f}).ok());
   EXPECT_FALSE(PrototypeRoomLabeler::Create({.reject_similarity = 1.0f}).ok());

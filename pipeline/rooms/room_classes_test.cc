@@ -3,6 +3,7 @@
 
 #include <cmath>
 
+#include "core/status_testing.h"
 #include "pipeline/rooms/clinician_labels.h"
 #include "pipeline/rooms/room_classes.h"
 
@@ -17,7 +18,7 @@ constexpr char kFile[] = R"({"format": "exosense-room-classes", "version": 1, "l
 
 TEST(RoomClassesTest, ParsesNormalisesAndRoundTrips) {
   auto classes = ParseRoomClassesJson(kFile, "classes.json");
-  ASSERT_TRUE(classes.ok()) << classes.status().ToString();
+  EXO_ASSERT_OK(classes);
   EXPECT_EQ(classes->labels, (std::vector<std::string>{"kitchen", "office"}));
   EXPECT_FLOAT_EQ(classes->embeddings[0][0], 0.6f);
   EXPECT_FLOAT_EQ(classes->embeddings[1][1], 1.0f);
@@ -25,16 +26,16 @@ TEST(RoomClassesTest, ParsesNormalisesAndRoundTrips) {
   EXPECT_FALSE(classes->input.rgb);
   EXPECT_FLOAT_EQ(classes->logit_scale, 10.0f);
   auto again = ParseRoomClassesJson(RoomClassesToJson(*classes), "again");
-  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  EXO_ASSERT_OK(again);
   EXPECT_EQ(again->labels, classes->labels);
   EXPECT_EQ(again->input.height, 48);
 }
 
 TEST(RoomClassesTest, ScoresAreSoftmaxOfScaledCosines) {
   auto classes = ParseRoomClassesJson(kFile, "classes.json");
-  ASSERT_TRUE(classes.ok());
+  EXO_ASSERT_OK(classes);
   auto scores = ScoreEmbedding(*classes, {0.0f, 5.0f});  // cos: kitchen 0.8, office 1.
-  ASSERT_TRUE(scores.ok()) << scores.status().ToString();
+  EXO_ASSERT_OK(scores);
   ASSERT_EQ(scores->size(), 2u);
   EXPECT_EQ((*scores)[0].label, "office");
   const double office = 1.0 / (1.0 + std::exp(10.0 * (0.8 - 1.0)));
@@ -85,7 +86,7 @@ TEST(ClinicianLabelsTest, OverridesReplaceTheDistributionAllOrNothing) {
   }
   auto changed =
       ApplyLabelOverrides({{11, "bathroom"}, {12, "office"}, {11, "bedroom"}}, &keyframes);
-  ASSERT_TRUE(changed.ok()) << changed.status().ToString();
+  EXO_ASSERT_OK(changed);
   EXPECT_EQ(*changed, 2u);
   ASSERT_EQ(keyframes[1].room_labels.size(), 1u);
   EXPECT_EQ(keyframes[1].room_labels[0].label, "bedroom");  // The last override wins.
@@ -99,14 +100,14 @@ TEST(ClinicianLabelsTest, OverridesReplaceTheDistributionAllOrNothing) {
   EXPECT_FALSE(ApplyLabelOverrides({{10, "living room"}}, &keyframes).ok());
 
   std::vector<std::vector<core::LabelScore>> labels(2);
-  EXPECT_TRUE(ApplyLabelOverrides({{1, "stairs"}}, &labels).ok());
+  EXO_EXPECT_OK(ApplyLabelOverrides({{1, "stairs"}}, &labels));
   EXPECT_EQ(labels[1][0].label, "stairs");
   EXPECT_EQ(ApplyLabelOverrides({{2, "stairs"}}, &labels).status().code(), StatusCode::kNotFound);
 }
 
 TEST(ClinicianLabelsTest, ParsesSeqLabelLines) {
   auto parsed = ParseLabelOverrides("# seq label\n3 kitchen\n\n7 office\n", "labels.txt");
-  ASSERT_TRUE(parsed.ok()) << parsed.status().ToString();
+  EXO_ASSERT_OK(parsed);
   ASSERT_EQ(parsed->size(), 2u);
   EXPECT_EQ((*parsed)[1].seq, 7);
   EXPECT_EQ((*parsed)[1].label, "office");

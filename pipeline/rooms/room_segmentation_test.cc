@@ -1,6 +1,8 @@
 // SegmentRooms on hand-made walks: keyframes every 0.3 m with label distributions.
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 #include <cmath>
 
 #include "pipeline/rooms/room_segmentation.h"
@@ -46,7 +48,7 @@ TEST(RoomSegmentationTest, AShortBlipInAHallwayIsNotARoom) {
       .Go(P(3.0, 0), P(3.3, 0), 2, "bathroom", 0.95f)
       .Go(P(3.6, 0), P(6.3, 0), 10, "corridor");
   auto rooms = Segment(walk);
-  ASSERT_TRUE(rooms.ok()) << rooms.status().ToString();
+  EXO_ASSERT_OK(rooms);
   ASSERT_EQ(rooms->rooms.size(), 1u);
   EXPECT_EQ(rooms->rooms[0].label, "corridor");
   EXPECT_EQ(rooms->rooms[0].keyframes.size(), 22u);
@@ -60,7 +62,7 @@ TEST(RoomSegmentationTest, ARealVisitIsARoomAndTheWayBackJoinsTheCorridor) {
       .Go(P(3, 2.7), P(3, 0.3), 9, "kitchen")
       .Go(P(3, 0), P(0, 0), 11, "corridor");
   auto rooms = Segment(walk);
-  ASSERT_TRUE(rooms.ok()) << rooms.status().ToString();
+  EXO_ASSERT_OK(rooms);
   ASSERT_EQ(rooms->rooms.size(), 2u);
   EXPECT_EQ(rooms->rooms[0].label, "corridor");
   EXPECT_EQ(rooms->rooms[0].keyframes.size(), 22u);
@@ -77,7 +79,7 @@ TEST(RoomSegmentationTest, FloorsComeFromHeightAndStairsFromBetweenFloors) {
       .Go(P(3.3, 0, 0.7), P(6.6, 0, 3.1), 12, "corridor")
       .Go(P(6.6, 0.3, 3.3), P(3.9, 0.3, 3.3), 10, "kitchen");
   auto rooms = Segment(walk);
-  ASSERT_TRUE(rooms.ok()) << rooms.status().ToString();
+  EXO_ASSERT_OK(rooms);
   ASSERT_EQ(rooms->rooms.size(), 3u);
   EXPECT_EQ(rooms->rooms[0].label, "kitchen");
   EXPECT_EQ(rooms->rooms[0].floor, 0);
@@ -98,7 +100,7 @@ TEST(RoomSegmentationTest, FarApartSegmentsWithOneLabelAreTwoRooms) {
       .Go(P(3.3, 0), P(8, 0), 16, "office")
       .Go(P(8.3, 0), P(11, 0), 10, "corridor");
   auto rooms = Segment(walk);
-  ASSERT_TRUE(rooms.ok()) << rooms.status().ToString();
+  EXO_ASSERT_OK(rooms);
   ASSERT_EQ(rooms->rooms.size(), 3u);
   EXPECT_EQ(rooms->rooms[0].label, "corridor");
   EXPECT_EQ(rooms->rooms[2].label, "corridor");
@@ -114,7 +116,7 @@ TEST(RoomSegmentationTest, RevisitingARoomLaterJoinsItsEarlierSegment) {
       .Go(P(3, 0.8), P(0, 0.8), 10, "living_room")  // Another path, 0.8 m from the first.
       .Go(P(0, 3), P(0, 6), 10, "corridor");
   auto rooms = Segment(walk);
-  ASSERT_TRUE(rooms.ok()) << rooms.status().ToString();
+  EXO_ASSERT_OK(rooms);
   ASSERT_EQ(rooms->rooms.size(), 3u);
   EXPECT_EQ(rooms->rooms[0].label, "living_room");
   EXPECT_EQ(rooms->rooms[0].keyframes.size(), 20u);
@@ -128,7 +130,7 @@ TEST(RoomSegmentationTest, KeyframesWithoutEvidenceFollowTheirNeighbours) {
       .Go(P(2.3, 0), P(3, 0), 4, "")
       .Go(P(3.3, 0), P(5, 0), 8, "bedroom");
   auto rooms = Segment(walk);
-  ASSERT_TRUE(rooms.ok()) << rooms.status().ToString();
+  EXO_ASSERT_OK(rooms);
   ASSERT_EQ(rooms->rooms.size(), 1u);
   EXPECT_EQ(rooms->rooms[0].label, "bedroom");
 }
@@ -138,7 +140,7 @@ TEST(RoomSegmentationTest, GivenFloorsOverrideHeights) {
   walk.Go(P(0, 0), P(3, 0), 10, "office").Go(P(3, 0), P(0, 0), 10, "office");
   for (size_t k = 10; k < 20; ++k) walk.mutable_keyframes()[k].floor = 2;
   auto rooms = Segment(walk);
-  ASSERT_TRUE(rooms.ok()) << rooms.status().ToString();
+  EXO_ASSERT_OK(rooms);
   ASSERT_EQ(rooms->rooms.size(), 2u);
   EXPECT_EQ(rooms->rooms[1].floor, 2);
 }
@@ -149,12 +151,12 @@ TEST(RoomSegmentationTest, ViewLeadPutsTheDoorWhereTheBodyPassesIt) {
   walk.Go(P(0, 0), P(1.8, 0), 7, "corridor").Go(P(2.1, 0), P(5.7, 0), 13, "kitchen");
   RoomSegmentationOptions options;
   auto own = SegmentRooms(walk.keyframes(), options);
-  ASSERT_TRUE(own.ok());
+  EXO_ASSERT_OK(own);
   ASSERT_EQ(own->rooms.size(), 2u);
   EXPECT_EQ(own->rooms[1].keyframes.size(), 13u);
   options.view_lead_m = 0.85;
   auto lead = SegmentRooms(walk.keyframes(), options);
-  ASSERT_TRUE(lead.ok()) << lead.status().ToString();
+  EXO_ASSERT_OK(lead);
   ASSERT_EQ(lead->rooms.size(), 2u);
   EXPECT_EQ(lead->rooms[0].keyframes.size(), 10u);
   EXPECT_EQ(lead->rooms[1].label, "kitchen");
@@ -176,7 +178,7 @@ TEST(RoomSegmentationTest, MakesRoomKeyframesFromStoredKeyframes) {
 }
 
 TEST(RoomSegmentationTest, BadInputsAreErrors) {
-  EXPECT_TRUE(SegmentRooms({}, {}).ok());
+  EXO_EXPECT_OK(SegmentRooms({}, {}));
   EXPECT_TRUE(SegmentRooms({}, {})->rooms.empty());
   Walk walk;
   walk.Go(P(0, 0), P(1, 0), 4, "office");

@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::pipeline::terrain {
 namespace {
 
@@ -50,7 +52,7 @@ std::vector<AccessibilityRoom> TwoRooms() {
 TEST(AccessibilityTest, AThresholdAboveTheStepHeightBlocksTheRoomBehindIt) {
   const std::vector<AccessibilityRoom> rooms = TwoRooms();
   auto able = Accessibility(rooms, 0, Patient(0.10));
-  ASSERT_TRUE(able.ok()) << able.status().ToString();
+  EXO_ASSERT_OK(able);
   ASSERT_EQ(able->rooms.size(), 2u);
   EXPECT_TRUE(able->rooms[0].reachable && able->rooms[0].complete);
   EXPECT_TRUE(able->rooms[1].reachable && able->rooms[1].complete);
@@ -59,7 +61,7 @@ TEST(AccessibilityTest, AThresholdAboveTheStepHeightBlocksTheRoomBehindIt) {
   EXPECT_GE(able->passes, 2);  // The reach went from the hall's grid into the bedroom's.
 
   auto limited = Accessibility(rooms, 0, Patient(0.03));
-  ASSERT_TRUE(limited.ok()) << limited.status().ToString();
+  EXO_ASSERT_OK(limited);
   EXPECT_TRUE(limited->rooms[0].reachable);
   EXPECT_FALSE(limited->rooms[1].reachable);
   EXPECT_FALSE(limited->rooms[1].complete);
@@ -73,7 +75,7 @@ TEST(AccessibilityTest, AThresholdAboveTheStepHeightBlocksTheRoomBehindIt) {
 
   // From the bedroom the hall is out of reach the same way.
   auto back = Accessibility(rooms, 1, Patient(0.03));
-  ASSERT_TRUE(back.ok());
+  EXO_ASSERT_OK(back);
   EXPECT_FALSE(back->rooms[0].reachable);
   EXPECT_TRUE(back->rooms[1].reachable);
 }
@@ -101,13 +103,13 @@ std::vector<AccessibilityRoom> Stairs() {
 TEST(AccessibilityTest, StairsLeadUpstairsOnlyForAPatientWhoCanClimbThem) {
   const std::vector<AccessibilityRoom> rooms = Stairs();
   auto climber = Accessibility(rooms, 3, Patient(0.20));
-  ASSERT_TRUE(climber.ok()) << climber.status().ToString();
+  EXO_ASSERT_OK(climber);
   EXPECT_TRUE(climber->rooms[0].complete);
   EXPECT_TRUE(climber->rooms[1].reachable && climber->rooms[1].complete);
   EXPECT_TRUE(climber->blocking.empty());
 
   auto limited = Accessibility(rooms, 3, Patient(0.10));
-  ASSERT_TRUE(limited.ok()) << limited.status().ToString();
+  EXO_ASSERT_OK(limited);
   EXPECT_TRUE(limited->rooms[0].reachable);  // The floor at the foot of the stairs.
   EXPECT_FALSE(limited->rooms[0].complete);
   EXPECT_FALSE(limited->rooms[1].reachable);
@@ -130,7 +132,7 @@ TEST(AccessibilityTest, RefusesWhatItCannotStartFrom) {
   std::vector<AccessibilityRoom> on_wall = rooms;
   on_wall[0].walked = {{1.0, 0.05, 1.5}};
   auto nowhere = Accessibility(on_wall, 0, Patient(0.1));
-  ASSERT_TRUE(nowhere.ok()) << nowhere.status().ToString();
+  EXO_ASSERT_OK(nowhere);
   EXPECT_FALSE(nowhere->rooms[0].reachable);
   EXPECT_FALSE(nowhere->rooms[1].reachable);
   rooms[0].walked = {{10.0, 10.0, 0.5}};  // Nowhere on its grid.
@@ -138,7 +140,7 @@ TEST(AccessibilityTest, RefusesWhatItCannotStartFrom) {
   rooms[0].terrain = core::GridMap();  // No terrain.
   EXPECT_EQ(Accessibility(rooms, 0).status().code(), StatusCode::kInvalidArgument);
   auto from_bedroom = Accessibility(rooms, 1, Patient(0.1));
-  ASSERT_TRUE(from_bedroom.ok()) << from_bedroom.status().ToString();
+  EXO_ASSERT_OK(from_bedroom);
   EXPECT_FALSE(from_bedroom->rooms[0].reachable);  // A room without terrain is reached by nothing.
 }
 

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/core/mat.hpp>
 
+#include "core/status_testing.h"
 #include "pipeline/terrain/depth_projector.h"
 #include "pipeline/terrain/elevation_map.h"
 #include "pipeline/terrain/reachability.h"
@@ -34,7 +35,7 @@ core::GridMap MakeGrid(F f, int n = 50, double res = 0.02) {
 
 TEST(StepTraversability, FlatGroundIsFullyTraversable) {
   auto t = StepTraversability(MakeGrid([](double, double) { return 0.3; }));
-  ASSERT_TRUE(t.ok()) << t.status().ToString();
+  EXO_ASSERT_OK(t);
   EXPECT_FLOAT_EQ(t->layer(kTraversability).minCoeff(), 1.0f);
   EXPECT_FLOAT_EQ(t->layer(kStepHeight).maxCoeff(), 0.0f);
 }
@@ -44,7 +45,7 @@ TEST(StepTraversability, StepOfExactlyStepHeight) {
   // edge (t = 0) and 0 beyond (t = 1).
   auto t = StepTraversability(MakeGrid([](double x, double) { return x < 0.5 ? 0.0 : 0.2; }),
                               {.stride_m = 0.2, .step_height_m = 0.2, .score = StepScore::kMargin});
-  ASSERT_TRUE(t.ok());
+  EXO_ASSERT_OK(t);
   const auto& tr = t->layer(kTraversability);
   // Cell i has its centre at 0.01 + 0.02 i; the edge lies between cells 24 and 25.
   EXPECT_FLOAT_EQ(tr(24, 25), 0.0f);  // 1 cm from the edge.
@@ -60,7 +61,7 @@ constexpr StepTraversabilityOptions kMargin{.score = StepScore::kMargin};
 TEST(StepTraversability, HalfStepGivesHalfScore) {
   auto t =
       StepTraversability(MakeGrid([](double x, double) { return x < 0.5 ? 0.0 : 0.1; }), kMargin);
-  ASSERT_TRUE(t.ok());
+  EXO_ASSERT_OK(t);
   EXPECT_NEAR(t->layer(kTraversability)(24, 25), 0.5f, 1e-6);  // eq. 3: 1 - 0.1 / 0.2.
 }
 
@@ -68,13 +69,13 @@ TEST(StepTraversability, RampScoresItsRiseOverTheStride) {
   // Slope 0.25: within s* = 0.2 m the largest difference is 0.25 * 0.2 = 0.05 m (along x, at a
   // lattice point exactly s* away), so t = 1 - 0.05 / 0.2 = 0.75 away from the borders.
   auto t = StepTraversability(MakeGrid([](double x, double) { return 0.25 * x; }), kMargin);
-  ASSERT_TRUE(t.ok());
+  EXO_ASSERT_OK(t);
   EXPECT_NEAR(t->layer(kTraversability)(25, 25), 0.75f, 1e-5);
   // A tighter stride sees less of the ramp.
   auto short_stride =
       StepTraversability(MakeGrid([](double x, double) { return 0.25 * x; }),
                          {.stride_m = 0.1, .step_height_m = 0.2, .score = StepScore::kMargin});
-  ASSERT_TRUE(short_stride.ok());
+  EXO_ASSERT_OK(short_stride);
   EXPECT_NEAR(short_stride->layer(kTraversability)(25, 25), 0.875f, 1e-5);
 }
 
@@ -84,7 +85,7 @@ TEST(StepTraversability, ProbabilityIsOneHalfAtExactlyTheStepHeight) {
   const auto score_beside = [](double rise) {
     auto t =
         StepTraversability(MakeGrid([rise](double x, double) { return x < 0.5 ? 0.0 : rise; }));
-    EXPECT_TRUE(t.ok());
+    EXO_EXPECT_OK(t);
     return t->layer(kTraversability)(24, 25);  // 1 cm from the edge.
   };
   EXPECT_NEAR(score_beside(0.20), 0.5f, 1e-4);
@@ -94,7 +95,7 @@ TEST(StepTraversability, ProbabilityIsOneHalfAtExactlyTheStepHeight) {
   // sigma scales the transition: at 2 cm, 19 cm is half a sigma below h*: Phi(0.5) = 0.691.
   auto wide = StepTraversability(MakeGrid([](double x, double) { return x < 0.5 ? 0.0 : 0.19; }),
                                  {.height_sigma_m = 0.02});
-  ASSERT_TRUE(wide.ok());
+  EXO_ASSERT_OK(wide);
   EXPECT_NEAR(wide->layer(kTraversability)(24, 25), 0.6915f, 1e-3);
   EXPECT_EQ(ParseStepScore("margin").value(), StepScore::kMargin);
   EXPECT_STREQ(StepScoreName(ParseStepScore("probability").value()), "probability");
@@ -105,7 +106,7 @@ TEST(StepTraversability, WallIsUntraversableAndUnknownStaysUnknown) {
   core::GridMap g = MakeGrid([](double x, double) { return x > 0.8 ? 1.8 : 0.0; });
   g.layer(kElevation)(10, 10) = kNaN;
   auto t = StepTraversability(g);
-  ASSERT_TRUE(t.ok());
+  EXO_ASSERT_OK(t);
   EXPECT_FLOAT_EQ(t->layer(kTraversability)(45, 25), 0.0f);  // Wall top: its foot is within s*.
   EXPECT_FLOAT_EQ(t->layer(kTraversability)(35, 25), 0.0f);  // Floor near the wall's foot.
   EXPECT_FLOAT_EQ(t->layer(kTraversability)(20, 25), 1.0f);
@@ -119,7 +120,7 @@ TEST(StepTraversability, UnknownNeighboursAreIgnoredNotZero) {
   core::GridMap g = MakeGrid([](double, double) { return kNaN; });
   g.layer(kElevation)(5, 5) = 0.5f;
   auto t = StepTraversability(g);
-  ASSERT_TRUE(t.ok());
+  EXO_ASSERT_OK(t);
   EXPECT_FLOAT_EQ(t->layer(kTraversability)(5, 5), 1.0f);
   EXPECT_EQ(t->CountKnown(kTraversability), 1);
 }
@@ -139,7 +140,7 @@ TEST(StepTraversability, EdgeBesideAShadowBelowItIsADropOfUnseenDepth) {
   // Rays passed 10 cm below the platform's top: the floor there is at least 10 cm lower, depth
   // unknown, so the edge (within s* = 0.2 m) scores 0 with h_max >= 0.1; further in is safe.
   auto t = StepTraversability(PlatformBesideShadow(0.5f));
-  ASSERT_TRUE(t.ok());
+  EXO_ASSERT_OK(t);
   EXPECT_FLOAT_EQ(t->layer(kTraversability)(25, 25), 0.0f);  // 1 cm from the edge.
   EXPECT_FLOAT_EQ(t->layer(kTraversability)(34, 25), 0.0f);  // 0.19 m from the nearest bound.
   EXPECT_NEAR(t->layer(kStepHeight)(25, 25), 0.1f, 1e-6);
@@ -149,14 +150,14 @@ TEST(StepTraversability, EdgeBesideAShadowBelowItIsADropOfUnseenDepth) {
   // beside the wall): no evidence of a drop, the unknown cells are ignored as before.
   for (float bound : {0.59f, 1.2f}) {
     auto same = StepTraversability(PlatformBesideShadow(bound));
-    ASSERT_TRUE(same.ok());
+    EXO_ASSERT_OK(same);
     EXPECT_FLOAT_EQ(same->layer(kTraversability)(25, 25), 1.0f) << bound;
   }
   // Without the layer the shadow is just unknown.
   core::GridMap plain = PlatformBesideShadow(0.5f);
   plain = MakeGrid([](double x, double) { return x < 0.5 ? kNaN : 0.6; });
   auto ignored = StepTraversability(plain);
-  ASSERT_TRUE(ignored.ok());
+  EXO_ASSERT_OK(ignored);
   EXPECT_FLOAT_EQ(ignored->layer(kTraversability)(25, 25), 1.0f);
   EXPECT_FALSE(StepTraversability(plain, {.shadow_margin_m = -0.01}).ok());
 }
@@ -174,16 +175,16 @@ TEST(StepTraversability, RejectsBadInput) {
 
 TEST(NormalsTraversability, SlopeAgainstCriticalSlope) {
   auto flat = NormalsTraversability(MakeGrid([](double, double) { return 0.1; }));
-  ASSERT_TRUE(flat.ok()) << flat.status().ToString();
+  EXO_ASSERT_OK(flat);
   EXPECT_NEAR(flat->layer(kTraversability)(25, 25), 1.0f, 1e-6);
   const double slope = std::tan(15.0 * std::numbers::pi / 180.0);
   auto ramp = NormalsTraversability(MakeGrid([&](double x, double) { return slope * x; }));
-  ASSERT_TRUE(ramp.ok());
+  EXO_ASSERT_OK(ramp);
   EXPECT_NEAR(ramp->layer(kTraversability)(25, 25), 0.5f, 1e-4);  // 15 of 30 degrees.
   // On a step the riser's cells tilt the fit: the baseline scores them low, as the paper notes.
   auto step =
       NormalsTraversability(MakeGrid([](double x, double) { return x < 0.5 ? 0.0 : 0.16; }));
-  ASSERT_TRUE(step.ok());
+  EXO_ASSERT_OK(step);
   EXPECT_LT(step->layer(kTraversability)(24, 25), 0.1f);
   EXPECT_NEAR(step->layer(kTraversability)(10, 25), 1.0f, 1e-6);
 }
@@ -324,7 +325,7 @@ TEST(DepthProjector, FlatFloorSeenFromAboveHasItsHeightAndTheNoiseModelsVariance
   const core::CameraIntrinsics intr = core::CameraIntrinsics::Pinhole(64, 48, 50, 50, 32, 24);
   DepthNoise noise{.sigma_a_m = 0.001, .sigma_b_per_m = 0.002};
   auto projector = DepthProjector::Create(intr, 1e-3, noise, {.lateral_px = 0.0});
-  ASSERT_TRUE(projector.ok()) << projector.status().ToString();
+  EXO_ASSERT_OK(projector);
   // Camera 1.2 m above the floor looking straight down (camera z = map -z).
   const core::SE3 T_map_camera(
       Eigen::Quaterniond(Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitX())),
@@ -332,7 +333,7 @@ TEST(DepthProjector, FlatFloorSeenFromAboveHasItsHeightAndTheNoiseModelsVariance
   cv::Mat depth(48, 64, CV_16UC1, cv::Scalar(1200));
   depth.at<uint16_t>(0, 0) = 0;  // No measurement.
   std::vector<HeightMeasurement> points;
-  ASSERT_TRUE(projector->Project(depth, T_map_camera, &points).ok());
+  EXO_ASSERT_OK(projector->Project(depth, T_map_camera, &points));
   EXPECT_EQ(points.size(), 64u * 48u - 1u);
   const double sigma = 0.001 + 0.002 * 1.2 * 1.2;
   for (const HeightMeasurement& m : points) {
@@ -344,7 +345,7 @@ TEST(DepthProjector, FlatFloorSeenFromAboveHasItsHeightAndTheNoiseModelsVariance
   // Free-space ray ends every 12th pixel, each pulled back from the floor along its ray by
   // 3 sigma + 4 cm (sigma of the depth, 1.2 m for every pixel here).
   std::vector<Eigen::Vector3f> ends;
-  ASSERT_TRUE(projector->Project(depth, T_map_camera, &points, &ends).ok());
+  EXO_ASSERT_OK(projector->Project(depth, T_map_camera, &points, &ends));
   EXPECT_EQ(ends.size(), 5u * 4u);  // Pixels 6, 18, ... of 64 x 48.
   const Eigen::Vector3f camera(0, 0, 1.2f);
   for (const Eigen::Vector3f& e : ends) {
@@ -370,7 +371,7 @@ TEST(RoomFusion, MedianOfOverlappingHeightsRemovesAnOutlier) {
   c.layer(kElevation)(25, 25) = 0.5f;  // A person's foot in one submap.
   const core::SE3 at(Eigen::Quaterniond::Identity(), {2.0, 1.0, 0.1});
   auto fused = FuseSubmaps({{&a, at}, {&b, at}, {&c, at}});
-  ASSERT_TRUE(fused.ok()) << fused.status().ToString();
+  EXO_ASSERT_OK(fused);
   EXPECT_NEAR(fused->origin_m().x(), 1.5, 1e-9);
   EXPECT_EQ(fused->size_x(), 50);
   EXPECT_NEAR(fused->ValueAt(kElevation, {2.01, 1.01}), 0.11f, 1e-6);  // median(0,.01,.5)+.1
@@ -394,7 +395,7 @@ TEST(RoomFusion, FreeSpaceBoundsAreFusedWhereNoHeightIsKnown) {
   const std::vector<core::GridMap> inputs = {FusionInput(a, 4e-4), FusionInput(b, 4e-4),
                                              FusionInput(c, 4e-4)};
   auto fused = FuseSubmaps({{&inputs[0], at}, {&inputs[1], at}, {&inputs[2], at}});
-  ASSERT_TRUE(fused.ok()) << fused.status().ToString();
+  EXO_ASSERT_OK(fused);
   ASSERT_TRUE(fused->HasLayer(kHeightBound));
   EXPECT_NEAR(fused->ValueAt(kHeightBound, {-0.45, 0.0}), 0.8f, 1e-6);  // median + node z.
   EXPECT_TRUE(std::isnan(fused->ValueAt(kHeightBound, {0.11, 0.0})));
@@ -411,10 +412,10 @@ TEST(Reachability, IslandsAreCutOffAndGapsBridgedOnlyWithoutADrop) {
       },
       100);
   auto t = StepTraversability(terrain);
-  ASSERT_TRUE(t.ok());
+  EXO_ASSERT_OK(t);
   const std::vector<Eigen::Vector3d> walked = {{0.1, 0.1, 0.55}};  // Body 0.55 m above.
   auto reach = Reachability(terrain, *t, walked);
-  ASSERT_TRUE(reach.ok()) << reach.status().ToString();
+  EXO_ASSERT_OK(reach);
   const auto& r = reach->layer(kReachable);
   EXPECT_FLOAT_EQ(r(5, 5), 1.0f);     // Where the walker stood.
   EXPECT_FLOAT_EQ(r(35, 5), 1.0f);    // Across the 0.2 m gap, same height.
@@ -422,7 +423,7 @@ TEST(Reachability, IslandsAreCutOffAndGapsBridgedOnlyWithoutADrop) {
   EXPECT_TRUE(std::isnan(r(25, 5)));  // The gap itself stays unknown.
   core::GridMap zeroed = *t;
   auto n = ZeroUnreachable(terrain, &zeroed, walked);
-  ASSERT_TRUE(n.ok());
+  EXO_ASSERT_OK(n);
   EXPECT_GT(*n, 0u);
   EXPECT_FLOAT_EQ(zeroed.layer(kTraversability)(85, 85), 0.0f);
   EXPECT_FLOAT_EQ(zeroed.layer(kTraversability)(35, 5), 1.0f);
@@ -430,23 +431,23 @@ TEST(Reachability, IslandsAreCutOffAndGapsBridgedOnlyWithoutADrop) {
   // A gap wider than max_gap_m is not bridged; a free-space bound more than h* below the entry
   // height (a drop hiding in the gap) blocks it too.
   auto narrow = Reachability(terrain, *t, walked, {.max_gap_m = 0.1});
-  ASSERT_TRUE(narrow.ok());
+  EXO_ASSERT_OK(narrow);
   EXPECT_FLOAT_EQ(narrow->layer(kReachable)(35, 5), 0.0f);
   core::GridMap with_drop = terrain;
   with_drop.AddLayer(kHeightBound);
   for (int j = 0; j < 100; ++j) with_drop.layer(kHeightBound)(25, j) = -0.3f;
   auto dropped = Reachability(with_drop, *t, walked);
-  ASSERT_TRUE(dropped.ok());
+  EXO_ASSERT_OK(dropped);
   EXPECT_FLOAT_EQ(dropped->layer(kReachable)(35, 5), 0.0f);
 
   // A walker on the table's level (body at 1.3 m) would seed it; one 1.5 m above the floor is
   // outside the seed band and seeds nothing.
   auto up = Reachability(terrain, *t, {{1.5, 1.5, 1.3}});
-  ASSERT_TRUE(up.ok());
+  EXO_ASSERT_OK(up);
   EXPECT_FLOAT_EQ(up->layer(kReachable)(85, 85), 1.0f);
   EXPECT_FLOAT_EQ(up->layer(kReachable)(5, 5), 0.0f);
   auto high = Reachability(terrain, *t, {{0.1, 0.1, 1.5}});
-  ASSERT_TRUE(high.ok());
+  EXO_ASSERT_OK(high);
   EXPECT_FLOAT_EQ(high->layer(kReachable)(5, 5), 0.0f);
 
   EXPECT_FALSE(Reachability(terrain, terrain, walked).ok());  // No traversability layer.
@@ -463,14 +464,14 @@ TEST(RoomFusion, PlacesSubmapsWithTheirNodesHeadingAndSkipsUncertainCells) {
       Eigen::Quaterniond(Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitZ())),
       {0, 0, 0});
   auto fused = FuseSubmaps({{&a, node}});
-  ASSERT_TRUE(fused.ok()) << fused.status().ToString();
+  EXO_ASSERT_OK(fused);
   EXPECT_EQ(fused->CountKnown(kElevation), 1);
   EXPECT_NEAR(fused->ValueAt(kElevation, {-0.01, 0.31}), 0.2f, 1e-6);  // Node x = world y.
   // Two submaps disagreeing: the upper middle value, a measured height.
   const core::GridMap low = ConstantSubmap(0.0f);
   const core::GridMap high = ConstantSubmap(0.16f);
   auto pair = FuseSubmaps({{&low, {}}, {&high, {}}});
-  ASSERT_TRUE(pair.ok());
+  EXO_ASSERT_OK(pair);
   EXPECT_FLOAT_EQ(pair->ValueAt(kElevation, {0.0, 0.0}), 0.16f);
   EXPECT_FALSE(FuseSubmaps({}).ok());
   const core::GridMap empty = ConstantSubmap(kNaN);

@@ -9,6 +9,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::storage::internal {
 namespace {
 
@@ -107,7 +109,7 @@ class FaultVfsTest : public ::testing::Test {
  protected:
   void SetUp() override {
     auto vfs = RegisterFaultVfs();
-    ASSERT_TRUE(vfs.ok()) << vfs.status().ToString();
+    EXO_ASSERT_OK(vfs);
     vfs_ = *vfs;
     ClearFaultPlan();
     std::string name = ::testing::UnitTest::GetInstance()->current_test_info()->name();
@@ -123,7 +125,7 @@ class FaultVfsTest : public ::testing::Test {
   void TearDown() override {
     ClearFaultPlan();
     // In case a test that made the fault VFS the default stopped early.
-    EXPECT_TRUE(SetFaultVfsAsDefault(false).ok());
+    EXO_EXPECT_OK(SetFaultVfsAsDefault(false));
     fs::remove_all(dir_);
   }
 
@@ -407,7 +409,7 @@ INSTANTIATE_TEST_SUITE_P(Kinds, FaultVfsKindTest,
 
 // Code that opens with the default VFS (as storage::internal::Connection does) can be faulted.
 TEST_F(FaultVfsTest, CanBecomeTheDefaultVfs) {
-  ASSERT_TRUE(SetFaultVfsAsDefault(true).ok());
+  EXO_ASSERT_OK(SetFaultVfsAsDefault(true));
   EXPECT_STREQ(sqlite3_vfs_find(nullptr)->zName, kFaultVfsName);
   sqlite3* db = Open(nullptr);
   ASSERT_EQ(Exec(db, "CREATE TABLE t (x); INSERT INTO t VALUES (1)"), SQLITE_OK);
@@ -417,7 +419,7 @@ TEST_F(FaultVfsTest, CanBecomeTheDefaultVfs) {
     EXPECT_EQ(Exec(db, "INSERT INTO t VALUES (2)"), SQLITE_IOERR_WRITE);
   }
   sqlite3_close(db);
-  ASSERT_TRUE(SetFaultVfsAsDefault(false).ok());
+  EXO_ASSERT_OK(SetFaultVfsAsDefault(false));
   EXPECT_STRNE(sqlite3_vfs_find(nullptr)->zName, kFaultVfsName);
   // Still registered under its name.
   EXPECT_NE(sqlite3_vfs_find(kFaultVfsName), nullptr);

@@ -7,6 +7,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::storage::internal {
 namespace {
 
@@ -22,13 +24,13 @@ core::GridMap SampleGrid() {
 
 TEST(PayloadCodecTest, GridRoundTripsExactlyIncludingUnknownCells) {
   const core::GridMap grid = SampleGrid();
-  ASSERT_TRUE(ValidateGrid(grid).ok());
+  EXO_ASSERT_OK(ValidateGrid(grid));
   const core::Blob blob = EncodeGrid(grid);
   EXPECT_EQ(blob.codec, kGridCodec);
   // Mostly-unknown layers compress: 2 x 600 floats = 4800 bytes raw.
   EXPECT_LT(blob.bytes.size(), 4800u);
   auto decoded = DecodeGrid(blob.bytes);
-  ASSERT_TRUE(decoded.ok()) << decoded.status().ToString();
+  EXO_ASSERT_OK(decoded);
   EXPECT_EQ(decoded->LayerNames(), grid.LayerNames());
   EXPECT_EQ(decoded->origin_m(), grid.origin_m());
   EXPECT_DOUBLE_EQ(decoded->resolution_m(), 0.02);
@@ -85,7 +87,7 @@ TEST(PayloadCodecTest, QuantisedGridsKeepHeightsToHalfAMillimetre) {
   EXPECT_EQ(blob.codec, kGridCodecQuantised);
   EXPECT_LT(blob.bytes.size(), EncodeGrid(grid).bytes.size());
   auto decoded = DecodeGrid(blob.bytes);
-  ASSERT_TRUE(decoded.ok()) << decoded.status().ToString();
+  EXO_ASSERT_OK(decoded);
   for (int i = 0; i < 40; ++i) {
     for (int j = 0; j < 30; ++j) {
       const float h = grid.layer("elevation")(i, j);
@@ -109,7 +111,7 @@ TEST(PayloadCodecTest, QuantisedGridsKeepHeightsToHalfAMillimetre) {
   // Heights beyond the int16 range of 1 mm steps (+-32.7 m) fall back to exact floats.
   grid.layer("elevation")(1, 1) = 100.0f;
   auto far = DecodeGrid(EncodeGrid(grid, GridCodec::kQuantised).bytes);
-  ASSERT_TRUE(far.ok());
+  EXO_ASSERT_OK(far);
   const auto& a = far->layer("elevation").array();
   const auto& b = grid.layer("elevation").array();
   EXPECT_TRUE((a == b || (a.isNaN() && b.isNaN())).all());
@@ -151,7 +153,7 @@ TEST(PayloadCodecTest, ImuFloatsAndInformationRoundTripAndCheckSizes) {
   std::vector<core::ImuSample> samples = {{1.0, {0.1, 0.2, 0.3}, {1, 2, 9.81}},
                                           {1.005, {0, 0, 0}, {0, 0, 0}}};
   auto imu = DecodeImu(EncodeImu(samples).bytes);
-  ASSERT_TRUE(imu.ok());
+  EXO_ASSERT_OK(imu);
   ASSERT_EQ(imu->size(), 2u);
   EXPECT_EQ((*imu)[0].gyro_rad_s, samples[0].gyro_rad_s);
   EXPECT_EQ((*imu)[1].timestamp_s, 1.005);

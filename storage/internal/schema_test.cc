@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/status_testing.h"
+
 namespace exo::storage::internal {
 namespace {
 
@@ -19,12 +21,12 @@ std::string TempDb(const std::string& name) {
 TEST(SchemaTest, NewDatabaseReachesLatestVersion) {
   const std::string path = TempDb("new.db");
   auto db = Connection::Open(path, {});
-  ASSERT_TRUE(db.ok());
-  ASSERT_TRUE(Migrate(&*db).ok());
+  EXO_ASSERT_OK(db);
+  EXO_ASSERT_OK(Migrate(&*db));
   EXPECT_EQ(*db->PragmaInt("user_version"), LatestSchemaVersion());
   EXPECT_EQ(*db->PragmaInt("application_id"), 0x45584F53);
   // Idempotent.
-  ASSERT_TRUE(Migrate(&*db).ok());
+  EXO_ASSERT_OK(Migrate(&*db));
   EXPECT_EQ(*db->PragmaInt("user_version"), LatestSchemaVersion());
   fs::remove(path);
 }
@@ -32,15 +34,15 @@ TEST(SchemaTest, NewDatabaseReachesLatestVersion) {
 TEST(SchemaTest, LaterMigrationUpgradesAndKeepsData) {
   const std::string path = TempDb("upgrade.db");
   auto db = Connection::Open(path, {});
-  ASSERT_TRUE(Migrate(&*db).ok());
-  ASSERT_TRUE(db->Exec("INSERT INTO maps (name, created_at) VALUES ('home', 1.0)").ok());
+  EXO_ASSERT_OK(Migrate(&*db));
+  EXO_ASSERT_OK(db->Exec("INSERT INTO maps (name, created_at) VALUES ('home', 1.0)"));
   std::vector<Migration> migrations = SchemaMigrations();
   const int next = LatestSchemaVersion() + 1;
   migrations.push_back({next, "add a column", "ALTER TABLE maps ADD COLUMN note TEXT DEFAULT 'x'"});
-  ASSERT_TRUE(Migrate(&*db, migrations).ok());
+  EXO_ASSERT_OK(Migrate(&*db, migrations));
   EXPECT_EQ(*db->PragmaInt("user_version"), next);
   auto stmt = db->Prepare("SELECT name, note FROM maps");
-  ASSERT_TRUE(stmt.ok());
+  EXO_ASSERT_OK(stmt);
   ASSERT_TRUE(*stmt->Step());
   EXPECT_EQ(stmt->ColumnText(0), "home");
   EXPECT_EQ(stmt->ColumnText(1), "x");
@@ -50,7 +52,7 @@ TEST(SchemaTest, LaterMigrationUpgradesAndKeepsData) {
 TEST(SchemaTest, FailingMigrationRollsBack) {
   const std::string path = TempDb("fail.db");
   auto db = Connection::Open(path, {});
-  ASSERT_TRUE(Migrate(&*db).ok());
+  EXO_ASSERT_OK(Migrate(&*db));
   std::vector<Migration> migrations = SchemaMigrations();
   migrations.push_back({LatestSchemaVersion() + 1, "broken",
                         "CREATE TABLE extra(x); INSERT INTO no_such_table VALUES (1)"});
@@ -67,7 +69,7 @@ TEST(SchemaTest, FailingMigrationRollsBack) {
 TEST(SchemaTest, NewerDatabaseIsRefusedUntouched) {
   const std::string path = TempDb("newer.db");
   auto db = Connection::Open(path, {});
-  ASSERT_TRUE(db->Exec("PRAGMA user_version = 99").ok());
+  EXO_ASSERT_OK(db->Exec("PRAGMA user_version = 99"));
   const Status status = Migrate(&*db);
   EXPECT_EQ(status.code(), StatusCode::kFailedPrecondition);
   EXPECT_NE(status.message().find("99"), std::string::npos);

@@ -19,6 +19,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/se3.h"
+#include "core/status_testing.h"
 #include "pipeline/dataset/sequence.h"
 #include "pipeline/odometry/feature_tracker.h"
 #include "sim/gait.h"
@@ -214,7 +215,7 @@ inline const SimWalk& Walk() {
 inline std::unique_ptr<FeatureTracker> MakeTracker(const core::CameraIntrinsics& intrinsics,
                                                    const FeatureTrackerOptions& options = {}) {
   auto tracker = FeatureTracker::Create(intrinsics, options);
-  EXPECT_TRUE(tracker.ok()) << tracker.status().ToString();
+  EXO_EXPECT_OK(tracker);
   return tracker.ok() ? std::move(tracker).value() : nullptr;
 }
 
@@ -227,7 +228,7 @@ class EurocTest : public ::testing::Test {
     const std::string dir = std::string(EXO_SHARED_DATA_DIR) + "/euroc-v101-micro";
     if (!std::filesystem::exists(dir)) GTEST_SKIP() << "no EuRoC data at " << dir;
     auto sequence = OpenSequence(dir);
-    ASSERT_TRUE(sequence.ok()) << sequence.status().ToString();
+    EXO_ASSERT_OK(sequence);
     sequence_ = std::move(sequence).value();
     cam0_ = sequence_.Find("cam0");
     cam1_ = sequence_.Find("cam1");
