@@ -246,7 +246,8 @@ TEST_P(MapStoreModelTest, BadChunksNameTheProblemAndWriteNothing) {
   huge_grid.submaps[0].grid.AddLayer("elevation");
   expect_invalid(huge_grid, "cells per side");
   core::SessionChunk backwards_imu = Chunk("c", {Keyframe(0, 0)});
-  backwards_imu.imu = {{2.0, {}, {}}, {1.0, {}, {}}};
+  const Eigen::Vector3d zero = Eigen::Vector3d::Zero();  // Not {}: that leaves it uninitialised.
+  backwards_imu.imu = {{2.0, zero, zero}, {1.0, zero, zero}};
   expect_invalid(backwards_imu, "increase");
   EXPECT_EQ(store_->GetSession(*session)->keyframe_count, 0);
   EXPECT_TRUE(store_->ListChunkIds(*session)->empty());
@@ -386,7 +387,7 @@ TEST_P(MapStoreModelTest, GarbageCollectionRemovesOnlyWhatNothingReferences) {
   auto aborted = store_->BeginSession("home", {});
   core::SessionChunk chunk = Chunk("x", {Keyframe(0, 0, "shared"), Keyframe(5, 1, "own")});
   chunk.submaps = {{5, Grid(0.1f)}};
-  chunk.imu = {{1.0, {}, {}}};
+  chunk.imu = {{1.0, Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()}};  // {} is uninitialised.
   EXO_ASSERT_OK(store_->AppendChunk(*aborted, chunk));
   EXO_ASSERT_OK(store_->AbortSession(*aborted));
 

@@ -20,5 +20,11 @@ target_compile_definitions(exo_place PRIVATE
   EXO_DEFAULT_VOCABULARY="${PROJECT_SOURCE_DIR}/data/vocabulary/orb-k10l4.voc")
 
 exo_test(place_test
-  SOURCES place_test.cc internal/relocaliser_gates_test.cc
+  SOURCES place_test.cc
   DEPS exo_place exo_pipeline opencv_core opencv_features2d opencv_imgcodecs)
+# A binary of its own: linked into place_test it made LeakSanitizer's exit scan crash on a
+# dynamic-TLS range (FeaturesTest.LevelByLevel..., which runs OpenCV's thread pool; layout-
+# dependent, the test itself passes).
+exo_test(relocaliser_gates_test
+  SOURCES internal/relocaliser_gates_test.cc
+  DEPS exo_place)
