@@ -61,73 +61,6 @@ struct Frame {
   bool imu_to_previous = false;  // An IMU factor links it to the previous frame of the window.
 };
 
-// Levenberg-Marquardt on one pose with the points held, under the Huber loss of scale `huber`:
-// the cost the window solve has with one pose free, solved by hand (6 x 6 normal equations,
-// Huber-weighted). A Ceres problem built per frame for it took 1.35 ms of the pose path's ~11 ms
-// (BENCHMARKS.md "The pose path"). `costs[i]` takes the pose block and `points[i]`.
-void SolvePoseOnly(const std::vector<std::unique_ptr<ceres::CostFunction>>& costs,
-                   const std::vector<std::array<double, 3>>& points, double huber,
-                   int max_iterations, PoseBlock* pose) {
-  using Matrix6d = Eigen::Matrix<double, 6, 6>;
-  using Vector6d = Eigen::Matrix<double, 6, 1>;
-  const std::unique_ptr<ceres::Manifold> manifold(NewPoseManifold());
-  const double huber2 = huber * huber;
-  // The robust cost at `x` and, when H is given, the weighted normal equations there.
-  const auto evaluate = [&](const PoseBlock& x, Matrix6d* H, Vector6d* g) {
-    Eigen::Matrix<double, 7, 6, Eigen::RowMajor> plus_jacobian;
-    if (H != nullptr) {
-      manifold->PlusJacobian(x.data(), plus_jacobian.data());
-      H->setZero();
-      g->setZero();
-    }
-    double cost = 0.0;
-    std::array<double, 3> r{};
-    Eigen::Matrix<double, 3, 7, Eigen::RowMajor> J;
-    for (size_t i = 0; i < costs.size(); ++i) {
-      const double* parameters[2] = {x.data(), points[i].data()};
-      double* jacobians[2] = {J.data(), nullptr};
-      if (!costs[i]->Evaluate(parameters, r.data(), H != nullptr ? jacobians : nullptr)) continue;
-      const int m = costs[i]->num_residuals();
-      const Eigen::Map<const Eigen::VectorXd> residual(r.data(), m);
-      const double s = residual.squaredNorm();
-      const bool inlier = s <= huber2;
-      cost += inlier ? s : 2.0 * huber * std::sqrt(s) - huber2;
-      if (H == nullptr) continue;
-      const double weight = inlier ? 1.0 : huber / std::sqrt(s);
-      const Eigen::Matrix<double, Eigen::Dynamic, 6> J6 = J.topRows(m) * plus_jacobian;
-      H->noalias() += weight * J6.transpose() * J6;
-      g->noalias() += weight * J6.transpose() * residual;
-    }
-    return cost;
-  };
-  Matrix6d H;
-  Vector6d g;
-  double cost = evaluate(*pose, &H, &g);
-  double lambda = 1e-4;
-  for (int iteration = 0; iteration < max_iterations; ++iteration) {
-    bool stepped = false;
-    for (int attempt = 0; attempt < 10 && !stepped; ++attempt) {
-      Matrix6d A = H;
-      A.diagonal() *= 1.0 + lambda;
-      const Vector6d delta = -A.ldlt().solve(g);
-      PoseBlock next;
-      manifold->Plus(pose->data(), delta.data(), next.data());
-      const double next_cost = evaluate(next, nullptr, nullptr);
-      if (next_cost < cost && delta.allFinite()) {
-        const double gain = cost - next_cost;
-        *pose = next;
-        lambda = std::max(0.1 * lambda, 1e-9);
-        stepped = true;
-        if (gain <= 1e-6 * next_cost) return;  // Ceres' function tolerance.
-        cost = evaluate(*pose, &H, &g);
-      } else {
-        lambda *= 10.0;
-      }
-    }
-    if (!stepped) return;
-  }
-}
-
 }  // namespace
 
 struct WindowEstimator::Impl {
@@ -313,6 +246,14 @@ struct WindowEstimator::Impl {
 
   // Robust pose-only refinement of `frame` against initialised landmarks; returns inliers.
   int RefinePose(Frame& frame, const std::vector<CameraObservations>& observations) {
+    ceres::Problem::Options problem_options;
+    problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    ceres::Problem problem(problem_options);
+    std::unique_ptr<ceres::Manifold> manifold(NewPoseManifold());
+    problem.AddParameterBlock(frame.pose.data(), 7, manifold.get());
+    std::vector<std::array<double, 3>> points;
+    int used = 0;
+    points.reserve(1024);
     std::vector<std::pair<const Landmark*, Observation>> pairs;
     for (const CameraObservations& camera : observations) {
       for (const FeatureObservation& f : camera.features) {
@@ -324,17 +265,20 @@ struct WindowEstimator::Impl {
     }
     if (pairs.size() < static_cast<size_t>(options.min_inliers))
       return static_cast<int>(pairs.size());
-    std::vector<std::unique_ptr<ceres::CostFunction>> costs;
-    std::vector<std::array<double, 3>> points;
-    costs.reserve(pairs.size());
-    points.reserve(pairs.size());
-    for (const auto& [landmark, obs] : pairs) {
-      costs.emplace_back(CostFor(obs));
-      points.push_back(landmark->position);
+    points.resize(pairs.size());
+    const double huber = options.huber_px;  // Residuals are in pixels / pixel_sigma.
+    for (size_t i = 0; i < pairs.size(); ++i) {
+      points[i] = pairs[i].first->position;
+      problem.AddResidualBlock(CostFor(pairs[i].second), new ceres::HuberLoss(huber),
+                               frame.pose.data(), points[i].data());
+      problem.SetParameterBlockConstant(points[i].data());
     }
-    // Residuals are in pixels / pixel_sigma.
-    SolvePoseOnly(costs, points, options.huber_px, /*max_iterations=*/10, &frame.pose);
-    int used = 0;
+    ceres::Solver::Options solver;
+    solver.linear_solver_type = ceres::DENSE_QR;
+    solver.max_num_iterations = 10;
+    solver.num_threads = 1;
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver, &problem, &summary);
     for (const auto& [landmark, obs] : pairs) {
       if (PixelError(*landmark, obs, frame) < options.outlier_px) ++used;
     }
