@@ -364,6 +364,117 @@ Status InsertRooms(Connection* db, int64_t version_id, const std::vector<core::R
   return Status::Ok();
 }
 
+// A session's commit request on its own: JSON, content or (rooms, poses, edges), every pose and
+// edge finite and of this session.
+Status ValidateCommitRequest(int64_t session_id, const core::VersionRequest& request) {
+  EXO_RETURN_IF_ERROR(ValidateJson(request.parameters_json, "version parameters"));
+  if (request.content) EXO_RETURN_IF_ERROR(ValidateContent(*request.content));
+  if (request.content &&
+      (!request.rooms.empty() || !request.session_poses.empty() || !request.edges.empty())) {
+    return InvalidArgumentError(
+        "a version request with content carries its rooms, poses and edges there");
+  }
+  for (const auto& pose : request.session_poses) {
+    if (pose.keyframe.session_id != session_id || !core::IsFinite(pose.T_world_body)) {
+      return InvalidArgumentError(
+          "session pose of keyframe (session " + std::to_string(pose.keyframe.session_id) +
+          ", seq " + std::to_string(pose.keyframe.seq) + ") is not finite or not of this session");
+    }
+  }
+  for (const core::GraphEdge& edge : request.edges) {
+    if (edge.from.session_id != session_id && edge.to.session_id != session_id) {
+      return InvalidArgumentError("a session's graph edge must join one of its keyframes");
+    }
+    if (!core::IsFinite(edge.T_from_to) || !edge.information.allFinite()) {
+      return InvalidArgumentError("graph edge pose or information is not finite");
+    }
+  }
+  return ValidateRooms(
+             request.rooms,
+             [session_id](const core::KeyframeRef& ref) { return ref.session_id == session_id; })
+      .WithContext("session rooms");
+}
+
+// The first value of a one-row, one-column query on `id` (e.g. a count or a next ordinal); 0
+// without a row.
+StatusOr<int64_t> QueryInt(Connection* db, const std::string& sql, int64_t id) {
+  EXO_ASSIGN_OR_RETURN(Statement stmt, db->Prepare(sql));
+  stmt.Bind(1, id);
+  EXO_ASSIGN_OR_RETURN(bool row, stmt.Step());
+  return row && !stmt.IsNull(0) ? stmt.ColumnInt(0) : 0;
+}
+
+// The parent version's content into `version_id`: rows copied, blobs shared.
+Status CopyVersionContent(Connection* db, int64_t parent, int64_t version_id) {
+  EXO_RETURN_IF_ERROR(
+      db->Run("INSERT INTO version_keyframes SELECT ?, keyframe_id, tx, ty, tz, qx, qy, qz, "
+              "qw FROM version_keyframes WHERE version_id = ?",
+              version_id, parent));
+  EXO_RETURN_IF_ERROR(
+      db->Run("INSERT INTO version_edges SELECT ?, ordinal, kind, from_keyframe, "
+              "to_keyframe, tx, ty, tz, qx, qy, qz, qw, information FROM version_edges "
+              "WHERE version_id = ?",
+              version_id, parent));
+  EXO_RETURN_IF_ERROR(
+      db->Run("INSERT INTO version_rooms SELECT ?, room_id, label, floor, terrain_blob, "
+              "terrain_info FROM version_rooms WHERE version_id = ?",
+              version_id, parent));
+  return db->Run(
+      "INSERT INTO version_room_keyframes SELECT ?, room_id, keyframe_id FROM "
+      "version_room_keyframes WHERE version_id = ?",
+      version_id, parent);
+}
+
+// The session's optimised poses over its odometry poses in `version_id`, and its graph edges,
+// which must join keyframes of the version (the parent's or this session's).
+Status AddSessionPosesAndEdges(Connection* db, int64_t map_id, int64_t version_id,
+                               const core::VersionRequest& request) {
+  EXO_ASSIGN_OR_RETURN(KeyframeResolver resolver, KeyframeResolver::Create(db, map_id));
+  EXO_ASSIGN_OR_RETURN(Statement update,
+                       db->Prepare("UPDATE version_keyframes SET tx = ?, ty = ?, tz = ?, qx = "
+                                   "?, qy = ?, qz = ?, qw = ? WHERE version_id = ? AND "
+                                   "keyframe_id = ?"));
+  for (const auto& p : request.session_poses) {
+    EXO_ASSIGN_OR_RETURN(int64_t keyframe_id, resolver.Resolve(p.keyframe));
+    update.Reset();
+    BindPose(update, 1, p.T_world_body);
+    update.Bind(8, version_id).Bind(9, keyframe_id);
+    EXO_RETURN_IF_ERROR(update.Run());
+  }
+  EXO_ASSIGN_OR_RETURN(Statement in_version,
+                       db->Prepare("SELECT 1 FROM version_keyframes WHERE version_id = ? AND "
+                                   "keyframe_id = ?"));
+  for (const core::GraphEdge& e : request.edges) {
+    for (const core::KeyframeRef& ref : {e.from, e.to}) {
+      EXO_ASSIGN_OR_RETURN(int64_t id, resolver.Resolve(ref));
+      in_version.Reset();
+      in_version.Bind(1, version_id).Bind(2, id);
+      EXO_ASSIGN_OR_RETURN(bool found, in_version.Step());
+      if (!found) {
+        return InvalidArgumentError("graph edge joins keyframe (session " +
+                                    std::to_string(ref.session_id) + ", seq " +
+                                    std::to_string(ref.seq) + ") that is not in the version");
+      }
+    }
+  }
+  EXO_ASSIGN_OR_RETURN(
+      const int64_t first,
+      QueryInt(db, "SELECT COALESCE(MAX(ordinal) + 1, 0) FROM version_edges WHERE version_id = ?",
+               version_id));
+  return InsertEdges(db, version_id, request.edges, first, &resolver);
+}
+
+// The session's rooms after the parent's in `version_id`: ids continue from the largest.
+Status AddSessionRooms(Connection* db, int64_t map_id, int64_t version_id,
+                       const std::vector<core::RoomData>& rooms) {
+  EXO_ASSIGN_OR_RETURN(
+      const int64_t offset,
+      QueryInt(db, "SELECT COALESCE(MAX(room_id) + 1, 0) FROM version_rooms WHERE version_id = ?",
+               version_id));
+  EXO_ASSIGN_OR_RETURN(KeyframeResolver resolver, KeyframeResolver::Create(db, map_id));
+  return InsertRooms(db, version_id, rooms, static_cast<int32_t>(offset), &resolver);
+}
+
 }  // namespace
 
 StatusOr<std::pair<int64_t, std::string>> SqliteMapStore::SessionMapAndState(Connection* db,
@@ -576,31 +687,7 @@ StatusOr<int64_t> SqliteMapStore::InsertVersion(
 
 StatusOr<int64_t> SqliteMapStore::CommitSession(int64_t session_id,
                                                 const core::VersionRequest& request) {
-  EXO_RETURN_IF_ERROR(ValidateJson(request.parameters_json, "version parameters"));
-  if (request.content) EXO_RETURN_IF_ERROR(ValidateContent(*request.content));
-  if (request.content &&
-      (!request.rooms.empty() || !request.session_poses.empty() || !request.edges.empty())) {
-    return InvalidArgumentError(
-        "a version request with content carries its rooms, poses and edges there");
-  }
-  for (const auto& pose : request.session_poses) {
-    if (pose.keyframe.session_id != session_id || !core::IsFinite(pose.T_world_body)) {
-      return InvalidArgumentError(
-          "session pose of keyframe (session " + std::to_string(pose.keyframe.session_id) +
-          ", seq " + std::to_string(pose.keyframe.seq) + ") is not finite or not of this session");
-    }
-  }
-  for (const core::GraphEdge& edge : request.edges) {
-    if (edge.from.session_id != session_id && edge.to.session_id != session_id) {
-      return InvalidArgumentError("a session's graph edge must join one of its keyframes");
-    }
-    if (!core::IsFinite(edge.T_from_to) || !edge.information.allFinite()) {
-      return InvalidArgumentError("graph edge pose or information is not finite");
-    }
-  }
-  EXO_RETURN_IF_ERROR(ValidateRooms(request.rooms, [session_id](const core::KeyframeRef& ref) {
-                        return ref.session_id == session_id;
-                      }).WithContext("session rooms"));
+  EXO_RETURN_IF_ERROR(ValidateCommitRequest(session_id, request));
   EXO_ASSIGN_OR_RETURN(WriteAccess access, AcquireWriter());
   Connection* db = access.db();
   EXO_ASSIGN_OR_RETURN(Transaction transaction, Transaction::Begin(db));
@@ -610,107 +697,42 @@ StatusOr<int64_t> SqliteMapStore::CommitSession(int64_t session_id,
     return FailedPreconditionError("session " + std::to_string(session_id) + " is " + state +
                                    "; only an open session can be committed");
   }
-  EXO_ASSIGN_OR_RETURN(Statement count,
-                       db->Prepare("SELECT count(*) FROM keyframes WHERE session_id = ?"));
-  count.Bind(1, session_id);
-  EXO_ASSIGN_OR_RETURN(bool counted, count.Step());
-  if (!counted || count.ColumnInt(0) == 0) {
+  EXO_ASSIGN_OR_RETURN(
+      const int64_t keyframes,
+      QueryInt(db, "SELECT count(*) FROM keyframes WHERE session_id = ?", session_id));
+  if (keyframes == 0) {
     return FailedPreconditionError("session " + std::to_string(session_id) +
                                    " has no keyframes; abort it instead of committing");
   }
   // On the served version: never on another session still pending (its keyframes unaligned).
-  EXO_ASSIGN_OR_RETURN(Statement latest, db->Prepare(kServedVersionSql));
-  latest.Bind(1, map_id);
-  EXO_ASSIGN_OR_RETURN(bool has_row, latest.Step());
+  EXO_ASSIGN_OR_RETURN(const int64_t served, QueryInt(db, kServedVersionSql, map_id));
   std::vector<int64_t> parents;
-  if (has_row && !latest.IsNull(0)) parents.push_back(latest.ColumnInt(0));
+  if (served != 0) parents.push_back(served);
 
-  const double now = NowUnixSeconds();
   // Committed first, so that the version may name the session's keyframes.
   EXO_RETURN_IF_ERROR(db->Run("UPDATE sessions SET state = 'committed', ended_at = ? WHERE id = ?",
-                              now, session_id));
+                              NowUnixSeconds(), session_id));
   int64_t version_id = 0;
   if (request.content) {
     EXO_ASSIGN_OR_RETURN(
         version_id, InsertVersion(db, map_id, session_id, "session", parents, request.description,
                                   request.parameters_json, *request.content));
   } else {
-    // The parent's content (rows copied, blobs shared) plus the session at its odometry poses.
+    // The parent's content plus the session at its odometry poses, then the request's poses,
+    // edges and rooms.
     EXO_ASSIGN_OR_RETURN(
         version_id, InsertVersion(db, map_id, session_id, "session", parents, request.description,
                                   request.parameters_json, {}));
-    if (!parents.empty()) {
-      const int64_t parent = parents.front();
-      EXO_RETURN_IF_ERROR(
-          db->Run("INSERT INTO version_keyframes SELECT ?, keyframe_id, tx, ty, tz, qx, qy, qz, "
-                  "qw FROM version_keyframes WHERE version_id = ?",
-                  version_id, parent));
-      EXO_RETURN_IF_ERROR(
-          db->Run("INSERT INTO version_edges SELECT ?, ordinal, kind, from_keyframe, "
-                  "to_keyframe, tx, ty, tz, qx, qy, qz, qw, information FROM version_edges "
-                  "WHERE version_id = ?",
-                  version_id, parent));
-      EXO_RETURN_IF_ERROR(
-          db->Run("INSERT INTO version_rooms SELECT ?, room_id, label, floor, terrain_blob, "
-                  "terrain_info FROM version_rooms WHERE version_id = ?",
-                  version_id, parent));
-      EXO_RETURN_IF_ERROR(
-          db->Run("INSERT INTO version_room_keyframes SELECT ?, room_id, keyframe_id FROM "
-                  "version_room_keyframes WHERE version_id = ?",
-                  version_id, parent));
-    }
+    if (!parents.empty()) EXO_RETURN_IF_ERROR(CopyVersionContent(db, parents.front(), version_id));
     EXO_RETURN_IF_ERROR(
         db->Run("INSERT INTO version_keyframes SELECT ?, id, tx, ty, tz, qx, qy, qz, qw FROM "
                 "keyframes WHERE session_id = ?",
                 version_id, session_id));
     if (!request.session_poses.empty() || !request.edges.empty()) {
-      EXO_ASSIGN_OR_RETURN(KeyframeResolver resolver, KeyframeResolver::Create(db, map_id));
-      EXO_ASSIGN_OR_RETURN(Statement update,
-                           db->Prepare("UPDATE version_keyframes SET tx = ?, ty = ?, tz = ?, qx = "
-                                       "?, qy = ?, qz = ?, qw = ? WHERE version_id = ? AND "
-                                       "keyframe_id = ?"));
-      for (const auto& p : request.session_poses) {
-        EXO_ASSIGN_OR_RETURN(int64_t keyframe_id, resolver.Resolve(p.keyframe));
-        update.Reset();
-        BindPose(update, 1, p.T_world_body);
-        update.Bind(8, version_id).Bind(9, keyframe_id);
-        EXO_RETURN_IF_ERROR(update.Run());
-      }
-      // Edges must join keyframes of the new version (the parent's or this session's).
-      EXO_ASSIGN_OR_RETURN(Statement in_version,
-                           db->Prepare("SELECT 1 FROM version_keyframes WHERE version_id = ? AND "
-                                       "keyframe_id = ?"));
-      for (const core::GraphEdge& e : request.edges) {
-        for (const core::KeyframeRef& ref : {e.from, e.to}) {
-          EXO_ASSIGN_OR_RETURN(int64_t id, resolver.Resolve(ref));
-          in_version.Reset();
-          in_version.Bind(1, version_id).Bind(2, id);
-          EXO_ASSIGN_OR_RETURN(bool found, in_version.Step());
-          if (!found) {
-            return InvalidArgumentError("graph edge joins keyframe (session " +
-                                        std::to_string(ref.session_id) + ", seq " +
-                                        std::to_string(ref.seq) + ") that is not in the version");
-          }
-        }
-      }
-      EXO_ASSIGN_OR_RETURN(Statement max_ordinal,
-                           db->Prepare("SELECT COALESCE(MAX(ordinal) + 1, 0) FROM version_edges "
-                                       "WHERE version_id = ?"));
-      max_ordinal.Bind(1, version_id);
-      EXO_ASSIGN_OR_RETURN(bool row, max_ordinal.Step());
-      const int64_t first = row ? max_ordinal.ColumnInt(0) : 0;
-      EXO_RETURN_IF_ERROR(InsertEdges(db, version_id, request.edges, first, &resolver));
+      EXO_RETURN_IF_ERROR(AddSessionPosesAndEdges(db, map_id, version_id, request));
     }
     if (!request.rooms.empty()) {
-      // The session's rooms after the parent's: ids continue from the largest.
-      EXO_ASSIGN_OR_RETURN(Statement max_room,
-                           db->Prepare("SELECT COALESCE(MAX(room_id) + 1, 0) FROM version_rooms "
-                                       "WHERE version_id = ?"));
-      max_room.Bind(1, version_id);
-      EXO_ASSIGN_OR_RETURN(bool row, max_room.Step());
-      const int32_t offset = row ? static_cast<int32_t>(max_room.ColumnInt(0)) : 0;
-      EXO_ASSIGN_OR_RETURN(KeyframeResolver resolver, KeyframeResolver::Create(db, map_id));
-      EXO_RETURN_IF_ERROR(InsertRooms(db, version_id, request.rooms, offset, &resolver));
+      EXO_RETURN_IF_ERROR(AddSessionRooms(db, map_id, version_id, request.rooms));
     }
   }
   EXO_RETURN_IF_ERROR(InsertAudit(
