@@ -265,10 +265,12 @@ TEST_F(MapServerTest, MetricsCountRequestsByRouteAndStatus) {
   httplib::Result metrics = client_->Get("/metrics");
   const std::string bad_ids = "route=\"/v1/maps/{id}\",status=\"400\"} 2";
   const std::string good_ids = "route=\"/v1/maps/{id}\",status=\"200\"} 2";
+  const std::string no_route = "route=\"(no route)\",status=\"404\"} 2";
   auto complete = [&] {
     return metrics->body.find(last) != std::string::npos &&
            metrics->body.find(bad_ids) != std::string::npos &&
-           metrics->body.find(good_ids) != std::string::npos;
+           metrics->body.find(good_ids) != std::string::npos &&
+           metrics->body.find(no_route) != std::string::npos;
   };
   for (int i = 0; i < 100 && metrics && !complete(); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
