@@ -9,6 +9,7 @@ exo_library(exo_storage
     internal/store_read.cc
     internal/store_jobs.cc
     internal/store_tokens.cc
+    internal/store_versions.cc
     internal/store_write.cc
     internal/writer_lock.cc
     sqlite_map_store.cc

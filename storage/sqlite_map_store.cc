@@ -20,6 +20,14 @@ double NowUnixSeconds() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
+void BindOptionalText(Statement& stmt, int index, const std::string& text) {
+  if (text.empty()) {
+    stmt.BindNull(index);
+  } else {
+    stmt.Bind(index, text);
+  }
+}
+
 void BindPose(Statement& stmt, int first, const core::SE3& T) {
   const Eigen::Vector3d& t = T.translation();
   const Eigen::Quaterniond& q = T.rotation();

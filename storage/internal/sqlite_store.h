@@ -1,5 +1,6 @@
 // The SQLite MapStore's class, shared by the files that implement it: sqlite_map_store.cc (open,
-// connections), store_write.cc, store_read.cc and store_ops.cc. Internal to storage/.
+// connections), store_write.cc, store_versions.cc, store_read.cc and store_ops.cc. Internal to
+// storage/.
 #ifndef EXO_STORAGE_INTERNAL_SQLITE_STORE_H_
 #define EXO_STORAGE_INTERNAL_SQLITE_STORE_H_
 
@@ -33,7 +34,8 @@ inline const std::string kServedVersionSql =
 double NowUnixSeconds();
 // 1-200 characters without control characters.
 Status ValidateMapName(const std::string& name);
-void BindPose(Statement& stmt, int first, const core::SE3& T);  // tx ty tz qx qy qz qw
+void BindPose(Statement& stmt, int first, const core::SE3& T);               // tx ty tz qx qy qz qw
+void BindOptionalText(Statement& stmt, int index, const std::string& text);  // "" -> NULL
 core::SE3 ColumnPose(const Statement& stmt, int first);
 // InvalidArgument naming `what` unless `text` is valid JSON.
 Status ValidateJson(const std::string& text, const std::string& what);
@@ -166,13 +168,14 @@ class SqliteMapStore final : public MapStore {
   // --- store_write.cc ---
   // The map id and state of an existing session, or NotFound.
   StatusOr<std::pair<int64_t, std::string>> SessionMapAndState(Connection* db, int64_t session_id);
+  Status InsertAudit(Connection* db, const AuditEntry& entry);
+  // --- store_versions.cc ---
   // Writes a version row, its parents and `content` inside the caller's transaction.
   StatusOr<int64_t> InsertVersion(Connection* db, int64_t map_id, std::optional<int64_t> session_id,
                                   const std::string& kind, const std::vector<int64_t>& parent_ids,
                                   const std::string& description,
                                   const std::string& parameters_json,
                                   const core::VersionContent& content);
-  Status InsertAudit(Connection* db, const AuditEntry& entry);
 
   // --- store_read.cc ---
   StatusOr<std::vector<MapSummary>> QueryMapSummaries(Connection* db, std::string_view where_sql,
@@ -197,6 +200,27 @@ class SqliteMapStore final : public MapStore {
   std::optional<WriterLock> writer_lock_;
   std::mutex readers_mutex_;
   std::vector<Connection> idle_readers_;
+};
+
+// Inserts blobs that are not stored yet (content addressing: equal bytes are stored once).
+class BlobWriter {
+ public:
+  static StatusOr<BlobWriter> Create(Connection* db) {
+    EXO_ASSIGN_OR_RETURN(
+        Statement stmt,
+        db->Prepare("INSERT OR IGNORE INTO blobs (hash, codec, size, bytes) VALUES (?, ?, ?, ?)"));
+    return BlobWriter(std::move(stmt));
+  }
+  Status Put(const std::string& hash, std::string_view codec, std::string_view bytes) {
+    stmt_.Reset();
+    stmt_.Bind(1, hash).Bind(2, codec).Bind(3, static_cast<int64_t>(bytes.size()));
+    stmt_.BindBlob(4, bytes);
+    return stmt_.Run();
+  }
+
+ private:
+  explicit BlobWriter(Statement stmt) : stmt_(std::move(stmt)) {}
+  Statement stmt_;
 };
 
 // Reads one blob row by hash and checks it: NotFound / DataLoss naming `what`.
